@@ -1,0 +1,263 @@
+"""Arbiters: how the human input and the automation input become the shared input.
+
+All arbiters share one interface::
+
+    arbiter.reset(x0=None)
+    decision = arbiter.step(x, u_h)   # Decision(u, theta, u_a, u_h, mode, losses)
+
+* :class:`Manual` - the human alone.
+* :class:`MaxwellsDemon` - the MDA baseline (Broad et al. 2020).
+* :class:`HybridSharedController` - the paper's hybrid shared controller (eqs. 13-19).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from .expert import ExpertModel
+from .loss import ModeLosses
+from .plant import PlanarQuadrotor
+from .skill import DMDSkillEstimator, RobustSkillEstimator
+
+
+@dataclass(frozen=True)
+class Decision:
+    """Output of one arbiter step.
+
+    Attributes
+    ----------
+    u : ndarray, shape (2,)
+        Shared input applied to the plant, within bounds.
+    theta : float
+        Human control authority this step, in [0, 1].
+    u_a : ndarray, shape (2,)
+        Automation input ``clip(K_e x)`` (zeros for :class:`Manual`).
+    u_h : ndarray, shape (2,)
+        Human input as received (clipped to bounds).
+    mode : int
+        Index of the discrete mode (0 for single-mode arbiters).
+    losses : ndarray or None
+        Loss of every mode (hybrid controller, after warm-up), else None.
+    """
+
+    u: np.ndarray
+    theta: float
+    u_a: np.ndarray
+    u_h: np.ndarray
+    mode: int = 0
+    losses: np.ndarray | None = None
+
+
+class Manual:
+    """Manual control: ``u = clip(u_h)``, ``theta = 1``."""
+
+    name = "manual"
+
+    def __init__(self, plant: PlanarQuadrotor | None = None) -> None:
+        self.plant = plant or PlanarQuadrotor()
+
+    def reset(self, x0: np.ndarray | None = None) -> None:
+        pass
+
+    def step(self, x: np.ndarray, u_h: np.ndarray) -> Decision:
+        u_h = self.plant.clip_input(u_h)
+        return Decision(u=u_h, theta=1.0, u_a=np.zeros(2), u_h=u_h)
+
+
+class MaxwellsDemon:
+    """Maxwell's demon algorithm (MDA), the paper's baseline [14].
+
+    Parameters
+    ----------
+    plant : PlanarQuadrotor
+    expert : ExpertModel
+        ``u_a = clip(K_e x)``.
+    rule : {"half-plane", "per-axis"}
+        ``"half-plane"`` (the paper's description, default): ``u = u_h`` if
+        ``u_h . u_a >= 0`` else ``u = 0``; ``theta`` is 1 or 0.
+        ``"per-axis"`` (Broad et al.'s released code): axis i passes iff
+        ``sign(u_h,i) == sign(u_a,i)``, else that axis is 0; ``theta`` is the fraction
+        of axes passed.
+    """
+
+    name = "mda"
+    RULES = ("half-plane", "per-axis")
+
+    def __init__(self, plant: PlanarQuadrotor, expert: ExpertModel, rule: str = "half-plane") -> None:
+        if rule not in self.RULES:
+            raise ValueError(f"unknown MDA rule {rule!r}; choose one of {self.RULES}")
+        self.plant, self.expert, self.rule = plant, expert, rule
+
+    def reset(self, x0: np.ndarray | None = None) -> None:
+        pass
+
+    def step(self, x: np.ndarray, u_h: np.ndarray) -> Decision:
+        u_h = self.plant.clip_input(u_h)
+        u_a = self.plant.clip_input(self.expert.K @ x)
+        if self.rule == "half-plane":
+            ok = float(u_h @ u_a) >= 0.0
+            return Decision(u=u_h if ok else np.zeros(2), theta=1.0 if ok else 0.0,
+                            u_a=u_a, u_h=u_h, mode=0 if ok else 1)
+        passed = np.sign(u_h) == np.sign(u_a)
+        return Decision(u=np.where(passed, u_h, 0.0), theta=float(passed.mean()),
+                        u_a=u_a, u_h=u_h, mode=int(2 - passed.sum()))
+
+
+@dataclass(frozen=True)
+class HybridParams:
+    """Parameters of :class:`HybridSharedController`.
+
+    Attributes
+    ----------
+    modes : tuple of float
+        Authority ``theta(q)`` of each mode (paper: 1, 0.5, 0).
+    alpha : float
+        Penalty on assistance in eq. (16) (paper: 10).
+    horizon : int
+        ``N`` in steps (paper: 200, about 7 s).
+    warmup : float
+        Seconds in the mode of largest authority before the guard is used (paper: 1.7).
+    estimator : {"robust", "dmd"}
+        Novice-gain estimator (see :mod:`core.skill`).
+    sigma : float
+        DMD discount (``estimator="dmd"``; paper: 0.9).
+    tau : float
+        Memory time constant, s (``estimator="robust"``).
+    prior_weight : float
+        Ridge weight toward the expert gain (``estimator="robust"``).
+    lag : int
+        Reaction lag in steps (``estimator="robust"``).
+    skip_saturated : bool
+        Skip saturated human samples (``estimator="robust"``).
+    min_dwell : float
+        Minimum time in a mode after a switch, s (0: switch at every tick, eq. 19).
+    hysteresis : float
+        Relative margin a new mode's loss must beat the current mode's by.
+    """
+
+    modes: tuple[float, ...] = (1.0, 0.5, 0.0)
+    alpha: float = 10.0
+    horizon: int = 200
+    warmup: float = 1.7
+    estimator: str = "robust"
+    sigma: float = 0.9
+    tau: float = 2.0
+    prior_weight: float = 2.0
+    lag: int = 3
+    skip_saturated: bool = True
+    min_dwell: float = 0.5
+    hysteresis: float = 0.05
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> "HybridParams":
+        """``"default"`` (works on realistic humans) or ``"paper"`` (exact settings)."""
+        if name == "default":
+            base = {}
+        elif name == "paper":
+            base = dict(estimator="dmd", sigma=0.9, min_dwell=0.0, hysteresis=0.0)
+        else:
+            raise ValueError(f"unknown preset {name!r}; choose 'default' or 'paper'")
+        return cls.from_dict({**base, **overrides})
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "HybridParams":
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ValueError(
+                f"unknown HybridSharedController parameter(s) {unknown}; known: {sorted(known)}"
+            )
+        params = cls(**{k: (tuple(float(m) for m in v) if k == "modes" else v)
+                        for k, v in values.items()})
+        params.validate()
+        return params
+
+    def validate(self) -> None:
+        if not self.modes or any(not 0.0 <= m <= 1.0 for m in self.modes):
+            raise ValueError(f"modes must be a non-empty list of values in [0, 1], found {self.modes}")
+        if len(set(self.modes)) != len(self.modes):
+            raise ValueError(f"modes must be distinct, found {self.modes}")
+        if self.alpha < 0:
+            raise ValueError(f"alpha must be >= 0, found {self.alpha}")
+        if int(self.horizon) != self.horizon or self.horizon < 0:
+            raise ValueError(f"horizon must be a non-negative integer number of steps, found {self.horizon}")
+        if self.estimator not in ("robust", "dmd"):
+            raise ValueError(f"estimator must be 'robust' or 'dmd', found {self.estimator!r}")
+        for name in ("warmup", "min_dwell", "hysteresis"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, found {getattr(self, name)}")
+
+
+class HybridSharedController:
+    """Skill-level-based hybrid shared controller (eqs. 13-19).
+
+    Each step: update the novice-gain estimate ``K^_n`` from ``(x, u_h)``, evaluate the
+    loss (16) of every mode, pick the mode of least loss (19) - ties toward more human
+    authority, subject to the dwell time and hysteresis - and output
+    ``u = clip(theta u_h + (1 - theta) u_a)`` with ``u_a = clip(K_e x)`` (14-15).
+
+    Parameters
+    ----------
+    plant : PlanarQuadrotor
+    expert : ExpertModel
+    preset : {"default", "paper"}
+        Base parameter set; keyword arguments override it (see :class:`HybridParams`).
+        Unknown parameter names raise ``ValueError``.
+    """
+
+    name = "hybrid"
+
+    def __init__(self, plant: PlanarQuadrotor, expert: ExpertModel, preset: str = "default",
+                 **params) -> None:
+        self.plant, self.expert = plant, expert
+        self.params = HybridParams.preset(preset, **params)
+        p = self.params
+        # Order modes by decreasing authority so argmin breaks ties toward the human.
+        self._order = np.argsort(-np.asarray(p.modes), kind="stable")
+        self.thetas = np.asarray(p.modes, dtype=float)[self._order]
+        self.losses = ModeLosses(plant.A, plant.B, expert.Q, expert.R, expert.K,
+                                 self.thetas, p.alpha, p.horizon)
+        self._warmup_steps = int(round(p.warmup / plant.dt))
+        self._dwell_steps = int(round(p.min_dwell / plant.dt))
+        if p.estimator == "dmd":
+            self.estimator = DMDSkillEstimator(plant, sigma=p.sigma,
+                                               init_steps=max(self._warmup_steps, plant.A.shape[0]))
+        else:
+            self.estimator = RobustSkillEstimator(plant, expert.K, tau=p.tau,
+                                                  prior_weight=p.prior_weight, lag=p.lag,
+                                                  skip_saturated=p.skip_saturated)
+        self.reset()
+
+    def reset(self, x0: np.ndarray | None = None) -> None:
+        self.estimator.reset()
+        self.k = 0
+        self.mode = 0  # index into self.thetas: the largest authority
+        self._since_switch = 0
+
+    @property
+    def K_n(self) -> np.ndarray | None:
+        """Current novice-gain estimate, shape (2, 6), or None before it exists."""
+        return self.estimator.K
+
+    def step(self, x: np.ndarray, u_h: np.ndarray) -> Decision:
+        x = np.asarray(x, dtype=float)
+        u_h = self.plant.clip_input(u_h)
+        self.estimator.update(x, u_h)
+        losses = None
+        if self.k >= self._warmup_steps and self.estimator.ready:
+            losses = self.losses(x, self.estimator.K)
+            best = int(np.argmin(losses))
+            if best != self.mode and self._since_switch >= self._dwell_steps:
+                current = losses[self.mode]
+                if losses[best] < current * (1.0 - self.params.hysteresis) or not np.isfinite(current):
+                    self.mode = best
+                    self._since_switch = 0
+        theta = float(self.thetas[self.mode])
+        u_a = self.plant.clip_input(self.expert.K @ x)
+        u = self.plant.clip_input(theta * u_h + (1.0 - theta) * u_a)
+        self.k += 1
+        self._since_switch += 1
+        mode = int(self._order[self.mode])
+        return Decision(u=u, theta=theta, u_a=u_a, u_h=u_h, mode=mode, losses=losses)

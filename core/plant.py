@@ -1,0 +1,185 @@
+"""Planar quadrotor linearised at hover (paper Sec. IV-A, eq. 1).
+
+State ``x = [x, y, xdot, ydot, psi, psidot]`` in (px, px, px/s, px/s, rad, rad/s);
+input ``u = [u_x, u_y]`` in [-1, 1]^2 (u_x: torque, u_y: thrust deviation).
+Continuous model: ``xddot = -g psi``, ``yddot = a_y u_y``, ``psiddot = b_psi u_x``,
+discretised with a zero-order hold at ``dt``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from scipy.linalg import expm
+
+N_STATE = 6
+N_INPUT = 2
+STATE_NAMES = ("x", "y", "xdot", "ydot", "psi", "psidot")
+INPUT_NAMES = ("u_x", "u_y")
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Physical and task parameters of the landing simulator.
+
+    Attributes
+    ----------
+    g : float
+        Gravity in px/s^2 (9.81 m/s^2 at 50 px/m).
+    a_y : float
+        Vertical acceleration per unit thrust input, px/s^2.
+    b_psi : float
+        Angular acceleration per unit torque input, rad/s^2.
+    dt : float
+        Sampling interval, s (paper: 0.033).
+    x_bounds, y_bounds : tuple of float
+        State domain in px (paper: [-512, 512] x [0, 768]).
+    u_max : float
+        Input bound; inputs are clipped to [-u_max, u_max].
+    x0_x_range, x0_y_range : tuple of float
+        Initial-position distribution (paper: U[-412, 412] x U[568, 668]).
+    max_landing_speed : float
+        A touchdown with vertical speed above this (px/s) is a crash.
+    max_landing_tilt : float
+        A touchdown with ``|psi|`` above this (rad) is a crash.
+    pad_half_width : float
+        A soft touchdown with ``|x|`` at most this (px) is on the pad: landed.
+    """
+
+    g: float = 490.5
+    a_y: float = 200.0
+    b_psi: float = 5.0
+    dt: float = 0.033
+    x_bounds: tuple[float, float] = (-512.0, 512.0)
+    y_bounds: tuple[float, float] = (0.0, 768.0)
+    u_max: float = 1.0
+    x0_x_range: tuple[float, float] = (-412.0, 412.0)
+    x0_y_range: tuple[float, float] = (568.0, 668.0)
+    max_landing_speed: float = 75.0
+    max_landing_tilt: float = 0.3
+    pad_half_width: float = 64.0
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "PlantParams":
+        """Build from a mapping, refusing unknown keys."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(
+                f"unknown plant parameter(s) {unknown}; known: {sorted(known)}"
+            )
+        converted = {
+            k: tuple(float(e) for e in v) if isinstance(v, (list, tuple)) else float(v)
+            for k, v in values.items()
+        }
+        return cls(**converted)
+
+
+@dataclass(frozen=True)
+class Touchdown:
+    """Ground contact: the state at contact and how it is classified."""
+
+    speed: float  # vertical speed at contact, px/s (positive = downward)
+    x: float  # horizontal position at contact, px
+    tilt: float  # |psi| at contact, rad
+    landed: bool  # soft, level and on the pad
+    crashed: bool  # too fast or too tilted
+
+
+@dataclass(frozen=True)
+class PlantStep:
+    """Result of one :meth:`PlanarQuadrotor.step`."""
+
+    x: np.ndarray  # (6,) next state
+    u: np.ndarray  # (2,) input actually applied (clipped)
+    touchdown: Touchdown | None  # set on the step that reached the ground
+
+
+class PlanarQuadrotor:
+    """Discrete-time LTI plant ``x(k+1) = A x(k) + B u(k)`` (eq. 1) with the task domain.
+
+    Parameters
+    ----------
+    params : PlantParams, optional
+        Defaults as in the guide (50 px/m scale).
+
+    Attributes
+    ----------
+    A : ndarray, shape (6, 6)
+    B : ndarray, shape (6, 2)
+    dt : float
+        Sampling interval, s.
+    """
+
+    def __init__(self, params: PlantParams | None = None) -> None:
+        self.params = params or PlantParams()
+        p = self.params
+        Ac = np.zeros((N_STATE, N_STATE))
+        Ac[0, 2] = 1.0
+        Ac[1, 3] = 1.0
+        Ac[2, 4] = -p.g
+        Ac[4, 5] = 1.0
+        Bc = np.zeros((N_STATE, N_INPUT))
+        Bc[3, 1] = p.a_y
+        Bc[5, 0] = p.b_psi
+        # Zero-order hold: expm([[Ac, Bc], [0, 0]] dt) = [[A, B], [0, I]].
+        aug = np.zeros((N_STATE + N_INPUT, N_STATE + N_INPUT))
+        aug[:N_STATE, :N_STATE] = Ac
+        aug[:N_STATE, N_STATE:] = Bc
+        phi = expm(aug * p.dt)
+        self.A = phi[:N_STATE, :N_STATE]
+        self.B = phi[:N_STATE, N_STATE:]
+        self.Ac, self.Bc = Ac, Bc
+        self.dt = p.dt
+
+    def clip_input(self, u: np.ndarray) -> np.ndarray:
+        """Clip an input to the bounds ``[-u_max, u_max]^2``."""
+        return np.clip(np.asarray(u, dtype=float), -self.params.u_max, self.params.u_max)
+
+    def is_saturated(self, u: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+        """Per-axis flag: ``|u_j|`` at (or beyond) the bound."""
+        return np.abs(np.asarray(u, dtype=float)) >= self.params.u_max - tol
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> PlantStep:
+        """Advance one sample with clipped input and the state domain.
+
+        Walls at ``x_bounds`` and the ceiling stop the motion across them (the
+        velocity component into the wall is zeroed). Reaching ``y <= 0`` is a
+        touchdown: the returned state has ``y = 0`` with the contact velocities and
+        attitude kept, and ``touchdown`` classifies it (see :class:`PlantParams`).
+
+        Parameters
+        ----------
+        x : ndarray, shape (6,)
+        u : ndarray, shape (2,)
+            Requested input; clipped to the bounds before use.
+        """
+        p = self.params
+        u = self.clip_input(u)
+        xn = self.A @ np.asarray(x, dtype=float) + self.B @ u
+        lo, hi = p.x_bounds
+        if xn[0] < lo or xn[0] > hi:
+            xn[0] = min(max(xn[0], lo), hi)
+            xn[2] = 0.0
+        if xn[1] > p.y_bounds[1]:
+            xn[1] = p.y_bounds[1]
+            xn[3] = min(xn[3], 0.0)
+        touchdown = None
+        if xn[1] <= p.y_bounds[0]:
+            xn[1] = p.y_bounds[0]
+            speed = max(-xn[3], 0.0)
+            tilt = abs(xn[4])
+            crashed = speed > p.max_landing_speed or tilt > p.max_landing_tilt
+            landed = not crashed and abs(xn[0]) <= p.pad_half_width
+            touchdown = Touchdown(speed=float(speed), x=float(xn[0]), tilt=float(tilt),
+                                  landed=bool(landed), crashed=bool(crashed))
+        return PlantStep(x=xn, u=u, touchdown=touchdown)
+
+    def sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        """Draw x0 from the paper's distribution: x ~ U[-412, 412], y ~ U[568, 668], rest 0."""
+        p = self.params
+        x0 = np.zeros(N_STATE)
+        x0[0] = rng.uniform(*p.x0_x_range)
+        x0[1] = rng.uniform(*p.x0_y_range)
+        return x0

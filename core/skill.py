@@ -1,0 +1,149 @@
+"""Online estimates of the novice's feedback gain K^_n (eq. 7).
+
+Two estimators share one interface (``reset()``, ``update(x, u_h)``, ``K``, ``ready``):
+
+* :class:`DMDSkillEstimator` - the paper exactly: online DMD on ``y = A x + B u_h``
+  (eqs. 8-11) and ``K^_n = B^+ (A~ - A)`` (eq. 12).
+* :class:`RobustSkillEstimator` - the same regression (with ``y = A x + B u_n``,
+  ``B^+(A~ - A)`` *is* the discounted regression of ``u_n`` on ``x``), made to work on
+  real people: nondimensional state, saturated samples skipped per input axis, memory
+  as a time constant, the human's reaction lag, and a ridge toward a prior gain that
+  never fades (the prior is the expert gain: "no evidence of poor skill, keep authority").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .dmd import OnlineDMD, novice_gain
+from .plant import PlanarQuadrotor
+from .scaling import STATE_SCALE
+
+
+class DMDSkillEstimator:
+    """Paper-exact estimator: online DMD with discount ``sigma`` (eqs. 8-12).
+
+    Parameters
+    ----------
+    plant : PlanarQuadrotor
+    sigma : float
+        Column discount of eq. (9); paper: 0.9.
+    init_steps : int
+        Snapshot pairs collected before the batch initialisation (10); ``>= 6``.
+        The paper waits 1.7 s (51 steps at 30 Hz).
+    """
+
+    def __init__(self, plant: PlanarQuadrotor, sigma: float = 0.9, init_steps: int = 51) -> None:
+        n = plant.A.shape[0]
+        if init_steps < n:
+            raise ValueError(f"init_steps must be >= n = {n}, found {init_steps}")
+        self.plant = plant
+        self.sigma = sigma
+        self.init_steps = int(init_steps)
+        self.reset()
+
+    def reset(self) -> None:
+        self.dmd = OnlineDMD(self.plant.A.shape[0], self.sigma)
+        self._X: list[np.ndarray] = []
+        self._Y: list[np.ndarray] = []
+        self.K: np.ndarray | None = None
+
+    @property
+    def ready(self) -> bool:
+        return self.K is not None
+
+    def update(self, x: np.ndarray, u_h: np.ndarray) -> None:
+        """Absorb one snapshot ``(x, y = A x + B u_h)``; x (6,), u_h (2,)."""
+        A, B = self.plant.A, self.plant.B
+        y = A @ x + B @ u_h
+        if not self.dmd.ready:
+            self._X.append(np.array(x, dtype=float))
+            self._Y.append(y)
+            if len(self._X) >= self.init_steps:
+                X, Y = np.array(self._X).T, np.array(self._Y).T
+                if np.linalg.matrix_rank(X) == X.shape[0]:
+                    self.dmd.initialize(X, Y)
+                    self._X.clear()
+                    self._Y.clear()
+                else:  # keep collecting until the snapshots span the state space
+                    self._X.pop(0)
+                    self._Y.pop(0)
+            if not self.dmd.ready:
+                return
+        else:
+            self.dmd.update(np.asarray(x, dtype=float), y)
+        self.K = novice_gain(self.dmd.A, A, B)
+
+
+class RobustSkillEstimator:
+    """Exponentially forgotten ridge regression of ``u_h`` on the lagged state.
+
+    Per input axis j, with ``z = STATE_SCALE * x(k - lag)`` and ``rho = exp(-dt / tau)``,
+    ``K~_j`` minimises ``sum_i rho^(k-i) m_ij (u_ij - K~_j z_i)^2 + lam ||K~_j - K~prior_j||^2``
+    where ``m_ij = 0`` when axis j was saturated at sample i. The prior keeps constant
+    weight ``lam`` (it is re-added as the data are forgotten), so the information matrix
+    is bounded below by ``lam I``: no wind-up while the state settles near zero.
+
+    Parameters
+    ----------
+    plant : PlanarQuadrotor
+    prior_gain : ndarray, shape (2, 6)
+        Gain in raw units that the estimate shrinks toward (usually K_e).
+    tau : float
+        Memory time constant, s.
+    prior_weight : float
+        ``lam``, in units of nondimensional squared state (one sample of ``|z| = 1``
+        has weight 1).
+    lag : int
+        Reaction lag in steps: ``u_h(k)`` is explained by ``x(k - lag)``.
+    skip_saturated : bool
+        Drop samples of an axis whose human input is at its bound.
+    """
+
+    def __init__(self, plant: PlanarQuadrotor, prior_gain: np.ndarray, tau: float = 2.0,
+                 prior_weight: float = 2.0, lag: int = 3, skip_saturated: bool = True) -> None:
+        prior_gain = np.asarray(prior_gain, dtype=float)
+        if prior_gain.shape != plant.B.T.shape:
+            raise ValueError(f"prior_gain must be {plant.B.T.shape}, found {prior_gain.shape}")
+        if tau <= 0:
+            raise ValueError(f"tau must be positive (seconds), found {tau}")
+        if prior_weight <= 0:
+            raise ValueError(f"prior_weight must be positive, found {prior_weight}")
+        if lag < 0:
+            raise ValueError(f"lag must be >= 0 steps, found {lag}")
+        self.plant = plant
+        self.rho = float(np.exp(-plant.dt / tau))
+        self.lam = float(prior_weight)
+        self.lag = int(lag)
+        self.skip_saturated = bool(skip_saturated)
+        self._prior_nd = prior_gain / STATE_SCALE  # K~ with u = K~ z
+        self.reset()
+
+    def reset(self) -> None:
+        m, n = self._prior_nd.shape
+        self._G = np.repeat(self.lam * np.eye(n)[None], m, axis=0)  # (m, n, n)
+        self._b = self.lam * self._prior_nd.copy()  # (m, n)
+        self._history: list[np.ndarray] = []
+        self.K = self._prior_nd * STATE_SCALE
+        self._n_samples = 0
+
+    @property
+    def ready(self) -> bool:
+        return True  # the prior is a valid estimate from the start
+
+    def update(self, x: np.ndarray, u_h: np.ndarray) -> None:
+        """Absorb one sample: state x (6,) now, human input u_h (2,) now."""
+        self._history.append(np.asarray(x, dtype=float) * STATE_SCALE)
+        if len(self._history) <= self.lag:
+            return
+        z = self._history.pop(0)
+        rho, c = self.rho, (1.0 - self.rho) * self.lam
+        use = np.ones(2) if not self.skip_saturated else (~self.plant.is_saturated(u_h)).astype(float)
+        zz = np.outer(z, z)
+        self._G *= rho
+        self._G += use[:, None, None] * zz + c * np.eye(z.size)
+        self._b *= rho
+        self._b += (use * u_h)[:, None] * z + c * self._prior_nd
+        self._n_samples += 1
+        K_nd = np.linalg.solve(self._G, self._b[..., None])[..., 0]
+        self.K = K_nd * STATE_SCALE

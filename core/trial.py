@@ -1,0 +1,150 @@
+"""One trial as a sans-I/O state machine: the server, bots and offline simulation step it.
+
+``run = TrialRun(plant, arbiter, x0, T)``; each tick ``rec = run.step(u_h)`` applies the
+arbiter to the current state, advances the plant, and returns the tick's record; the
+trial is over when ``run.done`` (T steps or touchdown). ``run.summary(expert)`` gives the
+metrics, with J_ratio against the expert reference from the same x0 (see
+:mod:`core.metrics` for the cost after an early touchdown).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from . import metrics
+from .expert import ExpertModel
+from .plant import PlanarQuadrotor, Touchdown
+
+DEFAULT_STEPS = 300  # ~10 s at 30 Hz
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """What happened at tick k: state x_k, inputs, authority, and the next state."""
+
+    k: int
+    x: np.ndarray  # (6,) state at the start of the tick
+    u_h: np.ndarray  # (2,) human input (clipped)
+    u_a: np.ndarray  # (2,) automation input
+    u: np.ndarray  # (2,) shared input applied
+    theta: float
+    mode: int
+    x_next: np.ndarray  # (6,)
+
+
+@dataclass(frozen=True)
+class TrialSummary:
+    steps: int
+    j_e: float
+    j_expert: float
+    j_ratio: float
+    theta_avg: float
+    mode_switches: int
+    touched_down: bool
+    landed: bool
+    crashed: bool
+    touchdown_speed: float | None  # px/s
+    landing_error: float | None  # |x| at touchdown, px
+    time_to_land: float | None  # s
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class TrialRun:
+    """A trial in progress.
+
+    Parameters
+    ----------
+    plant : PlanarQuadrotor
+    arbiter : Manual, MaxwellsDemon or HybridSharedController
+        Reset here with x0.
+    x0 : ndarray, shape (6,)
+    T : int
+        Number of steps (states x_0 .. x_T).
+    """
+
+    def __init__(self, plant: PlanarQuadrotor, arbiter, x0: np.ndarray, T: int = DEFAULT_STEPS) -> None:
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (6,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0 must be 6 finite numbers, found {x0!r}")
+        if int(T) != T or T < 1:
+            raise ValueError(f"T must be a positive integer number of steps, found {T}")
+        self.plant, self.arbiter, self.T = plant, arbiter, int(T)
+        self.x0 = x0
+        self.x = x0.copy()
+        self.k = 0
+        self.touchdown: Touchdown | None = None
+        self.xs = [x0.copy()]
+        self.us: list[np.ndarray] = []
+        self.thetas: list[float] = []
+        arbiter.reset(x0)
+
+    @property
+    def done(self) -> bool:
+        return self.k >= self.T or self.touchdown is not None
+
+    def step(self, u_h: np.ndarray) -> TickRecord:
+        if self.done:
+            raise RuntimeError("the trial is over; start a new TrialRun")
+        d = self.arbiter.step(self.x, u_h)
+        res = self.plant.step(self.x, d.u)
+        rec = TickRecord(k=self.k, x=self.x, u_h=d.u_h, u_a=d.u_a, u=res.u,
+                         theta=d.theta, mode=d.mode, x_next=res.x)
+        self.x = res.x
+        self.xs.append(res.x)
+        self.us.append(res.u)
+        self.thetas.append(d.theta)
+        self.touchdown = res.touchdown
+        self.k += 1
+        return rec
+
+    def summary(self, expert: ExpertModel, reference: tuple[np.ndarray, np.ndarray] | None = None) -> TrialSummary:
+        """Metrics of the trial so far. ``reference``: precomputed expert trajectory."""
+        if self.k == 0:
+            raise ValueError("no ticks yet: the trial has no summary")
+        xs_e, us_e = reference if reference is not None else expert_reference(self.plant, expert, self.x0, self.T)
+        j_n = metrics.trial_cost(np.array(self.xs), np.array(self.us), expert.Q, expert.R, self.T)
+        j_e = metrics.trial_cost(xs_e, us_e, expert.Q, expert.R, self.T)
+        td = self.touchdown
+        return TrialSummary(
+            steps=self.k, j_e=j_n, j_expert=j_e, j_ratio=metrics.j_ratio(j_n, j_e),
+            theta_avg=metrics.theta_avg(self.thetas), mode_switches=metrics.mode_switches(self.thetas),
+            touched_down=td is not None, landed=bool(td and td.landed), crashed=bool(td and td.crashed),
+            touchdown_speed=td.speed if td else None, landing_error=abs(td.x) if td else None,
+            time_to_land=self.k * self.plant.dt if td else None,
+        )
+
+
+def expert_reference(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray,
+                     T: int = DEFAULT_STEPS) -> tuple[np.ndarray, np.ndarray]:
+    """The expert's trajectory ``u = clip(K_e x)`` from x0 through the plant (D_e of J_ratio).
+
+    Returns
+    -------
+    xs : ndarray, shape (k + 1, 6)
+    us : ndarray, shape (k, 2)
+        ``k = T`` or the touchdown step.
+    """
+    x = np.asarray(x0, float)
+    xs, us = [x], []
+    for _ in range(T):
+        res = plant.step(x, expert.K @ x)
+        x = res.x
+        xs.append(x)
+        us.append(res.u)
+        if res.touchdown is not None:
+            break
+    return np.array(xs), np.array(us)
+
+
+def run_trial(plant: PlanarQuadrotor, arbiter, human, x0: np.ndarray, T: int = DEFAULT_STEPS) -> TrialRun:
+    """Play one whole trial offline with a simulated human (same loop as the server)."""
+    run = TrialRun(plant, arbiter, x0, T)
+    human.reset(x0)
+    while not run.done:
+        run.step(human.act(run.x))
+    human.end_trial()
+    return run
