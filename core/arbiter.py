@@ -114,7 +114,9 @@ class HybridParams:
     modes : tuple of float
         Authority ``theta(q)`` of each mode (paper: 1, 0.5, 0).
     alpha : float
-        Penalty on assistance in eq. (16) (paper: 10).
+        Penalty on assistance in eq. (16). Paper: 10; default 2, which lets the
+        controller assist novices whose predicted loss is a few times the expert's
+        (at 10 it assists only nearly unstable ones; measured in tests/core).
     horizon : int
         ``N`` in steps (paper: 200, about 7 s).
     warmup : float
@@ -138,7 +140,7 @@ class HybridParams:
     """
 
     modes: tuple[float, ...] = (1.0, 0.5, 0.0)
-    alpha: float = 10.0
+    alpha: float = 2.0
     horizon: int = 200
     warmup: float = 1.7
     estimator: str = "robust"
@@ -156,7 +158,7 @@ class HybridParams:
         if name == "default":
             base = {}
         elif name == "paper":
-            base = dict(estimator="dmd", sigma=0.9, min_dwell=0.0, hysteresis=0.0)
+            base = dict(estimator="dmd", sigma=0.9, alpha=10.0, min_dwell=0.0, hysteresis=0.0)
         else:
             raise ValueError(f"unknown preset {name!r}; choose 'default' or 'paper'")
         return cls.from_dict({**base, **overrides})

@@ -1,7 +1,7 @@
 """Seeded simulated humans that act through the same loop as a real participant.
 
 A human sees the (shared) state and returns ``u_h``; it never sees the arbiter.
-The novice model: gain ``K = s K_e + (1 - s) K_poor`` for skill ``s`` in [0, 1], a
+The novice model: a gain between the expert's and a poorly tuned one (:func:`novice_gain`), a
 reaction delay (acts on the state seen ``delay`` seconds ago), AR(1) motor noise and
 saturation at the stick bounds; optionally its skill grows across trials.
 """
@@ -15,17 +15,25 @@ import numpy as np
 from .plant import PlanarQuadrotor
 
 
-def poor_gain(K_e: np.ndarray) -> np.ndarray:
-    """A poorly tuned gain: position gains x3 and damping /4 (overshooting, late braking).
+#: Per-state factors on the expert's gain that make the poorest novice (skill 0):
+#: sluggish toward the pad, under-damped, and braking late on the way down.
+#: Order [x, y, xdot, ydot, psi, psidot].
+POOR_FACTORS = np.array([0.15, 0.15, 0.4, 0.33, 0.5, 0.3])
+
+
+def novice_gain(K_e: np.ndarray, skill: float, factors: np.ndarray = POOR_FACTORS) -> np.ndarray:
+    """Gain of a novice of the given skill: ``K_e * factors**(1 - skill)`` per state column.
+
+    Geometric in the factors, so skill 0.5 is halfway on a log scale (gains are scale
+    quantities); skill 1 is the expert's gain, skill 0 the poorest novice's.
 
     Parameters
     ----------
     K_e : ndarray, shape (2, 6)
+    skill : float in [0, 1]
+    factors : ndarray, shape (6,)
     """
-    K = np.asarray(K_e, float).copy()
-    K[:, [0, 1]] *= 3.0  # too eager toward the pad
-    K[:, [2, 3, 5]] *= 0.25  # too little velocity / rate damping
-    return K
+    return np.asarray(K_e, float) * np.asarray(factors, float)[None, :] ** (1.0 - skill)
 
 
 class SimulatedHuman:
@@ -81,7 +89,7 @@ class SimulatedHuman:
 
 
 class SimulatedNovice(SimulatedHuman):
-    """Novice of skill ``s``: ``K = s K_e + (1 - s) K_poor`` (see :func:`poor_gain`).
+    """Novice of skill ``s`` with gain :func:`novice_gain` (``s = 1``: the expert's gain).
 
     Parameters
     ----------
@@ -103,7 +111,6 @@ class SimulatedNovice(SimulatedHuman):
         if not 0.0 <= learning < 1.0:
             raise ValueError(f"learning must be in [0, 1), found {learning}")
         self.K_e = np.asarray(K_e, float)
-        self.K_poor = poor_gain(self.K_e)
         self.initial_skill, self.learning = float(skill), float(learning)
         super().__init__(plant, self.K_e, rng, delay, noise_std, noise_corr)
 
@@ -114,8 +121,7 @@ class SimulatedNovice(SimulatedHuman):
         return 1.0 - gap
 
     def gain(self) -> np.ndarray:
-        s = self.skill
-        return s * self.K_e + (1.0 - s) * self.K_poor
+        return novice_gain(self.K_e, self.skill)
 
 
 def simulated_expert(plant: PlanarQuadrotor, K_e: np.ndarray, rng: np.random.Generator,

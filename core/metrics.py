@@ -3,12 +3,16 @@
 Cost after an early touchdown
 -----------------------------
 A trial lasts ``T`` steps (``T + 1`` states). When the quadrotor touches the ground at
-step ``k_td < T`` the state is frozen *as it was at contact* (``y = 0`` but the contact
-velocities and attitude kept) and the input is zero for the remaining steps, and every
-remaining step is charged at that frozen state. So:
+step ``k_td < T`` the input is zero for the remaining steps and every remaining step is
+charged at a frozen state:
 
-* diving is not rewarded: the contact speed is paid at every remaining step;
-* a soft, level touchdown on the pad pays almost nothing after contact;
+* after a soft touchdown, the state *as it was at contact* (``y = 0``, the contact
+  velocities and attitude kept): a level landing on the pad pays almost nothing more,
+  one beside the pad keeps paying its distance;
+* after a crash (too fast or too tilted, see ``PlantParams``), the *initial* state
+  ``x0``: a crash forfeits the rest of the trial, as if the quadrotor were back at its
+  start. Without this, diving into the ground would end the trial cheaply (the expert's
+  weight on vertical speed is small), and a crash would beat a careful slow approach;
 * hovering is not rewarded: the height keeps being paid until step ``T``.
 
 The expert reference trajectory follows exactly the same rule from the same ``x0``.
@@ -19,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 
-def pad_after_touchdown(xs: np.ndarray, us: np.ndarray, T: int) -> tuple[np.ndarray, np.ndarray]:
+def pad_after_touchdown(xs: np.ndarray, us: np.ndarray, T: int,
+                        crashed: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Extend a trajectory that ended early to ``T`` steps by the touchdown rule.
 
     Parameters
@@ -30,6 +35,8 @@ def pad_after_touchdown(xs: np.ndarray, us: np.ndarray, T: int) -> tuple[np.ndar
         Inputs ``u_0 .. u_{k-1}``.
     T : int
         Trial length in steps.
+    crashed : bool
+        The trajectory ended in a crash: pad with ``x0 = xs[0]`` instead of ``xs[-1]``.
 
     Returns
     -------
@@ -43,7 +50,8 @@ def pad_after_touchdown(xs: np.ndarray, us: np.ndarray, T: int) -> tuple[np.ndar
         raise ValueError(f"trajectory has {k} steps, more than T = {T}")
     if us.shape[0] != k:
         raise ValueError(f"us must have {k} rows (one per step), found {us.shape[0]}")
-    xs_full = np.vstack([xs, np.repeat(xs[-1:], T - k, axis=0)])
+    frozen = xs[:1] if crashed else xs[-1:]
+    xs_full = np.vstack([xs, np.repeat(frozen, T - k, axis=0)])
     us_full = np.vstack([us, np.zeros((T + 1 - k, us.shape[1]))])
     return xs_full, us_full
 
@@ -61,9 +69,10 @@ def quadratic_cost(xs: np.ndarray, us: np.ndarray, Q: np.ndarray, R: np.ndarray)
     return float(np.einsum("ki,ij,kj->", xs, Q, xs) + np.einsum("ki,ij,kj->", us, R, us))
 
 
-def trial_cost(xs: np.ndarray, us: np.ndarray, Q: np.ndarray, R: np.ndarray, T: int) -> float:
+def trial_cost(xs: np.ndarray, us: np.ndarray, Q: np.ndarray, R: np.ndarray, T: int,
+               crashed: bool = False) -> float:
     """J_e of a (possibly early-ended) trial under the touchdown rule (module docstring)."""
-    xs_full, us_full = pad_after_touchdown(xs, us, T)
+    xs_full, us_full = pad_after_touchdown(xs, us, T, crashed)
     return quadratic_cost(xs_full, us_full, Q, R)
 
 

@@ -56,7 +56,7 @@ class PlantParams:
     u_max: float = 1.0
     x0_x_range: tuple[float, float] = (-412.0, 412.0)
     x0_y_range: tuple[float, float] = (568.0, 668.0)
-    max_landing_speed: float = 75.0
+    max_landing_speed: float = 100.0
     max_landing_tilt: float = 0.3
     pad_half_width: float = 64.0
 

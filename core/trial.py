@@ -105,10 +105,10 @@ class TrialRun:
         """Metrics of the trial so far. ``reference``: precomputed expert trajectory."""
         if self.k == 0:
             raise ValueError("no ticks yet: the trial has no summary")
-        xs_e, us_e = reference if reference is not None else expert_reference(self.plant, expert, self.x0, self.T)
-        j_n = metrics.trial_cost(np.array(self.xs), np.array(self.us), expert.Q, expert.R, self.T)
-        j_e = metrics.trial_cost(xs_e, us_e, expert.Q, expert.R, self.T)
         td = self.touchdown
+        j_n = metrics.trial_cost(np.array(self.xs), np.array(self.us), expert.Q, expert.R, self.T,
+                                 crashed=bool(td and td.crashed))
+        j_e = reference_cost(self.plant, expert, self.x0, self.T, reference)
         return TrialSummary(
             steps=self.k, j_e=j_n, j_expert=j_e, j_ratio=metrics.j_ratio(j_n, j_e),
             theta_avg=metrics.theta_avg(self.thetas), mode_switches=metrics.mode_switches(self.thetas),
@@ -138,6 +138,18 @@ def expert_reference(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray
         if res.touchdown is not None:
             break
     return np.array(xs), np.array(us)
+
+
+def reference_cost(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray, T: int,
+                   reference: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+    """``J_e(D_e)``: cost of the expert reference from x0, under the same touchdown rule."""
+    xs_e, us_e = reference if reference is not None else expert_reference(plant, expert, x0, T)
+    crashed = False
+    if len(xs_e) <= T:  # ended by touchdown: classify it like any other
+        last = xs_e[-1]
+        p = plant.params
+        crashed = -last[3] > p.max_landing_speed or abs(last[4]) > p.max_landing_tilt
+    return metrics.trial_cost(xs_e, us_e, expert.Q, expert.R, T, crashed=crashed)
 
 
 def run_trial(plant: PlanarQuadrotor, arbiter, human, x0: np.ndarray, T: int = DEFAULT_STEPS) -> TrialRun:
