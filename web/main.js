@@ -1,0 +1,92 @@
+// Wiring: input manager + renderer + flow + transport, one animation-frame loop.
+
+import { InputManager } from "./input.js";
+import { Renderer } from "./renderer.js";
+import { Transport, participantSocketUrl } from "./transport.js";
+import { Flow } from "./ui.js";
+
+const MIN_SEND_MS = 15; // input at most once per frame and at most ~60 Hz on fast displays
+const NOT_A_PRESS = new Set(["Tab", "Shift", "Control", "Alt", "Meta", "CapsLock", "Escape"]);
+
+function start() {
+  const statusNode = document.getElementById("status");
+  let target;
+  try {
+    target = participantSocketUrl(location);
+  } catch (err) {
+    statusNode.textContent = err.message;
+    console.error(err);
+    return;
+  }
+
+  const input = new InputManager(window, {
+    onPadConnected: (pad) => {
+      document.getElementById("device").textContent = `Gamepad: ${pad.id} (${pad.mapping || "non-standard mapping"})`;
+    },
+  });
+  const renderer = new Renderer(document.getElementById("scene"));
+  let transport = null;
+  const flow = new Flow({ send: (msg) => transport.send(msg), renderer, input });
+  transport = new Transport(target.url, {
+    handlers: {
+      hello: (m) => flow.onHello(m),
+      trial: (m) => flow.onTrial(m),
+      state: (m) => flow.onState(m),
+      trial_end: (m) => flow.onTrialEnd(m),
+      done: (m) => {
+        flow.onDone(m);
+        transport.close();
+      },
+      error: (m) => flow.onError(m),
+    },
+    onStatus: (st) => flow.onConnection(st),
+    onProtocolError: (err) => {
+      // Never swallow protocol drift silently: show it and log it.
+      flow.status(`Protocol error: ${err.message}`);
+      console.error(err);
+    },
+  });
+
+  window.addEventListener("keydown", (e) => {
+    if (e.isComposing || NOT_A_PRESS.has(e.key)) return;
+    if (flow.screen === "press") {
+      e.preventDefault();
+      flow.anyPress("keyboard");
+    } else if ((e.key === "Enter" || e.key === " ") && !e.repeat) {
+      e.preventDefault(); // we advance here; stop the focused button from clicking too
+      flow.advance();
+    }
+  });
+
+  // Tell the server when the participant cannot see or steer (its stale-input rule applies).
+  let lastHidden = null;
+  const sendVisibility = (hidden, reason) => {
+    if (hidden === lastHidden) return;
+    lastHidden = hidden;
+    transport.send({ type: "visibility", hidden, reason });
+    if (!hidden) renderer.snap();
+  };
+  document.addEventListener("visibilitychange", () => sendVisibility(document.hidden, "visibilitychange"));
+  window.addEventListener("blur", () => sendVisibility(true, "blur"));
+  window.addEventListener("focus", () => sendVisibility(document.hidden, "focus"));
+  window.addEventListener("resize", () => renderer.resize());
+
+  let lastSend = -Infinity;
+  const loop = (now) => {
+    const polled = input.poll(now);
+    flow.frame(now, polled);
+    if (flow.wantsInput() && now - lastSend >= MIN_SEND_MS) {
+      if (transport.send({ type: "input", u: polled.u })) lastSend = now;
+    }
+    renderer.draw(now);
+    requestAnimationFrame(loop);
+  };
+  requestAnimationFrame(loop);
+
+  flow.render();
+  transport.connect();
+  // Diagnostics hook (read-only use: tests and the experimenter's console).
+  window.hsc = { flow, input, renderer, transport };
+}
+
+start();

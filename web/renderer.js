@@ -1,0 +1,226 @@
+// Canvas renderer of the paper's 1024 x 768 px landing field.
+//
+// World coordinates: x in [-512, 512] (pad at 0), y in [0, 768] up from the ground, the
+// same px as the server's state. The canvas keeps that aspect and is scaled to its box;
+// the backing store follows devicePixelRatio so lines stay sharp on laptop screens.
+//
+// States arrive at 30 Hz; frames run at the display rate. The renderer draws one tick in
+// the past, interpolating between the last two states by arrival time, so motion is
+// smooth without extrapolating into states the server has not computed.
+
+export const FIELD_W = 1024;
+export const FIELD_H = 768;
+const TRAIL_S = 1.5; // seconds of trail
+const MAX_FRAME_DT = 0.1; // s: clamp after a hidden tab wakes (rAF pauses in background)
+
+const lerp = (a, b, t) => a + (b - a) * t;
+
+export class Renderer {
+  /** @param {HTMLCanvasElement} canvas */
+  constructor(canvas) {
+    this.canvas = canvas;
+    this.ctx = canvas.getContext("2d");
+    this.prev = null; // {x, at}
+    this.cur = null;
+    this.tickMs = 1000 / 30;
+    this.trail = [];
+    this.padHalfWidth = 64;
+    this.lastFrame = null;
+    this.rotor = 0; // propeller animation phase
+    this.thrust = 0;
+    this.banner = null; // text drawn over the field (e.g. countdown), or null
+    this.resize();
+  }
+
+  resize() {
+    const dpr = Math.max(1, Math.min(3, window.devicePixelRatio || 1));
+    const rect = this.canvas.getBoundingClientRect();
+    const w = Math.max(1, Math.round(rect.width * dpr));
+    const h = Math.max(1, Math.round(rect.height * dpr));
+    if (this.canvas.width !== w || this.canvas.height !== h) {
+      this.canvas.width = w;
+      this.canvas.height = h;
+    }
+  }
+
+  /** New trial: place the quadrotor at x0, forget the trail. */
+  setTrial(trial) {
+    const x0 = Array.isArray(trial.x0) ? trial.x0.map(Number) : [0, 600, 0, 0, 0, 0];
+    if (Number.isFinite(trial.dt) && trial.dt > 0) this.tickMs = trial.dt * 1000;
+    if (Number.isFinite(trial.pad_half_width)) this.padHalfWidth = trial.pad_half_width;
+    this.prev = null;
+    this.cur = { x: x0, at: performance.now() };
+    this.trail = [];
+  }
+
+  /** A state message arrived (x: [x, y, xdot, ydot, psi, psidot], u: applied input). */
+  pushState(msg, at = performance.now()) {
+    this.prev = this.cur;
+    this.cur = { x: msg.x, at };
+    if (Array.isArray(msg.u)) this.thrust = Number(msg.u[1]) || 0;
+    this.trail.push({ x: msg.x[0], y: msg.x[1], at });
+    const cutoff = at - TRAIL_S * 1000;
+    while (this.trail.length && this.trail[0].at < cutoff) this.trail.shift();
+  }
+
+  /** After a hidden tab: snap to the newest state instead of animating the gap. */
+  snap() {
+    this.prev = null;
+    this.lastFrame = null;
+  }
+
+  /** Interpolated state for time `now` (ms). */
+  stateAt(now) {
+    if (!this.cur) return null;
+    if (!this.prev) return this.cur.x;
+    const span = Math.max(1, this.cur.at - this.prev.at, this.tickMs * 0.5);
+    const t = Math.max(0, Math.min(1, (now - this.cur.at) / span));
+    return this.prev.x.map((v, i) => lerp(v, this.cur.x[i], t));
+  }
+
+  draw(now) {
+    const dt = this.lastFrame === null ? 0 : Math.min(MAX_FRAME_DT, Math.max(0, (now - this.lastFrame) / 1000));
+    this.lastFrame = now;
+    this.rotor += dt * (20 + 15 * this.thrust);
+
+    this.resize();
+    const { ctx, canvas } = this;
+    const s = Math.min(canvas.width / FIELD_W, canvas.height / FIELD_H);
+    const ox = (canvas.width - FIELD_W * s) / 2;
+    const oy = (canvas.height - FIELD_H * s) / 2;
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.fillStyle = "#0b1420";
+    ctx.fillRect(0, 0, canvas.width, canvas.height);
+    // Field transform: world (x, y up) -> canvas (x right, y down).
+    ctx.setTransform(s, 0, 0, -s, ox + (FIELD_W / 2) * s, oy + FIELD_H * s);
+
+    this._sky(ctx);
+    this._ground(ctx);
+    this._trail(ctx, now);
+    const x = this.stateAt(now);
+    if (x) this._quad(ctx, x[0], x[1], x[4]);
+
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    if (this.banner) {
+      ctx.fillStyle = "rgba(255,255,255,0.92)";
+      ctx.font = `700 ${Math.round(120 * s)}px system-ui, sans-serif`;
+      ctx.textAlign = "center";
+      ctx.textBaseline = "middle";
+      ctx.fillText(this.banner, canvas.width / 2, oy + FIELD_H * s * 0.42);
+    }
+  }
+
+  _sky(ctx) {
+    const g = ctx.createLinearGradient(0, FIELD_H, 0, 0);
+    g.addColorStop(0, "#1c3550");
+    g.addColorStop(1, "#5d8fb8");
+    ctx.fillStyle = g;
+    ctx.fillRect(-FIELD_W / 2, 0, FIELD_W, FIELD_H);
+    // Faint grid every 128 px helps judge height and drift.
+    ctx.strokeStyle = "rgba(255,255,255,0.07)";
+    ctx.lineWidth = 1;
+    ctx.beginPath();
+    for (let gx = -512; gx <= 512; gx += 128) {
+      ctx.moveTo(gx, 0);
+      ctx.lineTo(gx, FIELD_H);
+    }
+    for (let gy = 128; gy < FIELD_H; gy += 128) {
+      ctx.moveTo(-FIELD_W / 2, gy);
+      ctx.lineTo(FIELD_W / 2, gy);
+    }
+    ctx.stroke();
+  }
+
+  _ground(ctx) {
+    // Ground surface at y = 0, drawn as a band just above it so it stays inside the field.
+    ctx.fillStyle = "#3b4a2f";
+    ctx.fillRect(-FIELD_W / 2, 0, FIELD_W, 14);
+    ctx.fillStyle = "#56693f";
+    ctx.fillRect(-FIELD_W / 2, 12, FIELD_W, 3);
+    // Landing pad centred on the origin.
+    const w = this.padHalfWidth;
+    ctx.fillStyle = "#e9edf2";
+    ctx.fillRect(-w, 0, 2 * w, 15);
+    ctx.fillStyle = "#f2c500";
+    for (let px = -w; px < w; px += 16) ctx.fillRect(px, 12, 8, 3);
+    ctx.fillStyle = "#1f2a36";
+    ctx.fillRect(-3, 0, 6, 15);
+  }
+
+  _trail(ctx, now) {
+    const n = this.trail.length;
+    if (n < 2) return;
+    ctx.lineWidth = 3;
+    ctx.lineCap = "round";
+    for (let i = 1; i < n; i++) {
+      const a = this.trail[i - 1];
+      const b = this.trail[i];
+      const age = (now - b.at) / (TRAIL_S * 1000);
+      ctx.strokeStyle = `rgba(255, 255, 255, ${Math.max(0, 0.5 * (1 - age)).toFixed(3)})`;
+      ctx.beginPath();
+      ctx.moveTo(a.x, a.y + 14);
+      ctx.lineTo(b.x, b.y + 14);
+      ctx.stroke();
+    }
+  }
+
+  // The state position is the skids' contact point; the body sits above it.
+  _quad(ctx, x, y, psi) {
+    ctx.save();
+    ctx.translate(x, y + 14);
+    // Positive psi tilts the thrust toward -x (xddot = -g psi): in y-up coordinates that
+    // is a counter-clockwise rotation by psi.
+    ctx.rotate(psi);
+    // skids
+    ctx.strokeStyle = "#1a1f26";
+    ctx.lineWidth = 3;
+    ctx.beginPath();
+    ctx.moveTo(-22, 0);
+    ctx.lineTo(-16, 10);
+    ctx.moveTo(22, 0);
+    ctx.lineTo(16, 10);
+    ctx.moveTo(-28, 0);
+    ctx.lineTo(-14, 0);
+    ctx.moveTo(14, 0);
+    ctx.lineTo(28, 0);
+    ctx.stroke();
+    // arm and body
+    ctx.fillStyle = "#2b3440";
+    ctx.fillRect(-48, 14, 96, 6);
+    ctx.fillStyle = "#e8563f";
+    ctx.beginPath();
+    ctx.roundRect(-18, 8, 36, 18, 6);
+    ctx.fill();
+    // rotors (animated width suggests spin)
+    ctx.fillStyle = "rgba(220, 230, 240, 0.85)";
+    for (const rx of [-44, 44]) {
+      const w = 22 * Math.abs(Math.cos(this.rotor + (rx > 0 ? 1 : 0))) + 4;
+      ctx.fillRect(rx - w, 24, 2 * w, 3);
+      ctx.fillStyle = "#2b3440";
+      ctx.fillRect(rx - 2, 18, 4, 7);
+      ctx.fillStyle = "rgba(220, 230, 240, 0.85)";
+    }
+    ctx.restore();
+  }
+}
+
+/** Authority colour: red (theta=0) -> yellow (0.5) -> blue (1), linear in between. */
+export const AUTHORITY_STOPS = [
+  [0, [214, 39, 40]],
+  [0.5, [242, 197, 0]],
+  [1, [31, 111, 214]],
+];
+
+export function authorityColor(theta) {
+  const t = Math.max(0, Math.min(1, Number.isFinite(theta) ? theta : 1));
+  for (let i = 1; i < AUTHORITY_STOPS.length; i++) {
+    const [t0, c0] = AUTHORITY_STOPS[i - 1];
+    const [t1, c1] = AUTHORITY_STOPS[i];
+    if (t <= t1) {
+      const f = (t - t0) / (t1 - t0);
+      const c = c0.map((v, j) => Math.round(lerp(v, c1[j], f)));
+      return `rgb(${c[0]}, ${c[1]}, ${c[2]})`;
+    }
+  }
+  return "rgb(31, 111, 214)";
+}
