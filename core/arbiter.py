@@ -39,7 +39,8 @@ class Decision:
     mode : int
         Index of the discrete mode (0 for single-mode arbiters).
     losses : ndarray or None
-        Loss of every mode (hybrid controller, after warm-up), else None.
+        Loss (16) of every mode in the order of the arbiter's ``modes`` (hybrid
+        controller, after warm-up), else None.
     """
 
     u: np.ndarray
@@ -223,6 +224,7 @@ class HybridSharedController:
                                  self.thetas, p.alpha, p.horizon)
         self._warmup_steps = int(round(p.warmup / plant.dt))
         self._dwell_steps = int(round(p.min_dwell / plant.dt))
+        self._u_max = plant.params.u_max
         if p.estimator == "dmd":
             self.estimator = DMDSkillEstimator(plant, sigma=p.sigma,
                                                init_steps=max(self._warmup_steps, plant.A.shape[0]))
@@ -245,7 +247,7 @@ class HybridSharedController:
 
     def step(self, x: np.ndarray, u_h: np.ndarray) -> Decision:
         x = np.asarray(x, dtype=float)
-        u_h = self.plant.clip_input(u_h)
+        u_h = self._clip(np.asarray(u_h, dtype=float))
         self.estimator.update(x, u_h)
         losses = None
         if self.k >= self._warmup_steps and self.estimator.ready:
@@ -257,9 +259,17 @@ class HybridSharedController:
                     self.mode = best
                     self._since_switch = 0
         theta = float(self.thetas[self.mode])
-        u_a = self.plant.clip_input(self.expert.K @ x)
-        u = self.plant.clip_input(theta * u_h + (1.0 - theta) * u_a)
+        u_a = self._clip(self.expert.K @ x)
+        u = self._clip(theta * u_h + (1.0 - theta) * u_a)
         self.k += 1
         self._since_switch += 1
         mode = int(self._order[self.mode])
+        if losses is not None:  # report in the caller's mode order
+            ordered = np.empty_like(losses)
+            ordered[self._order] = losses
+            losses = ordered
         return Decision(u=u, theta=theta, u_a=u_a, u_h=u_h, mode=mode, losses=losses)
+
+    def _clip(self, u: np.ndarray) -> np.ndarray:
+        # np.minimum/np.maximum: same result as np.clip at a fraction of its call overhead.
+        return np.minimum(np.maximum(u, -self._u_max), self._u_max)

@@ -20,7 +20,8 @@ def _shared_gains(K_e: np.ndarray, K_n: np.ndarray, thetas: np.ndarray) -> np.nd
     return t * K_n[None] + (1.0 - t) * K_e[None]  # (modes, m, n)
 
 
-def stacked_horizon_loss(x: np.ndarray, Phi: np.ndarray, M: np.ndarray, N: int) -> np.ndarray:
+def stacked_horizon_loss(x: np.ndarray, Phi: np.ndarray, M: np.ndarray, N: int,
+                         out: np.ndarray | None = None) -> np.ndarray:
     """``sum_{i=0}^{N} x_i^T M_q x_i`` with ``x_i = Phi_q^i x``, for each stacked mode q.
 
     Parameters
@@ -29,6 +30,8 @@ def stacked_horizon_loss(x: np.ndarray, Phi: np.ndarray, M: np.ndarray, N: int) 
     Phi, M : ndarray, shape (modes, n, n)
     N : int
         Horizon; the sum has ``N + 1`` terms.
+    out : ndarray, shape (modes, n, >= N + 1), optional
+        Work buffer for the predicted states (saves an allocation per call).
 
     Returns
     -------
@@ -37,7 +40,7 @@ def stacked_horizon_loss(x: np.ndarray, Phi: np.ndarray, M: np.ndarray, N: int) 
     """
     modes, n, _ = Phi.shape
     length = N + 1
-    X = np.empty((modes, n, 1 << max(length - 1, 1).bit_length()))
+    X = out if out is not None else np.empty((modes, n, length))
     X[:, :, 0] = x
     filled, power = 1, Phi
     with np.errstate(over="ignore", invalid="ignore"):
@@ -48,8 +51,9 @@ def stacked_horizon_loss(x: np.ndarray, Phi: np.ndarray, M: np.ndarray, N: int) 
             if filled < length:
                 power = power @ power
         Xs = X[:, :, :length]
-        loss = np.einsum("qit,qij,qjt->q", Xs, M, Xs)
-    return np.where(np.isfinite(loss), loss, np.inf)
+        loss = np.einsum("qit,qit->q", M @ Xs, Xs)
+    loss[~(loss < np.inf)] = np.inf  # overflow gives inf or NaN: both mean "unbounded"
+    return loss
 
 
 def horizon_loss(x: np.ndarray, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
@@ -104,8 +108,9 @@ class ModeLosses:
         self._fixed = np.flatnonzero(self.thetas == 0.0)
         t = self.thetas[self._varying][:, None, None]
         self._t = t
-        self._KeRKe_pen = self.alpha * (1 - t) ** 2 * (self.K_e.T @ self.R @ self.K_e)[None]
+        self._Q_pen = self.Q + self.alpha * (1 - t) ** 2 * (self.K_e.T @ self.R @ self.K_e)[None]
         self._Ke_part = (1 - t) * self.K_e[None]
+        self._buffer = np.empty((self._varying.size, self.A.shape[0], self.N + 1))
         if self._fixed.size:
             # theta = 0: P = sum (Phi_e^T)^i M_e Phi_e^i, by doubling on matrices.
             Phi = self.A + self.B @ self.K_e
@@ -116,10 +121,10 @@ class ModeLosses:
         """Losses of every mode, shape (modes,), in the order of ``thetas``."""
         out = np.empty(self.thetas.size)
         if self._varying.size:
-            Ks = self._t * K_n[None] + self._Ke_part
+            Ks = self._t * K_n + self._Ke_part
             Phi = self.A + self.B @ Ks
-            M = self.Q + np.swapaxes(Ks, 1, 2) @ (self.R @ Ks) + self._KeRKe_pen
-            out[self._varying] = stacked_horizon_loss(x, Phi, M, self.N)
+            M = (self._Q_pen + np.swapaxes(Ks, 1, 2) @ (self.R @ Ks))
+            out[self._varying] = stacked_horizon_loss(x, Phi, M, self.N, self._buffer)
         if self._fixed.size:
             out[self._fixed] = x @ self._P_fixed @ x
         return out

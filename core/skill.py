@@ -13,6 +13,8 @@ Two estimators share one interface (``reset()``, ``update(x, u_h)``, ``K``, ``re
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
 from .dmd import OnlineDMD, novice_gain
@@ -117,13 +119,18 @@ class RobustSkillEstimator:
         self.lag = int(lag)
         self.skip_saturated = bool(skip_saturated)
         self._prior_nd = prior_gain / STATE_SCALE  # K~ with u = K~ z
+        c = (1.0 - self.rho) * self.lam  # prior weight re-added per step
+        self._ridge = c * np.eye(prior_gain.shape[1])
+        self._prior_step = c * self._prior_nd
+        self._u_limit = plant.params.u_max - 1e-9
+        self._ones = np.ones(prior_gain.shape[0])
         self.reset()
 
     def reset(self) -> None:
         m, n = self._prior_nd.shape
         self._G = np.repeat(self.lam * np.eye(n)[None], m, axis=0)  # (m, n, n)
         self._b = self.lam * self._prior_nd.copy()  # (m, n)
-        self._history: list[np.ndarray] = []
+        self._history: deque = deque()
         self.K = self._prior_nd * STATE_SCALE
         self._n_samples = 0
 
@@ -133,17 +140,17 @@ class RobustSkillEstimator:
 
     def update(self, x: np.ndarray, u_h: np.ndarray) -> None:
         """Absorb one sample: state x (6,) now, human input u_h (2,) now."""
-        self._history.append(np.asarray(x, dtype=float) * STATE_SCALE)
+        self._history.append(x * STATE_SCALE)
         if len(self._history) <= self.lag:
             return
-        z = self._history.pop(0)
-        rho, c = self.rho, (1.0 - self.rho) * self.lam
-        use = np.ones(2) if not self.skip_saturated else (~self.plant.is_saturated(u_h)).astype(float)
-        zz = np.outer(z, z)
-        self._G *= rho
-        self._G += use[:, None, None] * zz + c * np.eye(z.size)
-        self._b *= rho
-        self._b += (use * u_h)[:, None] * z + c * self._prior_nd
+        z = self._history.popleft()
+        if self.skip_saturated:
+            use = (np.abs(u_h) < self._u_limit).astype(float)
+        else:
+            use = self._ones
+        self._G *= self.rho
+        self._G += use[:, None, None] * (z[:, None] * z) + self._ridge
+        self._b *= self.rho
+        self._b += (use * u_h)[:, None] * z + self._prior_step
         self._n_samples += 1
-        K_nd = np.linalg.solve(self._G, self._b[..., None])[..., 0]
-        self.K = K_nd * STATE_SCALE
+        self.K = np.linalg.solve(self._G, self._b[..., None])[..., 0] * STATE_SCALE
