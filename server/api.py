@@ -1,0 +1,160 @@
+"""Experimenter REST API under /api (Bearer token; OpenAPI at /docs).
+
+Every route except ``GET /api/health`` depends on :func:`require_admin`; the participant
+token never opens these routes (it is not the experimenter token).
+"""
+
+from __future__ import annotations
+
+import json
+
+from fastapi import APIRouter, Depends, HTTPException, Request
+from fastapi.responses import StreamingResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from pydantic import BaseModel, ConfigDict, Field
+
+from .runtime import Runtime
+from .settings import PROTOCOL_VERSION
+from .states import IllegalTransition
+from .store import NotFound
+
+bearer = HTTPBearer(auto_error=False, description="the experimenter token printed by `hsc serve`")
+
+
+def runtime(request: Request) -> Runtime:
+    return request.app.state.runtime
+
+
+def require_admin(request: Request, cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> Runtime:
+    rt = runtime(request)
+    if cred is None or cred.scheme.lower() != "bearer":
+        raise HTTPException(401, "missing experimenter token: send 'Authorization: Bearer <token>'",
+                            headers={"WWW-Authenticate": "Bearer"})
+    if not rt.check_admin(cred.credentials):
+        raise HTTPException(401, "wrong experimenter token (participant tokens do not open experimenter routes)",
+                            headers={"WWW-Authenticate": "Bearer"})
+    return rt
+
+
+class StudyIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(min_length=1, max_length=200)
+    protocol: dict = Field(default_factory=dict, description="keys as in docs/protocol.md; defaults = the paper")
+    seed: int | None = Field(default=None, ge=0, lt=2**62)
+    expert: dict | None = Field(default=None, description="ExpertModel.to_dict(); default: the shipped fit")
+
+
+class ParticipantIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    role: str = Field(default="novice", description="novice, expert or pilot (pilot: kept out of counters)")
+
+
+def _not_found(exc: NotFound) -> HTTPException:
+    return HTTPException(404, str(exc))
+
+
+def _participant_out(rt: Runtime, p: dict, request: Request) -> dict:
+    base = str(request.base_url).rstrip("/")
+    return {"id": p["id"], "study_id": p["study_id"], "token": p["token"], "role": p["role"],
+            "enrollment_index": p["enrollment_index"], "order": p["condition_order"], "seed": p["seed"],
+            "url": rt.participant_url(p["token"], rt.settings.public_url or base), "created_at": p["created_at"]}
+
+
+def _trial_out(t: dict) -> dict:
+    m = t.get("metrics") or {}
+    return {"id": t["id"], "participant_id": t["participant_id"], "study_id": t["study_id"],
+            "condition": t["condition"], "index": t["idx"], "attempt": t["attempt"], "block": t["block"],
+            "status": t["status"], "j_ratio": m.get("j_ratio"), "theta_avg": m.get("theta_avg"),
+            "landed": m.get("landed"), "crashed": m.get("crashed"), "steps": m.get("steps"),
+            "seed": t["seed"], "x0": t["x0"], "T": t["T"], "end_reason": t["end_reason"],
+            "created_at": t["created_at"], "started_at": t["started_at"], "ended_at": t["ended_at"],
+            "metrics": t.get("metrics")}
+
+
+def build_router() -> APIRouter:
+    r = APIRouter(prefix="/api")
+    admin = [Depends(require_admin)]
+
+    @r.get("/health", summary="Liveness (no auth)")
+    def health(request: Request) -> dict:
+        rt = runtime(request)
+        return {"status": "ok", "protocol": PROTOCOL_VERSION, "sessions": len(rt.sessions)}
+
+    @r.get("/studies", dependencies=admin)
+    def list_studies(request: Request) -> list[dict]:
+        return [{k: s[k] for k in ("id", "name", "protocol", "seed", "is_default", "created_at")}
+                for s in runtime(request).store.list_studies()]
+
+    @r.post("/studies", dependencies=admin, status_code=201)
+    def create_study(body: StudyIn, request: Request) -> dict:
+        try:
+            s = runtime(request).create_study(body.name, body.protocol, body.seed, body.expert)
+        except (ValueError, KeyError) as exc:
+            raise HTTPException(422, str(exc)) from None
+        return {k: s[k] for k in ("id", "name", "protocol", "seed", "is_default", "created_at")}
+
+    @r.get("/studies/{study_id}", dependencies=admin)
+    def get_study(study_id: int, request: Request) -> dict:
+        try:
+            return runtime(request).store.get_study(study_id)
+        except NotFound as exc:
+            raise _not_found(exc) from None
+
+    @r.post("/studies/{study_id}/participants", dependencies=admin, status_code=201)
+    def enroll(study_id: int, request: Request, body: ParticipantIn | None = None) -> dict:
+        rt = runtime(request)
+        try:
+            p = rt.enroll(study_id, (body or ParticipantIn()).role)
+        except NotFound as exc:
+            raise _not_found(exc) from None
+        except ValueError as exc:
+            raise HTTPException(422, str(exc)) from None
+        return _participant_out(rt, p, request)
+
+    @r.get("/studies/{study_id}/participants", dependencies=admin)
+    def participants(study_id: int, request: Request) -> list[dict]:
+        rt = runtime(request)
+        try:
+            return [_participant_out(rt, p, request) for p in rt.store.list_participants(study_id)]
+        except NotFound as exc:
+            raise _not_found(exc) from None
+
+    @r.get("/studies/{study_id}/trials", dependencies=admin)
+    def trials(study_id: int, request: Request) -> list[dict]:
+        try:
+            return [_trial_out(t) for t in runtime(request).store.list_trials(study_id=study_id)]
+        except NotFound as exc:
+            raise _not_found(exc) from None
+
+    @r.get("/trials/{trial_id}", dependencies=admin)
+    def trial(trial_id: int, request: Request) -> dict:
+        try:
+            return _trial_out(runtime(request).store.get_trial(trial_id))
+        except NotFound as exc:
+            raise _not_found(exc) from None
+
+    @r.get("/trials/{trial_id}/ticks", dependencies=admin,
+           summary="Ticks of a trial, streamed as NDJSON (one JSON object per line, k order)")
+    def ticks(trial_id: int, request: Request) -> StreamingResponse:
+        store = runtime(request).store
+        try:
+            store.get_trial(trial_id)
+        except NotFound as exc:
+            raise _not_found(exc) from None
+        lines = (json.dumps(t) + "\n" for t in store.iter_ticks(trial_id))
+        return StreamingResponse(lines, media_type="application/x-ndjson")
+
+    @r.get("/sessions", dependencies=admin, summary="Live participant sessions")
+    def sessions(request: Request) -> list[dict]:
+        return [s.describe() for s in list(runtime(request).sessions.values())]
+
+    @r.get("/stats", dependencies=admin, summary="Tick lateness since the last call, writer counters")
+    def stats(request: Request) -> dict:
+        rt = runtime(request)
+        return {"lateness": rt.lateness.take(), "sessions": len(rt.sessions),
+                "rows_written": rt.writer.rows_written, "commits": rt.writer.commits}
+
+    return r
+
+
+__all__ = ["build_router", "require_admin", "IllegalTransition"]

@@ -1,0 +1,55 @@
+"""App factory: ``create_app(settings)`` builds everything; nothing happens at import."""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from .api import build_router
+from .runtime import Runtime
+from .session import participant_endpoint
+from .settings import Settings
+
+
+def web_dir() -> Path:
+    """The browser page's folder, ``web/`` beside ``server/`` in the repository."""
+    return Path(__file__).resolve().parent.parent / "web"  # = Path(server.__file__).parent.parent
+
+
+def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
+    rt = runtime or Runtime(settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        rt.start()
+        try:
+            yield
+        finally:
+            await rt.stop()
+
+    app = FastAPI(title="hsc experiment platform", version="0.1.0", lifespan=lifespan,
+                  description="Experimenter API (Bearer token) and the participant WebSocket "
+                              "`/ws/participant/{token}` (docs/protocol.md).")
+    app.state.runtime = rt
+    if settings.cors_origins:
+        app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
+                           allow_methods=["GET", "POST"], allow_headers=["Authorization", "Content-Type"])
+    app.include_router(build_router())
+    app.add_api_websocket_route("/ws/participant/{token}", participant_endpoint)
+    web = web_dir()
+
+    @app.get("/p/{token}", include_in_schema=False)
+    def participant_page(token: str):
+        page = web / "participant.html"
+        if not page.is_file():
+            return JSONResponse({"detail": f"the participant page is not installed ({page} is missing); "
+                                           "the server and its API work without it"}, status_code=503)
+        return FileResponse(page, media_type="text/html", headers={"Cache-Control": "no-store"})
+
+    app.mount("/static", StaticFiles(directory=web, check_dir=False), name="static")
+    return app

@@ -1,0 +1,133 @@
+"""Headless participant: plays a whole protocol over the real WebSocket with a core human.
+
+``await play(url, token, ...)`` is used by ``hsc bot``, the tests and bench/load.py.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosed
+
+from core.expert import ExpertModel
+from core.humans import SimulatedNovice, simulated_expert
+from core.plant import PlanarQuadrotor
+
+
+def ws_url(url: str, token: str) -> str:
+    """``http(s)://host:port`` or ``ws(s)://host:port[/...]`` -> the participant socket URL."""
+    url = url.rstrip("/")
+    if url.startswith("http"):
+        url = "ws" + url[4:]
+    if "/ws/participant/" not in url:
+        url += f"/ws/participant/{token}"
+    return url
+
+
+@dataclass
+class TrialLog:
+    trial: dict
+    ks: list[int] = field(default_factory=list)
+    ts: list[float] = field(default_factory=list)  # server t
+    arrivals: list[float] = field(default_factory=list)  # client monotonic time
+    states: list[dict] = field(default_factory=list)
+    end: dict | None = None
+
+    @property
+    def rate_hz(self) -> float:
+        """Ticks per second measured at the client over the trial's states."""
+        if len(self.arrivals) < 2:
+            return float("nan")
+        return (len(self.arrivals) - 1) / (self.arrivals[-1] - self.arrivals[0])
+
+
+@dataclass
+class BotResult:
+    hello: dict | None = None
+    trials: list[TrialLog] = field(default_factory=list)
+    errors: list[dict] = field(default_factory=list)
+    done: bool = False
+    close_code: int | None = None
+
+
+def make_human(role: str, skill: float, seed: int, learning: float = 0.0):
+    plant = PlanarQuadrotor()
+    K_e = ExpertModel.default(plant).K
+    rng = np.random.default_rng(seed)
+    if role == "expert":
+        return simulated_expert(plant, K_e, rng)
+    return SimulatedNovice(plant, K_e, skill, rng, learning=learning)
+
+
+async def play(url: str, token: str, skill: float = 0.5, seed: int = 0, learning: float = 0.0,
+               max_trials: int | None = None, keep_states: bool = True,
+               policy: Callable[[np.ndarray], np.ndarray] | None = None,
+               on_message: Callable[[dict], None] | None = None,
+               progress: Callable[[str], None] | None = None) -> BotResult:
+    """Play until ``done`` (or ``max_trials`` trials ended, then disconnect).
+
+    ``policy(x) -> u`` replaces the simulated human when given.
+    """
+    res = BotResult()
+    human = None
+    current: TrialLog | None = None
+    async with connect(ws_url(url, token), compression=None, max_size=2**20) as ws:
+        try:
+            async for raw in ws:
+                now = time.monotonic()
+                msg = json.loads(raw)
+                if on_message:
+                    on_message(msg)
+                kind = msg["type"]
+                if kind == "hello":
+                    res.hello = msg
+                    human = make_human(msg.get("role", "novice"), skill, seed, learning)
+                    act = policy or human.act
+                elif kind == "trial":
+                    tr = msg["trial"]
+                    current = TrialLog(tr)
+                    res.trials.append(current)
+                    x0 = np.array(tr["x0"])
+                    human.reset(x0)
+                    await ws.send(json.dumps({"type": "ready"}))
+                    await ws.send(json.dumps({"type": "input", "u": [float(v) for v in act(x0)]}))
+                elif kind == "state":
+                    current.ks.append(msg["k"])
+                    current.ts.append(msg["t"])
+                    current.arrivals.append(now)
+                    if keep_states:
+                        current.states.append(msg)
+                    u = act(np.array(msg["x"]))
+                    await ws.send(json.dumps({"type": "input", "u": [float(u[0]), float(u[1])]}))
+                elif kind == "trial_end":
+                    current.end = msg["trial"]
+                    human.end_trial()
+                    if progress:
+                        e = msg["trial"]
+                        progress(f"trial {e['index'] + 1}/{e['total']} {e['condition']:>6}: "
+                                 f"j_ratio={e['j_ratio']} theta_avg={e['theta_avg']:.2f} "
+                                 f"landed={e['landed']} ({current.rate_hz:.2f} Hz at the client)")
+                    if max_trials is not None and sum(t.end is not None for t in res.trials) >= max_trials:
+                        break
+                elif kind == "done":
+                    res.done = True
+                elif kind == "error":
+                    res.errors.append(msg)
+                    if progress:
+                        progress(f"server error {msg['code']}: {msg['message']}")
+                else:
+                    raise ValueError(f"unknown server message type {kind!r}")
+        except ConnectionClosed:
+            pass
+    res.close_code = ws.close_code
+    return res
+
+
+def run(url: str, token: str, **kwargs) -> BotResult:
+    return asyncio.run(play(url, token, **kwargs))

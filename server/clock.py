@@ -1,0 +1,122 @@
+"""30 Hz clocks that step sessions on absolute monotonic deadlines.
+
+:class:`SharedClock` (default): one task per process. Sessions are spread over ``slots``
+phase groups (the least-loaded slot on joining) so a batch is a fraction of all sessions;
+slot j of period k has the deadline ``start + (k + j / slots) * dt``. Each group is stepped in
+one synchronous batch; sends only enqueue, so a slow client never delays the batch.
+:class:`PerSessionClock`: one sleeping task per session (measured against in bench/load.py).
+Neither clock ever sleeps "dt after the work": a late tick is followed by an on-time one, and
+missed deadlines are caught up (stepped at once), never skipped.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from typing import Protocol
+
+log = logging.getLogger("hsc.clock")
+
+
+class Tickable(Protocol):
+    def on_tick(self, deadline: float) -> None: ...
+
+
+class LatenessStats:
+    """Tick lateness samples (s) since the last :meth:`take`, for the stats endpoint."""
+
+    def __init__(self) -> None:
+        self.samples: list[float] = []
+        self.ticks = 0
+
+    def add(self, lateness: float) -> None:
+        self.ticks += 1
+        if len(self.samples) < 1_000_000:
+            self.samples.append(lateness)
+
+    def take(self) -> dict:
+        s, self.samples = sorted(self.samples), []
+        n, ticks, self.ticks = len(s), self.ticks, 0
+        if not n:
+            return {"ticks": ticks, "p50": None, "p99": None, "max": None}
+        return {"ticks": ticks, "p50": s[n // 2], "p99": s[min(n - 1, int(n * 0.99))], "max": s[-1]}
+
+
+def _step(session: Tickable, deadline: float) -> None:
+    try:
+        session.on_tick(deadline)
+    except Exception:  # one broken session must not stop the others' clock
+        log.exception("session tick failed")
+
+
+class SharedClock:
+    def __init__(self, dt: float, slots: int = 8) -> None:
+        self.dt, self.slots = dt, slots
+        self._groups: list[dict[Tickable, None]] = [{} for _ in range(slots)]
+        self._task: asyncio.Task | None = None
+        self.start = time.monotonic()
+
+    def add(self, session: Tickable) -> None:
+        min(self._groups, key=len)[session] = None
+        if self._task is None:
+            self._task = asyncio.get_running_loop().create_task(self._run(), name="hsc-clock")
+
+    def discard(self, session: Tickable) -> None:
+        for g in self._groups:
+            g.pop(session, None)
+
+    def __len__(self) -> int:
+        return sum(map(len, self._groups))
+
+    async def _run(self) -> None:
+        k = 0
+        sub = self.dt / self.slots
+        while True:
+            for j, group in enumerate(self._groups):
+                deadline = self.start + k * self.dt + j * sub
+                delay = deadline - time.monotonic()
+                if delay > 0:
+                    await asyncio.sleep(delay)
+                for s in list(group):
+                    _step(s, deadline)
+            k += 1
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            try:
+                await self._task
+            except asyncio.CancelledError:
+                pass
+
+
+class PerSessionClock:
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self._tasks: dict[Tickable, asyncio.Task] = {}
+
+    def add(self, session: Tickable) -> None:
+        self._tasks[session] = asyncio.get_running_loop().create_task(self._run(session))
+
+    def discard(self, session: Tickable) -> None:
+        task = self._tasks.pop(session, None)
+        if task is not None:
+            task.cancel()
+
+    def __len__(self) -> int:
+        return len(self._tasks)
+
+    async def _run(self, session: Tickable) -> None:
+        start, k = time.monotonic(), 0
+        while True:
+            deadline = start + k * self.dt
+            delay = deadline - time.monotonic()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            _step(session, deadline)
+            k += 1
+
+    async def stop(self) -> None:
+        for s in list(self._tasks):
+            self.discard(s)

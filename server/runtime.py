@@ -1,0 +1,134 @@
+"""The running platform: settings, store, writer, clock, live sessions, loaded studies.
+
+One :class:`Runtime` per app (held in ``app.state.runtime``); nothing module-global.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import logging
+import secrets
+from dataclasses import dataclass
+
+from core.expert import ExpertModel
+from core.plant import PlanarQuadrotor
+
+from . import plan
+from .clock import LatenessStats, PerSessionClock, SharedClock
+from .settings import Settings
+from .store import Store
+from .writer import TickWriter
+
+log = logging.getLogger("hsc")
+ADMIN_HASH_KEY = "admin_token_sha256"
+DEFAULT_STUDY_NAME = "paper-2022"
+
+
+def hash_token(token: str) -> str:
+    return hashlib.sha256(token.encode()).hexdigest()
+
+
+def new_token() -> str:
+    return secrets.token_urlsafe(18)
+
+
+@dataclass
+class StudyRuntime:
+    """What a session needs of a study, loaded once: protocol, plant and expert model."""
+
+    id: int
+    name: str
+    protocol: dict
+    plant: PlanarQuadrotor
+    expert: ExpertModel
+
+
+class Runtime:
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.store = Store(settings.db_path)
+        self.recovered = self.store.recover()
+        if self.recovered:
+            log.warning("marked %d trial(s) interrupted after an unclean stop: %s",
+                        len(self.recovered), self.recovered)
+        self.generated_token = self._init_admin_token()
+        self.default_study_id = self._ensure_default_study()
+        self.writer = TickWriter(self.store, settings.flush_interval)
+        dt = PlanarQuadrotor().dt
+        self.clock = SharedClock(dt) if settings.scheduler == "shared" else PerSessionClock(dt)
+        self.lateness = LatenessStats()
+        self.sessions: dict[str, object] = {}  # participant token -> live ParticipantSession
+        self._studies: dict[int, StudyRuntime] = {}
+
+    # -- auth ----------------------------------------------------------------------------------
+    def _init_admin_token(self) -> str | None:
+        """Store the hash of the configured token, or generate one the first time.
+
+        Returns the token in clear only when it was just generated (to print once).
+        """
+        if self.settings.admin_token:
+            self.store.set_config(ADMIN_HASH_KEY, hash_token(self.settings.admin_token))
+            return None
+        if self.store.get_config(ADMIN_HASH_KEY):
+            return None
+        token = new_token()
+        self.store.set_config(ADMIN_HASH_KEY, hash_token(token))
+        return token
+
+    def check_admin(self, token: str | None) -> bool:
+        expected = self.store.get_config(ADMIN_HASH_KEY)
+        return bool(token and expected) and hmac.compare_digest(hash_token(token), expected)
+
+    # -- studies -------------------------------------------------------------------------------
+    def _ensure_default_study(self) -> int:
+        found = self.store.default_study()
+        if found:
+            return found["id"]
+        s = self.settings
+        plant = PlanarQuadrotor()
+        protocol = plan.default_protocol(s.trials_per_block, s.trial_steps, s.countdown)
+        expert = plan.fit_default_expert(plant, s.expert_demos, s.expert_seed)
+        study = self.store.create_study(DEFAULT_STUDY_NAME, protocol, seed=s.expert_seed,
+                                        expert=expert, is_default=True)
+        log.info("created the default study %s (id %d)", study["name"], study["id"])
+        return study["id"]
+
+    def study(self, study_id: int) -> StudyRuntime:
+        """The loaded study (cached; the protocol and expert are fixed once participants run)."""
+        rt = self._studies.get(study_id)
+        if rt is None:
+            row = self.store.get_study(study_id)
+            plant = PlanarQuadrotor()
+            expert = ExpertModel.from_dict(plant, row["expert"]) if row["expert"] else ExpertModel.default(plant)
+            rt = StudyRuntime(row["id"], row["name"], row["protocol"], plant, expert)
+            self._studies[study_id] = rt
+        return rt
+
+    def create_study(self, name: str, protocol: dict, seed: int | None = None, expert: dict | None = None) -> dict:
+        protocol = plan.validate_protocol(protocol)
+        if expert is None:  # reuse the default study's fitted expert
+            expert = self.store.get_study(self.default_study_id)["expert"]
+        else:
+            ExpertModel.from_dict(PlanarQuadrotor(), expert)  # validate before storing
+        seed = secrets.randbits(62) if seed is None else seed
+        return self.store.create_study(name, protocol, seed=seed, expert=expert)
+
+    def enroll(self, study_id: int, role: str = "novice") -> dict:
+        if role not in plan.ROLES:
+            raise ValueError(f"role must be one of {plan.ROLES}, found {role!r}")
+        return self.store.enroll_participant(study_id, new_token(), plan.assign_order, role=role)
+
+    def participant_url(self, token: str, base: str | None = None) -> str:
+        return f"{(base or self.settings.base_url).rstrip('/')}/p/{token}"
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    def start(self) -> None:
+        self.writer.start()
+
+    async def stop(self) -> None:
+        for session in list(self.sessions.values()):
+            await session.shutdown()
+        await self.clock.stop()
+        self.writer.stop()
+        self.store.close()

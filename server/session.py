@@ -1,0 +1,374 @@
+"""One participant's live connection: protocol state machine, input holder, tick, outbox.
+
+Three concurrent parts per connection, none awaiting another session:
+
+* the receive task parses frames and only *stores* the newest input (with arrival time);
+* the clock calls :meth:`ParticipantSession.on_tick` at each deadline: read input -> TrialRun
+  step (arbiter, plant) -> tick row to the writer -> state frame to the outbox;
+* the send task drains the outbox; when a client falls behind, the oldest state frames are
+  dropped (counted), control messages never.
+
+Stale rule: a tick uses the newest input if it arrived within ``stale_after`` seconds (counted
+from the later of its arrival and the trial start) and the tab is not hidden; otherwise it holds
+``u_h = [0, 0]`` and the tick is stored with ``stale = 1``. Resume rule: see docs/protocol.md.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import math
+import time
+from collections import deque
+
+import numpy as np
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+from core.trial import TrialRun, expert_reference
+
+from . import plan
+from .messages import BadMessage, dumps, error, parse_client
+from .runtime import Runtime, StudyRuntime
+from .settings import PROTOCOL_VERSION
+from .states import CloseCode, SessionState, TrialStatus, check_session_transition
+
+log = logging.getLogger("hsc.session")
+ZERO = (0.0, 0.0)
+
+
+class Outbox:
+    """Per-connection send buffer: control frames always kept, at most ``max_states`` states."""
+
+    def __init__(self, max_states: int) -> None:
+        self.max_states = max_states
+        self._items: deque[tuple[bool, str]] = deque()
+        self._states = 0
+        self._wake = asyncio.Event()
+        self.dropped_states = 0
+
+    def put(self, text: str, state: bool = False) -> None:
+        if state:
+            if self._states >= self.max_states:
+                for i, (is_state, _) in enumerate(self._items):
+                    if is_state:
+                        del self._items[i]
+                        break
+                self._states -= 1
+                self.dropped_states += 1
+            self._states += 1
+        self._items.append((state, text))
+        self._wake.set()
+
+    async def get(self) -> str:
+        while not self._items:
+            self._wake.clear()
+            await self._wake.wait()
+        is_state, text = self._items.popleft()
+        if is_state:
+            self._states -= 1
+        return text
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
+class TokenBucket:
+    def __init__(self, rate: float, burst: int) -> None:
+        self.rate, self.burst = rate, float(burst)
+        self.tokens, self.at = float(burst), time.monotonic()
+
+    def allow(self, now: float) -> bool:
+        self.tokens = min(self.burst, self.tokens + (now - self.at) * self.rate)
+        self.at = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        return False
+
+
+def _finite(d: dict) -> dict:
+    """Metrics for JSON: non-finite floats become None (e.g. j_ratio of a diverged trial)."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+class ParticipantSession:
+    def __init__(self, rt: Runtime, ws: WebSocket, participant: dict) -> None:
+        self.rt, self.ws, self.p = rt, ws, participant
+        self.token = participant["token"]
+        s = rt.settings
+        self.state = SessionState.CONNECTED
+        self.outbox = Outbox(s.send_queue_states)
+        self.bucket = TokenBucket(s.rate_limit, s.rate_burst)
+        self.study: StudyRuntime = rt.study(participant["study_id"])
+        self.plan = plan.participant_plan(self.study.plant, self.study.protocol, participant)
+        self.completed: set[int] = set()
+        # Current trial.
+        self.planned: plan.PlannedTrial | None = None
+        self.trial_row: dict | None = None
+        self.run: TrialRun | None = None
+        self.countdown_left = 0
+        self.t_start = 0.0
+        self.theta = None
+        self.stale_ticks = 0
+        # Input holder (written by the receive task, read by the tick).
+        self.u_latest = ZERO
+        self.u_at = -math.inf
+        self.hidden = False
+        # Flood accounting.
+        self.suppressed = 0
+        self._last_limit_error = -math.inf
+        self._finishing: asyncio.Task | None = None
+
+    # -- state machine -------------------------------------------------------------------------
+    def _to(self, new: SessionState) -> None:
+        check_session_transition(self.state, new)
+        log.debug("participant %s: %s -> %s", self.p["id"], self.state.value, new.value)
+        self.state = new
+
+    def describe(self) -> dict:
+        """Live view for GET /api/sessions."""
+        pt = self.planned
+        return {"participant_id": self.p["id"], "study_id": self.p["study_id"], "role": self.p["role"],
+                "state": self.state.value, "trial_index": pt.index if pt else None,
+                "total": len(self.plan), "condition": pt.condition if pt else None,
+                "k": self.run.k if self.run else None, "theta": self.theta,
+                "stale": self.stale_ticks, "dropped_states": self.outbox.dropped_states}
+
+    def _event(self, kind: str, data: dict | None = None) -> None:
+        tid = self.trial_row["id"] if self.trial_row else None
+        self.rt.writer.event((self.p["id"], tid, time.time(), kind, None if data is None else json.dumps(data)))
+
+    # -- connection lifecycle ------------------------------------------------------------------
+    async def serve(self) -> None:
+        """Run the protocol until the client leaves or the protocol is done."""
+        ws = self.ws
+        self._event("connect", {"client": ws.client.host if ws.client else None,
+                                "user_agent": ws.headers.get("user-agent")})
+        trials = await asyncio.to_thread(self.rt.store.list_trials, participant_id=self.p["id"])
+        self.completed = {t["idx"] for t in trials if t["status"] == TrialStatus.COMPLETED.value}
+        self.outbox.put(dumps({"type": "hello", "protocol": PROTOCOL_VERSION, "participant": self.p["id"],
+                               "role": self.p["role"], "study": {"id": self.study.id, "name": self.study.name},
+                               "order": self.p["condition_order"],
+                               "progress": {"done": len(self.completed), "total": len(self.plan)}}))
+        sender = asyncio.create_task(self._send_loop())
+        self.rt.clock.add(self)
+        try:
+            await self._next_or_done(trials)
+            await self._receive_loop()
+        finally:
+            await self._close(sender)
+
+    async def _close(self, sender: asyncio.Task) -> None:
+        self.rt.clock.discard(self)
+        old = self.state
+        if old is not SessionState.CLOSED:
+            self._to(SessionState.CLOSED)
+        if old in (SessionState.COUNTDOWN, SessionState.RUNNING) and self.trial_row:
+            # Ordered after every tick already queued: the interrupted trial keeps them all.
+            try:
+                await self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"],
+                                          TrialStatus.INTERRUPTED, reason="disconnected")
+            except Exception:
+                log.exception("could not mark trial %s interrupted", self.trial_row["id"])
+        if self._finishing is not None:
+            await asyncio.gather(self._finishing, return_exceptions=True)
+        self._event("disconnect", {"state": old.value, "dropped_states": self.outbox.dropped_states,
+                                   "suppressed_messages": self.suppressed})
+        sender.cancel()
+        await asyncio.gather(sender, return_exceptions=True)
+        if self.rt.sessions.get(self.token) is self:
+            del self.rt.sessions[self.token]
+
+    async def shutdown(self) -> None:
+        """Server stopping: close the socket (the serve() finally block records the rest)."""
+        try:
+            await self.ws.close(CloseCode.GOING_AWAY)
+        except Exception:
+            pass
+
+    async def _send_loop(self) -> None:
+        try:
+            while True:
+                await self.ws.send_text(await self.outbox.get())
+        except (WebSocketDisconnect, RuntimeError, OSError):
+            pass  # the receive loop sees the disconnect and cleans up
+
+    # -- protocol ------------------------------------------------------------------------------
+    async def _next_or_done(self, trials: list[dict] | None = None) -> None:
+        nxt = next((t for t in self.plan if t.index not in self.completed), None)
+        if nxt is None:
+            self._to(SessionState.DONE)
+            self.outbox.put(dumps({"type": "done", "progress": {"done": len(self.completed), "total": len(self.plan)}}))
+            return
+        await self._announce(nxt, trials)
+
+    async def _announce(self, pt: plan.PlannedTrial, trials: list[dict] | None) -> None:
+        """Create (or reuse a never-started) attempt of trial ``pt`` and send ``trial``."""
+        store, proto = self.rt.store, self.study.protocol
+        attempts = [t for t in (trials or []) if t["idx"] == pt.index]
+        row = attempts[-1] if attempts and attempts[-1]["status"] == TrialStatus.CREATED.value else None
+        if row is None:
+            row = await asyncio.to_thread(store.create_trial, self.p["id"], pt.index, pt.block, pt.condition,
+                                          list(pt.x0), pt.seed, proto["T"], self.study.plant.dt)
+        if self.state is SessionState.CLOSED:
+            return
+        arbiter = plan.make_arbiter(pt.condition, self.study.plant, self.study.expert, proto)
+        self.planned, self.trial_row = pt, row
+        self.run = TrialRun(self.study.plant, arbiter, np.array(pt.x0), proto["T"])
+        self.theta, self.stale_ticks = None, 0
+        self.u_latest, self.u_at = ZERO, -math.inf  # no input carries over from the last trial
+        self._to(SessionState.AWAITING_READY)
+        self.outbox.put(dumps({"type": "trial", "trial": {
+            "id": row["id"], "index": pt.index, "total": len(self.plan), "attempt": row["attempt"],
+            "block": pt.block, "condition": pt.condition, "x0": list(pt.x0), "T": proto["T"],
+            "dt": self.study.plant.dt, "countdown": proto["countdown"]}}))
+
+    def _ready(self) -> None:
+        if self.state is not SessionState.AWAITING_READY:
+            self._send_error("unexpected_ready", f"\"ready\" is only accepted after a \"trial\" message; "
+                                                 f"the session is {self.state.value}")
+            return
+        self._to(SessionState.COUNTDOWN)
+        self.countdown_left = int(round(self.study.protocol["countdown"] / self.study.plant.dt))
+        self._event("ready")
+
+    def on_tick(self, deadline: float) -> None:
+        """Called by the clock at every deadline (30 Hz)."""
+        if self.state is SessionState.COUNTDOWN:
+            if self.countdown_left > 0:
+                self.countdown_left -= 1
+                return
+            self._to(SessionState.RUNNING)
+            self.t_start = deadline
+            fut = self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"], TrialStatus.RUNNING)
+            fut.add_done_callback(_log_failure)
+        elif self.state is not SessionState.RUNNING:
+            return
+        now = time.monotonic()
+        fresh = (not self.hidden) and now - max(self.u_at, self.t_start) <= self.rt.settings.stale_after
+        rec = self.run.step(self.u_latest if fresh else ZERO)
+        t = now - self.t_start
+        late = now - deadline
+        self.rt.lateness.add(late)
+        self.theta = rec.theta
+        stale = 0 if fresh else 1
+        self.stale_ticks += stale
+        xn = rec.x_next.tolist()
+        uh, ua, u = rec.u_h.tolist(), rec.u_a.tolist(), rec.u.tolist()
+        self.rt.writer.tick((self.trial_row["id"], rec.k, t, late, *rec.x.tolist(), *xn, *uh, *ua, *u,
+                             rec.theta, rec.mode, stale))
+        self.outbox.put(dumps({"type": "state", "k": rec.k, "t": round(t, 5), "x": xn, "u": u, "u_h": uh,
+                               "u_a": ua, "theta": rec.theta, "mode": rec.mode, "stale": bool(stale)}),
+                        state=True)
+        if self.run.done:
+            self._to(SessionState.FINISHING)
+            self._finishing = asyncio.get_running_loop().create_task(self._finish())
+
+    async def _finish(self) -> None:
+        """Trial over: metrics, commit (after all its ticks), trial_end, then the next trial."""
+        run, row, pt = self.run, self.trial_row, self.planned
+        ref = expert_reference(self.study.plant, self.study.expert, run.x0, run.T)
+        metrics = _finite(run.summary(self.study.expert, ref).to_dict())
+        metrics["stale_ticks"] = self.stale_ticks
+        try:
+            await self.rt.writer.call(self.rt.store.transition_trial, row["id"], TrialStatus.COMPLETED,
+                                      reason="touchdown" if run.touchdown else "time", metrics=metrics)
+        except Exception:
+            log.exception("could not store the end of trial %s", row["id"])
+            return
+        self.completed.add(pt.index)
+        self.outbox.put(dumps({"type": "trial_end", "trial": {
+            "id": row["id"], "index": pt.index, "total": len(self.plan), "condition": pt.condition,
+            **metrics, "progress": {"done": len(self.completed), "total": len(self.plan)}}}))
+        if self.state is SessionState.FINISHING:
+            await self._next_or_done()
+            if self.state is SessionState.DONE:
+                asyncio.get_running_loop().create_task(self._close_when_sent())
+
+    async def _close_when_sent(self) -> None:
+        for _ in range(100):
+            if not len(self.outbox):
+                break
+            await asyncio.sleep(0.02)
+        try:
+            await self.ws.close(CloseCode.NORMAL)
+        except Exception:
+            pass
+
+    # -- receiving -----------------------------------------------------------------------------
+    async def _receive_loop(self) -> None:
+        limit = self.rt.settings.max_message_bytes
+        while True:
+            msg = await self.ws.receive()
+            if msg["type"] == "websocket.disconnect":
+                return
+            now = time.monotonic()
+            if not self.bucket.allow(now):
+                self.suppressed += 1
+                if now - self._last_limit_error >= 1.0:
+                    self._last_limit_error = now
+                    self._send_error("rate_limited", f"more than {self.rt.settings.rate_limit:g} messages/s; "
+                                     "messages are being dropped: send input at most once per frame")
+                continue
+            text = msg.get("text")
+            if text is None:
+                self._send_error("binary_frame", "binary frames are not accepted; send JSON text frames")
+                continue
+            if len(text) > limit:
+                self._send_error("too_large", f"message of {len(text)} bytes exceeds {limit}")
+                continue
+            try:
+                self._handle(parse_client(text), now)
+            except BadMessage as exc:
+                self._send_error(exc.code, exc.message)
+
+    def _handle(self, m, now: float) -> None:
+        if m.type == "input":
+            self.u_latest, self.u_at = m.u, now
+        elif m.type == "ready":
+            self._ready()
+        elif m.type == "visibility":
+            self.hidden = m.hidden
+            self._event("visibility", {"hidden": m.hidden})
+        elif m.type == "meta":
+            self._event("meta", m.data)
+
+    def _send_error(self, code: str, message: str) -> None:
+        self.outbox.put(error(code, message))
+        self._event("error", {"code": code})
+
+
+def _log_failure(fut: asyncio.Future) -> None:
+    if not fut.cancelled() and fut.exception() is not None:
+        log.error("trial transition failed: %s", fut.exception())
+
+
+async def refuse(ws: WebSocket, code: str, message: str, close_code: CloseCode) -> None:
+    """Accept only to say why, then close (a browser cannot read an HTTP rejection)."""
+    await ws.accept()
+    await ws.send_text(error(code, message))
+    await ws.close(close_code)
+
+
+async def participant_endpoint(ws: WebSocket, token: str) -> None:
+    rt: Runtime = ws.app.state.runtime
+    participant = await asyncio.to_thread(rt.store.participant_by_token, token)
+    if participant is None:
+        await refuse(ws, "unknown_participant", "no participant has this token; check the link you were given",
+                     CloseCode.UNKNOWN_PARTICIPANT)
+        return
+    if token in rt.sessions:
+        await refuse(ws, "already_connected", "this participant is already connected in another tab or window; "
+                     "close it first, then reload", CloseCode.ALREADY_CONNECTED)
+        return
+    session = ParticipantSession(rt, ws, participant)
+    rt.sessions[token] = session  # claimed before the first await below: no double claim
+    try:
+        await ws.accept()
+        await session.serve()
+    except WebSocketDisconnect:
+        pass
+    finally:
+        if rt.sessions.get(token) is session:
+            del rt.sessions[token]

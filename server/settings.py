@@ -1,0 +1,86 @@
+"""One typed settings object, built at start-up (never at import) and passed down."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+#: Version of the participant WebSocket protocol (docs/protocol.md).
+PROTOCOL_VERSION = 1
+ADMIN_TOKEN_ENV = "HSC_ADMIN_TOKEN"
+SCHEDULERS = ("shared", "per-session")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything the server can be configured with.
+
+    ``admin_token`` is the experimenter token in clear, only when given (environment
+    variable ``HSC_ADMIN_TOKEN`` or argument); otherwise the app generates one on first start,
+    prints it once and stores only its hash.
+    """
+
+    data_dir: Path = Path("data")
+    host: str = "127.0.0.1"
+    port: int = 8000
+    admin_token: str | None = None
+    public_url: str | None = None  # base of participant links; default http://host:port
+    # Default study (created on first start).
+    trials_per_block: int = 10
+    trial_steps: int = 300
+    countdown: float = 3.0
+    expert_demos: int = 10
+    expert_seed: int = 20240601
+    # Session loop.
+    scheduler: str = "shared"  # one 30 Hz clock for all sessions, or one task per session
+    stale_after: float = 0.5  # s without input before ticks hold zero input, flagged stale
+    rate_limit: float = 200.0  # client messages per second per connection (token bucket)
+    rate_burst: int = 100
+    max_message_bytes: int = 64 * 1024  # larger frames close the connection (1009)
+    send_queue_states: int = 8  # state frames buffered per client before the oldest drop
+    # Storage.
+    flush_interval: float = 0.25  # s between tick-batch commits (kill -9 loses at most this)
+    # HTTP.
+    cors_origins: tuple[str, ...] = ()  # closed by default
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "data_dir", Path(self.data_dir))
+        object.__setattr__(self, "cors_origins", tuple(self.cors_origins))
+        if self.scheduler not in SCHEDULERS:
+            raise ValueError(f"scheduler must be one of {SCHEDULERS}, found {self.scheduler!r}")
+        if not 0 < self.flush_interval <= 1.0:
+            raise ValueError(f"flush_interval must be in (0, 1] s so kill -9 loses at most 1 s, "
+                             f"found {self.flush_interval}")
+        for name in ("trials_per_block", "trial_steps", "expert_demos", "send_queue_states", "rate_burst"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be a positive integer, found {getattr(self, name)}")
+        if self.countdown < 0 or self.stale_after <= 0 or self.rate_limit <= 0:
+            raise ValueError("countdown must be >= 0, stale_after and rate_limit > 0")
+        if self.admin_token is not None and len(self.admin_token) < 16:
+            raise ValueError(f"the experimenter token must have at least 16 characters, "
+                             f"found {len(self.admin_token)}; unset {ADMIN_TOKEN_ENV} to generate one")
+
+    @classmethod
+    def build(cls, environ: dict | None = None, **overrides) -> "Settings":
+        """Settings from keyword overrides plus the environment; unknown keys are errors."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ValueError(f"unknown setting(s) {unknown}; known settings: {sorted(known)}")
+        env = os.environ if environ is None else environ
+        values = {k: v for k, v in overrides.items() if v is not None}
+        if "admin_token" not in values and env.get(ADMIN_TOKEN_ENV):
+            values["admin_token"] = env[ADMIN_TOKEN_ENV]
+        return cls(**values)
+
+    def with_(self, **changes) -> "Settings":
+        return replace(self, **changes)
+
+    @property
+    def base_url(self) -> str:
+        return (self.public_url or f"http://{self.host}:{self.port}").rstrip("/")
+
+    @property
+    def db_path(self) -> Path:
+        return self.data_dir / "hsc.sqlite3"

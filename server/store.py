@@ -1,0 +1,315 @@
+"""SQLite (WAL) store: studies, participants, trials, ticks, session events, config.
+
+Thread-safe: every thread gets its own connection. The tick path never calls this module
+directly; it goes through :class:`server.writer.TickWriter`, which batches writes in a thread.
+Rows come back as plain dicts (JSON columns decoded).
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from .states import IllegalTransition, TrialStatus, sources_of
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS config (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS studies (
+    id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE, protocol TEXT NOT NULL,
+    expert TEXT, seed INTEGER NOT NULL, is_default INTEGER NOT NULL DEFAULT 0,
+    created_at REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS participants (
+    id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id),
+    token TEXT NOT NULL UNIQUE, role TEXT NOT NULL, enrollment_index INTEGER NOT NULL,
+    condition_order TEXT NOT NULL, seed INTEGER NOT NULL, created_at REAL NOT NULL,
+    UNIQUE (study_id, role, enrollment_index));
+CREATE TABLE IF NOT EXISTS trials (
+    id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL REFERENCES participants(id),
+    study_id INTEGER NOT NULL REFERENCES studies(id), idx INTEGER NOT NULL, attempt INTEGER NOT NULL,
+    block INTEGER NOT NULL, condition TEXT NOT NULL, status TEXT NOT NULL, x0 TEXT NOT NULL,
+    seed INTEGER NOT NULL, T INTEGER NOT NULL, dt REAL NOT NULL, created_at REAL NOT NULL,
+    started_at REAL, ended_at REAL, end_reason TEXT, metrics TEXT,
+    UNIQUE (participant_id, idx, attempt));
+CREATE INDEX IF NOT EXISTS trials_by_study ON trials (study_id, participant_id, idx);
+CREATE TABLE IF NOT EXISTS ticks (
+    trial_id INTEGER NOT NULL, k INTEGER NOT NULL, t REAL NOT NULL, lateness REAL NOT NULL,
+    x0 REAL, x1 REAL, x2 REAL, x3 REAL, x4 REAL, x5 REAL,
+    xn0 REAL, xn1 REAL, xn2 REAL, xn3 REAL, xn4 REAL, xn5 REAL,
+    uh0 REAL, uh1 REAL, ua0 REAL, ua1 REAL, u0 REAL, u1 REAL,
+    theta REAL NOT NULL, mode INTEGER NOT NULL, stale INTEGER NOT NULL,
+    PRIMARY KEY (trial_id, k)) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS events (
+    id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL, trial_id INTEGER,
+    t_wall REAL NOT NULL, kind TEXT NOT NULL, data TEXT);
+CREATE INDEX IF NOT EXISTS events_by_participant ON events (participant_id, id);
+"""
+
+TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", "x5",
+                "xn0", "xn1", "xn2", "xn3", "xn4", "xn5", "uh0", "uh1", "ua0", "ua1",
+                "u0", "u1", "theta", "mode", "stale")
+INSERT_TICK = f"INSERT OR REPLACE INTO ticks ({', '.join(TICK_COLUMNS)}) VALUES ({', '.join('?' * len(TICK_COLUMNS))})"
+INSERT_EVENT = "INSERT INTO events (participant_id, trial_id, t_wall, kind, data) VALUES (?, ?, ?, ?, ?)"
+
+#: Function ``(protocol, enrollment_index, study_seed) -> (condition_order, participant_seed)``.
+OrderAssigner = Callable[[dict, int, int], tuple[list[str], int]]
+
+
+class NotFound(LookupError):
+    pass
+
+
+def _decode(row: sqlite3.Row | None, json_cols: tuple[str, ...] = ()) -> dict | None:
+    if row is None:
+        return None
+    d = dict(row)
+    for c in json_cols:
+        if d.get(c) is not None:
+            d[c] = json.loads(d[c])
+    return d
+
+
+class Store:
+    """The platform database at ``path`` (created with its schema if missing)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._local = threading.local()
+        self._all: list[sqlite3.Connection] = []
+        self._lock = threading.Lock()
+        self.conn().executescript(SCHEMA)
+
+    # -- connections -------------------------------------------------------------------
+    def conn(self) -> sqlite3.Connection:
+        """This thread's connection (WAL, synchronous=NORMAL: survives kill -9)."""
+        c = getattr(self._local, "conn", None)
+        if c is None:
+            c = sqlite3.connect(self.path, timeout=30.0, isolation_level=None, check_same_thread=False)
+            c.row_factory = sqlite3.Row
+            c.execute("PRAGMA journal_mode=WAL")
+            c.execute("PRAGMA synchronous=NORMAL")
+            c.execute("PRAGMA foreign_keys=ON")
+            self._local.conn = c
+            with self._lock:
+                self._all.append(c)
+        return c
+
+    def tx(self, immediate: bool = True):
+        """Context manager: one transaction on this thread's connection."""
+        return _Tx(self.conn(), immediate)
+
+    def close(self) -> None:
+        with self._lock:
+            for c in self._all:
+                try:
+                    c.close()
+                except sqlite3.Error:
+                    pass
+            self._all.clear()
+        self._local = threading.local()
+
+    # -- config --------------------------------------------------------------------------
+    def get_config(self, key: str) -> str | None:
+        row = self.conn().execute("SELECT value FROM config WHERE key = ?", (key,)).fetchone()
+        return None if row is None else row[0]
+
+    def set_config(self, key: str, value: str) -> None:
+        with self.tx() as c:
+            c.execute("INSERT OR REPLACE INTO config (key, value) VALUES (?, ?)", (key, value))
+
+    # -- studies -------------------------------------------------------------------------
+    def create_study(self, name: str, protocol: dict, seed: int, expert: dict | None = None,
+                     is_default: bool = False) -> dict:
+        with self.tx(immediate=True) as c:
+            if c.execute("SELECT 1 FROM studies WHERE name = ?", (name,)).fetchone():
+                raise ValueError(f"a study named {name!r} already exists; choose another name")
+            cur = c.execute(
+                "INSERT INTO studies (name, protocol, expert, seed, is_default, created_at) VALUES (?,?,?,?,?,?)",
+                (name, json.dumps(protocol), None if expert is None else json.dumps(expert),
+                 int(seed), int(is_default), time.time()))
+            sid = cur.lastrowid
+        return self.get_study(sid)
+
+    def get_study(self, study_id: int) -> dict:
+        row = self.conn().execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone()
+        if row is None:
+            raise NotFound(f"no study with id {study_id}")
+        return _decode(row, ("protocol", "expert"))
+
+    def list_studies(self) -> list[dict]:
+        rows = self.conn().execute("SELECT * FROM studies ORDER BY id").fetchall()
+        return [_decode(r, ("protocol", "expert")) for r in rows]
+
+    def default_study(self) -> dict | None:
+        row = self.conn().execute("SELECT * FROM studies WHERE is_default = 1 ORDER BY id LIMIT 1").fetchone()
+        return _decode(row, ("protocol", "expert"))
+
+    def set_study_expert(self, study_id: int, expert: dict) -> None:
+        with self.tx() as c:
+            if c.execute("UPDATE studies SET expert = ? WHERE id = ?", (json.dumps(expert), study_id)).rowcount != 1:
+                raise NotFound(f"no study with id {study_id}")
+
+    def set_study_protocol(self, study_id: int, protocol: dict) -> None:
+        with self.tx() as c:
+            if c.execute("UPDATE studies SET protocol = ? WHERE id = ?", (json.dumps(protocol), study_id)).rowcount != 1:
+                raise NotFound(f"no study with id {study_id}")
+
+    # -- participants --------------------------------------------------------------------
+    def enroll_participant(self, study_id: int, token: str, assign: OrderAssigner,
+                           role: str = "novice") -> dict:
+        """Enroll with the next enrollment index of (study, role); the order is assigned by
+        ``assign`` inside the same transaction, so concurrent enrollments never share an index."""
+        with self.tx(immediate=True) as c:
+            study = _decode(c.execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone(), ("protocol",))
+            if study is None:
+                raise NotFound(f"no study with id {study_id}")
+            index = c.execute("SELECT COUNT(*) FROM participants WHERE study_id = ? AND role = ?",
+                              (study_id, role)).fetchone()[0]
+            order, seed = assign(study["protocol"], index, study["seed"])
+            cur = c.execute(
+                "INSERT INTO participants (study_id, token, role, enrollment_index, condition_order, seed, created_at)"
+                " VALUES (?,?,?,?,?,?,?)",
+                (study_id, token, role, index, json.dumps(list(order)), int(seed), time.time()))
+            pid = cur.lastrowid
+        return self.get_participant(pid)
+
+    def get_participant(self, participant_id: int) -> dict:
+        row = self.conn().execute("SELECT * FROM participants WHERE id = ?", (participant_id,)).fetchone()
+        if row is None:
+            raise NotFound(f"no participant with id {participant_id}")
+        return _decode(row, ("condition_order",))
+
+    def participant_by_token(self, token: str) -> dict | None:
+        row = self.conn().execute("SELECT * FROM participants WHERE token = ?", (token,)).fetchone()
+        return _decode(row, ("condition_order",))
+
+    def list_participants(self, study_id: int) -> list[dict]:
+        self.get_study(study_id)
+        rows = self.conn().execute("SELECT * FROM participants WHERE study_id = ? ORDER BY id", (study_id,)).fetchall()
+        return [_decode(r, ("condition_order",)) for r in rows]
+
+    def first_unstarted_participant(self, study_id: int, role: str = "novice") -> dict | None:
+        row = self.conn().execute(
+            "SELECT * FROM participants p WHERE study_id = ? AND role = ? AND NOT EXISTS "
+            "(SELECT 1 FROM trials t WHERE t.participant_id = p.id) ORDER BY id LIMIT 1",
+            (study_id, role)).fetchone()
+        return _decode(row, ("condition_order",))
+
+    # -- trials --------------------------------------------------------------------------
+    def create_trial(self, participant_id: int, idx: int, block: int, condition: str,
+                     x0: list[float], seed: int, T: int, dt: float) -> dict:
+        """A new attempt (status created) of trial ``idx``; attempts count from 1."""
+        with self.tx(immediate=True) as c:
+            p = c.execute("SELECT study_id FROM participants WHERE id = ?", (participant_id,)).fetchone()
+            if p is None:
+                raise NotFound(f"no participant with id {participant_id}")
+            attempt = 1 + c.execute("SELECT COUNT(*) FROM trials WHERE participant_id = ? AND idx = ?",
+                                    (participant_id, idx)).fetchone()[0]
+            cur = c.execute(
+                "INSERT INTO trials (participant_id, study_id, idx, attempt, block, condition, status, x0,"
+                " seed, T, dt, created_at) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                (participant_id, p[0], idx, attempt, block, condition, TrialStatus.CREATED.value,
+                 json.dumps([float(v) for v in x0]), int(seed), int(T), float(dt), time.time()))
+            tid = cur.lastrowid
+        return self.get_trial(tid)
+
+    def get_trial(self, trial_id: int) -> dict:
+        row = self.conn().execute("SELECT * FROM trials WHERE id = ?", (trial_id,)).fetchone()
+        if row is None:
+            raise NotFound(f"no trial with id {trial_id}")
+        return _decode(row, ("x0", "metrics"))
+
+    def list_trials(self, study_id: int | None = None, participant_id: int | None = None) -> list[dict]:
+        q, args = "SELECT * FROM trials WHERE 1=1", []
+        if study_id is not None:
+            self.get_study(study_id)
+            q += " AND study_id = ?"
+            args.append(study_id)
+        if participant_id is not None:
+            q += " AND participant_id = ?"
+            args.append(participant_id)
+        rows = self.conn().execute(q + " ORDER BY participant_id, idx, attempt", args).fetchall()
+        return [_decode(r, ("x0", "metrics")) for r in rows]
+
+    def transition_trial(self, trial_id: int, status: TrialStatus, *, reason: str | None = None,
+                         metrics: dict | None = None, conn: sqlite3.Connection | None = None) -> None:
+        """Move a trial to ``status`` if the table allows it from its current status."""
+        c = conn or self.conn()
+        now = time.time()
+        sets, args = ["status = ?"], [status.value]
+        if status is TrialStatus.RUNNING:
+            sets.append("started_at = ?")
+            args.append(now)
+        else:
+            sets += ["ended_at = ?", "end_reason = ?"]
+            args += [now, reason]
+        if metrics is not None:
+            sets.append("metrics = ?")
+            args.append(json.dumps(metrics))
+        src = sources_of(status)
+        sql = f"UPDATE trials SET {', '.join(sets)} WHERE id = ? AND status IN ({', '.join('?' * len(src))})"
+        if conn is None:
+            with self.tx() as cc:
+                n = cc.execute(sql, (*args, trial_id, *src)).rowcount
+        else:
+            n = c.execute(sql, (*args, trial_id, *src)).rowcount
+        if n != 1:
+            row = c.execute("SELECT status FROM trials WHERE id = ?", (trial_id,)).fetchone()
+            found = "no such trial" if row is None else f"status {row[0]}"
+            raise IllegalTransition(f"trial {trial_id} cannot become {status.value}: {found}")
+
+    def recover(self) -> list[int]:
+        """After an unclean stop: mark every running trial interrupted. Returns their ids."""
+        with self.tx(immediate=True) as c:
+            ids = [r[0] for r in c.execute("SELECT id FROM trials WHERE status = ?", (TrialStatus.RUNNING.value,))]
+            for tid in ids:
+                self.transition_trial(tid, TrialStatus.INTERRUPTED, reason="server restart", conn=c)
+        return ids
+
+    # -- ticks and events ----------------------------------------------------------------
+    def insert_ticks(self, rows: list[tuple], conn: sqlite3.Connection | None = None) -> None:
+        (conn or self.conn()).executemany(INSERT_TICK, rows)
+
+    def count_ticks(self, trial_id: int) -> int:
+        return self.conn().execute("SELECT COUNT(*) FROM ticks WHERE trial_id = ?", (trial_id,)).fetchone()[0]
+
+    def iter_ticks(self, trial_id: int, batch: int = 1000) -> Iterator[dict]:
+        """Ticks of a trial in k order, as dicts with list-valued x, x_next, u_h, u_a, u."""
+        self.get_trial(trial_id)
+        c = sqlite3.connect(self.path, timeout=30.0)  # own cursor: safe to stream across threads
+        try:
+            cur = c.execute(f"SELECT {', '.join(TICK_COLUMNS)} FROM ticks WHERE trial_id = ? ORDER BY k", (trial_id,))
+            while rows := cur.fetchmany(batch):
+                for r in rows:
+                    yield {"k": r[1], "t": r[2], "lateness": r[3], "x": list(r[4:10]), "x_next": list(r[10:16]),
+                           "u_h": list(r[16:18]), "u_a": list(r[18:20]), "u": list(r[20:22]),
+                           "theta": r[22], "mode": r[23], "stale": bool(r[24])}
+        finally:
+            c.close()
+
+    def get_ticks(self, trial_id: int) -> list[dict]:
+        return list(self.iter_ticks(trial_id))
+
+    def insert_events(self, rows: list[tuple], conn: sqlite3.Connection | None = None) -> None:
+        (conn or self.conn()).executemany(INSERT_EVENT, rows)
+
+    def list_events(self, participant_id: int) -> list[dict]:
+        rows = self.conn().execute("SELECT * FROM events WHERE participant_id = ? ORDER BY id",
+                                   (participant_id,)).fetchall()
+        return [_decode(r, ("data",)) for r in rows]
+
+
+class _Tx:
+    def __init__(self, conn: sqlite3.Connection, immediate: bool) -> None:
+        self.c, self.immediate = conn, immediate
+
+    def __enter__(self) -> sqlite3.Connection:
+        self.c.execute("BEGIN IMMEDIATE" if self.immediate else "BEGIN")
+        return self.c
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.c.execute("ROLLBACK" if exc_type else "COMMIT")

@@ -1,0 +1,147 @@
+"""Batched, ordered writes off the tick path.
+
+Sessions append tick rows, event rows and small calls (trial transitions) to one queue; a
+thread drains it every ``interval`` seconds (or at once when flushed) and commits everything
+drained in one transaction, in order. A ``kill -9`` therefore loses at most ``interval`` of
+ticks. ``await writer.flush()`` returns once everything queued before it is committed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import queue
+import threading
+from collections.abc import Callable
+
+from .store import Store
+
+log = logging.getLogger("hsc.writer")
+
+_TICK, _EVENT, _CALL, _FENCE = range(4)
+
+
+class TickWriter:
+    def __init__(self, store: Store, interval: float = 0.25) -> None:
+        self.store, self.interval = store, interval
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._wake = threading.Event()
+        self._stop = False
+        self._thread: threading.Thread | None = None
+        self.rows_written = 0
+        self.commits = 0
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="hsc-writer", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Commit everything queued, then end the thread."""
+        self._stop = True
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10)
+
+    # -- producers (event-loop thread) -------------------------------------------------------
+    def tick(self, row: tuple) -> None:
+        self._q.put((_TICK, row))
+
+    def event(self, row: tuple) -> None:
+        self._q.put((_EVENT, row))
+
+    def call(self, fn: Callable, *args, **kwargs) -> asyncio.Future:
+        """Run ``fn(*args, conn=..., **kwargs)`` in order in the writer's transaction; await it."""
+        loop = asyncio.get_running_loop()
+        fut = loop.create_future()
+        self._q.put((_CALL, (fn, args, kwargs, loop, fut)))
+        self._wake.set()
+        return fut
+
+    def flush(self) -> asyncio.Future:
+        loop = asyncio.get_running_loop()
+        fut = loop.create_future()
+        self._q.put((_FENCE, (loop, fut)))
+        self._wake.set()
+        return fut
+
+    # -- writer thread -------------------------------------------------------------------------
+    def _run(self) -> None:
+        while True:
+            self._wake.wait(self.interval)
+            self._wake.clear()
+            stopping = self._stop
+            try:
+                self._drain()
+            except Exception:  # keep writing later batches; the failure is in the log
+                log.exception("tick writer batch failed")
+            if stopping:
+                return
+
+    def _drain(self) -> None:
+        items = []
+        while True:
+            try:
+                items.append(self._q.get_nowait())
+            except queue.Empty:
+                break
+        if not items:
+            return
+        conn = self.store.conn()
+        done: list = []  # (loop, fut, result, exc) resolved after commit
+        ticks: list = []
+        events: list = []
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            for kind, payload in items:
+                if kind == _TICK:
+                    ticks.append(payload)
+                    continue
+                if kind == _EVENT:
+                    events.append(payload)
+                    continue
+                # Calls and fences see every tick queued before them.
+                self._write(conn, ticks, events)
+                ticks, events = [], []
+                if kind == _CALL:
+                    fn, args, kwargs, loop, fut = payload
+                    conn.execute("SAVEPOINT call")
+                    try:
+                        done.append((loop, fut, fn(*args, conn=conn, **kwargs), None))
+                        conn.execute("RELEASE call")
+                    except Exception as exc:  # roll back just this call, report it to the caller
+                        conn.execute("ROLLBACK TO call")
+                        conn.execute("RELEASE call")
+                        done.append((loop, fut, None, exc))
+                else:
+                    loop, fut = payload
+                    done.append((loop, fut, None, None))
+            self._write(conn, ticks, events)
+            conn.execute("COMMIT")
+            self.commits += 1
+        except Exception as exc:
+            conn.execute("ROLLBACK")
+            for i, (loop, fut, _, _) in enumerate(done):
+                done[i] = (loop, fut, None, exc)
+            for kind, payload in items:
+                if kind in (_CALL, _FENCE) and not any(payload[-1] is d[1] for d in done):
+                    done.append((payload[-2], payload[-1], None, exc))
+            raise
+        finally:
+            for loop, fut, result, exc in done:
+                loop.call_soon_threadsafe(_resolve, fut, result, exc)
+
+    def _write(self, conn, ticks: list, events: list) -> None:
+        if ticks:
+            self.store.insert_ticks(ticks, conn=conn)
+            self.rows_written += len(ticks)
+        if events:
+            self.store.insert_events(events, conn=conn)
+
+
+def _resolve(fut: asyncio.Future, result, exc) -> None:
+    if fut.done():
+        return
+    if exc is not None:
+        fut.set_exception(exc)
+    else:
+        fut.set_result(result)
