@@ -121,7 +121,10 @@ class HybridParams:
     horizon : int
         ``N`` in steps (paper: 200, about 7 s).
     warmup : float
-        Seconds in the mode of largest authority before the guard is used (paper: 1.7).
+        Seconds in the mode of largest authority before the guard is used. Paper: 1.7,
+        which online DMD needs to have data; the robust estimator starts from the
+        expert prior (a valid estimate at once), so 0.5 s suffices and lets it help
+        poor novices before they are far off course.
     estimator : {"robust", "dmd"}
         Novice-gain estimator (see :mod:`core.skill`).
     sigma : float
@@ -143,7 +146,7 @@ class HybridParams:
     modes: tuple[float, ...] = (1.0, 0.5, 0.0)
     alpha: float = 2.0
     horizon: int = 200
-    warmup: float = 1.7
+    warmup: float = 0.5
     estimator: str = "robust"
     sigma: float = 0.9
     tau: float = 2.0
@@ -159,7 +162,8 @@ class HybridParams:
         if name == "default":
             base = {}
         elif name == "paper":
-            base = dict(estimator="dmd", sigma=0.9, alpha=10.0, min_dwell=0.0, hysteresis=0.0)
+            base = dict(estimator="dmd", sigma=0.9, alpha=10.0, warmup=1.7, min_dwell=0.0,
+                        hysteresis=0.0)
         else:
             raise ValueError(f"unknown preset {name!r}; choose 'default' or 'paper'")
         return cls.from_dict({**base, **overrides})
