@@ -154,7 +154,8 @@ export class Flow {
     this.hello = msg;
     this.trial = null;
     this.doneReceived = false;
-    this.showJRatio = Boolean(msg.show_j_ratio ?? msg.settings?.show_j_ratio ?? this.showJRatio);
+    // Whether J_ratio is shown is a study setting; accept it from hello, its study or settings.
+    this.showJRatio = Boolean(msg.show_j_ratio ?? msg.study?.show_j_ratio ?? msg.settings?.show_j_ratio ?? false);
     this.updateProgress();
     if (this.device && this.input.padInfo && !this.metaSent) this.sendMeta();
     if (this.screen === Screen.CONNECTING) {
@@ -198,7 +199,10 @@ export class Flow {
     this.renderer.banner = null;
     if (msg.trial && msg.trial.show_j_ratio !== undefined) this.showJRatio = Boolean(msg.trial.show_j_ratio);
     if (this.hello && this.hello.progress) {
-      this.hello.progress.done = Math.min(this.hello.progress.total, (this.hello.progress.done ?? 0) + 1);
+      const p = msg.trial?.progress;
+      this.hello.progress.done = Number.isFinite(p?.done)
+        ? p.done
+        : Math.min(this.hello.progress.total, (this.hello.progress.done ?? 0) + 1);
     }
     this.updateProgress();
     this.go(Screen.FEEDBACK);
@@ -220,7 +224,9 @@ export class Flow {
     this.record(msg);
     const text = `Server: ${msg.message || msg.code || "unspecified error"}`;
     this.status(text);
-    console.warn(`hsc server error ${msg.code}: ${msg.message}`);
+    // "already_connected" is expected for a moment after a reload (the old socket is still
+    // closing on the server); the transport retries, so it is not a page problem.
+    if (msg.code !== "already_connected") console.warn(`hsc server error ${msg.code}: ${msg.message}`);
   }
 
   /** Connection status from the transport. */
@@ -296,13 +302,13 @@ export class Flow {
   }
 
   setHud(msg) {
-    const T = Number(this.trial?.T ?? this.lastTrialT ?? NaN);
+    // trial.T is a number of steps of trial.dt seconds (docs/protocol.md).
+    const tr = this.trial;
+    if (tr && Number.isFinite(tr.T) && Number.isFinite(tr.dt)) this.trialSeconds = tr.T * tr.dt;
     const t = Number(msg.t);
-    if (this.trial && Number.isFinite(this.trial.T)) this.lastTrialT = this.trial.T;
-    const hud = this.$("hud");
-    hud.textContent = Number.isFinite(T) && Number.isFinite(t)
-      ? `Time left ${Math.max(0, T - t).toFixed(1)} s`
-      : Number.isFinite(t) ? `t = ${t.toFixed(1)} s` : "";
+    this.$("hud").textContent = Number.isFinite(this.trialSeconds) && Number.isFinite(t)
+      ? `Time left ${Math.max(0, this.trialSeconds - t).toFixed(1)} s`
+      : "";
   }
 
   updateProgress() {

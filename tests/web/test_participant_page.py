@@ -1,0 +1,261 @@
+"""The participant page in real Chromium against the real server (issue 4 acceptance).
+
+Every test opens a participant link served by the real app, plays through the real
+WebSocket protocol, and checks what the *server stored*, never what the page believes.
+The ``probe`` fixture fails a test whose page logged a console error/warning or a page error.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import pytest
+
+pytestmark = [pytest.mark.slow, pytest.mark.browser]
+
+# Independent reference for the indicator colour: red (0) -> yellow (0.5) -> blue (1).
+STOPS = [(0.0, (214, 39, 40)), (0.5, (242, 197, 0)), (1.0, (31, 111, 214))]
+
+
+def expected_color(theta: float) -> str:
+    t = min(1.0, max(0.0, theta))
+    (t0, c0), (t1, c1) = (STOPS[0], STOPS[1]) if t <= 0.5 else (STOPS[1], STOPS[2])
+    f = (t - t0) / (t1 - t0)
+    r, g, b = (round(a + (b_ - a) * f + 1e-9) for a, b_ in zip(c0, c1))
+    return f"rgb({r}, {g}, {b})"
+
+
+def open_and_pass_press_step(probe, url: str, device: str) -> None:
+    """Welcome -> (Enter) -> 'press any button' -> pad button or key -> ready screen."""
+    page = probe.page
+    page.goto(url)
+    probe.wait_screen("welcome")
+    page.keyboard.press("Enter")
+    probe.wait_screen("press")
+    if device == "gamepad":
+        page.evaluate("window.__padConnect()")
+        probe.press_pad_button(0)
+    else:
+        page.keyboard.press("k")
+    probe.wait_screen("ready")
+
+
+def run_until_feedback(probe, timeout: float = 20.0) -> None:
+    probe.wait_screen("running", timeout=10)
+    probe.wait_screen("feedback", timeout=timeout)
+
+
+def completed_trial(srv, study_id: int, participant_id: int, index: int) -> dict:
+    return srv.wait_trial_status(study_id, participant_id, index, {"completed"})
+
+
+def test_gamepad_trial_stick_right_and_up_is_stored(live_server, probe):
+    srv = live_server
+    study = srv.new_study("web-gamepad", conditions=["manual"], trials_per_block=1, T=45, countdown=0.3)
+    part = srv.enroll(study["id"])
+    open_and_pass_press_step(probe, part["url"], "gamepad")
+    page = probe.page
+    assert page.inner_text("#progress") == "Trial 1 of 1"
+
+    probe.pad(axes=[0.9, -0.9, 0.0, 0.0])  # stick right and up (up = negative axis 1)
+    probe.press_pad_button(0)  # start
+    run_until_feedback(probe)
+
+    trial = completed_trial(srv, study["id"], part["id"], 0)
+    ticks = srv.ticks(trial["id"])
+    assert len(ticks) == trial["steps"] > 0
+    assert [t["k"] for t in ticks] == list(range(len(ticks))), "stored ticks have gaps"
+    ux = [t["u_h"][0] for t in ticks]
+    uy = [t["u_h"][1] for t in ticks]
+    # Input streams from the countdown on, so every tick carries the stick.
+    assert all(v > 0 for v in ux) and all(v > 0 for v in uy), (ux[:5], uy[:5])
+    # (0.9, 0.9) has radius 1.27 > 1: the radial deadzone clips it to the unit circle.
+    assert ux[-1] == pytest.approx(math.sqrt(0.5), abs=1e-6)
+    assert uy[-1] == pytest.approx(math.sqrt(0.5), abs=1e-6)
+    assert not any(t["stale"] for t in ticks)
+
+    # The page saw every tick the server stored, and no protocol error.
+    states = probe.messages("state")
+    assert [m["k"] for m in states] == [t["k"] for t in ticks]
+    assert probe.messages("error") == []
+    # Pad metadata went to the server with the session.
+    events = srv.app.state.runtime.store.list_events(part["id"])
+    metas = [e for e in events if e["kind"] == "meta"]
+    assert metas, [e["kind"] for e in events]
+    meta = metas[-1]["data"]
+    meta = meta if isinstance(meta, dict) else __import__("json").loads(meta)
+    assert meta["gamepad"]["mapping"] == "standard" and "Fake Pad" in meta["gamepad"]["id"]
+    assert "Chrome" in meta["user_agent"]
+
+    # One-trial protocol: the feedback offers "Finish", then the thank-you screen.
+    assert page.get_attribute(".big-result", "data-result") in {"landed", "crashed", "other"}
+    page.keyboard.press("Enter")
+    probe.wait_screen("done")
+    assert "Thank you" in page.inner_text("#panel")
+    assert page.inner_text("#progress") == "All 1 trials complete"
+
+
+def test_authority_indicator_follows_theta(live_server, probe, artifacts):
+    srv = live_server
+    study = srv.new_study("web-authority", conditions=["hybrid"], trials_per_block=1, T=120, countdown=0.3)
+    part = srv.enroll(study["id"])
+    open_and_pass_press_step(probe, part["url"], "gamepad")
+    page = probe.page
+    # The page's colour function at the paper's three modes.
+    stops = page.evaluate("""async () => {
+        const m = await import('/static/renderer.js');
+        return [0, 0.25, 0.5, 0.75, 1].map((t) => m.authorityColor(t));
+    }""")
+    assert stops == [expected_color(t) for t in (0, 0.25, 0.5, 0.75, 1)]
+
+    probe.pad(axes=[1.0, 0.0, 0.0, 0.0])  # a poor novice: full torque, no thrust
+    probe.press_pad_button(0)
+    probe.wait_screen("running", timeout=10)
+    samples = []
+    for i in range(20):
+        page.wait_for_timeout(150)
+        if i == 3:
+            probe.pad(axes=[-0.3, 0.4, 0.0, 0.0])
+        s = page.evaluate("""() => {
+            const node = document.getElementById('authority');
+            const last = window.hsc.flow.lastState;
+            return {theta: last && last.theta, data: node.dataset.theta, color: node.dataset.color,
+                    swatch: getComputedStyle(node.querySelector('.swatch')).backgroundColor,
+                    label: node.querySelector('.label').textContent, screen: document.body.dataset.screen};
+        }""")
+        if s["screen"] != "running":
+            break
+        samples.append(s)
+        if i == 8:
+            page.screenshot(path=str(artifacts / "authority_hybrid.png"))
+    assert len(samples) >= 5
+    for s in samples:
+        theta = min(1.0, max(0.0, s["theta"]))
+        assert float(s["data"]) == pytest.approx(theta, abs=1e-12)
+        assert s["color"] == expected_color(theta)
+        assert s["swatch"] == s["color"]
+        assert re.search(rf"you {round(theta * 100)}%", s["label"]), s["label"]
+    run_until_feedback(probe)
+    # The stored θ of the last tick is what the indicator showed last.
+    trial = completed_trial(srv, study["id"], part["id"], 0)
+    ticks = srv.ticks(trial["id"])
+    last = page.get_attribute("#authority", "data-theta")
+    assert float(last) == pytest.approx(min(1.0, max(0.0, ticks[-1]["theta"])), abs=1e-12)
+    thetas = sorted({round(t["theta"], 3) for t in ticks})
+    print(f"hybrid trial: {len(ticks)} ticks, theta values {thetas[:10]}{'...' if len(thetas) > 10 else ''}")
+
+
+def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
+    srv = live_server
+    study = srv.new_study("web-keyboard", conditions=["manual"], trials_per_block=2, T=45, countdown=0.3)
+    part = srv.enroll(study["id"])
+    page = probe.page
+    open_and_pass_press_step(probe, part["url"], "keyboard")
+    assert page.inner_text("#progress") == "Trial 1 of 2"
+    page.keyboard.press("Enter")  # start trial 1
+    page.keyboard.down("ArrowRight")
+    page.keyboard.down("w")
+    run_until_feedback(probe)
+    page.keyboard.up("ArrowRight")
+    page.keyboard.up("w")
+
+    trial = completed_trial(srv, study["id"], part["id"], 0)
+    ticks = srv.ticks(trial["id"])
+    ux = [t["u_h"][0] for t in ticks]
+    uy = [t["u_h"][1] for t in ticks]
+    assert ux[-1] == pytest.approx(1.0) and uy[-1] == pytest.approx(1.0)
+    # Smooth ramp: intermediate values on the way up, never decreasing while held.
+    assert any(0.05 < v < 0.95 for v in ux), ux[:15]
+    assert all(b >= a - 1e-9 for a, b in zip(ux, ux[1:])), ux[:15]
+    assert "Trial 1 of 2" == page.inner_text("#progress")  # feedback still names trial 1
+
+    # Trial 2: start it, reload mid-trial.
+    page.keyboard.press("Enter")
+    probe.wait_screen("running", timeout=10)
+    page.wait_for_timeout(400)
+    page.reload()
+    probe.wait_screen("welcome")
+    assert "completed 1 of 2" in page.inner_text("#panel")
+    assert page.inner_text("#progress") == "Trial 2 of 2"
+    announced = probe.messages("trial")[-1]["trial"]
+    assert announced["index"] == 1
+    interrupted = srv.wait_trial_status(study["id"], part["id"], 1, {"interrupted"}, timeout=5)
+    assert len(srv.ticks(interrupted["id"])) > 0, "the interrupted attempt kept its ticks"
+
+    page.keyboard.press("Enter")
+    probe.wait_screen("press")
+    page.keyboard.press("k")
+    probe.wait_screen("ready")
+    assert page.inner_text("#panel-title") == "Trial 2 of 2"
+    page.keyboard.press("Enter")
+    page.keyboard.down("ArrowLeft")
+    run_until_feedback(probe)
+    page.keyboard.up("ArrowLeft")
+    done = completed_trial(srv, study["id"], part["id"], 1)
+    assert done["attempt"] == interrupted["attempt"] + 1
+    assert srv.ticks(done["id"])[-1]["u_h"][0] == pytest.approx(-1.0)
+    page.keyboard.press("Enter")
+    probe.wait_screen("done")
+    # No error frames except the transient refusal while the reloaded page's old socket closed.
+    assert [m for m in probe.messages("error") if m["code"] != "already_connected"] == []
+
+
+def test_nonstandard_pad_is_calibrated(live_server, probe):
+    srv = live_server
+    study = srv.new_study("web-calibration", conditions=["manual"], trials_per_block=1, T=30, countdown=0.0)
+    part = srv.enroll(study["id"])
+    page = probe.page
+    # Firefox-on-Linux style: mapping "" and 8 axes; here the stick is on axes 3 (x) and 4 (y, up = -1).
+    page.add_init_script("window.__pad.mapping = ''; window.__pad.axes = [0, 0, 0, 0, 0, 0, 0, 0];")
+    page.goto(part["url"])
+    probe.wait_screen("welcome")
+    page.keyboard.press("Enter")
+    probe.wait_screen("press")
+    page.evaluate("window.__padConnect()")
+    probe.press_pad_button(1)
+    probe.wait_screen("calibrate")
+    assert "RIGHT" in page.inner_text("#panel")
+    step = "window.hsc.flow.calibration.step"
+    page.evaluate("window.__pad.axes[3] = 0.95")
+    page.wait_for_function(f"{step} === 'center'")
+    page.evaluate("window.__pad.axes[3] = 0")
+    page.wait_for_function(f"{step} === 'up'")
+    assert "UP" in page.inner_text("#panel")
+    page.evaluate("window.__pad.axes[4] = -0.9")
+    page.wait_for_function(f"{step} === 'release'")
+    page.evaluate("window.__pad.axes[4] = 0")
+    probe.wait_screen("ready")
+    page.evaluate("window.__pad.axes[3] = 0.8; window.__pad.axes[4] = -0.8;")
+    page.wait_for_timeout(100)
+    u = page.evaluate("window.hsc.input.u")
+    assert u[0] > 0.5 and u[1] > 0.5, u
+    # The calibration is remembered for this pad id.
+    saved = page.evaluate("JSON.parse(localStorage.getItem('hsc.calibration.v1'))")
+    assert list(saved.values()) == [{"xAxis": 3, "xSign": 1, "yAxis": 4, "ySign": -1}]
+
+
+def test_unknown_message_type_is_reported_and_expert_wording(live_server, probe):
+    srv = live_server
+    study = srv.new_study("web-expert", conditions=["manual"], trials_per_block=1, T=30, countdown=0.0)
+    part = srv.enroll(study["id"], role="expert")
+    page = probe.page
+    page.goto(part["url"])
+    probe.wait_screen("welcome")
+    assert "Expert demonstration" in page.inner_text("#panel")
+    assert "without assistance" in page.inner_text("#panel")
+    assert page.get_attribute("link[rel=icon]", "href") == "/static/favicon.svg"
+    assert srv.api.get("/static/favicon.svg").status_code == 200
+
+    thrown = page.evaluate("""async () => {
+        const t = await import('/static/transport.js');
+        try { t.dispatch({hello() {}}, JSON.stringify({type: 'bogus'})); return null; }
+        catch (e) { return e.name + ': ' + e.message; }
+    }""")
+    assert thrown.startswith('ProtocolError: server sent unknown message type "bogus"')
+    # Through the live socket handler: shown in the status area (and logged as an error).
+    page.evaluate("window.hsc.transport.ws.onmessage({data: JSON.stringify({type: 'bogus'})})")
+    assert 'unknown message type "bogus"' in page.inner_text("#status")
+    logged = [p for p in probe.problems if "bogus" in p]
+    assert logged and all(p.startswith("console.error") for p in logged)
+    probe.problems[:] = [p for p in probe.problems if "bogus" not in p]
