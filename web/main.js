@@ -5,7 +5,7 @@ import { Renderer } from "./renderer.js";
 import { Transport, participantSocketUrl } from "./transport.js";
 import { Flow } from "./ui.js";
 
-const MIN_SEND_MS = 15; // input at most once per frame and at most ~60 Hz on fast displays
+const MIN_SEND_MS = 16; // once per animation frame, and at most ~60 Hz on 120 Hz displays
 const NOT_A_PRESS = new Set(["Tab", "Shift", "Control", "Alt", "Meta", "CapsLock", "Escape"]);
 
 function start() {

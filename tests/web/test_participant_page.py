@@ -109,6 +109,17 @@ def test_authority_indicator_follows_theta(live_server, probe, artifacts):
     }""")
     assert stops == [expected_color(t) for t in (0, 0.25, 0.5, 0.75, 1)]
 
+    # Record every change of the indicator together with the state message that caused it
+    # (a MutationObserver callback runs right after the message handler that set it).
+    page.evaluate("""() => {
+        window.__changes = [];
+        const node = document.getElementById('authority');
+        new MutationObserver(() => window.__changes.push({
+            theta: window.hsc.flow.lastState && window.hsc.flow.lastState.theta,
+            k: window.hsc.flow.lastState && window.hsc.flow.lastState.k,
+            data: node.dataset.theta, color: node.dataset.color,
+        })).observe(node, {attributes: true, attributeFilter: ['data-theta', 'data-color']});
+    }""")
     probe.pad(axes=[1.0, 0.0, 0.0, 0.0])  # a poor novice: full torque, no thrust
     probe.press_pad_button(0)
     probe.wait_screen("running", timeout=10)
@@ -143,6 +154,18 @@ def test_authority_indicator_follows_theta(live_server, probe, artifacts):
     last = page.get_attribute("#authority", "data-theta")
     assert float(last) == pytest.approx(min(1.0, max(0.0, ticks[-1]["theta"])), abs=1e-12)
     thetas = sorted({round(t["theta"], 3) for t in ticks})
+    # Every θ change in the stored ticks showed up in the indicator, in order, in its colour.
+    changes = page.evaluate("window.__changes")
+    for c in changes:
+        theta = min(1.0, max(0.0, c["theta"]))
+        assert float(c["data"]) == pytest.approx(theta, abs=1e-12) and c["color"] == expected_color(theta), c
+    shown = [float(c["data"]) for c in changes]
+    shown = [v for i, v in enumerate(shown) if i == 0 or v != shown[i - 1]]
+    stored = [min(1.0, max(0.0, t["theta"])) for t in ticks]
+    stored = [v for i, v in enumerate(stored) if i == 0 or v != stored[i - 1]]
+    if shown and stored and shown[0] != stored[0]:
+        stored = [shown[0]] + stored  # the indicator starts at θ = 1 before the first tick
+    assert shown[-len(stored):] == stored or shown == stored[-len(shown):], (shown, stored)
     print(f"hybrid trial: {len(ticks)} ticks, theta values {thetas[:10]}{'...' if len(thetas) > 10 else ''}")
 
 
@@ -259,3 +282,96 @@ def test_unknown_message_type_is_reported_and_expert_wording(live_server, probe)
     logged = [p for p in probe.problems if "bogus" in p]
     assert logged and all(p.startswith("console.error") for p in logged)
     probe.problems[:] = [p for p in probe.problems if "bogus" not in p]
+
+
+def test_reconnect_mid_trial_resumes_and_visibility_reaches_server(live_server, probe):
+    srv = live_server
+    study = srv.new_study("web-reconnect", conditions=["manual"], trials_per_block=1, T=150, countdown=0.3)
+    part = srv.enroll(study["id"])
+    page = probe.page
+    open_and_pass_press_step(probe, part["url"], "gamepad")
+    # Count what the page sends, per type, with timestamps.
+    page.evaluate("""() => {
+        window.__sent = [];
+        const proto = WebSocket.prototype, orig = proto.send;
+        proto.send = function (d) { window.__sent.push([performance.now(), JSON.parse(d).type]); return orig.call(this, d); };
+    }""")
+    probe.pad(axes=[0.0, -0.5, 0.0, 0.0])
+    probe.press_pad_button(0)
+    probe.wait_screen("running", timeout=10)
+    page.wait_for_timeout(1000)
+    # Input at most once per animation frame (<= 60 Hz) and steadily.
+    sent = page.evaluate("window.__sent.filter((s) => s[1] === 'input').map((s) => s[0])")
+    span = (sent[-1] - sent[0]) / 1000
+    rate = (len(sent) - 1) / span
+    assert 20 <= rate <= 61, f"input rate {rate:.1f} Hz"
+    print(f"input rate while running: {rate:.1f} Hz over {span:.2f} s")
+
+    # Focus lost, then back: the server records both (its stale rule applies meanwhile).
+    page.evaluate("window.dispatchEvent(new Event('blur'))")
+    page.wait_for_timeout(700)
+    page.evaluate("window.dispatchEvent(new Event('focus'))")
+    page.wait_for_timeout(200)
+
+    # Drop the connection mid-trial: the page shows it, reconnects with back-off, resumes.
+    page.evaluate("window.hsc.transport.ws.close()")
+    page.wait_for_selector("#connection[data-state=reconnecting]", timeout=3000, state="attached")
+    page.wait_for_selector("#connection[data-state=open]", timeout=15000, state="attached")
+    probe.wait_screen("ready", timeout=10)  # the pad is known: no welcome screen again
+    assert page.inner_text("#panel-title") == "Trial 1 of 1"
+    interrupted = srv.wait_trial_status(study["id"], part["id"], 0, {"interrupted"}, timeout=5)
+    ticks = srv.ticks(interrupted["id"])
+    assert any(t["stale"] for t in ticks), "ticks while the window had no focus are stale"
+    assert ticks[5]["u_h"][1] > 0 and not ticks[5]["stale"]
+
+    events = srv.app.state.runtime.store.list_events(part["id"])
+    vis = [e["data"] for e in events if e["kind"] == "visibility"]
+    vis = [v if isinstance(v, dict) else __import__("json").loads(v) for v in vis]
+    assert [v["hidden"] for v in vis][:2] == [True, False], vis
+
+    probe.press_pad_button(0)
+    run_until_feedback(probe)
+    done = completed_trial(srv, study["id"], part["id"], 0)
+    assert done["attempt"] == interrupted["attempt"] + 1
+    assert [m for m in probe.messages("error") if m["code"] != "already_connected"] == []
+
+
+def test_page_modules_deadzone_interpolation_backoff(live_server, probe):
+    srv = live_server
+    study = srv.new_study("web-modules", conditions=["manual"], trials_per_block=1, T=30, countdown=0.0)
+    part = srv.enroll(study["id"])
+    page = probe.page
+    page.goto(part["url"])
+    probe.wait_screen("welcome")
+    r = page.evaluate("""async () => {
+        const inp = await import('/static/input.js');
+        const ren = await import('/static/renderer.js');
+        const tr = await import('/static/transport.js');
+        const c = document.createElement('canvas');
+        c.style.width = '100px'; c.style.height = '75px'; document.body.append(c);
+        const R = new ren.Renderer(c);
+        R.setTrial({x0: [0, 600, 0, 0, 0, 0], dt: 0.033});
+        R.pushState({x: [0, 600, 0, 0, 0, 0], u: [0, 0]}, 1000);
+        R.pushState({x: [10, 590, 0, 0, 0.2, 0], u: [0, 0]}, 1033);
+        const mid = R.stateAt(1049.5), late = R.stateAt(5000);
+        R.draw(1000); R.draw(61000);  // a minute in a hidden tab: frame dt clamped
+        c.remove();
+        return {
+            dzInside: inp.radialDeadzone(0.05, 0.05, 0.12),
+            dzEdge: inp.radialDeadzone(1, 0, 0.12),
+            dzHalf: inp.radialDeadzone(0.56, 0, 0.12),
+            dzCorner: inp.radialDeadzone(1, 1, 0.12).map((v) => Math.hypot(...inp.radialDeadzone(1, 1, 0.12))),
+            mid, late, rotor: R.rotor,
+            backoff: [0, 1, 2, 3, 4, 8].map((n) => tr.backoffMs(n, () => 0.5)),
+            url: tr.participantSocketUrl({pathname: '/p/abc', protocol: 'https:', host: 'h.example'}),
+        };
+    }""")
+    assert r["dzInside"] == [0, 0]
+    assert r["dzEdge"] == [1, 0]
+    assert r["dzHalf"][0] == pytest.approx(0.5)
+    assert r["dzCorner"][0] == pytest.approx(1.0)
+    assert r["mid"] == pytest.approx([5, 595, 0, 0, 0.1, 0])
+    assert r["late"] == pytest.approx([10, 590, 0, 0, 0.2, 0])
+    assert r["rotor"] < 5, "frame dt must be clamped after a long pause"
+    assert r["backoff"] == [500, 1000, 2000, 4000, 8000, 8000]
+    assert r["url"] == {"token": "abc", "url": "wss://h.example/ws/participant/abc"}
