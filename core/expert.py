@@ -10,8 +10,11 @@ from .ioc import fit_gain, inverse_lqr, recover_weights
 from .lqr import dlqr
 from .plant import PlanarQuadrotor
 
-#: Objective of the shipped simulated expert (guide, Sec. 2): lands from (300, 600) in a few s.
-DEFAULT_Q = np.diag([3e-5, 3e-5, 1e-6, 1e-6, 0.1, 0.01])
+#: Objective of the shipped simulated expert: the guide's, with the vertical-speed weight
+#: raised from 1e-6 to 3e-5 so that the expert's mission is the paper's - land *slowly*:
+#: from (300, 600) it touches down after ~5.8 s at ~4 px/s (at 1e-6: 3.8 s, 51 px/s, and
+#: an objective that is indifferent to hard landings).
+DEFAULT_Q = np.diag([3e-5, 3e-5, 1e-6, 3e-5, 0.1, 0.01])
 DEFAULT_R = np.eye(2)
 
 FIT_METHODS = ("inverse-lqr", "kkt")

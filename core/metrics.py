@@ -3,57 +3,27 @@
 Cost after an early touchdown
 -----------------------------
 A trial lasts ``T`` steps (``T + 1`` states). When the quadrotor touches the ground at
-step ``k_td < T`` the input is zero for the remaining steps and every remaining step is
-charged at a frozen state:
+step ``k_td < T`` the input is zero for the remaining ``T - k_td`` steps, and each of them
+is charged
 
-* after a soft touchdown, the state *as it was at contact* (``y = 0``, the contact
-  velocities and attitude kept): a level landing on the pad pays almost nothing more,
-  one beside the pad keeps paying its distance;
-* after a crash (too fast or too tilted, see ``PlantParams``), the *initial* state
-  ``x0``: a crash forfeits the rest of the trial, as if the quadrotor were back at its
-  start. Without this, diving into the ground would end the trial cheaply (the expert's
-  weight on vertical speed is small), and a crash would beat a careful slow approach;
-* hovering is not rewarded: the height keeps being paid until step ``T``.
+    ``(1 - f) c(x_td) + f c(x0)``,  ``c(x) = x^T Q x``,
 
-The expert reference trajectory follows exactly the same rule from the same ``x0``.
+with ``x_td`` the state as it was at contact (``y = 0``, contact velocities and attitude
+kept) and ``f`` the touchdown's *forfeit* in [0, 1] (``Touchdown.forfeit``): 0 up to a soft
+landing speed (50 px/s), rising linearly with the vertical speed to 1/2 at the crash
+threshold (100 px/s) and 1 at 150 px/s; 1 for a tilted (|psi| > 0.3 rad) touchdown.
+So a soft, level landing on the pad pays almost nothing more, one beside the pad keeps
+paying its distance, and a hard landing gives back part or all of the trial, as if the
+quadrotor were back at its start: diving into the ground (cheap under the expert's small
+weight on vertical speed) cannot beat a careful approach, and being continuous in the
+speed the rule does not split trials into two populations at a threshold. Hovering is not
+rewarded either: the height is paid until step ``T``. The expert reference follows the
+same rule from the same x0.
 """
 
 from __future__ import annotations
 
 import numpy as np
-
-
-def pad_after_touchdown(xs: np.ndarray, us: np.ndarray, T: int,
-                        crashed: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Extend a trajectory that ended early to ``T`` steps by the touchdown rule.
-
-    Parameters
-    ----------
-    xs : ndarray, shape (k + 1, 6)
-        States ``x_0 .. x_k`` with ``x_k`` the last (contact) state, ``k <= T``.
-    us : ndarray, shape (k, 2)
-        Inputs ``u_0 .. u_{k-1}``.
-    T : int
-        Trial length in steps.
-    crashed : bool
-        The trajectory ended in a crash: pad with ``x0 = xs[0]`` instead of ``xs[-1]``.
-
-    Returns
-    -------
-    xs, us : ndarray, shapes (T + 1, 6) and (T + 1, 2)
-        With ``u_T`` (and all inputs after contact) zero.
-    """
-    xs = np.asarray(xs, dtype=float)
-    us = np.asarray(us, dtype=float).reshape(-1, 2)
-    k = xs.shape[0] - 1
-    if k > T:
-        raise ValueError(f"trajectory has {k} steps, more than T = {T}")
-    if us.shape[0] != k:
-        raise ValueError(f"us must have {k} rows (one per step), found {us.shape[0]}")
-    frozen = xs[:1] if crashed else xs[-1:]
-    xs_full = np.vstack([xs, np.repeat(frozen, T - k, axis=0)])
-    us_full = np.vstack([us, np.zeros((T + 1 - k, us.shape[1]))])
-    return xs_full, us_full
 
 
 def quadratic_cost(xs: np.ndarray, us: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
@@ -70,10 +40,34 @@ def quadratic_cost(xs: np.ndarray, us: np.ndarray, Q: np.ndarray, R: np.ndarray)
 
 
 def trial_cost(xs: np.ndarray, us: np.ndarray, Q: np.ndarray, R: np.ndarray, T: int,
-               crashed: bool = False) -> float:
-    """J_e of a (possibly early-ended) trial under the touchdown rule (module docstring)."""
-    xs_full, us_full = pad_after_touchdown(xs, us, T, crashed)
-    return quadratic_cost(xs_full, us_full, Q, R)
+               forfeit: float = 0.0) -> float:
+    """J_e (eq. 3) of a trial that may have ended early, by the touchdown rule above.
+
+    Parameters
+    ----------
+    xs : ndarray, shape (k + 1, 6)
+        States ``x_0 .. x_k``; ``x_k`` is the contact state when ``k < T``.
+    us : ndarray, shape (k, 2)
+        Inputs ``u_0 .. u_{k-1}`` (``u_k`` onward are zero).
+    Q, R : ndarray, shapes (6, 6), (2, 2)
+    T : int
+        Trial length in steps.
+    forfeit : float
+        Fraction of each remaining step charged at ``x0`` instead of ``x_k``.
+    """
+    xs = np.asarray(xs, dtype=float)
+    us = np.asarray(us, dtype=float).reshape(-1, 2)
+    k = xs.shape[0] - 1
+    if k > T:
+        raise ValueError(f"trajectory has {k} steps, more than T = {T}")
+    if us.shape[0] != k:
+        raise ValueError(f"us must have {k} rows (one per step), found {us.shape[0]}")
+    if not 0.0 <= forfeit <= 1.0:
+        raise ValueError(f"forfeit must be in [0, 1], found {forfeit}")
+    recorded = quadratic_cost(xs, us, Q, R)
+    x_end, x0 = xs[-1], xs[0]
+    per_step = (1.0 - forfeit) * (x_end @ Q @ x_end) + forfeit * (x0 @ Q @ x0)
+    return float(recorded + (T - k) * per_step)
 
 
 def j_ratio(j_novice: float, j_expert: float) -> float:

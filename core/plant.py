@@ -41,6 +41,10 @@ class PlantParams:
         Initial-position distribution (paper: U[-412, 412] x U[568, 668]).
     max_landing_speed : float
         A touchdown with vertical speed above this (px/s) is a crash.
+    soft_landing_speed : float
+        Touchdowns at or below this vertical speed (px/s) forfeit nothing of the trial
+        cost; above it the forfeited fraction rises linearly, reaching 1/2 at
+        ``max_landing_speed`` and 1 at twice that excess (see :mod:`core.metrics`).
     max_landing_tilt : float
         A touchdown with ``|psi|`` above this (rad) is a crash.
     pad_half_width : float
@@ -57,6 +61,7 @@ class PlantParams:
     x0_x_range: tuple[float, float] = (-412.0, 412.0)
     x0_y_range: tuple[float, float] = (568.0, 668.0)
     max_landing_speed: float = 100.0
+    soft_landing_speed: float = 50.0
     max_landing_tilt: float = 0.3
     pad_half_width: float = 64.0
 
@@ -85,6 +90,7 @@ class Touchdown:
     tilt: float  # |psi| at contact, rad
     landed: bool  # soft, level and on the pad
     crashed: bool  # too fast or too tilted
+    forfeit: float = 0.0  # fraction of the remaining trial forfeited, in [0, 1]
 
 
 @dataclass(frozen=True)
@@ -168,13 +174,23 @@ class PlanarQuadrotor:
         touchdown = None
         if xn[1] <= p.y_bounds[0]:
             xn[1] = p.y_bounds[0]
-            speed = max(-xn[3], 0.0)
-            tilt = abs(xn[4])
-            crashed = speed > p.max_landing_speed or tilt > p.max_landing_tilt
-            landed = not crashed and abs(xn[0]) <= p.pad_half_width
-            touchdown = Touchdown(speed=float(speed), x=float(xn[0]), tilt=float(tilt),
-                                  landed=bool(landed), crashed=bool(crashed))
+            touchdown = self.classify_touchdown(xn)
         return PlantStep(x=xn, u=u, touchdown=touchdown)
+
+    def classify_touchdown(self, x: np.ndarray) -> Touchdown:
+        """Classify a contact state x (6,) with ``y = 0`` (see :class:`PlantParams`)."""
+        p = self.params
+        speed = max(-float(x[3]), 0.0)
+        tilt = abs(float(x[4]))
+        crashed = speed > p.max_landing_speed or tilt > p.max_landing_tilt
+        landed = not crashed and abs(float(x[0])) <= p.pad_half_width
+        if tilt > p.max_landing_tilt:
+            forfeit = 1.0
+        else:
+            ramp = (speed - p.soft_landing_speed) / (2.0 * (p.max_landing_speed - p.soft_landing_speed))
+            forfeit = min(max(ramp, 0.0), 1.0)
+        return Touchdown(speed=speed, x=float(x[0]), tilt=tilt, landed=landed,
+                         crashed=crashed, forfeit=forfeit)
 
     def sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         """Draw x0 from the paper's distribution: x ~ U[-412, 412], y ~ U[568, 668], rest 0."""

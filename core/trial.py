@@ -107,7 +107,7 @@ class TrialRun:
             raise ValueError("no ticks yet: the trial has no summary")
         td = self.touchdown
         j_n = metrics.trial_cost(np.array(self.xs), np.array(self.us), expert.Q, expert.R, self.T,
-                                 crashed=bool(td and td.crashed))
+                                 forfeit=td.forfeit if td else 0.0)
         j_e = reference_cost(self.plant, expert, self.x0, self.T, reference)
         return TrialSummary(
             steps=self.k, j_e=j_n, j_expert=j_e, j_ratio=metrics.j_ratio(j_n, j_e),
@@ -144,12 +144,10 @@ def reference_cost(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray, 
                    reference: tuple[np.ndarray, np.ndarray] | None = None) -> float:
     """``J_e(D_e)``: cost of the expert reference from x0, under the same touchdown rule."""
     xs_e, us_e = reference if reference is not None else expert_reference(plant, expert, x0, T)
-    crashed = False
-    if len(xs_e) <= T:  # ended by touchdown: classify it like any other
-        last = xs_e[-1]
-        p = plant.params
-        crashed = -last[3] > p.max_landing_speed or abs(last[4]) > p.max_landing_tilt
-    return metrics.trial_cost(xs_e, us_e, expert.Q, expert.R, T, crashed=crashed)
+    forfeit = 0.0
+    if len(xs_e) <= T:  # ended by touchdown: the same rule as any other trial
+        forfeit = plant.classify_touchdown(xs_e[-1]).forfeit
+    return metrics.trial_cost(xs_e, us_e, expert.Q, expert.R, T, forfeit=forfeit)
 
 
 def run_trial(plant: PlanarQuadrotor, arbiter, human, x0: np.ndarray, T: int = DEFAULT_STEPS) -> TrialRun:
