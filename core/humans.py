@@ -18,7 +18,7 @@ from .plant import PlanarQuadrotor
 #: Per-state factors on the expert's gain that make the poorest novice (skill 0):
 #: sluggish toward the pad, under-damped, and braking late on the way down.
 #: Order [x, y, xdot, ydot, psi, psidot].
-POOR_FACTORS = np.array([0.15, 0.22, 0.4, 0.3, 0.5, 0.3])
+POOR_FACTORS = np.array([0.15, 0.22, 0.4, 0.28, 0.5, 0.3])
 
 
 def novice_gain(K_e: np.ndarray, skill: float, factors: np.ndarray = POOR_FACTORS) -> np.ndarray:
