@@ -19,17 +19,27 @@ function start() {
     return;
   }
 
+  let flow = null;
   const input = new InputManager(window, {
     onPadConnected: (pad) => {
       document.getElementById("device").textContent = `Gamepad: ${pad.id} (${pad.mapping || "non-standard mapping"})`;
+      // A pad plugged in after the press step (e.g. a keyboard user switching): describe it.
+      if (flow && flow.device) flow.sendMeta();
     },
   });
   const renderer = new Renderer(document.getElementById("scene"));
   let transport = null;
-  const flow = new Flow({ send: (msg) => transport.send(msg), renderer, input });
+  let lastHidden = null; // last visibility reported to the server
+  flow = new Flow({ send: (msg) => transport.send(msg), renderer, input });
   transport = new Transport(target.url, {
     handlers: {
-      hello: (m) => flow.onHello(m),
+      hello: (m) => {
+        flow.onHello(m);
+        // A new connection is a new server session: repeat a hidden / unfocused state.
+        const hidden = lastHidden;
+        lastHidden = null;
+        if (hidden) sendVisibility(true, "reconnect");
+      },
       trial: (m) => flow.onTrial(m),
       state: (m) => flow.onState(m),
       trial_end: (m) => flow.onTrialEnd(m),
@@ -59,7 +69,6 @@ function start() {
   });
 
   // Tell the server when the participant cannot see or steer (its stale-input rule applies).
-  let lastHidden = null;
   const sendVisibility = (hidden, reason) => {
     if (hidden === lastHidden) return;
     lastHidden = hidden;

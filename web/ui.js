@@ -26,7 +26,7 @@ export const Screen = Object.freeze({
 });
 
 const ALLOWED = {
-  connecting: ["welcome", "ready", "done", "refused"],
+  connecting: ["welcome", "ready", "done", "refused", "connecting"],
   welcome: ["press", "done", "refused", "connecting", "welcome"],
   press: ["calibrate", "ready", "done", "refused", "connecting"],
   calibrate: ["ready", "done", "refused", "connecting"],
@@ -114,11 +114,12 @@ export class Flow {
   anyPress(device) {
     if (this.screen !== Screen.PRESS) return false;
     this.device = device;
-    if (device === "gamepad") this.sendMeta();
+    if (device === "keyboard") this.sendMeta();
     if (device === "gamepad" && this.input.needsCalibration()) {
       this.calibration = new StickCalibration();
       this.go(Screen.CALIBRATE);
     } else {
+      if (device === "gamepad") this.sendMeta();
       this.toTrialOrDone();
     }
     return true;
@@ -137,8 +138,11 @@ export class Flow {
 
   sendMeta() {
     const info = this.input.padInfo;
-    const msg = { type: "meta", user_agent: navigator.userAgent };
-    if (info) msg.gamepad = { id: info.id, mapping: info.mapping, timestamp: info.timestamp };
+    const msg = { type: "meta", user_agent: navigator.userAgent, input: this.device };
+    if (info) {
+      msg.gamepad = { id: info.id, mapping: info.mapping, timestamp: info.timestamp };
+      msg.calibration = info.mapping === "standard" ? null : this.input.mapping;
+    }
     if (this.send(msg) && info) this.metaSent = true;
   }
 
@@ -157,7 +161,7 @@ export class Flow {
     // Whether J_ratio is shown is a study setting; accept it from hello, its study or settings.
     this.showJRatio = Boolean(msg.show_j_ratio ?? msg.study?.show_j_ratio ?? msg.settings?.show_j_ratio ?? false);
     this.updateProgress();
-    if (this.device && this.input.padInfo && !this.metaSent) this.sendMeta();
+    if (this.device) this.sendMeta(); // each connection is a new server session: describe it again
     if (this.screen === Screen.CONNECTING) {
       this.go(this.device ? Screen.READY : Screen.WELCOME); // resume after a reconnect
     } else {
@@ -213,15 +217,14 @@ export class Flow {
     this.doneReceived = true;
     this.trial = null;
     if (this.hello && this.hello.progress) this.hello.progress.done = this.hello.progress.total;
-    this.updateProgress();
-    // Let the participant read the last feedback first; elsewhere finish at once.
+    // Let the participant read the last feedback first; anywhere else finish at once.
     if (this.screen === Screen.FEEDBACK) this.render();
-    else if (this.screen !== Screen.WELCOME && this.screen !== Screen.PRESS) this.go(Screen.DONE);
-    else this.render();
+    else this.go(Screen.DONE);
   }
 
   onError(msg) {
     this.record(msg);
+    this.lastError = msg;
     const text = `Server: ${msg.message || msg.code || "unspecified error"}`;
     this.status(text);
     // "already_connected" is expected for a moment after a reload (the old socket is still
@@ -247,7 +250,7 @@ export class Flow {
       this.renderer.banner = null;
       if (this.screen !== Screen.CONNECTING) this.go(Screen.CONNECTING);
     } else if (st.state === "refused" && this.screen !== Screen.DONE) {
-      this.refusal = st.reason || `the server closed the connection (code ${st.code})`;
+      this.refusal = this.lastError?.message || st.reason || `the server closed the connection (code ${st.code})`;
       this.go(Screen.REFUSED);
     } else if (st.state === "open") {
       this.status("");
@@ -270,6 +273,7 @@ export class Flow {
       const mapping = axes && this.calibration.update(axes);
       if (mapping) {
         this.input.setCalibration(mapping);
+        this.sendMeta(); // now with the calibrated mapping
         this.toTrialOrDone();
       } else if (this.calibration.step !== this._calStep) {
         this.render();

@@ -375,3 +375,16 @@ def test_page_modules_deadzone_interpolation_backoff(live_server, probe):
     assert r["rotor"] < 5, "frame dt must be clamped after a long pause"
     assert r["backoff"] == [500, 1000, 2000, 4000, 8000, 8000]
     assert r["url"] == {"token": "abc", "url": "wss://h.example/ws/participant/abc"}
+
+
+def test_unknown_token_is_refused_with_the_servers_reason(live_server, probe):
+    page = probe.page
+    page.goto(f"{live_server.base}/p/not-a-real-token")
+    probe.wait_screen("refused", timeout=10)
+    assert "no participant has this token" in page.inner_text("#panel")
+    assert page.get_attribute("#connection", "data-state") == "refused"
+    page.wait_for_timeout(1500)
+    assert page.evaluate("window.hsc.transport.ws") is None, "no reconnect after a refusal"
+    # The page reported the server's error as a warning, nothing else.
+    assert probe.problems and all("unknown_participant" in p for p in probe.problems), probe.problems
+    probe.problems.clear()
