@@ -1,0 +1,1 @@
+"""The experiment in its own vocabulary: study, protocol, participant, block, trial, condition."""

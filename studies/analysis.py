@@ -1,0 +1,156 @@
+"""Statistics of a study from its tidy trial table (one row per trial).
+
+* ``one_way_anova`` - the paper's test (scipy): J_ratio across conditions, trials treated
+  as independent. Kept for replication only: the design is within-subject.
+* ``rm_anova`` - repeated-measures ANOVA on per-participant means (pingouin), with the
+  Greenhouse-Geisser corrected p and generalised eta squared.
+* ``pairwise`` - paired t-tests between conditions on per-participant means, Holm
+  corrected, with Hedges' g.
+* ``authority_vs_skill`` - theta_avg under the hybrid condition against the participant's
+  manual J_ratio (the paper's Fig. 5 bottom), with Spearman's rho.
+* ``order_effect`` - J_ratio by block position (repeated-measures ANOVA on the
+  per-participant means of each position).
+
+Only completed trials count; the table's other rows are ignored.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pingouin as pg
+from scipy import stats
+
+
+def _finite(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def completed(table: pd.DataFrame) -> pd.DataFrame:
+    """Rows of completed trials with a finite J_ratio."""
+    need = {"participant_id", "condition", "j_ratio"}
+    missing = need - set(table.columns)
+    if missing:
+        raise ValueError(f"the trial table lacks column(s) {sorted(missing)}")
+    t = table
+    if "status" in t.columns:
+        t = t[t["status"] == "completed"]
+    t = t[np.isfinite(pd.to_numeric(t["j_ratio"], errors="coerce"))]
+    return t.assign(j_ratio=t["j_ratio"].astype(float))
+
+
+def participant_means(table: pd.DataFrame, dv: str = "j_ratio") -> pd.DataFrame:
+    """Per-participant, per-condition mean of ``dv`` for participants with every condition."""
+    t = completed(table)
+    means = t.groupby(["participant_id", "condition"], as_index=False)[dv].mean()
+    n_cond = means["condition"].nunique()
+    full = means.groupby("participant_id")["condition"].transform("nunique") == n_cond
+    return means[full].reset_index(drop=True)
+
+
+def one_way_anova(table: pd.DataFrame) -> dict:
+    """scipy's one-way ANOVA of J_ratio across conditions (trials as independent samples)."""
+    t = completed(table)
+    groups = [g["j_ratio"].to_numpy() for _, g in t.groupby("condition")]
+    if len(groups) < 2 or any(len(g) < 2 for g in groups):
+        return {"error": "need at least two conditions with two completed trials each"}
+    res = stats.f_oneway(*groups)
+    k, n = len(groups), sum(len(g) for g in groups)
+    grand = t["j_ratio"].mean()
+    ss_between = sum(len(g) * (g.mean() - grand) ** 2 for g in groups)
+    ss_total = float(((t["j_ratio"] - grand) ** 2).sum())
+    return {"F": _finite(res.statistic), "p": _finite(res.pvalue), "df_between": k - 1,
+            "df_within": n - k, "eta2": _finite(ss_between / ss_total) if ss_total > 0 else None,
+            "n_trials": int(n)}
+
+
+def rm_anova(table: pd.DataFrame) -> dict:
+    """pingouin's repeated-measures ANOVA of per-participant mean J_ratio across conditions."""
+    means = participant_means(table)
+    n_subj = means["participant_id"].nunique()
+    if n_subj < 2 or means["condition"].nunique() < 2:
+        return {"error": "need at least two participants who completed every condition"}
+    aov = pg.rm_anova(data=means, dv="j_ratio", within="condition", subject="participant_id",
+                      correction=True, detailed=True, effsize="ng2")
+    row = aov.iloc[0]
+    err = aov.iloc[1]
+    out = {"F": _finite(row["F"]), "p": _finite(row["p_unc"]), "df_condition": int(row["DF"]),
+           "df_error": int(err["DF"]), "ng2": _finite(row["ng2"]), "n_participants": int(n_subj)}
+    if "p_GG_corr" in aov.columns:
+        out["p_gg"] = _finite(row["p_GG_corr"])
+        out["epsilon_gg"] = _finite(row["eps"])
+    return out
+
+
+def pairwise(table: pd.DataFrame) -> list[dict]:
+    """Holm-corrected paired t-tests of per-participant mean J_ratio, with Hedges' g."""
+    means = participant_means(table)
+    if means["participant_id"].nunique() < 2 or means["condition"].nunique() < 2:
+        return []
+    res = pg.pairwise_tests(data=means, dv="j_ratio", within="condition", subject="participant_id",
+                            padjust="holm", effsize="hedges")
+    return [{"a": r["A"], "b": r["B"], "T": _finite(r["T"]), "dof": _finite(r["dof"]),
+             "p": _finite(r["p_unc"]), "p_holm": _finite(r["p_corr"]), "hedges_g": _finite(r["hedges"]),
+             "mean_a": _finite(means[means.condition == r["A"]]["j_ratio"].mean()),
+             "mean_b": _finite(means[means.condition == r["B"]]["j_ratio"].mean())}
+            for _, r in res.iterrows()]
+
+
+def authority_vs_skill(table: pd.DataFrame, assisted: str = "hybrid", baseline: str = "manual") -> dict:
+    """Per participant: mean theta_avg under ``assisted`` and mean J_ratio under ``baseline``."""
+    t = completed(table)
+    th = t[t.condition == assisted].groupby("participant_id")["theta_avg"].mean()
+    jr = t[t.condition == baseline].groupby("participant_id")["j_ratio"].mean()
+    both = pd.concat([th.rename("theta_avg"), jr.rename("manual_j_ratio")], axis=1).dropna()
+    rows = [{"participant_id": int(pid), "theta_avg": float(r.theta_avg),
+             "manual_j_ratio": float(r.manual_j_ratio)} for pid, r in both.iterrows()]
+    out = {"participants": rows}
+    if len(both) >= 3:
+        rho, p = stats.spearmanr(both["manual_j_ratio"], both["theta_avg"])
+        out["spearman_rho"], out["p"] = _finite(rho), _finite(p)
+    return out
+
+
+def order_effect(table: pd.DataFrame) -> dict:
+    """Does J_ratio depend on the block position (1st, 2nd, 3rd block)?"""
+    t = completed(table)
+    if "block" not in t.columns:
+        return {"error": "the trial table has no block column"}
+    means = t.groupby(["participant_id", "block"], as_index=False)["j_ratio"].mean()
+    n_blocks = means["block"].nunique()
+    full = means.groupby("participant_id")["block"].transform("nunique") == n_blocks
+    means = means[full]
+    if means["participant_id"].nunique() < 2 or n_blocks < 2:
+        return {"error": "need at least two participants who completed every block"}
+    aov = pg.rm_anova(data=means, dv="j_ratio", within="block", subject="participant_id",
+                      correction=True, detailed=True)
+    row = aov.iloc[0]
+    by_block = means.groupby("block")["j_ratio"].mean()
+    return {"F": _finite(row["F"]), "p": _finite(row["p_unc"]), "df_block": int(row["DF"]),
+            "df_error": int(aov.iloc[1]["DF"]),
+            "mean_by_block": {int(b): float(v) for b, v in by_block.items()}}
+
+
+def condition_summary(table: pd.DataFrame) -> dict:
+    """Per condition: trials, mean and SD of J_ratio, mean theta_avg, landing rate."""
+    t = completed(table)
+    out = {}
+    for cond, g in t.groupby("condition"):
+        out[cond] = {"trials": int(len(g)), "j_ratio_mean": float(g["j_ratio"].mean()),
+                     "j_ratio_sd": _finite(g["j_ratio"].std(ddof=1)) if len(g) > 1 else None,
+                     "j_ratio_median": float(g["j_ratio"].median())}
+        if "theta_avg" in g:
+            out[cond]["theta_avg_mean"] = float(g["theta_avg"].astype(float).mean())
+        if "landed" in g:
+            out[cond]["landed_rate"] = float(g["landed"].astype(float).mean())
+    return out
+
+
+def analyze(table: pd.DataFrame) -> dict:
+    """Every analysis above, as one JSON-ready dict."""
+    return {"conditions": condition_summary(table), "one_way_anova": one_way_anova(table),
+            "rm_anova": rm_anova(table), "pairwise": pairwise(table),
+            "authority_vs_skill": authority_vs_skill(table), "order_effect": order_effect(table)}

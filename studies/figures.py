@@ -1,0 +1,86 @@
+"""The paper's figures from a study's data (matplotlib, no display needed).
+
+* :func:`fig5` - top: J_ratio per participant and condition (mean with SD error bars),
+  participants sorted by their J_ratio under the hybrid condition; bottom: theta_avg under
+  the hybrid condition per participant.
+* :func:`fig6` - every recorded trajectory (x, y), one panel per condition.
+"""
+
+from __future__ import annotations
+
+import io
+
+import matplotlib
+
+matplotlib.use("Agg")  # no display; must precede pyplot
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from .analysis import completed  # noqa: E402
+
+COLOURS = {"manual": "#d62728", "mda": "#1f77b4", "hybrid": "#2ca02c"}
+FORMATS = ("png", "svg")
+
+
+def _render(fig, fmt: str) -> bytes:
+    if fmt not in FORMATS:
+        raise ValueError(f"unknown figure format {fmt!r}; choose one of {FORMATS}")
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def fig5(table: pd.DataFrame, fmt: str = "png") -> bytes:
+    """J_ratio per participant and condition, and theta_avg under hybrid (Fig. 5)."""
+    t = completed(table)
+    stats = t.groupby(["participant_id", "condition"])["j_ratio"].agg(["mean", "std"]).reset_index()
+    order_key = stats[stats.condition == "hybrid"].set_index("participant_id")["mean"]
+    pids = sorted(stats.participant_id.unique(), key=lambda p: order_key.get(p, np.inf))
+    pos = {p: i for i, p in enumerate(pids)}
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
+                                      gridspec_kw={"height_ratios": [2, 1]})
+    conds = [c for c in ("manual", "mda", "hybrid") if c in set(stats.condition)]
+    conds += sorted(set(stats.condition) - set(conds))
+    width = 0.8 / max(len(conds), 1)
+    for j, cond in enumerate(conds):
+        s = stats[stats.condition == cond]
+        xs = np.array([pos[p] for p in s.participant_id]) + (j - (len(conds) - 1) / 2) * width
+        top.errorbar(xs, s["mean"], yerr=s["std"].fillna(0), fmt="o", capsize=3,
+                     color=COLOURS.get(cond), label=cond)
+    top.axhline(1.0, color="grey", lw=0.8, ls="--")
+    top.set_ylabel("J_ratio (1 = expert)")
+    top.legend(frameon=False)
+    th = t[t.condition == "hybrid"].groupby("participant_id")["theta_avg"].mean()
+    bottom.bar([pos[p] for p in th.index], th.values, color=COLOURS["hybrid"])
+    bottom.set_ylim(0, 1)
+    bottom.set_ylabel("θ_avg (hybrid)")
+    bottom.set_xticks(range(len(pids)), [str(p) for p in pids])
+    bottom.set_xlabel("participant (sorted by J_ratio with the hybrid controller)")
+    return _render(fig, fmt)
+
+
+def fig6(trajectories: dict[str, list[np.ndarray]], fmt: str = "png") -> bytes:
+    """All trajectories per condition (Fig. 6).
+
+    Parameters
+    ----------
+    trajectories : dict
+        Condition name -> list of state arrays of shape (k, 6) (px).
+    """
+    conds = [c for c in ("manual", "mda", "hybrid") if c in trajectories]
+    conds += sorted(set(trajectories) - set(conds))
+    fig, axes = plt.subplots(1, max(len(conds), 1), figsize=(4 * max(len(conds), 1), 3.4),
+                             sharey=True, squeeze=False)
+    for ax, cond in zip(axes[0], conds):
+        for xs in trajectories[cond]:
+            xs = np.asarray(xs)
+            ax.plot(xs[:, 0], xs[:, 1], color=COLOURS.get(cond, "k"), lw=0.7, alpha=0.6)
+        ax.plot([-64, 64], [0, 0], color="k", lw=4)  # the pad
+        ax.set_xlim(-512, 512)
+        ax.set_ylim(0, 768)
+        ax.set_title(f"{cond} (n = {len(trajectories[cond])})")
+        ax.set_xlabel("x (px)")
+    axes[0][0].set_ylabel("y (px)")
+    return _render(fig, fmt)
