@@ -256,7 +256,9 @@ class HybridSharedController:
         losses = None
         if self.k >= self._warmup_steps and self.estimator.ready:
             losses = self.losses(x, self.estimator.K)
-            best = int(np.argmin(losses))
+            # Least loss (19); near-ties (rounding between the cached and the rolled-out
+            # modes) go to the first, i.e. the most human authority.
+            best = int(np.flatnonzero(losses <= losses.min() * (1.0 + 1e-12))[0])
             if best != self.mode and self._since_switch >= self._dwell_steps:
                 current = losses[self.mode]
                 if losses[best] < current * (1.0 - self.params.hysteresis) or not np.isfinite(current):

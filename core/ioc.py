@@ -65,31 +65,53 @@ def _check_demo(A, B, xs, us):
     return xs, us
 
 
+def _unsaturated_runs(u: np.ndarray, saturation: float) -> list[tuple[int, int]]:
+    """Maximal runs ``[a, b)`` of consecutive steps with ``|u_k| < saturation``."""
+    ok = np.abs(u) < saturation
+    runs, start = [], None
+    for k, good in enumerate(ok):
+        if good and start is None:
+            start = k
+        elif not good and start is not None:
+            runs.append((start, k))
+            start = None
+    if start is not None:
+        runs.append((start, len(ok)))
+    return runs
+
+
 def _block_null_vector(A, B, xs, us, states, inp, saturation):
-    """Null vector of the recovery matrix H [w_block; lambda_end] = 0 of one block."""
+    """Null vector of the recovery matrix H [w_block; lambda_ends] = 0 of one block.
+
+    A saturated step breaks both its stationarity row and the costate recursion through
+    it (the clipped input is not the unconstrained optimum), so each maximal run of
+    unsaturated steps ``[a, b)`` is its own window with its own free costate ``lambda_b``.
+    Runs too short to add information (no more rows than the ``nb`` unknowns they add)
+    are skipped.
+    """
     s = list(states)
     Ab = A[np.ix_(s, s)]
     Bb = B[s, inp]
-    T = us.shape[0]
     nb = len(s)
-    # lambda_{k} = Ab^T lambda_{k+1} + 2 diag(x_k) w_x; unknowns [w_x (nb), w_u, lambda_T (nb)].
-    # Express lambda_{k+1} = C_{k+1} @ [w_x, w_u, lambda_T] backwards from k + 1 = T.
-    C = np.zeros((nb, nb + 1 + nb))
-    C[:, nb + 1:] = np.eye(nb)
+    runs = [(a, b) for a, b in _unsaturated_runs(us[:, inp], saturation) if b - a > nb]
+    n_unknown = nb + 1 + nb * len(runs)
     rows = []
-    for k in range(T - 1, -1, -1):
-        # stationarity at k: 2 u_k w_u + Bb^T lambda_{k+1} = 0
-        if abs(us[k, inp]) < saturation:
+    for j, (a, b) in enumerate(runs):
+        # lambda_{k+1} = C @ unknowns, starting from the run's free lambda_b.
+        C = np.zeros((nb, n_unknown))
+        C[:, nb + 1 + nb * j: nb + 1 + nb * (j + 1)] = np.eye(nb)
+        for k in range(b - 1, a - 1, -1):
+            # stationarity at k: 2 u_k w_u + Bb^T lambda_{k+1} = 0
             row = Bb @ C
             row[nb] += 2.0 * us[k, inp]
             rows.append(row)
-        # lambda_k from lambda_{k+1}
-        C = Ab.T @ C
-        C[:, :nb] += 2.0 * np.diag(xs[k, s])
-    H = np.array(rows)
+            # costate: lambda_k = Ab^T lambda_{k+1} + 2 diag(x_k) w_x
+            C = Ab.T @ C
+            C[:, :nb] += 2.0 * np.diag(xs[k, s])
+    H = np.array(rows).reshape(-1, n_unknown)
     if H.shape[0] < H.shape[1]:
         raise ValueError(
-            f"only {H.shape[0]} unsaturated rows for {H.shape[1]} unknowns; "
+            f"only {H.shape[0]} usable unsaturated rows for {H.shape[1]} unknowns; "
             "use a longer or less saturated demonstration"
         )
     H = H / np.linalg.norm(H, axis=1, keepdims=True).clip(1e-300)

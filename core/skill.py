@@ -82,7 +82,8 @@ class RobustSkillEstimator:
 
     Per input axis j, with ``z = STATE_SCALE * x(k - lag)`` and ``rho = exp(-dt / tau)``,
     ``K~_j`` minimises ``sum_i rho^(k-i) m_ij (u_ij - K~_j z_i)^2 + lam ||K~_j - K~prior_j||^2``
-    where ``m_ij = 0`` when axis j was saturated at sample i. The prior keeps constant
+    where ``m_ij = 0`` when axis j was saturated at sample i and the estimate already
+    predicted saturation there (see ``skip_saturated``). The prior keeps constant
     weight ``lam`` (it is re-added as the data are forgotten), so the information matrix
     is bounded below by ``lam I``: no wind-up while the state settles near zero.
 
@@ -99,7 +100,9 @@ class RobustSkillEstimator:
     lag : int
         Reaction lag in steps: ``u_h(k)`` is explained by ``x(k - lag)``.
     skip_saturated : bool
-        Drop samples of an axis whose human input is at its bound.
+        Treat samples of an axis whose human input is at its bound as censored: drop
+        them unless the current estimate asks for less than the bound (then the human
+        evidently demands more than estimated, and the sample is kept).
     """
 
     def __init__(self, plant: PlanarQuadrotor, prior_gain: np.ndarray, tau: float = 2.0,
@@ -131,6 +134,7 @@ class RobustSkillEstimator:
         self._G = np.repeat(self.lam * np.eye(n)[None], m, axis=0)  # (m, n, n)
         self._b = self.lam * self._prior_nd.copy()  # (m, n)
         self._history: deque = deque()
+        self._K_nd = self._prior_nd.copy()
         self.K = self._prior_nd * STATE_SCALE
         self._n_samples = 0
 
@@ -145,7 +149,13 @@ class RobustSkillEstimator:
             return
         z = self._history.popleft()
         if self.skip_saturated:
-            use = (np.abs(u_h) < self._u_limit).astype(float)
+            # A saturated sample is censored: it only says "at least this much". It is
+            # uninformative (and would bias the gain down) when the current estimate
+            # already asks for the bound in the same direction; otherwise it shows the
+            # human demands more than the estimate does, so it is kept.
+            pred = self._K_nd @ z
+            use = ((np.abs(u_h) < self._u_limit) | (np.abs(pred) < self._u_limit)
+                   | (pred * u_h < 0)).astype(float)
         else:
             use = self._ones
         self._G *= self.rho
@@ -153,4 +163,5 @@ class RobustSkillEstimator:
         self._b *= self.rho
         self._b += (use * u_h)[:, None] * z + self._prior_step
         self._n_samples += 1
-        self.K = np.linalg.solve(self._G, self._b[..., None])[..., 0] * STATE_SCALE
+        self._K_nd = np.linalg.solve(self._G, self._b[..., None])[..., 0]
+        self.K = self._K_nd * STATE_SCALE

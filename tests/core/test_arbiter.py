@@ -164,10 +164,6 @@ def test_ties_break_toward_human_among_varying_modes():
     assert _tie_thetas((0.5, 1.0, 0.25), range(10)) == [1.0] * 10
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "core/arbiter.py step: np.argmin on losses where the theta=0 mode comes from the cached "
-    "x^T P x (core/loss.py ModeLosses) and the others from the doubling rollout; an exact tie "
-    "differs by ~1e-15 relative and goes to theta=0 for some states (seeds 1, 4 of 0..9)"))
 def test_ties_break_toward_human_with_cached_theta0_mode():
     assert _tie_thetas((1.0, 0.5, 0.0), range(10)) == [1.0] * 10
 

@@ -48,7 +48,7 @@ def prefix_saturated(us):
 
 
 def clean_demos(K, seed, count=3):
-    """Noise-free demos whose saturation is an initial episode only (see the xfail test below)."""
+    """Noise-free demos whose saturation is an initial episode only (mid-demo saturation: below)."""
     rng = np.random.default_rng(seed)
     out = []
     while len(out) < count:
@@ -97,10 +97,6 @@ def test_kkt_noise_free_recovers_gain_and_weight_directions(QR):
     assert nd_i < 1e-3
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "core/ioc.py _block_null_vector keeps unsaturated rows that precede a later saturated step; "
-    "for u = clip(K x) data the costate chain through a clipped step is inconsistent, so the "
-    "recovery is not exact when an axis saturates again mid-demo"))
 def test_kkt_exact_when_axis_saturates_twice():
     K_true = dlqr(PLANT.A, PLANT.B, OTHER_Q, OTHER_R)
     w_true = np.concatenate([np.diag(OTHER_Q), np.diag(OTHER_R)])
@@ -198,9 +194,6 @@ def test_bad_shapes_rejected():
         ExpertModel.fit(PLANT, [])
 
 
-@pytest.mark.xfail(strict=True, raises=IndexError, reason=(
-    "core/ioc.py _block_null_vector: with no unsaturated row H = np.array([]) is 1-D and "
-    "H.shape[1] raises IndexError instead of the intended ValueError"))
 def test_all_rows_saturated_raises_value_error():
     xs, us = demo(ExpertModel.default(PLANT).K, np.array([100.0, 600, 0, 0, 0, 0]))
     assert PLANT.is_saturated(us[:2, 1]).all()

@@ -41,17 +41,26 @@ def test_robust_wrong_lag_does_not_recover():
     assert np.linalg.norm(est.K - K_true) / np.linalg.norm(K_true) > 0.1
 
 
-def test_robust_returns_prior_when_all_inputs_saturated():
-    est = RobustSkillEstimator(PLANT, EXPERT.K)
+def test_robust_saturated_samples_are_censored():
+    """Saturated samples the estimate already predicts (same sign, beyond the bound) are
+    uninformative and leave the prior; ones demanding more than predicted are evidence."""
+    big = [x for x in varied_states(5, 2000) * 20 if np.all(np.abs(EXPERT.K @ x) > 1.0)]
+    assert len(big) > 50  # the prior itself asks for the bound on both axes here
+    est = RobustSkillEstimator(PLANT, EXPERT.K, lag=0)
     np.testing.assert_array_equal(est.K, EXPERT.K)
-    for x in varied_states(5, 200):
-        est.update(x, np.array([1.0, -1.0]))
+    for x in big:
+        est.update(x, np.sign(EXPERT.K @ x))
     np.testing.assert_allclose(est.K, EXPERT.K, rtol=1e-10, atol=1e-14)
-    # without skipping, saturated data pull the estimate away
-    est2 = RobustSkillEstimator(PLANT, EXPERT.K, skip_saturated=False)
+    # A human slamming the stick the wrong way is kept as evidence: the gain moves away.
+    est2 = RobustSkillEstimator(PLANT, EXPERT.K, lag=0)
     for x in varied_states(5, 200):
-        est2.update(x, np.array([1.0, -1.0]))
+        est2.update(x, -np.sign(EXPERT.K @ x))
     assert np.linalg.norm(est2.K - EXPERT.K) > 0.1 * np.linalg.norm(EXPERT.K)
+    # without skipping, even predicted saturation pulls the estimate away
+    est3 = RobustSkillEstimator(PLANT, EXPERT.K, skip_saturated=False, lag=0)
+    for x in big:
+        est3.update(x, np.sign(EXPERT.K @ x))
+    assert np.linalg.norm(est3.K - EXPERT.K) > 1e-3 * np.linalg.norm(EXPERT.K)
 
 
 def test_robust_large_prior_weight_stays_near_prior():
