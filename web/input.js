@@ -56,10 +56,11 @@ export class InputManager {
    * @param {Window} win
    * @param {{deadzone?: number, onPadConnected?: (pad: Gamepad) => void}} options
    */
-  constructor(win, { deadzone = DEFAULT_DEADZONE, onPadConnected = () => {} } = {}) {
+  constructor(win, { deadzone = DEFAULT_DEADZONE, onPadConnected = () => {}, onPadDisconnected = () => {} } = {}) {
     this.win = win;
     this.deadzone = deadzone;
     this.onPadConnected = onPadConnected;
+    this.onPadDisconnected = onPadDisconnected;
     this.padIndex = null; // index of the pad in use
     this.padInfo = null; // {id, mapping, timestamp} of the pad in use
     this.mapping = standardMapping();
@@ -84,8 +85,11 @@ export class InputManager {
     win.addEventListener("gamepadconnected", (e) => this._adopt(e.gamepad));
     win.addEventListener("gamepaddisconnected", (e) => {
       if (e.gamepad && e.gamepad.index === this.padIndex) {
+        const info = this.padInfo;
         this.padIndex = null;
         this.padInfo = null;
+        this.prevButtons = [];
+        this.onPadDisconnected(info);
       }
     });
   }

@@ -25,6 +25,11 @@ function start() {
       document.getElementById("device").textContent = `Gamepad: ${pad.id} (${pad.mapping || "non-standard mapping"})`;
       // A pad plugged in after the press step (e.g. a keyboard user switching): describe it.
       if (flow && flow.device) flow.sendMeta();
+      if (flow) flow.status("");
+    },
+    onPadDisconnected: (info) => {
+      document.getElementById("device").textContent = "";
+      flow.status(`Gamepad disconnected (${info ? info.id : "unknown"}): reconnect it and press one of its buttons, or use the keyboard.`);
     },
   });
   const renderer = new Renderer(document.getElementById("scene"));

@@ -177,9 +177,10 @@ def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
     open_and_pass_press_step(probe, part["url"], "keyboard")
     assert page.inner_text("#progress") == "Trial 1 of 2"
     page.keyboard.press("Enter")  # start trial 1
+    probe.wait_screen("running", timeout=10)  # keys go down after the first tick: the ramp is stored
     page.keyboard.down("ArrowRight")
     page.keyboard.down("w")
-    run_until_feedback(probe)
+    probe.wait_screen("feedback", timeout=20)
     page.keyboard.up("ArrowRight")
     page.keyboard.up("w")
 
@@ -191,6 +192,8 @@ def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
     # Smooth ramp: intermediate values on the way up, never decreasing while held.
     assert any(0.05 < v < 0.95 for v in ux), ux[:15]
     assert all(b >= a - 1e-9 for a, b in zip(ux, ux[1:])), ux[:15]
+    ramp = [round(v, 2) for v in ux if 0 < v < 1]
+    print(f"keyboard ramp of u_x over {len(ramp)} ticks: {ramp}")
     assert "Trial 1 of 2" == page.inner_text("#progress")  # feedback still names trial 1
 
     # Trial 2: start it, reload mid-trial.
@@ -268,6 +271,19 @@ def test_unknown_message_type_is_reported_and_expert_wording(live_server, probe)
     assert "Expert demonstration" in page.inner_text("#panel")
     assert "without assistance" in page.inner_text("#panel")
     assert page.get_attribute("link[rel=icon]", "href") == "/static/favicon.svg"
+    # An expert's trial runs unassisted: the indicator stays at full human authority.
+    page.keyboard.press("Enter")
+    probe.wait_screen("press")
+    page.keyboard.press("k")
+    probe.wait_screen("ready")
+    assert "Expert demonstration" in page.inner_text("#panel")
+    assert probe.messages("trial")[-1]["trial"]["condition"] == "manual"
+    page.keyboard.press("Enter")
+    page.keyboard.down("ArrowUp")
+    run_until_feedback(probe)
+    page.keyboard.up("ArrowUp")
+    assert {m["theta"] for m in probe.messages("state")} == {1.0}
+    assert page.get_attribute("#authority", "data-color") == expected_color(1.0)
     assert srv.api.get("/static/favicon.svg").status_code == 200
 
     thrown = page.evaluate("""async () => {
