@@ -310,9 +310,13 @@ export class Flow {
     const tr = this.trial;
     if (tr && Number.isFinite(tr.T) && Number.isFinite(tr.dt)) this.trialSeconds = tr.T * tr.dt;
     const t = Number(msg.t);
-    this.$("hud").textContent = Number.isFinite(this.trialSeconds) && Number.isFinite(t)
+    const left = Number.isFinite(this.trialSeconds) && Number.isFinite(t)
       ? `Time left ${Math.max(0, this.trialSeconds - t).toFixed(1)} s`
       : "";
+    // The server held zero input for this tick (none arrived in time, or the tab was hidden).
+    const hud = this.$("hud");
+    hud.textContent = msg.stale ? `${left} · no input received` : left;
+    hud.dataset.stale = String(Boolean(msg.stale));
   }
 
   updateProgress() {

@@ -177,13 +177,27 @@ class PageProbe:
             "(k) => window.hsc.flow.log.filter((m) => !k || m.type === k)", kind)
 
 
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    report = yield
+    setattr(item, f"rep_{report.when}", report)  # lets the probe fixture see a failure
+    return report
+
+
 @pytest.fixture
-def probe(browser):
+def probe(browser, request):
     context = browser.new_context(viewport={"width": 1280, "height": 720})
     page = context.new_page()
     page.add_init_script(path=str(FAKE_PAD_JS))
     p = PageProbe(page)
     yield p
+    rep = getattr(request.node, "rep_call", None)
+    if rep is not None and rep.failed:  # keep what the page showed, for debugging CI runs
+        ARTIFACTS.mkdir(exist_ok=True)
+        try:
+            page.screenshot(path=str(ARTIFACTS / f"failed-{request.node.name}.png"))
+        except Exception:
+            pass
     context.close()
     # Acceptance 4: no page errors or console errors in any run.
     assert not p.problems, "the page logged problems:\n" + "\n".join(p.problems)

@@ -326,8 +326,10 @@ def test_reconnect_mid_trial_resumes_and_visibility_reaches_server(live_server, 
     # Focus lost, then back: the server records both (its stale rule applies meanwhile).
     page.evaluate("window.dispatchEvent(new Event('blur'))")
     page.wait_for_timeout(700)
+    assert page.get_attribute("#hud", "data-stale") == "true"  # the page shows the server held zero input
     page.evaluate("window.dispatchEvent(new Event('focus'))")
-    page.wait_for_timeout(200)
+    page.wait_for_timeout(300)
+    assert page.get_attribute("#hud", "data-stale") == "false"
 
     # Drop the connection mid-trial: the page shows it, reconnects with back-off, resumes.
     page.evaluate("window.hsc.transport.ws.close()")
