@@ -35,6 +35,7 @@ from .states import CloseCode, SessionState, TrialStatus, check_session_transiti
 
 log = logging.getLogger("hsc.session")
 ZERO = (0.0, 0.0)
+CLOSE_NORMAL = "\x00close"  # outbox sentinel (compared by identity)
 
 
 class Outbox:
@@ -190,7 +191,11 @@ class ParticipantSession:
     async def _send_loop(self) -> None:
         try:
             while True:
-                await self.ws.send_text(await self.outbox.get())
+                text = await self.outbox.get()
+                if text is CLOSE_NORMAL:
+                    await self.ws.close(CloseCode.NORMAL)
+                    return
+                await self.ws.send_text(text)
         except (WebSocketDisconnect, RuntimeError, OSError):
             pass  # the receive loop sees the disconnect and cleans up
 
@@ -200,6 +205,7 @@ class ParticipantSession:
         if nxt is None:
             self._to(SessionState.DONE)
             self.outbox.put(dumps({"type": "done", "progress": {"done": len(self.completed), "total": len(self.plan)}}))
+            self._close_when_sent()
             return
         await self._announce(nxt, trials)
 
@@ -283,18 +289,12 @@ class ParticipantSession:
             **metrics, "progress": {"done": len(self.completed), "total": len(self.plan)}}}))
         if self.state is SessionState.FINISHING:
             await self._next_or_done()
-            if self.state is SessionState.DONE:
-                asyncio.get_running_loop().create_task(self._close_when_sent())
 
-    async def _close_when_sent(self) -> None:
-        for _ in range(100):
-            if not len(self.outbox):
-                break
-            await asyncio.sleep(0.02)
-        try:
-            await self.ws.close(CloseCode.NORMAL)
-        except Exception:
-            pass
+    def _close_when_sent(self) -> None:
+        """Close with 1000 after everything queued so far has been sent (ordered via the outbox)."""
+        if self.rt.sessions.get(self.token) is self:  # a reconnect after done must not see us
+            del self.rt.sessions[self.token]
+        self.outbox.put(CLOSE_NORMAL)
 
     # -- receiving -----------------------------------------------------------------------------
     async def _receive_loop(self) -> None:

@@ -1,0 +1,294 @@
+"""The experimenter's 3D monitor: live sessions and trial replay in a viser scene.
+
+viser is not an ASGI app: :class:`Monitor` runs a ``viser.ViserServer`` on its own port and
+thread (``port=0``: any free port; read back with ``get_port()``) plus one render thread.
+
+The session tick path calls only :meth:`Monitor.publish` (store the newest sample in a dict
+under a lock, O(1), no viser call) and :meth:`Monitor.end`. The render thread wakes at 30 Hz
+on absolute deadlines, takes a snapshot of the newest samples and draws every live session
+in one ``server.atomic()`` block: a quadrotor at its attitude coloured by theta, a trail of
+its last positions, a label. Replay (``server.monitor_replay``) and the standalone HTML
+export (:func:`export_replay_html`) read the store.
+
+Integration (see docs/monitor.md)::
+
+    monitor = Monitor(store).start()          # app lifespan, unless --no-monitor
+    monitor.publish(key, label, x, theta, k)  # each session tick (x: the new state)
+    monitor.end(key)                          # session closed / trial over
+    monitor.url                               # GET /api/monitor -> {"url": monitor.url}
+    monitor.stop()                            # lifespan exit
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import viser
+
+from core.expert import ExpertModel
+from core.plant import PlanarQuadrotor
+from core.trial import expert_reference
+
+from .monitor_frames import condition_rgb, polyline_segments, replay_frames, theta_rgb, to_scene
+from .monitor_scene import Quad, add_field, add_quad
+
+log = logging.getLogger("hsc.monitor")
+
+FPS = 30.0
+TRAIL = 60  # positions kept per live session
+
+
+@dataclass
+class _Live:
+    quad: Quad
+    trail: viser.LineSegmentsHandle | None = None
+    points: deque = field(default_factory=lambda: deque(maxlen=TRAIL))
+    k: int | None = None
+    label: str = ""
+
+
+class Monitor:
+    """viser server + 30 Hz render thread for live sessions and the replay GUI.
+
+    Parameters
+    ----------
+    store : server.store.Store or None
+        Source of the replay GUI; None disables replay (live view only).
+    host : str
+        Interface the viser server binds.
+    port : int
+        0 picks a free port (the default); a busy port makes viser move to port + 1.
+    public_host : str, optional
+        Host name in :attr:`url` (default: ``host``, or 127.0.0.1 when binding all interfaces).
+    fps : float
+        Render rate of the live scene.
+    trail : int
+        Positions in each live session's trail.
+    """
+
+    def __init__(self, store=None, host: str = "127.0.0.1", port: int = 0, *,
+                 public_host: str | None = None, fps: float = FPS, trail: int = TRAIL) -> None:
+        if fps <= 0 or fps > 120:
+            raise ValueError(f"fps must be in (0, 120], found {fps}")
+        if trail < 2:
+            raise ValueError(f"trail must keep at least 2 positions, found {trail}")
+        self.store, self.host, self.port_requested = store, host, port
+        self.public_host = public_host or ("127.0.0.1" if host in ("0.0.0.0", "::", "") else host)
+        self.dt, self.trail = 1.0 / fps, trail
+        self.plant = PlanarQuadrotor()
+        self._lock = threading.Lock()
+        self._latest: dict[object, tuple] = {}  # key -> (label, x, theta, k): written by publish()
+        self._ended: set = set()
+        self._live: dict[object, _Live] = {}  # render thread only
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.server: viser.ViserServer | None = None
+        self.replay = None
+        # Render statistics (render thread writes, stats() reads).
+        self.frames = 0
+        self.late_frames = 0
+        self.render_cpu = 0.0
+        self._t_started = 0.0
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    def start(self) -> "Monitor":
+        if self.server is not None:
+            raise RuntimeError("the monitor is already started")
+        self.server = viser.ViserServer(host=self.host, port=self.port_requested, verbose=False)
+        add_field(self.server, self.plant.params, title="hsc monitor: live sessions and replay")
+        self._status = self.server.gui.add_markdown("**Live sessions:** 0")
+        if self.store is not None:
+            from .monitor_replay import ReplayPanel
+            self.replay = ReplayPanel(self.server, self.store, self.plant)
+        self._t_started = time.monotonic()
+        self._thread = threading.Thread(target=self._run, name="hsc-monitor-render", daemon=True)
+        self._thread.start()
+        log.info("monitor at %s", self.url)
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
+
+    @property
+    def port(self) -> int:
+        if self.server is None:
+            raise RuntimeError('the monitor is not running; call "start" first')
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.public_host}:{self.port}/"
+
+    # -- tick path (any thread, O(1), no viser) --------------------------------------------------
+    def publish(self, session_key, label: str, x, theta: float | None, k: int) -> None:
+        """Newest state of a live session; only the last one before a frame is drawn.
+
+        ``x`` (6 numbers, px / rad) is kept by reference: do not mutate it afterwards.
+        """
+        with self._lock:
+            self._latest[session_key] = (label, x, theta, k)
+
+    def end(self, session_key) -> None:
+        """The session left (or its trial ended): remove it from the scene at the next frame."""
+        with self._lock:
+            if self._latest.pop(session_key, None) is not None or session_key in self._live:
+                self._ended.add(session_key)
+
+    def live_keys(self) -> list:
+        with self._lock:
+            return list(self._latest)
+
+    def stats(self) -> dict:
+        wall = time.monotonic() - self._t_started if self._t_started else 0.0
+        return {"url": self.url if self.server else None, "live": len(self._latest), "frames": self.frames,
+                "late_frames": self.late_frames, "render_cpu_s": self.render_cpu, "wall_s": wall,
+                "render_cpu_fraction": self.render_cpu / wall if wall > 0 else 0.0}
+
+    def describe(self) -> dict:
+        """Body of ``GET /api/monitor``."""
+        return {"url": self.url, "live": len(self._latest)}
+
+    # -- render thread ----------------------------------------------------------------------------
+    def _run(self) -> None:
+        start, n = time.monotonic(), 0
+        while not self._stop.is_set():
+            c0 = time.thread_time()
+            try:
+                self.render_once()
+            except Exception:  # a drawing bug must not kill the monitor
+                log.exception("monitor frame failed")
+            self.render_cpu += time.thread_time() - c0
+            self.frames += 1
+            n += 1
+            deadline = start + n * self.dt
+            delay = deadline - time.monotonic()
+            if delay < 0:  # behind: count it and re-anchor (frames are not data; skip, don't catch up)
+                self.late_frames += 1
+                start, n = time.monotonic(), 0
+            else:
+                self._stop.wait(delay)
+
+    def render_once(self) -> None:
+        """Draw one frame from the newest samples (called by the render thread; public for tests)."""
+        with self._lock:
+            snap, ended, self._ended = dict(self._latest), self._ended, set()
+        srv = self.server
+        with srv.atomic():
+            for key in ended:
+                live = self._live.pop(key, None)
+                if live is not None:
+                    live.quad.remove()
+                    if live.trail is not None:
+                        live.trail.remove()
+            for key, (label, x, theta, k) in snap.items():
+                live = self._live.get(key)
+                if live is None:
+                    live = self._live[key] = _Live(add_quad(srv, f"/live/s{len(self._live)}_{_slug(key)}", label),
+                                                   points=deque(maxlen=self.trail), label=label)
+                if k == live.k:
+                    continue  # no new tick since the last frame
+                live.k = k
+                live.quad.pose(x, theta)
+                if label != live.label and live.quad.label is not None:
+                    live.quad.label.text = label
+                    live.label = label
+                live.points.append(to_scene(np.asarray(x, float)))
+                if len(live.points) >= 2:
+                    seg = polyline_segments(np.array(live.points))
+                    if live.trail is None:
+                        live.trail = srv.scene.add_line_segments(f"/trail/{_slug(key)}", seg,
+                                                                 colors=theta_rgb(theta), thickness=0.015)
+                    else:
+                        live.trail.points = seg
+                        live.trail.colors = np.broadcast_to(np.array(theta_rgb(theta), np.uint8), seg.shape)
+            if self.replay is not None:
+                self.replay.advance(time.monotonic())
+        if len(snap) != getattr(self, "_shown_live", -1):
+            self._shown_live = len(snap)
+            self._status.content = f"**Live sessions:** {len(snap)}"
+
+    def live_position(self, session_key) -> np.ndarray | None:
+        """Scene position (3,) of a drawn live session, as the server holds it (for tests)."""
+        live = self._live.get(session_key)
+        return None if live is None else np.array(live.quad.root.position)
+
+
+def _slug(key) -> str:
+    return "".join(c if c.isalnum() else "_" for c in str(key))[:40]
+
+
+# -- standalone HTML export -----------------------------------------------------------------------
+def study_expert(store, study_id: int, plant: PlanarQuadrotor) -> ExpertModel:
+    """The study's stored expert model, or the shipped default when the study has none."""
+    row = store.get_study(study_id)
+    return ExpertModel.from_dict(plant, row["expert"]) if row.get("expert") else ExpertModel.default(plant)
+
+
+def trial_title(trial: dict) -> str:
+    return (f"participant {trial['participant_id']} \u00b7 trial {trial['idx']} (attempt {trial['attempt']})"
+            f" \u00b7 {trial['condition']}")
+
+
+def draw_trajectory(server: viser.ViserServer, name: str, frames, thickness: float = 0.02):
+    """The trial's path as segments coloured by the authority of each tick."""
+    seg = polyline_segments(frames.positions)
+    cols = np.array([theta_rgb(t) for t in frames.theta[:-1]], np.uint8)
+    cols = np.repeat(cols[:, None, :], 2, axis=1) if len(cols) else np.zeros((0, 2, 3), np.uint8)
+    return server.scene.add_line_segments(name, seg, colors=cols, thickness=thickness)
+
+
+def draw_expert(server: viser.ViserServer, name: str, xs_e: np.ndarray):
+    return server.scene.add_line_segments(name, polyline_segments(to_scene(xs_e)), colors=(20, 20, 20),
+                                          thickness=0.012)
+
+
+def export_replay_html(store, trial_id: int, path, *, fps: float = 15.0, dark_mode: bool = False) -> Path:
+    """Write a standalone HTML replay of a stored trial (animated quadrotor, path, expert).
+
+    Uses a private, short-lived viser server and its scene serializer; the file embeds
+    viser's client and plays offline in any browser. ``fps``: animation frames per second of
+    trial time (frames are sub-sampled from the 30 Hz ticks). Returns the path written.
+    """
+    if fps <= 0:
+        raise ValueError(f"fps must be positive, found {fps}")
+    trial = store.get_trial(trial_id)
+    frames = replay_frames(store.get_ticks(trial_id), trial["dt"])
+    plant = PlanarQuadrotor()
+    xs_e, _ = expert_reference(plant, study_expert(store, trial["study_id"], plant), np.array(trial["x0"]), trial["T"])
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        add_field(srv, plant.params, title=f"hsc replay: {trial_title(trial)}")
+        draw_trajectory(srv, "/replay/path", frames)
+        draw_expert(srv, "/replay/expert", xs_e)
+        quad = add_quad(srv, "/replay/quad", text=None)
+        quad.pose(frames.x[0], frames.theta[0])
+        ser = srv.get_scene_serializer()
+        step = max(1, int(round(1.0 / (fps * trial["dt"]))))
+        idx = list(range(0, len(frames), step))
+        if idx[-1] != len(frames) - 1:
+            idx.append(len(frames) - 1)
+        for a, b in zip(idx, idx[1:] + [None]):
+            quad.pose(frames.x[a], frames.theta[a])
+            ser.insert_sleep((b - a) * trial["dt"] if b is not None else 1.0)
+        html = ser.as_html(dark_mode=dark_mode)
+    finally:
+        srv.stop()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(html, encoding="utf-8")
+    return out
+
+
+__all__ = ["Monitor", "export_replay_html", "study_expert", "condition_rgb"]
