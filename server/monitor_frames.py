@@ -22,6 +22,7 @@ THETA_STOPS = ((0.0, (220, 40, 40)), (0.5, (240, 200, 20)), (1.0, (40, 90, 230))
 #: Fig. 6 colours, one per condition (distinct from the theta colours).
 CONDITION_COLOURS = {"manual": (120, 120, 120), "mda": (230, 120, 20), "hybrid": (30, 160, 80)}
 OTHER_CONDITION_COLOUR = (150, 60, 170)
+CONDITION_COLOUR_NAMES = {"manual": "grey", "mda": "orange", "hybrid": "green"}
 
 
 def to_scene(x: np.ndarray) -> np.ndarray:
@@ -67,6 +68,10 @@ def theta_rgb(theta: float | None) -> tuple[int, int, int]:
 
 def condition_rgb(condition: str) -> tuple[int, int, int]:
     return CONDITION_COLOURS.get(condition, OTHER_CONDITION_COLOUR)
+
+
+def condition_colour_name(condition: str) -> str:
+    return CONDITION_COLOUR_NAMES.get(condition, "purple")
 
 
 def polyline_segments(points: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ from core.plant import PlanarQuadrotor
 from core.trial import expert_reference
 
 from .monitor import draw_expert, draw_trajectory, study_expert, trial_title
-from .monitor_frames import ReplayFrames, condition_rgb, polyline_segments, replay_frames
+from .monitor_frames import ReplayFrames, condition_colour_name, condition_rgb, polyline_segments, replay_frames
 from .monitor_scene import add_quad
 
 log = logging.getLogger("hsc.monitor")
@@ -138,7 +138,7 @@ class ReplayPanel:
                 (frames.t, frames.theta),
                 (viser.uplot.Series(label="t (s)"),
                  viser.uplot.Series(label="\u03b8", stroke="#2860e0", width=2)),
-                title="human authority \u03b8(t)", scales={"y": viser.uplot.Scale(range=(0.0, 1.0))},
+                title="human authority \u03b8(t)", scales={"x": viser.uplot.Scale(time=False), "y": viser.uplot.Scale(range=(0.0, 1.0))},
                 aspect=2.0)
             self.slider.max = float(frames.t[-1])
             self.slider.step = float(trial["dt"])
@@ -237,7 +237,7 @@ class ReplayPanel:
                 self._fig6.append(self.server.scene.add_line_segments(
                     f"/fig6/{cond}", seg, colors=condition_rgb(cond), thickness=0.01))
                 n += len(segs)
-        legend = " \u00b7 ".join(f"{c}: rgb{condition_rgb(c)}" for c in by_cond)
+        legend = " \u00b7 ".join(f"{c}: {condition_colour_name(c)}" for c in by_cond)
         self.info.content = f"Fig. 6: {n} trial(s) of {condition}  \n{legend}"
         return n
 

@@ -14,7 +14,7 @@ from core.plant import PlantParams
 
 from .monitor_frames import PX_PER_UNIT, attitude_wxyz, polyline_segments, theta_rgb, to_scene
 
-BODY_DIMS = (0.5, 0.14, 0.07)  # scene units (50 x 7 px in the plane of motion)
+BODY_DIMS = (0.6, 0.16, 0.08)  # scene units (60 x 8 px in the plane of motion)
 ROTOR_DIMS = (0.16, 0.16, 0.035)
 ROTOR_COLOUR = (40, 40, 40)
 
@@ -33,12 +33,14 @@ def add_field(server: viser.ViserServer, params: PlantParams | None = None, titl
     s.add_box("/field/pad", color=(60, 60, 70), dimensions=(2 * half, 0.8, 0.03), position=(0.0, 0.0, z0 + 0.015))
     corners = np.array([[x0, 0, z0], [x1, 0, z0], [x1, 0, z1], [x0, 0, z1], [x0, 0, z0]], np.float32)
     s.add_line_segments("/field/bounds", polyline_segments(corners), colors=(90, 90, 90), thickness=0.02)
-    s.add_label("/field/title", title, position=(x0, 0.0, z1 + 0.25), anchor="bottom-left",
+    s.add_label("/field/title", title, position=(x0, 0.0, z1 + 0.7), anchor="bottom-left",
                 font_screen_scale=1.3)
     s.add_label("/field/legend", "colour = human authority \u03b8:  red 0 \u00b7 yellow 0.5 \u00b7 blue 1",
-                position=(x1, 0.0, z1 + 0.25), anchor="bottom-right")
-    server.initial_camera.position = (0.0, -8.0, (z0 + z1) / 2)
-    server.initial_camera.look_at = (0.0, 0.0, (z0 + z1) / 2)
+                position=(x0, 0.0, z1 + 0.2), anchor="bottom-left")
+    # Looking along +y at the field's centre, shifted right so the GUI panel does not hide it.
+    cx, cz = (x0 + x1) / 2 + 1.8, (z0 + z1) / 2
+    server.initial_camera.position = (cx, -9.5, cz + 0.6)
+    server.initial_camera.look_at = (cx, 0.0, cz)
     server.initial_camera.up = (0.0, 0.0, 1.0)
 
 
@@ -73,7 +75,7 @@ def add_quad(server: viser.ViserServer, name: str, text: str | None = None, opac
     body = s.add_box(f"{name}/tilt/body", color=rgb, dimensions=BODY_DIMS, opacity=opacity)
     for side in (-1, 1):
         s.add_box(f"{name}/tilt/rotor{'lr'[side > 0]}", color=ROTOR_COLOUR, dimensions=ROTOR_DIMS,
-                  position=(side * 0.25, 0.0, 0.055), opacity=opacity)
+                  position=(side * 0.3, 0.0, 0.06), opacity=opacity)
     label = None
     if text is not None:
         label = s.add_label(f"{name}/label", text, position=(0.0, 0.0, 0.3), anchor="bottom-center")

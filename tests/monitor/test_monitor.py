@@ -1,0 +1,130 @@
+"""The monitor's viser server: offline client, live scene moving, replay GUI, HTML export."""
+
+from __future__ import annotations
+
+import time
+
+import httpx
+import numpy as np
+import pytest
+
+from core.plant import PlanarQuadrotor
+from core.trial import expert_reference
+from server.monitor import export_replay_html, study_expert
+from server.monitor_frames import replay_frames
+
+from monitor_helpers import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, ROOT, require_chromium
+
+
+def test_serves_the_viser_client_offline(monitor):
+    assert monitor.url.startswith("http://127.0.0.1:")
+    r = httpx.get(monitor.url, timeout=10)
+    assert r.status_code == 200
+    assert "<html" in r.text.lower() and "viser" in r.text.lower()
+
+
+def test_publish_is_only_a_store(monitor):
+    monitor.publish("a", "P1", [0.0, 100.0, 0, 0, 0, 0], 1.0, 0)
+    monitor.publish("a", "P1", [10.0, 100.0, 0, 0, 0, 0], 0.5, 1)
+    assert monitor.live_keys() == ["a"]
+    assert monitor._latest["a"][3] == 1  # only the newest sample is kept
+    monitor.end("a")
+    assert monitor.live_keys() == []
+
+
+def test_live_quadrotor_moves_server_side(monitor):
+    key = "participant-7"
+    monitor.publish(key, "P7 trial 1/30 hybrid", [100.0, 600.0, 0, 0, 0.1, 0], 0.9, 0)
+    monitor.render_once()
+    p0 = monitor.live_position(key)
+    np.testing.assert_allclose(p0, [1.0, 0.0, 6.0])
+    monitor.publish(key, "P7 trial 1/30 hybrid", [80.0, 550.0, 0, 0, 0.0, 0], 0.2, 1)
+    monitor.render_once()
+    p1 = monitor.live_position(key)
+    np.testing.assert_allclose(p1, [0.8, 0.0, 5.5])
+    monitor.end(key)
+    monitor.render_once()
+    assert monitor.live_position(key) is None
+
+
+def test_replay_panel_loads_scrubs_and_plays(monitor, study_store):
+    store, study, trials = study_store
+    panel = monitor.replay
+    st = trials[-1]
+    frames = panel.load(st.trial["id"])
+    np.testing.assert_array_equal(frames.x, np.array(st.run.xs))
+    panel.seek(frames.t[len(frames) // 2])
+    i = len(frames) // 2
+    np.testing.assert_allclose(panel._quad.root.position, frames.positions[i], atol=1e-6)
+    assert panel.theta_out.value == pytest.approx(round(frames.theta[i], 3))
+    panel.toggle_play()
+    assert panel.playing
+    time.sleep(0.3)  # the render thread advances the replay clock
+    assert panel.time > frames.t[i]
+    panel.toggle_play()
+    assert not panel.playing
+    assert panel.show_condition(study["id"], "hybrid") == 1
+    assert panel.show_condition(study["id"], "all conditions") == len(trials)
+    panel.clear_condition()
+
+
+def test_expert_reference_comes_from_the_store(study_store):
+    store, study, trials = study_store
+    plant = PlanarQuadrotor()
+    e = study_expert(store, study["id"], plant)
+    np.testing.assert_allclose(e.w, study["expert"]["w"])
+    xs_e, _ = expert_reference(plant, e, np.array(trials[0].trial["x0"]), 300)
+    assert xs_e[0, 1] > 500 and xs_e[-1, 1] < xs_e[0, 1]
+
+
+def test_export_replay_html_writes_a_standalone_file(study_store, tmp_path):
+    store, _, trials = study_store
+    out = export_replay_html(store, trials[0].trial["id"], tmp_path / "replay.html")
+    html = out.read_text()
+    assert len(html) > 100_000  # the embedded client alone is ~800 kB
+    assert "__VISER_EMBED_DATA__" in html and html.lstrip().lower().startswith("<!doctype html")
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_chromium_sees_the_live_scene(monitor, study_store):
+    """A real client: the page loads without errors and the live quadrotor moves while it watches."""
+    require_chromium()
+    from playwright.sync_api import sync_playwright
+
+    store, _, trials = study_store
+    xs = np.array(trials[2].run.xs)
+    thetas = trials[2].run.thetas + [trials[2].run.thetas[-1]]
+    errors: list[str] = []
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(monitor.url)
+            page.wait_for_selector("canvas", timeout=20_000)
+            for _ in range(100):
+                if monitor.server.get_clients():
+                    break
+                time.sleep(0.05)
+            assert monitor.server.get_clients(), "the browser never connected to the viser server"
+            monitor.replay.load(trials[1].trial["id"])
+            monitor.replay.show_condition(trials[0].trial["study_id"], "all conditions")
+            positions = []
+            n = min(len(xs), 60)
+            for k in range(n):  # a running session at 30 Hz
+                monitor.publish("bot-1", "P1 \u00b7 trial 3/3 \u00b7 hybrid", xs[k].tolist(), thetas[k], k)
+                monitor.publish("bot-2", "P2 \u00b7 trial 1/3 \u00b7 manual",
+                                [-300.0 + 3 * k, 650.0 - 4 * k, 0, 0, 0.2, 0], 0.1, k)
+                time.sleep(1 / 30)
+                if k in (5, n - 1):
+                    positions.append(monitor.live_position("bot-1"))
+            assert positions[0] is not None and not np.allclose(positions[0], positions[1])
+            page.wait_for_timeout(1500)
+            # Headless Chromium renders WebGL in software; viser says so in a toast. Hide it.
+            page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
+            ARTIFACTS.mkdir(exist_ok=True)
+            page.screenshot(path=str(ARTIFACTS / "monitor.png"))
+        finally:
+            browser.close()
+    assert not errors, f"page errors: {errors}"
