@@ -1,0 +1,95 @@
+"""Acceptance 5: kill -9 of a real `hsc serve` mid-trial, restart on the same data folder."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import httpx
+import numpy as np
+import pytest
+from websockets.asyncio.client import connect
+
+from server.bot import play
+
+
+ADMIN = "crash-test-admin-token-42"
+
+
+def free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def serve(data, port) -> subprocess.Popen:
+    env = {**os.environ, "HSC_ADMIN_TOKEN": ADMIN}
+    proc = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--data", str(data)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    for _ in range(300):
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200:
+                return proc
+        except httpx.HTTPError:
+            time.sleep(0.05)
+    proc.kill()
+    raise RuntimeError("hsc serve did not start: " + (proc.stdout.read() if proc.stdout else ""))
+
+
+@pytest.mark.slow
+def test_kill_9_loses_no_completed_trial_and_at_most_a_second(tmp_path):
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    auth = {"Authorization": f"Bearer {ADMIN}"}
+    proc = serve(tmp_path, port)
+    try:
+        study = httpx.post(url + "/api/studies", headers=auth, json={"name": "crash", "protocol": {
+            "conditions": ["manual"], "trials_per_block": 2, "T": 90, "countdown": 0}}).json()
+        p = httpx.post(url + f"/api/studies/{study['id']}/participants", headers=auth).json()
+        streamed: list[int] = []
+
+        async def until_killed():
+            async with connect(f"ws://127.0.0.1:{port}/ws/participant/{p['token']}", compression=None) as ws:
+                async for raw in ws:
+                    m = json.loads(raw)
+                    if m["type"] == "trial":
+                        streamed.clear()
+                        await ws.send(json.dumps({"type": "ready"}))
+                    elif m["type"] == "state":
+                        streamed.append(m["k"])
+                        await ws.send(json.dumps({"type": "input", "u": [0, 0]}))
+                    elif m["type"] == "trial_end":
+                        completed.append(m["trial"])
+                    if len(completed) == 1 and len(streamed) == 60 and m["type"] == "state":
+                        os.kill(proc.pid, signal.SIGKILL)  # mid-trial 2, ~2 s in
+
+        completed: list[dict] = []
+        with pytest.raises(Exception):
+            asyncio.run(until_killed())
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    proc = serve(tmp_path, port)
+    try:
+        rows = httpx.get(url + f"/api/studies/{study['id']}/trials", headers=auth).json()
+        assert [(r["index"], r["status"]) for r in rows] == [(0, "completed"), (1, "interrupted")]
+        assert rows[0]["j_ratio"] == completed[0]["j_ratio"]
+        assert rows[1]["end_reason"] == "server restart"
+        ticks0 = httpx.get(url + f"/api/trials/{rows[0]['id']}/ticks", headers=auth).text.splitlines()
+        ticks1 = [json.loads(line)["k"] for line in
+                  httpx.get(url + f"/api/trials/{rows[1]['id']}/ticks", headers=auth).text.splitlines()]
+        assert len(ticks0) == 90
+        assert ticks1 == list(range(len(ticks1)))
+        assert len(streamed) - len(ticks1) <= 30, f"lost {len(streamed) - len(ticks1)} ticks (> 1 s)"
+        res = asyncio.run(play(url, p["token"], policy=lambda x: np.zeros(2)))
+        assert res.done and [(t.trial["index"], t.trial["attempt"]) for t in res.trials] == [(1, 2)]
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
