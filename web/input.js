@@ -11,9 +11,12 @@ export const DEFAULT_DEADZONE = 0.12;
 
 // Keyboard ramp: time (s) for a held key to take an axis from 0 to full deflection, and
 // for a released axis to return to 0. A ramp (not a step) lets a keyboard user make small
-// corrections and still land.
-const KEY_RISE_S = 0.35;
-const KEY_FALL_S = 0.2;
+// corrections by tapping (a 50 ms tap gives 0.25); a slow ramp adds lag that makes landing
+// harder. Checked offline with a crude keyboard pilot (keys pressed when clip(K x) exceeds
+// 0.3, 2-tick reaction delay, 40 seeded starts): 0.2 / 0.1 s landed 40 of 40, an earlier
+// 0.35 / 0.2 s only 9 of 40.
+const KEY_RISE_S = 0.2;
+const KEY_FALL_S = 0.1;
 
 const KEYS = {
   ArrowLeft: ["x", -1], KeyA: ["x", -1],

@@ -406,3 +406,57 @@ def test_unknown_token_is_refused_with_the_servers_reason(live_server, probe):
     # The page reported the server's error as a warning, nothing else.
     assert probe.problems and all("unknown_participant" in p for p in probe.problems), probe.problems
     probe.problems.clear()
+
+
+def test_keyboard_pilot_can_land(live_server, probe):
+    """The keyboard ramp is controllable: a crude pilot pressing arrow keys lands on the pad.
+
+    The pilot lives in the page (real KeyboardEvents into the page's input manager, so the
+    ramp, the per-frame send and the server's 30 Hz loop are all in the path): each frame
+    it holds the arrow keys whose direction matches clip(K x) where that exceeds 0.3, with
+    K the expert LQR gain and x the newest state message. Fixed study seed: fixed x0.
+    """
+    import numpy as np
+
+    from core.expert import ExpertModel
+    from core.plant import PlanarQuadrotor
+
+    K = ExpertModel.default(PlanarQuadrotor()).K
+    srv = live_server
+    seed = 7  # seeds 1-7 all landed in 154-161 steps when this test was written
+    study_seeded = srv.api.post("/api/studies", json={"name": f"web-keyboard-pilot-{seed}", "seed": seed,
+                                                      "protocol": {"conditions": ["manual"], "trials_per_block": 1,
+                                                                   "T": 300, "countdown": 0.0}}).json()
+    part = srv.enroll(study_seeded["id"])
+    page = probe.page
+    open_and_pass_press_step(probe, part["url"], "keyboard")
+    page.evaluate("""(K) => {
+        const keys = [['ArrowLeft', 'ArrowRight'], ['ArrowDown', 'ArrowUp']];
+        const held = new Set();
+        const set = (code, on) => {
+            if (on === held.has(code)) return;
+            on ? held.add(code) : held.delete(code);
+            window.dispatchEvent(new KeyboardEvent(on ? 'keydown' : 'keyup', {code, key: code}));
+        };
+        const step = () => {
+            const s = window.hsc.flow.lastState;
+            if (s && document.body.dataset.screen === 'running') {
+                for (let i = 0; i < 2; i++) {
+                    const u = Math.max(-1, Math.min(1, K[i].reduce((a, k, j) => a + k * s.x[j], 0)));
+                    set(keys[i][0], u < -0.3);
+                    set(keys[i][1], u > 0.3);
+                }
+            } else {
+                for (const c of [...held]) set(c, false);
+            }
+            requestAnimationFrame(step);
+        };
+        requestAnimationFrame(step);
+    }""", np.asarray(K).tolist())
+    page.keyboard.press("Enter")
+    run_until_feedback(probe, timeout=15)
+    trial = completed_trial(srv, study_seeded["id"], part["id"], 0)
+    print(f"keyboard pilot: landed={trial['landed']} crashed={trial['crashed']} steps={trial['steps']} "
+          f"j_ratio={trial['j_ratio']} x0={[round(v) for v in trial['x0'][:2]]}")
+    assert trial["landed"], trial["metrics"]
+    assert page.get_attribute(".big-result", "data-result") == "landed"
