@@ -30,7 +30,7 @@ const ALLOWED = {
   welcome: ["press", "done", "refused", "connecting", "welcome"],
   press: ["calibrate", "ready", "done", "refused", "connecting"],
   calibrate: ["ready", "done", "refused", "connecting"],
-  ready: ["countdown", "ready", "done", "refused", "connecting"],
+  ready: ["countdown", "ready", "feedback", "done", "refused", "connecting"],
   countdown: ["running", "feedback", "ready", "done", "refused", "connecting"],
   running: ["feedback", "ready", "done", "refused", "connecting"],
   feedback: ["countdown", "ready", "done", "refused", "connecting"],
@@ -39,6 +39,9 @@ const ALLOWED = {
 };
 
 const LOG_SIZE = 400;
+// The feedback screen ignores "continue" this long, so a button still pressed from the
+// flight (or mashed at touchdown) does not skip the feedback and start the next trial.
+export const FEEDBACK_GUARD_MS = 600;
 
 function el(tag, attrs = {}, ...children) {
   const node = document.createElement(tag);
@@ -102,6 +105,7 @@ export class Flow {
         break;
       case Screen.READY:
       case Screen.FEEDBACK:
+        if (this.$("panel-action").disabled) break; // feedback guard
         if (this.doneReceived) this.go(Screen.DONE);
         else if (this.trial) this.startTrial();
         break;
@@ -353,6 +357,8 @@ export class Flow {
     this.doc.body.dataset.screen = this.screen;
     panel.hidden = this.screen === Screen.RUNNING;
     action.hidden = true;
+    action.disabled = false;
+    clearTimeout(this._guardTimer);
     hint.textContent = "";
     body.replaceChildren();
     const pad = this.device === "gamepad";
@@ -432,6 +438,16 @@ export class Flow {
         if (this.showJRatio && Number.isFinite(r.j_ratio)) {
           body.append(el("p", { "data-j-ratio": String(r.j_ratio) }, `Cost ratio to the expert (J ratio): ${r.j_ratio.toFixed(2)} (lower is better)`));
         }
+        if (this.feedbackFor !== this.lastTrialEnd) {
+          // First render of this feedback: hold "continue" for a moment (see FEEDBACK_GUARD_MS).
+          this.feedbackFor = this.lastTrialEnd;
+          this.guardUntil = performance.now() + FEEDBACK_GUARD_MS;
+        }
+        const wait = this.guardUntil - performance.now();
+        if (wait > 0) {
+          action.disabled = true;
+          this._guardTimer = setTimeout(() => this.render(), wait + 5);
+        }
         if (this.doneReceived) {
           action.textContent = "Finish";
           action.hidden = false;
@@ -459,6 +475,8 @@ export class Flow {
       default:
         break;
     }
-    if (!action.hidden && !panel.hidden && this.doc.activeElement !== action) action.focus({ preventScroll: true });
+    if (!action.hidden && !action.disabled && !panel.hidden && this.doc.activeElement !== action) {
+      action.focus({ preventScroll: true });
+    }
   }
 }

@@ -41,6 +41,12 @@ def open_and_pass_press_step(probe, url: str, device: str) -> None:
     probe.wait_screen("ready")
 
 
+def continue_after_feedback(probe) -> None:
+    """Enter on the feedback screen, once its short guard against stray presses is over."""
+    probe.page.wait_for_selector("#panel-action:not([disabled])", state="visible", timeout=5000)
+    probe.page.keyboard.press("Enter")
+
+
 def run_until_feedback(probe, timeout: float = 20.0) -> None:
     probe.wait_screen("running", timeout=10)
     probe.wait_screen("feedback", timeout=timeout)
@@ -90,7 +96,10 @@ def test_gamepad_trial_stick_right_and_up_is_stored(live_server, probe):
 
     # One-trial protocol: the feedback offers "Finish", then the thank-you screen.
     assert page.get_attribute(".big-result", "data-result") in {"landed", "crashed", "other"}
+    # A press right at the end does not skip the feedback (guard), one after it continues.
     page.keyboard.press("Enter")
+    assert probe.screen() == "feedback"
+    continue_after_feedback(probe)
     probe.wait_screen("done")
     assert "Thank you" in page.inner_text("#panel")
     assert page.inner_text("#progress") == "All 1 trials complete"
@@ -197,7 +206,7 @@ def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
     assert "Trial 1 of 2" == page.inner_text("#progress")  # feedback still names trial 1
 
     # Trial 2: start it, reload mid-trial.
-    page.keyboard.press("Enter")
+    continue_after_feedback(probe)
     probe.wait_screen("running", timeout=10)
     page.wait_for_timeout(400)
     page.reload()
@@ -221,7 +230,7 @@ def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
     done = completed_trial(srv, study["id"], part["id"], 1)
     assert done["attempt"] == interrupted["attempt"] + 1
     assert srv.ticks(done["id"])[-1]["u_h"][0] == pytest.approx(-1.0)
-    page.keyboard.press("Enter")
+    continue_after_feedback(probe)
     probe.wait_screen("done")
     # No error frames except the transient refusal while the reloaded page's old socket closed.
     assert [m for m in probe.messages("error") if m["code"] != "already_connected"] == []
