@@ -71,6 +71,7 @@ class SharedClock:
 
     async def _run(self) -> None:
         k = 0
+        self.start = time.monotonic()
         sub = self.dt / self.slots
         while True:
             for j, group in enumerate(self._groups):

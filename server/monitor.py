@@ -35,8 +35,8 @@ from core.expert import ExpertModel
 from core.plant import PlanarQuadrotor
 from core.trial import expert_reference
 
-from .monitor_frames import condition_rgb, polyline_segments, replay_frames, theta_rgb, to_scene
-from .monitor_scene import Quad, add_field, add_quad
+from .monitor_frames import attitude_wxyz, condition_rgb, polyline_segments, replay_frames, theta_rgb, to_scene
+from .monitor_scene import add_field, add_quad, quad_mesh
 
 log = logging.getLogger("hsc.monitor")
 
@@ -46,11 +46,14 @@ TRAIL = 60  # positions kept per live session
 
 @dataclass
 class _Live:
-    quad: Quad
-    trail: viser.LineSegmentsHandle | None = None
-    points: deque = field(default_factory=lambda: deque(maxlen=TRAIL))
+    """Render-thread state of one live session."""
+
+    label: str
+    handle: viser.LabelHandle
+    x: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    theta: float | None = None
     k: int | None = None
-    label: str = ""
+    points: deque = field(default_factory=lambda: deque(maxlen=TRAIL))
 
 
 class Monitor:
@@ -85,7 +88,12 @@ class Monitor:
         self._lock = threading.Lock()
         self._latest: dict[object, tuple] = {}  # key -> (label, x, theta, k): written by publish()
         self._ended: set = set()
-        self._live: dict[object, _Live] = {}  # render thread only
+        self._live: dict[object, _Live] = {}  # render thread only (insertion order = instance order)
+        self._quads = None  # BatchedMeshHandle of all live quadrotors
+        self._trails = None
+        self._rgb = None
+        self._frame_no, self._serial, self._shown_live, self._dirty_slow = 0, 0, -1, False
+        self.slow_every = max(1, int(round(fps / 10)))
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.server: viser.ViserServer | None = None
@@ -181,48 +189,96 @@ class Monitor:
                 self._stop.wait(delay)
 
     def render_once(self) -> None:
-        """Draw one frame from the newest samples (called by the render thread; public for tests)."""
+        """Draw one frame from the newest samples (called by the render thread; public for tests).
+
+        All live quadrotors are one instanced mesh (positions, attitudes, colours: three
+        messages a frame however many sessions run) and all trails one line-segment node;
+        labels and trails follow every ``slow_every``-th frame (10 Hz) to keep the message rate low.
+        """
         with self._lock:
             snap, ended, self._ended = dict(self._latest), self._ended, set()
-        srv = self.server
+        srv, scene = self.server, self.server.scene
+        self._frame_no += 1
+        slow = self._frame_no % self.slow_every == 0
         with srv.atomic():
+            changed = bool(ended)
             for key in ended:
                 live = self._live.pop(key, None)
                 if live is not None:
-                    live.quad.remove()
-                    if live.trail is not None:
-                        live.trail.remove()
+                    live.handle.remove()
             for key, (label, x, theta, k) in snap.items():
                 live = self._live.get(key)
                 if live is None:
-                    live = self._live[key] = _Live(add_quad(srv, f"/live/s{len(self._live)}_{_slug(key)}", label),
-                                                   points=deque(maxlen=self.trail), label=label)
+                    live = self._live[key] = _Live(label, scene.add_label(
+                        f"/live/label_{self._serial}_{_slug(key)}", label, anchor="bottom-center"),
+                        points=deque(maxlen=self.trail))
+                    self._serial += 1
+                    changed = True
                 if k == live.k:
                     continue  # no new tick since the last frame
-                live.k = k
-                live.quad.pose(x, theta)
-                if label != live.label and live.quad.label is not None:
-                    live.quad.label.text = label
-                    live.label = label
-                live.points.append(to_scene(np.asarray(x, float)))
-                if len(live.points) >= 2:
-                    seg = polyline_segments(np.array(live.points))
-                    if live.trail is None:
-                        live.trail = srv.scene.add_line_segments(f"/trail/{_slug(key)}", seg,
-                                                                 colors=theta_rgb(theta), thickness=0.015)
-                    else:
-                        live.trail.points = seg
-                        live.trail.colors = np.broadcast_to(np.array(theta_rgb(theta), np.uint8), seg.shape)
+                live.k, live.x, live.theta = k, np.asarray(x, float), theta
+                live.points.append(to_scene(live.x))
+                if label != live.label:
+                    live.label = live.handle.text = label
+                changed = True
+            if changed:
+                self._draw_quads()
+            if slow and (changed or self._dirty_slow):
+                self._draw_labels_and_trails()
+            self._dirty_slow = False if slow else (self._dirty_slow or changed)
             if self.replay is not None:
                 self.replay.advance(time.monotonic())
-        if len(snap) != getattr(self, "_shown_live", -1):
+        if len(snap) != self._shown_live:
             self._shown_live = len(snap)
             self._status.content = f"**Live sessions:** {len(snap)}"
 
+    def _draw_quads(self) -> None:
+        lives = list(self._live.values())
+        if not lives:
+            if self._quads is not None:
+                self._quads.remove()
+                self._quads = None
+            return
+        pos = np.array([to_scene(v.x) for v in lives], np.float32)
+        wxyz = np.array([attitude_wxyz(v.x[4]) for v in lives], np.float32)
+        rgb = np.array([theta_rgb(v.theta) for v in lives], np.uint8)
+        if self._quads is None or len(self._quads.batched_positions) != len(lives):
+            if self._quads is not None:
+                self._quads.remove()
+            verts, faces = quad_mesh()
+            self._quads = self.server.scene.add_batched_meshes_simple(
+                "/live/quads", verts, faces, batched_wxyzs=wxyz, batched_positions=pos,
+                batched_colors=rgb, flat_shading=True, lod="off", cast_shadow=False)
+            self._rgb = rgb
+            return
+        self._quads.batched_positions = pos
+        self._quads.batched_wxyzs = wxyz
+        if not np.array_equal(rgb, self._rgb):
+            self._quads.batched_colors = rgb
+            self._rgb = rgb
+
+    def _draw_labels_and_trails(self) -> None:
+        segs, cols = [], []
+        for v in self._live.values():
+            p = to_scene(v.x)
+            v.handle.position = (p[0], p[1], p[2] + 0.3)
+            if len(v.points) >= 2:
+                s = polyline_segments(np.array(v.points))
+                segs.append(s)
+                cols.append(np.broadcast_to(np.array(theta_rgb(v.theta), np.uint8), s.shape))
+        if self._trails is not None:
+            self._trails.remove()
+            self._trails = None
+        if segs:
+            self._trails = self.server.scene.add_line_segments(
+                "/live/trails", np.concatenate(segs), colors=np.concatenate(cols), thickness=0.015)
+
     def live_position(self, session_key) -> np.ndarray | None:
-        """Scene position (3,) of a drawn live session, as the server holds it (for tests)."""
-        live = self._live.get(session_key)
-        return None if live is None else np.array(live.quad.root.position)
+        """Scene position (3,) of a drawn live session, as the server's scene holds it (for tests)."""
+        keys = list(self._live)
+        if session_key not in keys or self._quads is None:
+            return None
+        return np.array(self._quads.batched_positions[keys.index(session_key)], float)
 
 
 def _slug(key) -> str:

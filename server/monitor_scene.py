@@ -80,3 +80,24 @@ def add_quad(server: viser.ViserServer, name: str, text: str | None = None, opac
     if text is not None:
         label = s.add_label(f"{name}/label", text, position=(0.0, 0.0, 0.3), anchor="bottom-center")
     return Quad(root, tilt, body, label, rgb)
+
+
+def _box_mesh(dims, centre) -> tuple[np.ndarray, np.ndarray]:
+    hx, hy, hz = (d / 2 for d in dims)
+    v = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) + centre
+    # Corner index = 4 * (sx > 0) + 2 * (sy > 0) + (sz > 0); two outward triangles per face.
+    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    return v, f
+
+
+def quad_mesh() -> tuple[np.ndarray, np.ndarray]:
+    """One quadrotor (body and two rotors) as a single mesh, for instanced drawing."""
+    parts = [_box_mesh(BODY_DIMS, (0.0, 0.0, 0.0)), _box_mesh(ROTOR_DIMS, (-0.3, 0.0, 0.06)),
+             _box_mesh(ROTOR_DIMS, (0.3, 0.0, 0.06))]
+    verts, faces, n = [], [], 0
+    for v, f in parts:
+        verts.append(v)
+        faces.append(f + n)
+        n += len(v)
+    return np.concatenate(verts).astype(np.float32), np.concatenate(faces).astype(np.uint32)

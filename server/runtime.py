@@ -5,10 +5,12 @@ One :class:`Runtime` per app (held in ``app.state.runtime``); nothing module-glo
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import hmac
 import logging
 import secrets
+import sys
 from dataclasses import dataclass
 
 from core.expert import ExpertModel
@@ -124,6 +126,13 @@ class Runtime:
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self) -> None:
+        # Worker threads (trial preparation, summaries, the writer) hold the GIL in slices;
+        # a short switch interval keeps the tick loop's wake-ups within ~1 ms of the deadline.
+        sys.setswitchinterval(0.001)
+        # Start-up objects (numpy, FastAPI, pydantic models) never die: keep them out of the
+        # cyclic GC, whose full passes over them otherwise stall every session for ~100 ms.
+        gc.collect()
+        gc.freeze()
         self.writer.start()
 
     async def stop(self) -> None:

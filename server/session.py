@@ -108,6 +108,7 @@ class ParticipantSession:
         self.planned: plan.PlannedTrial | None = None
         self.trial_row: dict | None = None
         self.run: TrialRun | None = None
+        self.reference = None  # expert trajectory from the same x0 (J_ratio denominator)
         self.countdown_left = 0
         self.t_start = 0.0
         self.theta = None
@@ -211,17 +212,14 @@ class ParticipantSession:
 
     async def _announce(self, pt: plan.PlannedTrial, trials: list[dict] | None) -> None:
         """Create (or reuse a never-started) attempt of trial ``pt`` and send ``trial``."""
-        store, proto = self.rt.store, self.study.protocol
         attempts = [t for t in (trials or []) if t["idx"] == pt.index]
-        row = attempts[-1] if attempts and attempts[-1]["status"] == TrialStatus.CREATED.value else None
-        if row is None:
-            row = await asyncio.to_thread(store.create_trial, self.p["id"], pt.index, pt.block, pt.condition,
-                                          list(pt.x0), pt.seed, proto["T"], self.study.plant.dt)
+        reuse = attempts[-1] if attempts and attempts[-1]["status"] == TrialStatus.CREATED.value else None
+        # Off the loop: the DB insert, the arbiter and the expert reference (~2 ms of numpy).
+        row, run, ref = await asyncio.to_thread(self._prepare, pt, reuse)
         if self.state is SessionState.CLOSED:
             return
-        arbiter = plan.make_arbiter(pt.condition, self.study.plant, self.study.expert, proto)
-        self.planned, self.trial_row = pt, row
-        self.run = TrialRun(self.study.plant, arbiter, np.array(pt.x0), proto["T"])
+        proto = self.study.protocol
+        self.planned, self.trial_row, self.run, self.reference = pt, row, run, ref
         self.theta, self.stale_ticks = None, 0
         self.u_latest, self.u_at = ZERO, -math.inf  # no input carries over from the last trial
         self._to(SessionState.AWAITING_READY)
@@ -229,6 +227,15 @@ class ParticipantSession:
             "id": row["id"], "index": pt.index, "total": len(self.plan), "attempt": row["attempt"],
             "block": pt.block, "condition": pt.condition, "x0": list(pt.x0), "T": proto["T"],
             "dt": self.study.plant.dt, "countdown": proto["countdown"]}}))
+
+    def _prepare(self, pt: plan.PlannedTrial, reuse: dict | None):
+        st, proto = self.study, self.study.protocol
+        row = reuse or self.rt.store.create_trial(self.p["id"], pt.index, pt.block, pt.condition, list(pt.x0),
+                                                  pt.seed, proto["T"], st.plant.dt)
+        arbiter = plan.make_arbiter(pt.condition, st.plant, st.expert, proto)
+        x0 = np.array(pt.x0)
+        run = TrialRun(st.plant, arbiter, x0, proto["T"])
+        return row, run, expert_reference(st.plant, st.expert, x0, proto["T"])
 
     def _ready(self) -> None:
         if self.state is not SessionState.AWAITING_READY:
@@ -274,8 +281,8 @@ class ParticipantSession:
     async def _finish(self) -> None:
         """Trial over: metrics, commit (after all its ticks), trial_end, then the next trial."""
         run, row, pt = self.run, self.trial_row, self.planned
-        ref = expert_reference(self.study.plant, self.study.expert, run.x0, run.T)
-        metrics = _finite(run.summary(self.study.expert, ref).to_dict())
+        summary = await asyncio.to_thread(run.summary, self.study.expert, self.reference)
+        metrics = _finite(summary.to_dict())
         metrics["stale_ticks"] = self.stale_ticks
         try:
             await self.rt.writer.call(self.rt.store.transition_trial, row["id"], TrialStatus.COMPLETED,

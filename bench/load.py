@@ -1,0 +1,258 @@
+"""Load bench: K bot sessions against the full platform and against a bare 30 Hz echo loop.
+
+    .venv/bin/python bench/load.py --sessions 100 200 300 --duration 10
+
+One server process (pinned to CPU 0) and one client process (pinned to CPU 1) per run. For each
+K it prints: sessions held at 30 Hz (no k gap, client rate 29.5-30.5 Hz), p99 tick lateness
+(server-side, actual - deadline), dropped ticks (gaps in k seen by the clients), server CPU.
+The bare loop is the ceiling measured in the same run: one task per connection, absolute
+deadlines, a state-sized frame each tick, no arbiter, no storage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+ADMIN = "bench-admin-token-0123456789"
+DT = 0.033
+
+
+# -- bare echo server ----------------------------------------------------------------------------
+def echo_app():
+    from starlette.applications import Starlette
+    from starlette.responses import JSONResponse
+    from starlette.routing import Route, WebSocketRoute
+
+    lateness: list[float] = []
+
+    async def ws_endpoint(ws):
+        await ws.accept()
+        latest = [0.0, 0.0]
+
+        async def receive():
+            while True:
+                m = await ws.receive()
+                if m["type"] == "websocket.disconnect":
+                    return
+                latest[:] = json.loads(m["text"]).get("u", latest)
+
+        rx = asyncio.create_task(receive())
+        await ws.send_text(json.dumps({"type": "trial", "trial": {"index": 0}}))
+        start, k = time.monotonic(), 0
+        try:
+            while not rx.done():
+                deadline = start + k * DT
+                delay = deadline - time.monotonic()
+                if delay > 0:
+                    await asyncio.sleep(delay)
+                now = time.monotonic()
+                lateness.append(now - deadline)
+                await ws.send_text(json.dumps({"type": "state", "k": k, "t": now - start, "x": [0.1] * 6,
+                                               "u": latest, "u_h": latest, "u_a": [0, 0], "theta": 1.0,
+                                               "mode": 0, "stale": False}))
+                k += 1
+        except Exception:
+            pass
+        rx.cancel()
+
+    async def stats(request):
+        s = sorted(lateness)
+        lateness.clear()
+        return JSONResponse({"lateness": {"ticks": len(s), "p99": s[int(len(s) * 0.99)] if s else None}})
+
+    return Starlette(routes=[WebSocketRoute("/ws/participant/{token}", ws_endpoint), Route("/api/stats", stats)])
+
+
+def run_echo(port: int) -> None:
+    import gc
+
+    import uvicorn
+
+    gc.collect()
+    gc.freeze()  # as the platform does (server.runtime.Runtime.start)
+
+    uvicorn.run(echo_app(), host="127.0.0.1", port=port, ws_per_message_deflate=False, loop="uvloop",
+                log_level="warning")
+
+
+# -- client process ------------------------------------------------------------------------------
+async def client_main(url: str, tokens: list[str], duration: float, warmup: float) -> dict:
+    from websockets.asyncio.client import connect
+
+    t_measure = time.monotonic() + warmup
+    t_end = t_measure + duration
+    results = []
+
+    async def one(token: str):
+        arrivals, gaps, last_k = [], 0, None
+        try:
+            async with connect(f"{url}/ws/participant/{token}", compression=None, open_timeout=60) as ws:
+                async for raw in ws:
+                    now = time.monotonic()
+                    if now > t_end:
+                        break
+                    m = json.loads(raw)
+                    if m["type"] == "trial":
+                        last_k = None
+                        await ws.send('{"type":"ready"}')
+                    elif m["type"] == "state":
+                        if now >= t_measure:
+                            arrivals.append(now)
+                            if last_k is not None and m["k"] != last_k + 1:
+                                gaps += m["k"] - last_k - 1
+                        last_k = m["k"]
+                        await ws.send('{"type":"input","u":[0.0,0.0]}')
+        except Exception as exc:  # counted as not held
+            results.append({"ok": False, "error": repr(exc)})
+            return
+        rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]) if len(arrivals) > 10 else 0.0
+        results.append({"ok": True, "rate": rate, "gaps": gaps, "n": len(arrivals)})
+
+    await asyncio.gather(*(one(t) for t in tokens))
+    return {"sessions": results}
+
+
+def run_client(args) -> None:
+    import uvloop
+
+    tokens = json.loads(Path(args.tokens).read_text())
+    out = uvloop.run(client_main(args.client, tokens, args.duration, args.warmup))
+    print(json.dumps(out))
+
+
+# -- orchestration -------------------------------------------------------------------------------
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def wait_up(url: str) -> None:
+    import httpx
+
+    for _ in range(400):
+        try:
+            httpx.get(url + "/api/stats", timeout=1, headers={"Authorization": f"Bearer {ADMIN}"})
+            return
+        except httpx.HTTPError:
+            time.sleep(0.05)
+    raise RuntimeError(f"server at {url} did not start")
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -> dict:
+    import httpx
+
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    auth = {"Authorization": f"Bearer {ADMIN}"}
+    tmp = tempfile.mkdtemp(prefix="hsc-bench-")
+    env = {**os.environ, "HSC_ADMIN_TOKEN": ADMIN, "HSC_SCHEDULER": scheduler}
+    if kind == "platform":
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--platform-server", str(port), "--data", tmp,
+               "--scheduler", scheduler]
+    else:
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--echo-server", str(port)]
+    srv = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                           preexec_fn=lambda: os.sched_setaffinity(0, {0}))
+    try:
+        wait_up(url)
+        tokens = [f"echo-{i}" for i in range(k)]
+        if kind == "platform":
+            study = httpx.post(url + "/api/studies", headers=auth, timeout=30, json={
+                "name": "bench", "protocol": {"trials_per_block": 100, "T": 300, "countdown": 0}}).json()
+            with httpx.Client(base_url=url, headers=auth, timeout=30) as c:
+                tokens = [c.post(f"/api/studies/{study['id']}/participants").json()["token"] for _ in range(k)]
+        tok_file = Path(tmp) / "tokens.json"
+        tok_file.write_text(json.dumps(tokens))
+        cli = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--client", url.replace("http", "ws"),
+                                "--tokens", str(tok_file), "--duration", str(duration), "--warmup", str(warmup)],
+                               cwd=ROOT, stdout=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: os.sched_setaffinity(0, {1}))
+        time.sleep(warmup)
+        httpx.get(url + "/api/stats", headers=auth)  # reset the lateness window
+        c0, t0 = cpu_seconds(srv.pid), time.monotonic()
+        time.sleep(duration)
+        c1, t1 = cpu_seconds(srv.pid), time.monotonic()
+        stats = httpx.get(url + "/api/stats", headers=auth).json()
+        out, _ = cli.communicate(timeout=120)
+        sessions = json.loads(out.strip().splitlines()[-1])["sessions"]
+    finally:
+        srv.terminate()
+        try:
+            srv.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            srv.kill()
+    held = sum(1 for s in sessions if s["ok"] and s["gaps"] == 0 and 29.5 <= s["rate"] <= 30.5)
+    p99 = stats["lateness"]["p99"]
+    if os.environ.get("BENCH_VERBOSE"):
+        print(kind, scheduler, stats, file=sys.stderr)
+    return {"kind": kind, "k": k, "held": held, "p99_ms": None if p99 is None else p99 * 1e3,
+            "dropped": sum(s.get("gaps", 0) for s in sessions), "failed": sum(not s["ok"] for s in sessions),
+            "cpu": (c1 - c0) / (t1 - t0)}
+
+
+def run_platform(port: int, data: str, scheduler: str) -> None:
+    import uvicorn
+
+    from server.app import create_app
+    from server.cli import uvicorn_config
+    from server.runtime import Runtime
+    from server.settings import Settings
+
+    settings = Settings.build(port=port, data_dir=data, scheduler=scheduler, expert_demos=4)
+    rt = Runtime(settings)
+    uvicorn.Server(uvicorn_config(create_app(settings, rt), settings)).run()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sessions", type=int, nargs="+", default=[100, 200, 300])
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--warmup", type=float, default=3.0)
+    ap.add_argument("--scheduler", choices=["shared", "per-session", "both"], default="shared")
+    ap.add_argument("--echo-server", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--platform-server", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--data", help=argparse.SUPPRESS)
+    ap.add_argument("--client", help=argparse.SUPPRESS)
+    ap.add_argument("--tokens", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.echo_server:
+        return run_echo(args.echo_server)
+    if args.platform_server:
+        return run_platform(args.platform_server, args.data, args.scheduler)
+    if args.client:
+        return run_client(args)
+    schedulers = ["shared", "per-session"] if args.scheduler == "both" else [args.scheduler]
+    print(f"{'server':<22}{'K':>5}{'held@30Hz':>11}{'p99 late ms':>13}{'dropped':>9}{'failed':>8}{'server CPU':>12}")
+    for k in args.sessions:
+        rows = [run_one("bare-echo", k, args.duration, args.warmup, "shared")]
+        rows += [run_one("platform", k, args.duration, args.warmup, s) for s in schedulers]
+        for r, s in zip(rows, ["per-connection"] + schedulers):
+            name = "bare echo loop" if r["kind"] == "bare-echo" else f"platform ({s})"
+            p99 = "-" if r["p99_ms"] is None else f"{r['p99_ms']:.2f}"
+            print(f"{name:<22}{k:>5}{r['held']:>11}{p99:>13}{r['dropped']:>9}{r['failed']:>8}{r['cpu']:>11.0%}",
+                  flush=True)
+        bare = rows[0]["held"]
+        for r, s in zip(rows[1:], schedulers):
+            print(f"  platform ({s}) / bare ceiling at K={k}: {r['held'] / max(bare, 1):.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
