@@ -339,6 +339,15 @@ def test_reconnect_mid_trial_resumes_and_visibility_reaches_server(live_server, 
     page.evaluate("window.dispatchEvent(new Event('focus'))")
     page.wait_for_timeout(300)
     assert page.get_attribute("#hud", "data-stale") == "false"
+    # Tab hidden and shown again (headless Chromium never hides a tab: fake the property).
+    toggle = """(h) => {
+        Object.defineProperty(document, 'hidden', {configurable: true, get: () => h});
+        document.dispatchEvent(new Event('visibilitychange'));
+    }"""
+    page.evaluate(toggle, True)
+    page.wait_for_timeout(200)
+    page.evaluate(toggle, False)
+    page.wait_for_timeout(200)
 
     # Drop the connection mid-trial: the page shows it, reconnects with back-off, resumes.
     page.evaluate("window.hsc.transport.ws.close()")
@@ -354,7 +363,7 @@ def test_reconnect_mid_trial_resumes_and_visibility_reaches_server(live_server, 
     events = srv.app.state.runtime.store.list_events(part["id"])
     vis = [e["data"] for e in events if e["kind"] == "visibility"]
     vis = [v if isinstance(v, dict) else __import__("json").loads(v) for v in vis]
-    assert [v["hidden"] for v in vis][:2] == [True, False], vis
+    assert [v["hidden"] for v in vis][:4] == [True, False, True, False], vis
 
     probe.press_pad_button(0)
     run_until_feedback(probe)
