@@ -54,6 +54,7 @@ class _Live:
     theta: float | None = None
     k: int | None = None
     points: deque = field(default_factory=lambda: deque(maxlen=TRAIL))
+    label_at: np.ndarray | None = None
 
 
 class Monitor:
@@ -73,10 +74,14 @@ class Monitor:
         Render rate of the live scene.
     trail : int
         Positions in each live session's trail.
+    label_hz : float
+        Rate of the labels' and trails' updates (each label is one message per update; the
+        quadrotors themselves are drawn at ``fps``).
     """
 
     def __init__(self, store=None, host: str = "127.0.0.1", port: int = 0, *,
-                 public_host: str | None = None, fps: float = FPS, trail: int = TRAIL) -> None:
+                 public_host: str | None = None, fps: float = FPS, trail: int = TRAIL,
+                 label_hz: float = 5.0) -> None:
         if fps <= 0 or fps > 120:
             raise ValueError(f"fps must be in (0, 120], found {fps}")
         if trail < 2:
@@ -93,7 +98,7 @@ class Monitor:
         self._trails = None
         self._rgb = None
         self._frame_no, self._serial, self._shown_live, self._dirty_slow = 0, 0, -1, False
-        self.slow_every = max(1, int(round(fps / 10)))
+        self.slow_every = max(1, int(round(fps / label_hz)))
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.server: viser.ViserServer | None = None
@@ -193,7 +198,7 @@ class Monitor:
 
         All live quadrotors are one instanced mesh (positions, attitudes, colours: three
         messages a frame however many sessions run) and all trails one line-segment node;
-        labels and trails follow every ``slow_every``-th frame (10 Hz) to keep the message rate low.
+        labels and trails follow every ``slow_every``-th frame (``label_hz``) to keep the message rate low.
         """
         with self._lock:
             snap, ended, self._ended = dict(self._latest), self._ended, set()
@@ -261,7 +266,9 @@ class Monitor:
         segs, cols = [], []
         for v in self._live.values():
             p = to_scene(v.x)
-            v.handle.position = (p[0], p[1], p[2] + 0.3)
+            p[2] += 0.3
+            if v.label_at is None or abs(p[0] - v.label_at[0]) + abs(p[2] - v.label_at[2]) > 0.02:
+                v.handle.position = v.label_at = p  # skip sub-2 px moves: each update is a message
             if len(v.points) >= 2:
                 s = polyline_segments(np.array(v.points))
                 segs.append(s)

@@ -11,6 +11,7 @@ positive psi tilts the thrust toward -x (the plant's ``xddot = -g psi``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -38,6 +39,8 @@ def to_scene(x: np.ndarray) -> np.ndarray:
     ndarray, shape (3,) or (N, 3)
         ``(x / 100, 0, y / 100)``.
     """
+    if isinstance(x, (list, tuple)) or np.ndim(x) == 1:  # the render loop's common case, kept cheap
+        return np.array((x[0] / PX_PER_UNIT, 0.0, x[1] / PX_PER_UNIT))
     x = np.asarray(x, dtype=float)
     out = np.zeros(x.shape[:-1] + (3,))
     out[..., 0] = x[..., 0] / PX_PER_UNIT
@@ -54,11 +57,17 @@ def attitude_wxyz(psi: float) -> tuple[float, float, float, float]:
 def theta_rgb(theta: float | None) -> tuple[int, int, int]:
     """Authority colour: red (0) -> yellow (0.5) -> blue (1), linear in between.
 
-    ``None`` or NaN (no authority yet, e.g. during the countdown) is grey.
+    ``None`` or NaN (no authority yet, e.g. during the countdown) is grey. Theta is
+    quantised to steps of 1/200 (invisible) so that colours come from a small cache.
     """
     if theta is None or not np.isfinite(theta):
         return (160, 160, 160)
-    t = min(max(float(theta), 0.0), 1.0)
+    return _theta_rgb_q(int(round(min(max(float(theta), 0.0), 1.0) * 200)))
+
+
+@lru_cache(maxsize=256)
+def _theta_rgb_q(q: int) -> tuple[int, int, int]:
+    t = q / 200
     for (t0, c0), (t1, c1) in zip(THETA_STOPS, THETA_STOPS[1:]):
         if t <= t1:
             a = (t - t0) / (t1 - t0)
@@ -79,7 +88,9 @@ def polyline_segments(points: np.ndarray) -> np.ndarray:
     p = np.asarray(points, dtype=np.float32)
     if len(p) < 2:
         return np.zeros((0, 2, 3), np.float32)
-    return np.stack([p[:-1], p[1:]], axis=1)
+    seg = np.empty((len(p) - 1, 2, 3), np.float32)
+    seg[:, 0], seg[:, 1] = p[:-1], p[1:]
+    return seg
 
 
 @dataclass(frozen=True)
