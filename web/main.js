@@ -63,11 +63,12 @@ function start() {
   });
 
   window.addEventListener("keydown", (e) => {
-    if (e.isComposing || NOT_A_PRESS.has(e.key)) return;
+    // Auto-repeat of a held key is not a press (holding Enter must not skip screens).
+    if (e.isComposing || e.repeat || NOT_A_PRESS.has(e.key)) return;
     if (flow.screen === "press") {
       e.preventDefault();
       flow.anyPress("keyboard");
-    } else if ((e.key === "Enter" || e.key === " ") && !e.repeat) {
+    } else if (e.key === "Enter" || e.key === " ") {
       e.preventDefault(); // we advance here; stop the focused button from clicking too
       flow.advance();
     }
