@@ -37,7 +37,11 @@ def test_disconnect_then_reconnect_resumes_same_participant(live):
     p = live.enroll(study["id"])
     hello, first, ks = asyncio.run(play_some(live.ws, p["token"], 20))
     assert hello["participant"] == p["id"] and first["index"] == 0 and first["attempt"] == 1
-    res = asyncio.run(play(live.ws, p["token"], policy=hover))
+    for _ in range(50):  # until the server has noticed the drop (documented: retry on 4409)
+        res = asyncio.run(play(live.ws, p["token"], policy=hover))
+        if res.close_code != 4409:
+            break
+        time.sleep(0.1)
     assert res.hello["participant"] == p["id"] and res.hello["progress"] == {"done": 0, "total": 2}
     assert [(t.trial["index"], t.trial["attempt"]) for t in res.trials] == [(0, 2), (1, 1)]
     assert res.trials[0].trial["x0"] == first["x0"], "a re-run repeats the same x0"
