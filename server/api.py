@@ -148,6 +148,14 @@ def build_router() -> APIRouter:
     def sessions(request: Request) -> list[dict]:
         return [s.describe() for s in list(runtime(request).sessions.values())]
 
+    @r.get("/monitor", dependencies=admin, summary="URL of the viser 3D monitor (live sessions, replay)")
+    def monitor(request: Request) -> dict:
+        mon = runtime(request).monitor
+        if mon is None:
+            raise HTTPException(404, "the 3D monitor is off: start the server without --no-monitor "
+                                     "(hsc serve starts it by default)")
+        return mon.describe()
+
     @r.get("/stats", dependencies=admin, summary="Tick lateness since the last call, writer counters")
     def stats(request: Request) -> dict:
         rt = runtime(request)

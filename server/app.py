@@ -27,6 +27,10 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         rt.start()
+        if settings.monitor:
+            import asyncio
+
+            await asyncio.to_thread(rt.start_monitor)
         try:
             yield
         finally:

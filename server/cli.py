@@ -31,7 +31,8 @@ def serve(args: argparse.Namespace) -> int:
     from . import app as app_module
     from .runtime import Runtime
 
-    settings = Settings.build(host=args.host, port=args.port, data_dir=args.data, public_url=args.public_url)
+    settings = Settings.build(host=args.host, port=args.port, data_dir=args.data, public_url=args.public_url,
+                              monitor=args.monitor)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     rt = Runtime(settings)
     if rt.generated_token:
@@ -42,6 +43,8 @@ def serve(args: argparse.Namespace) -> int:
     print(f"participant link: {rt.participant_url(p['token'])}", flush=True)
     print(f"serving on http://{settings.host}:{settings.port} (API docs at /docs), data in {settings.data_dir}",
           flush=True)
+    if settings.monitor:
+        print("3D monitor: starts with the server; its URL is at GET /api/monitor (experimenter)", flush=True)
     uvicorn.Server(uvicorn_config(app_module.create_app(settings, rt), settings)).run()
     return 0
 
@@ -64,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--port", type=int, default=8000)
     s.add_argument("--data", default="data", help="data folder (SQLite database); default ./data")
     s.add_argument("--public-url", default=None, help="base URL in participant links (behind a proxy)")
+    s.add_argument("--no-monitor", dest="monitor", action="store_false",
+                   help="do not start the viser 3D monitor (on by default)")
     s.set_defaults(func=serve)
     b = sub.add_parser("bot", help="play a participant's protocol with a simulated human")
     b.add_argument("--url", required=True, help="http://host:port or ws://host:port")

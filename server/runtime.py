@@ -61,6 +61,7 @@ class Runtime:
         self.clock = SharedClock(dt) if settings.scheduler == "shared" else PerSessionClock(dt)
         self.lateness = LatenessStats()
         self.sessions: dict[str, object] = {}  # participant token -> live ParticipantSession
+        self.monitor = None  # server.monitor.Monitor while running, when settings.monitor
         self._studies: dict[int, StudyRuntime] = {}
 
     # -- auth ----------------------------------------------------------------------------------
@@ -135,7 +136,18 @@ class Runtime:
         gc.freeze()
         self.writer.start()
 
+    def start_monitor(self) -> None:
+        """Start the viser monitor on its own port and threads (blocks well under a second)."""
+        from .monitor import Monitor  # viser is imported only when the monitor is on
+
+        public = None if self.settings.monitor_host not in ("0.0.0.0", "::") else self.settings.host
+        self.monitor = Monitor(self.store, host=self.settings.monitor_host, public_host=public).start()
+        log.info("monitor at %s", self.monitor.url)
+
     async def stop(self) -> None:
+        if self.monitor is not None:
+            self.monitor.stop()
+            self.monitor = None
         for session in list(self.sessions.values()):
             await session.shutdown()
         await self.clock.stop()

@@ -163,6 +163,8 @@ class ParticipantSession:
 
     async def _close(self, sender: asyncio.Task) -> None:
         self.rt.clock.discard(self)
+        if self.rt.monitor is not None:
+            self.rt.monitor.end(self.p["id"])
         old = self.state
         if old is not SessionState.CLOSED:
             self._to(SessionState.CLOSED)
@@ -220,6 +222,7 @@ class ParticipantSession:
             return
         proto = self.study.protocol
         self.planned, self.trial_row, self.run, self.reference = pt, row, run, ref
+        self._monitor_label = f"P{self.p['id']} · trial {pt.index + 1}/{len(self.plan)} · {pt.condition}"
         self.theta, self.stale_ticks = None, 0
         self.u_latest, self.u_at = ZERO, -math.inf  # no input carries over from the last trial
         self._to(SessionState.AWAITING_READY)
@@ -269,6 +272,8 @@ class ParticipantSession:
         self.stale_ticks += stale
         xn = rec.x_next.tolist()
         uh, ua, u = rec.u_h.tolist(), rec.u_a.tolist(), rec.u.tolist()
+        if (mon := self.rt.monitor) is not None:  # O(1): stores the newest sample only
+            mon.publish(self.p["id"], self._monitor_label, xn, rec.theta, rec.k)
         self.rt.writer.tick((self.trial_row["id"], rec.k, t, late, *rec.x.tolist(), *xn, *uh, *ua, *u,
                              rec.theta, rec.mode, stale))
         self.outbox.put(dumps({"type": "state", "k": rec.k, "t": round(t, 5), "x": xn, "u": u, "u_h": uh,

@@ -43,6 +43,9 @@ class Settings:
     flush_interval: float = 0.25  # s between tick-batch commits (kill -9 loses at most this)
     # HTTP.
     cors_origins: tuple[str, ...] = ()  # closed by default
+    # viser 3D monitor (docs/monitor.md): its own port and thread; `hsc serve` turns it on.
+    monitor: bool = False
+    monitor_host: str = "127.0.0.1"  # viser has no authentication: keep it on loopback
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data_dir", Path(self.data_dir))
