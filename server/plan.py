@@ -1,11 +1,13 @@
 """Pure planning: protocols, condition orders, per-trial seeds and x0, arbiters, the expert.
 
-No I/O and no clock; the store and the session call these. The study-manager issue will
-replace :func:`assign_order` (counterbalancing) without touching the session.
+No I/O and no clock; the store and the session call these. The protocol is one
+representation, :class:`studies.protocol.Protocol` (stored as its ``to_dict()`` JSON);
+counterbalancing and trial sequences come from :mod:`studies.ordering`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,93 +16,72 @@ from core.arbiter import HybridSharedController, Manual, MaxwellsDemon
 from core.expert import ExpertModel
 from core.humans import simulated_expert
 from core.plant import PlanarQuadrotor
+from studies import ordering
+from studies.protocol import CONDITIONS, Protocol, coerce, load
 
-CONDITIONS = ("manual", "mda", "hybrid")
 ROLES = ("novice", "expert", "pilot")
-PROTOCOL_KEYS = {"conditions", "trials_per_block", "T", "countdown", "expert_trials", "mda_rule",
-                 "hybrid_preset", "order"}
-ORDERS = ("random-blocks",)
+derive_seed = ordering.derive_seed
+PRACTICE = ordering.PRACTICE
 
 
-def default_protocol(trials_per_block: int = 10, T: int = 300, countdown: float = 3.0) -> dict:
-    """The paper's study: three condition blocks of 10 trials, T = 300 steps."""
-    return {"conditions": list(CONDITIONS), "trials_per_block": trials_per_block, "T": T,
-            "countdown": countdown, "expert_trials": trials_per_block, "mda_rule": "half-plane",
-            "hybrid_preset": "default", "order": "random-blocks"}
+def default_protocol(trials_per_block: int | None = None, T: int | None = None,
+                     countdown: float | None = None, **overrides) -> dict:
+    """The paper's study (``studies/paper.toml``) with overrides, in its stored dict form."""
+    ov = {k: v for k, v in {"trials_per_condition": trials_per_block, "trial_steps": T,
+                            "countdown": countdown}.items() if v is not None}
+    return load().with_overrides({**ov, **overrides}).to_dict()
 
 
-def validate_protocol(protocol: dict) -> dict:
-    """A complete protocol (defaults filled in) or ValueError saying what is wrong."""
-    if not isinstance(protocol, dict):
-        raise ValueError(f"protocol must be a JSON object, found {type(protocol).__name__}")
-    unknown = sorted(set(protocol) - PROTOCOL_KEYS)
-    if unknown:
-        raise ValueError(f"unknown protocol key(s) {unknown}; known: {sorted(PROTOCOL_KEYS)}")
-    p = {**default_protocol(), **protocol}
-    conds = p["conditions"]
-    if not isinstance(conds, list) or not conds or any(c not in CONDITIONS for c in conds) or len(set(conds)) != len(conds):
-        raise ValueError(f"conditions must be a non-empty list of distinct names from {list(CONDITIONS)}, found {conds!r}")
-    for key in ("trials_per_block", "T", "expert_trials"):
-        if not isinstance(p[key], int) or isinstance(p[key], bool) or p[key] < 1:
-            raise ValueError(f"{key} must be a positive integer, found {p[key]!r}")
-    if not isinstance(p["countdown"], (int, float)) or not 0 <= p["countdown"] <= 30:
-        raise ValueError(f"countdown must be a number of seconds in [0, 30], found {p['countdown']!r}")
-    if p["mda_rule"] not in MaxwellsDemon.RULES:
-        raise ValueError(f"mda_rule must be one of {MaxwellsDemon.RULES}, found {p['mda_rule']!r}")
-    if p["order"] not in ORDERS:
-        raise ValueError(f"order must be one of {ORDERS}, found {p['order']!r}")
-    return p
+def validate_protocol(protocol: Mapping | None, base: str = "paper") -> dict:
+    """The shipped protocol ``base`` with ``protocol``'s overrides, validated, as a stored dict.
 
-
-def derive_seed(*parts: int) -> int:
-    """A 63-bit seed from integers, stable across runs and platforms."""
-    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(2, np.uint64)[0] >> np.uint64(1))
-
-
-def assign_order(protocol: dict, enrollment_index: int, study_seed: int) -> tuple[list[str], int]:
-    """The paper's ordering: the condition blocks in a seeded random order.
-
-    Returns ``(order, participant_seed)``; the seed also drives the participant's x0.
+    Raises :class:`studies.protocol.ProtocolError` (a ValueError) naming the bad key or value.
     """
-    seed = derive_seed(study_seed, enrollment_index)
-    rng = np.random.default_rng(seed)
-    conds = list(protocol["conditions"])
-    return [conds[i] for i in rng.permutation(len(conds))], seed
+    return load(base).with_overrides(protocol or {}).to_dict()
+
+
+def assign_order(protocol: Mapping | Protocol, enrollment_index: int, study_seed: int,
+                 counts: Mapping | None = None) -> tuple[list[str], int]:
+    """Condition order and participant seed (:func:`studies.ordering.assign_order`)."""
+    return ordering.assign_order(coerce(protocol), enrollment_index, study_seed, counts)
 
 
 @dataclass(frozen=True)
 class PlannedTrial:
     index: int  # 0-based over the whole protocol
-    block: int
+    block: int  # block position; -1 for practice
     condition: str
     seed: int
     x0: tuple[float, ...]
 
 
-def participant_plan(plant: PlanarQuadrotor, protocol: dict, participant: dict) -> list[PlannedTrial]:
+def participant_plan(plant: PlanarQuadrotor, protocol: Mapping | Protocol, participant: dict) -> list[PlannedTrial]:
     """Every trial of a participant: condition from the order, x0 from a per-trial seed."""
-    if participant["role"] == "expert":
-        blocks = [("manual", protocol["expert_trials"])]
-    else:
-        blocks = [(c, protocol["trials_per_block"]) for c in participant["condition_order"]]
-    plan, i = [], 0
-    for b, (cond, n) in enumerate(blocks):
-        for _ in range(n):
-            seed = derive_seed(participant["seed"], i)
-            x0 = plant.sample_initial_state(np.random.default_rng(seed))
-            plan.append(PlannedTrial(i, b, cond, seed, tuple(float(v) for v in x0)))
-            i += 1
+    proto = coerce(protocol)
+    slots = ordering.trial_sequence(proto, participant["condition_order"], participant["seed"],
+                                    role=participant["role"])
+    plan = []
+    for s in slots:
+        x0 = plant.sample_initial_state(np.random.default_rng(s.seed))
+        plan.append(PlannedTrial(s.index, s.block, s.condition, s.seed, tuple(float(v) for v in x0)))
     return plan
 
 
-def make_arbiter(condition: str, plant: PlanarQuadrotor, expert: ExpertModel, protocol: dict):
-    if condition == "manual":
+def make_arbiter(condition: str, plant: PlanarQuadrotor, expert: ExpertModel, protocol: Mapping | Protocol):
+    """The arbiter of ``condition`` with the protocol's parameters (practice: manual)."""
+    if condition in ("manual", PRACTICE):
         return Manual(plant)
+    proto = coerce(protocol)
     if condition == "mda":
-        return MaxwellsDemon(plant, expert, rule=protocol["mda_rule"])
+        return MaxwellsDemon(plant, expert, rule=proto.condition("mda").params.get("rule", "half-plane"))
     if condition == "hybrid":
-        return HybridSharedController(plant, expert, preset=protocol["hybrid_preset"])
+        return HybridSharedController(plant, expert, **_hybrid_kwargs(proto))
     raise ValueError(f"unknown condition {condition!r}; choose one of {CONDITIONS}")
+
+
+def _hybrid_kwargs(proto: Protocol) -> dict:
+    p = dict(proto.condition("hybrid").params)
+    return {"preset": p.pop("preset", "default"), **p}
 
 
 def expert_demonstrations(plant: PlanarQuadrotor, n: int, seed: int, T: int = 300):

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from core.expert import ExpertModel
 from core.plant import PlanarQuadrotor
+from studies import protocol as protocols
 
 from . import plan
 from .clock import LatenessStats, PerSessionClock, SharedClock
@@ -41,7 +42,7 @@ class StudyRuntime:
 
     id: int
     name: str
-    protocol: dict
+    protocol: protocols.Protocol
     plant: PlanarQuadrotor
     expert: ExpertModel
 
@@ -90,7 +91,8 @@ class Runtime:
             return found["id"]
         s = self.settings
         plant = PlanarQuadrotor()
-        protocol = plan.default_protocol(s.trials_per_block, s.trial_steps, s.countdown)
+        protocol = plan.default_protocol(s.trials_per_block, s.trial_steps, s.countdown,
+                                         expert_trials=s.trials_per_block)
         expert = plan.fit_default_expert(plant, s.expert_demos, s.expert_seed)
         study = self.store.create_study(DEFAULT_STUDY_NAME, protocol, seed=s.expert_seed,
                                         expert=expert, is_default=True)
@@ -104,12 +106,18 @@ class Runtime:
             row = self.store.get_study(study_id)
             plant = PlanarQuadrotor()
             expert = ExpertModel.from_dict(plant, row["expert"]) if row["expert"] else ExpertModel.default(plant)
-            rt = StudyRuntime(row["id"], row["name"], row["protocol"], plant, expert)
+            rt = StudyRuntime(row["id"], row["name"], protocols.coerce(row["protocol"]), plant, expert)
             self._studies[study_id] = rt
         return rt
 
-    def create_study(self, name: str, protocol: dict, seed: int | None = None, expert: dict | None = None) -> dict:
-        protocol = plan.validate_protocol(protocol)
+    def forget_study(self, study_id: int) -> None:
+        """Drop the cached study (after its expert model changed): new sessions reload it."""
+        self._studies.pop(study_id, None)
+
+    def create_study(self, name: str, protocol: dict, seed: int | None = None, expert: dict | None = None,
+                     base: str = protocols.DEFAULT_PROTOCOL) -> dict:
+        """A study from the shipped protocol ``base`` (or a .toml path) with ``protocol`` overrides."""
+        protocol = plan.validate_protocol(protocol, base)
         if expert is None:  # reuse the default study's fitted expert
             expert = self.store.get_study(self.default_study_id)["expert"]
         else:
@@ -121,6 +129,10 @@ class Runtime:
         if role not in plan.ROLES:
             raise ValueError(f"role must be one of {plan.ROLES}, found {role!r}")
         return self.store.enroll_participant(study_id, new_token(), plan.assign_order, role=role)
+
+    def withdraw(self, participant_id: int, reason: str | None = None) -> dict:
+        """Mark a participant withdrawn (abandoned): out of the balancing counts from now on."""
+        return self.store.withdraw_participant(participant_id, reason)
 
     def participant_url(self, token: str, base: str | None = None) -> str:
         return f"{(base or self.settings.base_url).rstrip('/')}/p/{token}"

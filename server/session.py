@@ -150,7 +150,9 @@ class ParticipantSession:
         trials = await asyncio.to_thread(self.rt.store.list_trials, participant_id=self.p["id"])
         self.completed = {t["idx"] for t in trials if t["status"] == TrialStatus.COMPLETED.value}
         self.outbox.put(dumps({"type": "hello", "protocol": PROTOCOL_VERSION, "participant": self.p["id"],
-                               "role": self.p["role"], "study": {"id": self.study.id, "name": self.study.name},
+                               "role": self.p["role"], "study": {"id": self.study.id, "name": self.study.name,
+                                         "show_j_ratio": self.study.protocol.feedback.show_j_ratio,
+                                         "show_outcome": self.study.protocol.feedback.show_outcome},
                                "order": self.p["condition_order"],
                                "progress": {"done": len(self.completed), "total": len(self.plan)}}))
         sender = asyncio.create_task(self._send_loop())
@@ -228,17 +230,18 @@ class ParticipantSession:
         self._to(SessionState.AWAITING_READY)
         self.outbox.put(dumps({"type": "trial", "trial": {
             "id": row["id"], "index": pt.index, "total": len(self.plan), "attempt": row["attempt"],
-            "block": pt.block, "condition": pt.condition, "x0": list(pt.x0), "T": proto["T"],
-            "dt": self.study.plant.dt, "countdown": proto["countdown"]}}))
+            "block": pt.block, "condition": pt.condition, "x0": list(pt.x0), "T": proto.trial_steps,
+            "dt": self.study.plant.dt, "countdown": proto.countdown,
+            "show_j_ratio": proto.feedback.show_j_ratio}}))
 
     def _prepare(self, pt: plan.PlannedTrial, reuse: dict | None):
         st, proto = self.study, self.study.protocol
         row = reuse or self.rt.store.create_trial(self.p["id"], pt.index, pt.block, pt.condition, list(pt.x0),
-                                                  pt.seed, proto["T"], st.plant.dt)
+                                                  pt.seed, proto.trial_steps, st.plant.dt)
         arbiter = plan.make_arbiter(pt.condition, st.plant, st.expert, proto)
         x0 = np.array(pt.x0)
-        run = TrialRun(st.plant, arbiter, x0, proto["T"])
-        return row, run, expert_reference(st.plant, st.expert, x0, proto["T"])
+        run = TrialRun(st.plant, arbiter, x0, proto.trial_steps)
+        return row, run, expert_reference(st.plant, st.expert, x0, proto.trial_steps)
 
     def _ready(self) -> None:
         if self.state is not SessionState.AWAITING_READY:
@@ -246,7 +249,7 @@ class ParticipantSession:
                                                  f"the session is {self.state.value}")
             return
         self._to(SessionState.COUNTDOWN)
-        self.countdown_left = int(round(self.study.protocol["countdown"] / self.study.plant.dt))
+        self.countdown_left = int(round(self.study.protocol.countdown / self.study.plant.dt))
         self._event("ready")
 
     def on_tick(self, deadline: float) -> None:

@@ -26,6 +26,7 @@ CREATE TABLE IF NOT EXISTS participants (
     id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id),
     token TEXT NOT NULL UNIQUE, role TEXT NOT NULL, enrollment_index INTEGER NOT NULL,
     condition_order TEXT NOT NULL, seed INTEGER NOT NULL, created_at REAL NOT NULL,
+    withdrawn_at REAL, withdrawn_reason TEXT,
     UNIQUE (study_id, role, enrollment_index));
 CREATE TABLE IF NOT EXISTS trials (
     id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL REFERENCES participants(id),
@@ -46,6 +47,9 @@ CREATE TABLE IF NOT EXISTS events (
     id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL, trial_id INTEGER,
     t_wall REAL NOT NULL, kind TEXT NOT NULL, data TEXT);
 CREATE INDEX IF NOT EXISTS events_by_participant ON events (participant_id, id);
+CREATE TABLE IF NOT EXISTS expert_models (
+    id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id), version INTEGER NOT NULL,
+    model TEXT NOT NULL, created_at REAL NOT NULL, UNIQUE (study_id, version));
 """
 
 TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", "x5",
@@ -54,8 +58,11 @@ TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", 
 INSERT_TICK = f"INSERT OR REPLACE INTO ticks ({', '.join(TICK_COLUMNS)}) VALUES ({', '.join('?' * len(TICK_COLUMNS))})"
 INSERT_EVENT = "INSERT INTO events (participant_id, trial_id, t_wall, kind, data) VALUES (?, ?, ?, ?, ?)"
 
-#: Function ``(protocol, enrollment_index, study_seed) -> (condition_order, participant_seed)``.
-OrderAssigner = Callable[[dict, int, int], tuple[list[str], int]]
+#: Function ``(protocol, enrollment_index, study_seed, counts) -> (condition_order, participant_seed)``;
+#: ``counts`` maps each block order (a tuple) to the number of active participants using it.
+OrderAssigner = Callable[[dict, int, int, dict], tuple[list[str], int]]
+#: Roles whose participants are counterbalanced (pilots and experts are kept out).
+BALANCED_ROLES = ("novice",)
 
 
 class NotFound(LookupError):
@@ -82,6 +89,15 @@ class Store:
         self._all: list[sqlite3.Connection] = []
         self._lock = threading.Lock()
         self.conn().executescript(SCHEMA)
+        self._migrate()
+
+    def _migrate(self) -> None:
+        """Columns added after the first release (databases created before them)."""
+        c = self.conn()
+        cols = {r[1] for r in c.execute("PRAGMA table_info(participants)")}
+        for col, decl in (("withdrawn_at", "REAL"), ("withdrawn_reason", "TEXT")):
+            if col not in cols:
+                c.execute(f"ALTER TABLE participants ADD COLUMN {col} {decl}")
 
     # -- connections -------------------------------------------------------------------
     def conn(self) -> sqlite3.Connection:
@@ -160,22 +176,78 @@ class Store:
 
     # -- participants --------------------------------------------------------------------
     def enroll_participant(self, study_id: int, token: str, assign: OrderAssigner,
-                           role: str = "novice") -> dict:
+                           role: str = "novice", now: float | None = None) -> dict:
         """Enroll with the next enrollment index of (study, role); the order is assigned by
-        ``assign`` inside the same transaction, so concurrent enrollments never share an index."""
+        ``assign`` inside the same BEGIN IMMEDIATE transaction (with the counts of the active
+        participants' orders), so concurrent enrollments never share an index or a count."""
         with self.tx(immediate=True) as c:
             study = _decode(c.execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone(), ("protocol",))
             if study is None:
                 raise NotFound(f"no study with id {study_id}")
             index = c.execute("SELECT COUNT(*) FROM participants WHERE study_id = ? AND role = ?",
                               (study_id, role)).fetchone()[0]
-            order, seed = assign(study["protocol"], index, study["seed"])
+            abandon_after = float(study["protocol"].get("abandon_after", 3600.0))
+            counts = self.active_order_counts(study_id, abandon_after, now, conn=c)
+            order, seed = assign(study["protocol"], index, study["seed"], counts)
             cur = c.execute(
                 "INSERT INTO participants (study_id, token, role, enrollment_index, condition_order, seed, created_at)"
                 " VALUES (?,?,?,?,?,?,?)",
                 (study_id, token, role, index, json.dumps(list(order)), int(seed), time.time()))
             pid = cur.lastrowid
         return self.get_participant(pid)
+
+    def active_order_counts(self, study_id: int, abandon_after: float, now: float | None = None,
+                            conn: sqlite3.Connection | None = None) -> dict[tuple[str, ...], int]:
+        """Block orders of the study's active (counterbalanced-role) participants.
+
+        Active = completed or in progress: not withdrawn, and not abandoned, where abandoned
+        means enrolled more than ``abandon_after`` s ago and never connected (no trial and no
+        connect event). Pilots and experts are never counted.
+        """
+        c = conn or self.conn()
+        cutoff = (time.time() if now is None else now) - abandon_after
+        rows = c.execute(
+            f"SELECT condition_order FROM participants p WHERE study_id = ? AND role IN "
+            f"({', '.join('?' * len(BALANCED_ROLES))}) AND withdrawn_at IS NULL AND NOT ("
+            "created_at < ? AND NOT EXISTS (SELECT 1 FROM trials t WHERE t.participant_id = p.id)"
+            " AND NOT EXISTS (SELECT 1 FROM events e WHERE e.participant_id = p.id AND e.kind = 'connect'))",
+            (study_id, *BALANCED_ROLES, cutoff)).fetchall()
+        counts: dict[tuple[str, ...], int] = {}
+        for (order,) in rows:
+            key = tuple(json.loads(order))
+            counts[key] = counts.get(key, 0) + 1
+        return counts
+
+    def withdraw_participant(self, participant_id: int, reason: str | None = None) -> dict:
+        """Mark a participant withdrawn (kept with all data; out of the balancing counts)."""
+        with self.tx() as c:
+            n = c.execute("UPDATE participants SET withdrawn_at = ?, withdrawn_reason = ? WHERE id = ?"
+                          " AND withdrawn_at IS NULL", (time.time(), reason, participant_id)).rowcount
+            if n != 1 and c.execute("SELECT 1 FROM participants WHERE id = ?", (participant_id,)).fetchone() is None:
+                raise NotFound(f"no participant with id {participant_id}")
+        return self.get_participant(participant_id)
+
+    # -- expert models -------------------------------------------------------------------
+    def add_expert_model(self, study_id: int, model: dict) -> dict:
+        """Store a new version of the study's expert model and attach it to the study."""
+        with self.tx(immediate=True) as c:
+            if c.execute("SELECT 1 FROM studies WHERE id = ?", (study_id,)).fetchone() is None:
+                raise NotFound(f"no study with id {study_id}")
+            version = 1 + c.execute("SELECT COALESCE(MAX(version), 0) FROM expert_models WHERE study_id = ?",
+                                    (study_id,)).fetchone()[0]
+            model = {**model, "version": version}
+            cur = c.execute("INSERT INTO expert_models (study_id, version, model, created_at) VALUES (?,?,?,?)",
+                            (study_id, version, json.dumps(model), time.time()))
+            c.execute("UPDATE studies SET expert = ? WHERE id = ?", (json.dumps(model), study_id))
+            mid = cur.lastrowid
+        row = self.conn().execute("SELECT * FROM expert_models WHERE id = ?", (mid,)).fetchone()
+        return _decode(row, ("model",))
+
+    def list_expert_models(self, study_id: int) -> list[dict]:
+        self.get_study(study_id)
+        rows = self.conn().execute("SELECT * FROM expert_models WHERE study_id = ? ORDER BY version",
+                                   (study_id,)).fetchall()
+        return [_decode(r, ("model",)) for r in rows]
 
     def get_participant(self, participant_id: int) -> dict:
         row = self.conn().execute("SELECT * FROM participants WHERE id = ?", (participant_id,)).fetchone()

@@ -1,0 +1,117 @@
+"""Counterbalancing and trial sequences: pure functions of (protocol, enrollment index, seed, counts).
+
+The database write is elsewhere (``server.store.Store.enroll_participant`` calls
+:func:`assign_order` inside its ``BEGIN IMMEDIATE`` transaction with the counts of the
+orders of the study's *active* participants). Reference: docs/studies.md.
+
+* ``blocked-random`` (the paper): the condition blocks in a seeded random order.
+* ``balanced``: all k! block orders; a new participant gets one of the least used orders
+  (ties broken by a seeded draw), so every k! consecutive active enrollments cover each
+  order once and 2 k! cover each exactly twice.
+* ``interleaved``: conditions alternate trial by trial in rounds; each round holds every
+  condition once in a seeded order, never repeating a condition across a round boundary.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from .protocol import Protocol
+
+PRACTICE = "practice"  # condition name of practice trials (manual control, block -1)
+X0_SAME_STREAM = 0x5A4E  # seed stream of the shared x0 set (same_x0_across_conditions)
+
+
+def derive_seed(*parts: int) -> int:
+    """A 63-bit seed from integers, stable across runs and platforms."""
+    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(2, np.uint64)[0] >> np.uint64(1))
+
+
+def block_orders(conditions) -> list[tuple[str, ...]]:
+    """Every order of the conditions (k! of them), in lexicographic order of positions."""
+    return list(itertools.permutations(tuple(conditions)))
+
+
+def participant_seed(study_seed: int, enrollment_index: int) -> int:
+    return derive_seed(study_seed, enrollment_index)
+
+
+def assign_order(protocol: Protocol, enrollment_index: int, study_seed: int,
+                 counts: Mapping[tuple[str, ...], int] | None = None) -> tuple[list[str], int]:
+    """The condition order of a new participant and their seed.
+
+    Parameters
+    ----------
+    counts
+        Number of active participants (completed or in progress; not pilots, not
+        withdrawn or abandoned) per block order. Only ``balanced`` uses it.
+    """
+    seed = participant_seed(study_seed, enrollment_index)
+    conds = list(protocol.condition_names)
+    rng = np.random.default_rng(derive_seed(study_seed, enrollment_index, 1))
+    if protocol.ordering == "balanced":
+        orders = block_orders(conds)
+        counts = counts or {}
+        low = min(counts.get(o, 0) for o in orders)
+        candidates = [o for o in orders if counts.get(o, 0) == low]
+        return list(candidates[int(rng.integers(len(candidates)))]), seed
+    return [conds[i] for i in rng.permutation(len(conds))], seed
+
+
+@dataclass(frozen=True)
+class Slot:
+    """One trial in a participant's sequence."""
+
+    index: int  # 0-based over the whole sequence (practice first)
+    block: int  # block position (-1: practice; interleaved: the round)
+    condition: str
+    rep: int  # repetition of this condition (0-based)
+    seed: int  # seeds the trial's x0
+
+
+def interleaved_sequence(order: list[str], rounds: int, seed: int) -> list[str]:
+    """``rounds`` rounds, each every condition once in a seeded order; the first round is
+    ``order``; no condition twice in a row across a round boundary (when k > 1)."""
+    rng = np.random.default_rng(derive_seed(seed, 2))
+    seq, prev = [], None
+    for r in range(rounds):
+        rnd = list(order) if r == 0 else [order[i] for i in rng.permutation(len(order))]
+        if len(rnd) > 1 and rnd[0] == prev:
+            rnd[0], rnd[-1] = rnd[-1], rnd[0]
+        seq += rnd
+        prev = rnd[-1]
+    return seq
+
+
+def trial_sequence(protocol: Protocol, order: list[str], seed: int, role: str = "novice") -> list[Slot]:
+    """Every trial of a participant, in the order they are run.
+
+    ``seed`` is the participant's seed. Each trial's x0 seed is derived from it and the
+    trial index, or - with ``same_x0_across_conditions`` - from the repetition number only,
+    so the same x0 set repeats in every condition.
+    """
+    slots: list[tuple[int, str, int]] = []
+    if role == "expert":
+        slots = [(0, "manual", j) for j in range(protocol.expert_trials)]
+    else:
+        slots += [(-1, PRACTICE, j) for j in range(protocol.practice_trials)]
+        n = protocol.trials_per_condition
+        if protocol.ordering == "interleaved":
+            reps: dict[str, int] = {}
+            for i, c in enumerate(interleaved_sequence(order, n, seed)):
+                slots.append((i // len(order), c, reps.get(c, 0)))
+                reps[c] = reps.get(c, 0) + 1
+        else:
+            slots += [(b, c, j) for b, c in enumerate(order) for j in range(n)]
+    out = []
+    for i, (block, cond, rep) in enumerate(slots):
+        if protocol.same_x0_across_conditions and cond != PRACTICE:
+            s = derive_seed(seed, X0_SAME_STREAM, rep)
+        else:
+            s = derive_seed(seed, i)
+        out.append(Slot(i, block, cond, rep, s))
+    return out

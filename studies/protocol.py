@@ -1,0 +1,290 @@
+"""A study protocol as data: a validated TOML file -> a frozen :class:`Protocol`.
+
+``load("paper")`` reads ``studies/paper.toml`` (the paper's study, the default);
+``load(path)`` any other file; ``Protocol.from_dict`` the stored JSON form
+(:meth:`Protocol.to_dict`) or a TOML document; :meth:`Protocol.with_overrides` applies the
+overrides of ``POST /api/studies``. Unknown keys (also in nested tables) and invalid values
+are errors naming them. Reference: docs/studies.md.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping
+
+from core.arbiter import HybridParams, MaxwellsDemon
+
+STUDIES_DIR = Path(__file__).resolve().parent
+CONDITIONS = ("manual", "mda", "hybrid")
+ORDERINGS = ("blocked-random", "balanced", "interleaved")
+DEFAULT_PROTOCOL = "paper"
+
+TOP_KEYS = ("name", "description", "conditions", "condition_params", "trials_per_condition",
+            "practice_trials", "trial_steps", "countdown", "feedback", "ordering",
+            "same_x0_across_conditions", "expert_trials", "abandon_after")
+FEEDBACK_KEYS = ("show_outcome", "show_j_ratio")
+#: Older spellings (server issue's dict protocol) accepted in overrides.
+ALIASES = {"trials_per_block": "trials_per_condition", "T": "trial_steps"}
+LEGACY_ORDERING = {"random-blocks": "blocked-random"}
+LEGACY_PARAMS = {"mda_rule": ("mda", "rule"), "hybrid_preset": ("hybrid", "preset")}
+
+
+class ProtocolError(ValueError):
+    """A protocol file or override that cannot be used; the message names the key."""
+
+
+@dataclass(frozen=True)
+class Feedback:
+    """What a participant sees after a trial."""
+
+    show_outcome: bool = True
+    show_j_ratio: bool = False
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A condition and its arbiter parameters (validated by constructing them)."""
+
+    name: str
+    params: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+
+    def hybrid_params(self) -> HybridParams:
+        p = dict(self.params)
+        return HybridParams.preset(p.pop("preset", "default"), **p)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    name: str
+    conditions: tuple[Condition, ...]
+    description: str = ""
+    trials_per_condition: int = 10
+    practice_trials: int = 0
+    trial_steps: int = 300
+    countdown: float = 3.0
+    feedback: Feedback = Feedback()
+    ordering: str = "blocked-random"
+    same_x0_across_conditions: bool = False
+    expert_trials: int = 10
+    abandon_after: float = 3600.0  # s enrolled without ever connecting -> abandoned
+
+    @property
+    def condition_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.conditions)
+
+    def condition(self, name: str) -> Condition:
+        for c in self.conditions:
+            if c.name == name:
+                return c
+        raise KeyError(f"condition {name!r} is not in this protocol; it has {list(self.condition_names)}")
+
+    def to_dict(self) -> dict:
+        """The stored JSON form (``conditions`` a list of names, parameters beside)."""
+        return {"name": self.name, "description": self.description,
+                "conditions": list(self.condition_names),
+                "condition_params": {c.name: dict(c.params) for c in self.conditions},
+                "trials_per_condition": self.trials_per_condition, "practice_trials": self.practice_trials,
+                "trial_steps": self.trial_steps, "countdown": self.countdown,
+                "feedback": {"show_outcome": self.feedback.show_outcome,
+                             "show_j_ratio": self.feedback.show_j_ratio},
+                "ordering": self.ordering, "same_x0_across_conditions": self.same_x0_across_conditions,
+                "expert_trials": self.expert_trials, "abandon_after": self.abandon_after}
+
+    @classmethod
+    def from_dict(cls, data: Mapping, source: str = "protocol") -> "Protocol":
+        return _parse(data, source)
+
+    def with_overrides(self, overrides: Mapping | None, source: str = "overrides") -> "Protocol":
+        """A new protocol: this one with ``overrides`` (same keys as the file; ``feedback``
+        merged key by key; ``conditions`` as a list of names keeps their parameters here)."""
+        if not overrides:
+            return self
+        if not isinstance(overrides, Mapping):
+            raise ProtocolError(f"{source}: must be an object of protocol keys, found {type(overrides).__name__}")
+        base = self.to_dict()
+        ov = _dealias(dict(overrides), source)
+        if "feedback" in ov:
+            fb = ov.pop("feedback")
+            if not isinstance(fb, Mapping):
+                raise ProtocolError(f"{source}: feedback must be a table, found {fb!r}")
+            base["feedback"] = {**base["feedback"], **fb}
+        if "condition_params" in ov:
+            cp = ov.pop("condition_params")
+            if not isinstance(cp, Mapping):
+                raise ProtocolError(f"{source}: condition_params must be a table, found {cp!r}")
+            base["condition_params"] = {**base["condition_params"], **cp}
+        if isinstance(ov.get("conditions"), Mapping):  # table form replaces parameters too
+            base.pop("condition_params")
+        base.update(ov)
+        if isinstance(base["conditions"], list) and "condition_params" in base:
+            keep = [c for c in base["conditions"] if isinstance(c, str)]
+            base["condition_params"] = {k: v for k, v in base["condition_params"].items() if k in keep}
+        return _parse(base, source)
+
+
+def _dealias(d: dict, source: str) -> dict:
+    for old, new in ALIASES.items():
+        if old in d:
+            if new in d:
+                raise ProtocolError(f"{source}: give either {old!r} or {new!r}, not both")
+            d[new] = d.pop(old)
+    if "order" in d and "ordering" not in d:  # stored by the server issue's dict protocol
+        d["ordering"] = d.pop("order")
+    if d.get("ordering") in LEGACY_ORDERING:
+        d["ordering"] = LEGACY_ORDERING[d["ordering"]]
+    for old, (cond, key) in LEGACY_PARAMS.items():
+        if old in d:
+            value = d.pop(old)
+            conds = d.get("conditions", CONDITIONS)
+            if isinstance(conds, (list, tuple)) and cond in conds:
+                cp = dict(d.get("condition_params") or {})
+                cp[cond] = {**cp.get(cond, {}), key: value}
+                d["condition_params"] = cp
+    return d
+
+
+def _unknown(d: Mapping, known, where: str) -> None:
+    bad = sorted(set(d) - set(known))
+    if bad:
+        raise ProtocolError(f"{where}: unknown key(s) {bad}; known keys: {sorted(known)}")
+
+
+def _int(d: Mapping, key: str, where: str, lo: int) -> int:
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        raise ProtocolError(f"{where}: {key} must be an integer >= {lo}, found {v!r}")
+    return v
+
+
+def _bool(d: Mapping, key: str, where: str) -> bool:
+    v = d[key]
+    if not isinstance(v, bool):
+        raise ProtocolError(f"{where}: {key} must be true or false, found {v!r}")
+    return v
+
+
+def _num(d: Mapping, key: str, where: str, lo: float, hi: float) -> float:
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+        raise ProtocolError(f"{where}: {key} must be a number in [{lo:g}, {hi:g}], found {v!r}")
+    return float(v)
+
+
+def _condition(name: str, params: Any, where: str) -> Condition:
+    w = f"{where}: [conditions.{name}]"
+    if name not in CONDITIONS:
+        raise ProtocolError(f"{where}: unknown condition {name!r}; choose from {list(CONDITIONS)}")
+    if not isinstance(params, Mapping):
+        raise ProtocolError(f"{w} must be a table of arbiter parameters, found {params!r}")
+    params = dict(params)
+    if name == "manual":
+        _unknown(params, (), w)
+    elif name == "mda":
+        _unknown(params, ("rule",), w)
+        params.setdefault("rule", "half-plane")
+        if params["rule"] not in MaxwellsDemon.RULES:
+            raise ProtocolError(f"{w}: rule must be one of {list(MaxwellsDemon.RULES)}, found {params['rule']!r}")
+    else:
+        params.setdefault("preset", "default")
+        if params["preset"] not in ("default", "paper"):
+            raise ProtocolError(f"{w}: preset must be 'default' or 'paper', found {params['preset']!r}")
+        if "modes" in params and isinstance(params["modes"], list):
+            params["modes"] = list(params["modes"])
+        try:
+            Condition(name, params).hybrid_params()
+        except (ValueError, TypeError) as exc:
+            raise ProtocolError(f"{w}: {exc}") from None
+    return Condition(name, MappingProxyType(params))
+
+
+def _conditions(raw: Any, params: Mapping, where: str) -> tuple[Condition, ...]:
+    if isinstance(raw, Mapping):
+        items = list(raw.items())
+    elif isinstance(raw, (list, tuple)):
+        if not all(isinstance(c, str) for c in raw):
+            raise ProtocolError(f"{where}: conditions must be names or tables, found {raw!r}")
+        items = [(c, params.get(c, {})) for c in raw]
+    else:
+        raise ProtocolError(f"{where}: conditions must be a table ([conditions.NAME]) or a list of names, "
+                            f"found {raw!r}")
+    if not items:
+        raise ProtocolError(f"{where}: conditions must name at least one of {list(CONDITIONS)}")
+    names = [n for n, _ in items]
+    if len(set(names)) != len(names):
+        raise ProtocolError(f"{where}: conditions must be distinct, found {names}")
+    extra = sorted(set(params) - set(names))
+    if extra:
+        raise ProtocolError(f"{where}: condition_params for condition(s) {extra} not in conditions {names}")
+    return tuple(_condition(n, p, where) for n, p in items)
+
+
+def _parse(data: Mapping, source: str) -> Protocol:
+    if not isinstance(data, Mapping):
+        raise ProtocolError(f"{source}: a protocol must be a table of keys, found {type(data).__name__}")
+    d = _dealias(dict(data), source)
+    _unknown(d, TOP_KEYS, source)
+    defaults = Protocol(name="", conditions=())
+    if "conditions" not in d:
+        raise ProtocolError(f"{source}: conditions missing; add [conditions.manual], [conditions.mda], ...")
+    name = d.get("name", source)
+    if not isinstance(name, str) or not name:
+        raise ProtocolError(f"{source}: name must be a non-empty string, found {name!r}")
+    desc = d.get("description", "")
+    if not isinstance(desc, str):
+        raise ProtocolError(f"{source}: description must be a string, found {desc!r}")
+    cparams = d.get("condition_params", {})
+    if not isinstance(cparams, Mapping):
+        raise ProtocolError(f"{source}: condition_params must be a table, found {cparams!r}")
+    conds = _conditions(d["conditions"], cparams, source)
+    full = {k: d.get(k, getattr(defaults, k)) for k in TOP_KEYS
+            if k not in ("name", "description", "conditions", "condition_params", "feedback")}
+    fb = d.get("feedback", {})
+    if not isinstance(fb, Mapping):
+        raise ProtocolError(f"{source}: feedback must be a table, found {fb!r}")
+    _unknown(fb, FEEDBACK_KEYS, f"{source}: [feedback]")
+    fbd = {k: fb.get(k, getattr(defaults.feedback, k)) for k in FEEDBACK_KEYS}
+    feedback = Feedback(**{k: _bool(fbd, k, f"{source}: [feedback]") for k in FEEDBACK_KEYS})
+    if full["ordering"] not in ORDERINGS:
+        raise ProtocolError(f"{source}: ordering must be one of {list(ORDERINGS)}, found {full['ordering']!r}")
+    return Protocol(
+        name=name, description=desc, conditions=conds,
+        trials_per_condition=_int(full, "trials_per_condition", source, 1),
+        practice_trials=_int(full, "practice_trials", source, 0),
+        trial_steps=_int(full, "trial_steps", source, 1),
+        countdown=_num(full, "countdown", source, 0.0, 30.0),
+        feedback=feedback, ordering=full["ordering"],
+        same_x0_across_conditions=_bool(full, "same_x0_across_conditions", source),
+        expert_trials=_int(full, "expert_trials", source, 1),
+        abandon_after=_num(full, "abandon_after", source, 0.0, 1e9),
+    )
+
+
+def available() -> list[str]:
+    """Names of the protocol files shipped in ``studies/``."""
+    return sorted(p.stem for p in STUDIES_DIR.glob("*.toml"))
+
+
+def load(name_or_path: str | Path = DEFAULT_PROTOCOL) -> Protocol:
+    """A shipped protocol by name (``"paper"``) or a TOML file by path."""
+    p = Path(name_or_path)
+    if p.suffix != ".toml":
+        if not isinstance(name_or_path, str) or "/" in name_or_path or name_or_path not in available():
+            raise ProtocolError(f"unknown protocol {str(name_or_path)!r}; shipped protocols: {available()} "
+                                "(or give the path of a .toml file)")
+        p = STUDIES_DIR / f"{name_or_path}.toml"
+    if not p.is_file():
+        raise ProtocolError(f"protocol file {p} not found")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ProtocolError(f"{p.name}: not valid TOML: {exc}") from None
+    return _parse(data, p.name)
+
+
+def coerce(protocol: "Protocol | Mapping") -> Protocol:
+    """A :class:`Protocol` from itself or its stored dict form."""
+    return protocol if isinstance(protocol, Protocol) else _parse(protocol, "stored protocol")

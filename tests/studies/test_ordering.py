@@ -1,0 +1,55 @@
+"""studies.ordering: pure counterbalancing and trial sequences."""
+
+from collections import Counter
+from itertools import permutations
+
+import numpy as np
+
+from core.plant import PlanarQuadrotor
+from server import plan
+from studies import ordering
+from studies.protocol import load
+
+
+def test_balanced_covers_all_six_orders_twice_in_twelve():
+    p = load().with_overrides({"ordering": "balanced"})
+    counts: Counter = Counter()
+    for i in range(12):
+        order, _ = ordering.assign_order(p, i, 123, counts)
+        counts[tuple(order)] += 1
+    assert set(counts) == set(permutations(("manual", "mda", "hybrid")))
+    assert set(counts.values()) == {2}
+
+
+def test_blocked_random_is_seeded_and_pure():
+    p = load()
+    a = [ordering.assign_order(p, i, 5)[0] for i in range(20)]
+    assert a == [ordering.assign_order(p, i, 5)[0] for i in range(20)]
+    assert len({tuple(o) for o in a}) > 1 and all(sorted(o) == sorted(p.condition_names) for o in a)
+
+
+def test_interleaved_alternates_and_balances():
+    p = load().with_overrides({"ordering": "interleaved", "trials_per_condition": 10})
+    order, seed = ordering.assign_order(p, 0, 9)
+    seq = [s.condition for s in ordering.trial_sequence(p, order, seed)]
+    assert Counter(seq) == {c: 10 for c in p.condition_names}
+    assert all(a != b for a, b in zip(seq, seq[1:]))  # never twice in a row
+    for r in range(10):  # each round holds every condition once
+        assert sorted(seq[3 * r:3 * r + 3]) == sorted(p.condition_names)
+
+
+def test_same_x0_across_conditions_and_practice():
+    plant = PlanarQuadrotor()
+    p = load().with_overrides({"same_x0_across_conditions": True, "trials_per_condition": 4,
+                               "practice_trials": 2})
+    part = {"condition_order": ["mda", "hybrid", "manual"], "seed": 77, "role": "novice"}
+    trials = plan.participant_plan(plant, p, part)
+    assert [t.condition for t in trials[:2]] == ["practice", "practice"] and trials[0].block == -1
+    by_cond = {c: [t.x0 for t in trials if t.condition == c] for c in p.condition_names}
+    assert by_cond["mda"] == by_cond["hybrid"] == by_cond["manual"]
+    assert len(set(by_cond["mda"])) == 4
+    other = plan.participant_plan(plant, p, {**part, "seed": 78})
+    assert [t.x0 for t in other if t.condition == "mda"] != by_cond["mda"]  # seeded per participant
+    off = plan.participant_plan(plant, p.with_overrides({"same_x0_across_conditions": False}), part)
+    assert len({t.x0 for t in off}) == len(off)
+    assert np.all(np.array([t.x0 for t in trials])[:, 1] > 0)

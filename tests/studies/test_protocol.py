@@ -1,0 +1,66 @@
+"""studies.protocol: the shipped paper.toml, unknown keys and invalid values named."""
+
+import pytest
+
+from core.arbiter import HybridParams
+from studies import protocol as P
+
+
+def test_paper_is_the_papers_study():
+    p = P.load("paper")
+    assert p.condition_names == ("manual", "mda", "hybrid")
+    assert (p.trials_per_condition, p.trial_steps, p.ordering) == (10, 300, "blocked-random")
+    assert p.condition("mda").params["rule"] == "half-plane"
+    assert p.condition("hybrid").hybrid_params() == HybridParams.preset("default")
+    assert P.Protocol.from_dict(p.to_dict()) == p  # stored form round-trips
+
+
+def write(tmp_path, text):
+    f = tmp_path / "x.toml"
+    f.write_text(text)
+    return f
+
+
+BASE = '[conditions.manual]\n[conditions.hybrid]\npreset = "paper"\n'
+
+
+@pytest.mark.parametrize("text, named", [
+    ('colour = "red"\n' + BASE, "colour"),
+    ('[feedback]\nshow_jratio = true\n' + BASE, "show_jratio"),
+    (BASE + 'gamma = 3\n', "gamma"),  # inside [conditions.hybrid]
+    ('[conditions.mda]\nrules = "per-axis"\n', "rules"),
+    ('[conditions.manual]\nrule = "x"\n', "rule"),
+    ('[conditions.joystick]\n', "joystick"),
+])
+def test_unknown_keys_are_named(tmp_path, text, named):
+    with pytest.raises(P.ProtocolError, match=named):
+        P.load(write(tmp_path, text))
+
+
+@pytest.mark.parametrize("text, named", [
+    ("trials_per_condition = 0\n" + BASE, "trials_per_condition"),
+    ("trial_steps = 2.5\n" + BASE, "trial_steps"),
+    ('ordering = "latin"\n' + BASE, "ordering"),
+    ("countdown = -1\n" + BASE, "countdown"),
+    ("same_x0_across_conditions = 1\n" + BASE, "same_x0_across_conditions"),
+    ("[feedback]\nshow_outcome = 'yes'\n" + BASE, "show_outcome"),
+    ('[conditions.mda]\nrule = "quarter-plane"\n', "rule"),
+    (BASE + "alpha = -2\n", "alpha"),
+    (BASE + 'estimator = "kalman"\n', "estimator"),
+    ('[conditions.hybrid]\npreset = "fast"\n', "preset"),
+    ("", "conditions"),
+])
+def test_invalid_values_are_named(tmp_path, text, named):
+    with pytest.raises(P.ProtocolError, match=named):
+        P.load(write(tmp_path, text))
+
+
+def test_overrides_and_legacy_spellings():
+    p = P.load().with_overrides({"ordering": "balanced", "trials_per_block": 2, "T": 60,
+                                 "conditions": ["hybrid", "manual"], "feedback": {"show_j_ratio": True}})
+    assert p.ordering == "balanced" and p.trials_per_condition == 2 and p.trial_steps == 60
+    assert p.condition_names == ("hybrid", "manual") and p.feedback == P.Feedback(True, True)
+    with pytest.raises(P.ProtocolError, match="bogus"):
+        P.load().with_overrides({"bogus": 1})
+    with pytest.raises(P.ProtocolError, match="unknown protocol 'nope'"):
+        P.load("nope")
