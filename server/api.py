@@ -13,6 +13,9 @@ from fastapi.responses import StreamingResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ConfigDict, Field
 
+from studies import protocol as protocols
+
+from .api_studies import add_study_routes
 from .runtime import Runtime
 from .settings import PROTOCOL_VERSION
 from .states import IllegalTransition
@@ -39,7 +42,10 @@ def require_admin(request: Request, cred: HTTPAuthorizationCredentials | None = 
 class StudyIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str = Field(min_length=1, max_length=200)
-    protocol: dict = Field(default_factory=dict, description="keys as in docs/protocol.md; defaults = the paper")
+    protocol: str | dict = Field(default="paper", description="a shipped protocol name (studies/NAME.toml, "
+                                 "default paper) or an object of overrides on the paper's protocol")
+    ordering: str | None = Field(default=None, description="blocked-random, balanced or interleaved")
+    overrides: dict | None = Field(default=None, description="protocol keys (docs/studies.md) to override")
     seed: int | None = Field(default=None, ge=0, lt=2**62)
     expert: dict | None = Field(default=None, description="ExpertModel.to_dict(); default: the shipped fit")
 
@@ -57,7 +63,8 @@ def _participant_out(rt: Runtime, p: dict, request: Request) -> dict:
     base = str(request.base_url).rstrip("/")
     return {"id": p["id"], "study_id": p["study_id"], "token": p["token"], "role": p["role"],
             "enrollment_index": p["enrollment_index"], "order": p["condition_order"], "seed": p["seed"],
-            "url": rt.participant_url(p["token"], rt.settings.public_url or base), "created_at": p["created_at"]}
+            "url": rt.participant_url(p["token"], rt.settings.public_url or base), "created_at": p["created_at"],
+            "withdrawn_at": p.get("withdrawn_at")}
 
 
 def _trial_out(t: dict) -> dict:
@@ -88,7 +95,13 @@ def build_router() -> APIRouter:
     @r.post("/studies", dependencies=admin, status_code=201)
     def create_study(body: StudyIn, request: Request) -> dict:
         try:
-            s = runtime(request).create_study(body.name, body.protocol, body.seed, body.expert)
+            base = body.protocol if isinstance(body.protocol, str) else "paper"
+            if base not in protocols.available():
+                raise ValueError(f"unknown protocol {base!r}; shipped protocols: {protocols.available()}")
+            overrides = {**({} if isinstance(body.protocol, str) else body.protocol), **(body.overrides or {})}
+            if body.ordering is not None:
+                overrides["ordering"] = body.ordering
+            s = runtime(request).create_study(body.name, overrides, body.seed, body.expert, base=base)
         except (ValueError, KeyError) as exc:
             raise HTTPException(422, str(exc)) from None
         return {k: s[k] for k in ("id", "name", "protocol", "seed", "is_default", "created_at")}
@@ -162,6 +175,7 @@ def build_router() -> APIRouter:
         return {"lateness": rt.lateness.take(), "sessions": len(rt.sessions),
                 "rows_written": rt.writer.rows_written, "commits": rt.writer.commits}
 
+    add_study_routes(r, admin)
     return r
 
 

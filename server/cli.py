@@ -78,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--learning", type=float, default=0.0, help="skill gap closed per trial, [0, 1)")
     b.add_argument("--trials", type=int, default=None, help="stop after this many trials")
     b.set_defaults(func=bot)
+    from studies.cli import add_study_commands  # simulate, export, analyze
+
+    add_study_commands(sub)
     args = ap.parse_args(argv)
     try:
         return args.func(args)

@@ -149,8 +149,64 @@ def condition_summary(table: pd.DataFrame) -> dict:
     return out
 
 
+def versus(table: pd.DataFrame, a: str, b: str, alpha: float = 0.001) -> dict:
+    """Is J_ratio lower under ``a`` than under ``b``? Both levels of evidence, side by side.
+
+    * ``trial_level``: scipy's one-way ANOVA over the trials of the two conditions (the
+      paper's unit of analysis; with two groups F = t^2 of the pooled t-test);
+    * ``participant_level``: the Holm-corrected paired t-test of per-participant means
+      (from :func:`pairwise`; few degrees of freedom with few participants).
+
+    ``significant_at`` lists which of the two reach ``p < alpha``.
+    """
+    t = completed(table)
+    ga, gb = (t[t.condition == c]["j_ratio"].to_numpy() for c in (a, b))
+    out: dict = {"a": a, "b": b, "alpha": alpha}
+    if len(ga) < 2 or len(gb) < 2:
+        return {**out, "error": f"need two completed trials under both {a} and {b}"}
+    res = stats.f_oneway(ga, gb)
+    out["mean_a"], out["mean_b"] = float(ga.mean()), float(gb.mean())
+    out["lower"] = bool(ga.mean() < gb.mean())
+    out["trial_level"] = {"test": "one-way ANOVA over trials (scipy.stats.f_oneway)",
+                          "F": _finite(res.statistic), "p": _finite(res.pvalue),
+                          "df_between": 1, "df_within": int(len(ga) + len(gb) - 2)}
+    pair = next((r for r in pairwise(table) if {r["a"], r["b"]} == {a, b}), None)
+    if pair is not None:
+        out["participant_level"] = {"test": "paired t-test of participant means, Holm-corrected (pingouin)",
+                                    "T": pair["T"], "dof": pair["dof"], "p": pair["p"],
+                                    "p_holm": pair["p_holm"], "hedges_g": pair["hedges_g"]}
+    sig = []
+    if out["trial_level"]["p"] is not None and out["trial_level"]["p"] < alpha:
+        sig.append("trial_level")
+    if pair is not None and pair["p_holm"] is not None and pair["p_holm"] < alpha:
+        sig.append("participant_level")
+    out["significant_at"] = sig
+    return out
+
+
+def findings(table: pd.DataFrame) -> dict:
+    """The paper's qualitative claims, each with the test that carries it."""
+    conds = set(completed(table)["condition"])
+    out = {}
+    if {"hybrid", "manual"} <= conds:
+        out["hybrid_vs_manual"] = versus(table, "hybrid", "manual")
+    if {"mda", "manual"} <= conds:
+        out["mda_vs_manual"] = versus(table, "mda", "manual")
+    if {"hybrid", "mda"} <= conds:
+        out["hybrid_vs_mda"] = versus(table, "hybrid", "mda")
+    avs = authority_vs_skill(table)
+    if "spearman_rho" in avs:
+        out["more_skill_more_authority"] = {
+            "spearman_rho": avs["spearman_rho"], "p": avs["p"],
+            "holds": bool(avs["spearman_rho"] is not None and avs["spearman_rho"] < 0),
+            "meaning": "rho between manual J_ratio and hybrid theta_avg; negative = better manual "
+                       "performers (lower J_ratio) get more authority"}
+    return out
+
+
 def analyze(table: pd.DataFrame) -> dict:
     """Every analysis above, as one JSON-ready dict."""
     return {"conditions": condition_summary(table), "one_way_anova": one_way_anova(table),
             "rm_anova": rm_anova(table), "pairwise": pairwise(table),
-            "authority_vs_skill": authority_vs_skill(table), "order_effect": order_effect(table)}
+            "authority_vs_skill": authority_vs_skill(table), "order_effect": order_effect(table),
+            "findings": findings(table)}

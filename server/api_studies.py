@@ -1,0 +1,103 @@
+"""Study-manager routes (Bearer token): protocols, withdrawal, export, analysis, figures, expert fit.
+
+Registered on the same ``/api`` router by :func:`server.api.build_router` (so the auth test
+that enumerates the OpenAPI schema covers them).
+"""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.responses import Response, StreamingResponse
+from pydantic import BaseModel, ConfigDict, Field
+
+from studies import expert_phase, results
+from studies import protocol as protocols
+
+from .store import NotFound
+
+MEDIA = {"csv": "text/csv; charset=utf-8", "json": "application/json"}
+IMAGE = {"png": "image/png", "svg": "image/svg+xml"}
+
+
+class WithdrawIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    reason: str | None = Field(default=None, max_length=500)
+
+
+class FitIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    method: str = Field(default="inverse-lqr", description="inverse-lqr (robust) or kkt (the paper)")
+
+
+def _rt(request: Request):
+    return request.app.state.runtime
+
+
+def _study_or_404(rt, study_id: int) -> dict:
+    try:
+        return rt.store.get_study(study_id)
+    except NotFound as exc:
+        raise HTTPException(404, str(exc)) from None
+
+
+def add_study_routes(r: APIRouter, admin: list) -> None:
+    @r.get("/protocols", dependencies=admin, summary="Shipped protocol files (studies/*.toml)")
+    def list_protocols() -> list[dict]:
+        return [protocols.load(n).to_dict() for n in protocols.available()]
+
+    @r.post("/participants/{participant_id}/withdraw", dependencies=admin,
+            summary="Mark a participant withdrawn: data kept, out of the balancing counts")
+    def withdraw(participant_id: int, request: Request, body: WithdrawIn | None = None) -> dict:
+        try:
+            p = _rt(request).withdraw(participant_id, (body or WithdrawIn()).reason)
+        except NotFound as exc:
+            raise HTTPException(404, str(exc)) from None
+        return {"id": p["id"], "withdrawn_at": p["withdrawn_at"], "withdrawn_reason": p["withdrawn_reason"]}
+
+    @r.get("/studies/{study_id}/export", dependencies=admin,
+           summary="The trial table (or per-tick samples with ticks=1), streamed as CSV or JSON")
+    def export(study_id: int, request: Request, format: str = Query("csv", pattern="^(csv|json)$"),
+               ticks: bool = False) -> StreamingResponse:
+        rt = _rt(request)
+        study = _study_or_404(rt, study_id)
+        chunks = results.export(rt.store, study_id, format, ticks)
+        fname = f"study{study_id}-{study['name']}-{'ticks' if ticks else 'trials'}.{format}"
+        return StreamingResponse(chunks, media_type=MEDIA[format],
+                                 headers={"Content-Disposition": f'attachment; filename="{fname}"'})
+
+    @r.get("/studies/{study_id}/analysis", dependencies=admin,
+           summary="one-way and repeated-measures ANOVA, pairwise tests, authority vs skill, order effect")
+    def analysis(study_id: int, request: Request) -> dict:
+        rt = _rt(request)
+        _study_or_404(rt, study_id)
+        return results.analyze_study(rt.store, study_id)
+
+    @r.get("/studies/{study_id}/figures/{name}.{fmt}", dependencies=admin,
+           summary="The paper's Fig. 5 or Fig. 6 (name fig5|fig6, fmt png|svg)")
+    def figure(study_id: int, name: str, fmt: str, request: Request) -> Response:
+        rt = _rt(request)
+        _study_or_404(rt, study_id)
+        if fmt not in IMAGE or name not in ("fig5", "fig6"):
+            raise HTTPException(404, f"unknown figure {name}.{fmt}; use fig5 or fig6 with png or svg")
+        if not rt.store.list_trials(study_id=study_id):
+            raise HTTPException(409, "the study has no trials yet: nothing to plot")
+        return Response(results.figure(rt.store, study_id, name, fmt), media_type=IMAGE[fmt])
+
+    @r.post("/studies/{study_id}/expert/fit", dependencies=admin, status_code=201,
+            summary="Fit the expert model from the study's completed expert trials; attach it (new version)")
+    def fit(study_id: int, request: Request, body: FitIn | None = None) -> dict:
+        rt = _rt(request)
+        _study_or_404(rt, study_id)
+        try:
+            row = expert_phase.fit_expert(rt.store, study_id, (body or FitIn()).method)
+        except ValueError as exc:
+            raise HTTPException(422, str(exc)) from None
+        rt.forget_study(study_id)  # sessions created from now on load the new model
+        return row
+
+    @r.get("/studies/{study_id}/expert", dependencies=admin,
+           summary="The study's current expert model and every fitted version")
+    def expert(study_id: int, request: Request) -> dict:
+        rt = _rt(request)
+        study = _study_or_404(rt, study_id)
+        return {"current": study["expert"], "versions": rt.store.list_expert_models(study_id)}

@@ -1,0 +1,135 @@
+"""``hsc simulate``, ``hsc export`` and ``hsc analyze`` (registered by ``server.cli``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _store(data: str, must_exist: bool = True):
+    from server.store import Store
+
+    path = Path(data) / "hsc.sqlite3"  # = Settings.db_path
+    if must_exist and not path.is_file():
+        raise ValueError(f"no study data in {data!r} ({path} is missing); run `hsc simulate --data {data}` "
+                         "or `hsc serve --data ...` first")
+    return Store(path)
+
+
+def _pick_study(store, study: int | None) -> int:
+    """The given study, else the most recently created one that has completed trials."""
+    if study is not None:
+        store.get_study(study)
+        return study
+    row = store.conn().execute(
+        "SELECT s.id FROM studies s WHERE EXISTS (SELECT 1 FROM trials t WHERE t.study_id = s.id"
+        " AND t.status = 'completed') ORDER BY s.id DESC LIMIT 1").fetchone()
+    if row is None:
+        raise ValueError("no study with completed trials in this data folder; give --study ID")
+    return int(row[0])
+
+
+def simulate(args: argparse.Namespace) -> int:
+    from .protocol import load
+    from .simulate import simulate_study, text_progress
+
+    protocol = load(args.protocol)
+    if args.trials is not None:
+        protocol = protocol.with_overrides({"trials_per_condition": args.trials})
+    store = _store(args.data, must_exist=False)
+    try:
+        res = simulate_study(store, protocol, participants=args.participants, seed=args.seed, name=args.name,
+                             learning=args.learning, progress=None if args.quiet else text_progress())
+    finally:
+        store.close()
+    print(f"study {res.study['id']} {res.study['name']!r}: {res.participants} participants, {res.trials} trials, "
+          f"{res.ticks} ticks ({res.simulated_s:.0f} s of trials) in {res.wall_s:.1f} s = "
+          f"{res.speedup:.0f}x real time; data in {args.data}", flush=True)
+    return 0
+
+
+def export(args: argparse.Namespace) -> int:
+    from .results import export as export_chunks
+
+    store = _store(args.data)
+    try:
+        sid = _pick_study(store, args.study)
+        out = open(args.out, "w", newline="") if args.out else sys.stdout
+        try:
+            for chunk in export_chunks(store, sid, args.format, args.ticks):
+                out.write(chunk)
+        finally:
+            if args.out:
+                out.close()
+    finally:
+        store.close()
+    if args.out:
+        print(f"wrote study {sid} ({'ticks' if args.ticks else 'trials'}, {args.format}) to {args.out}",
+              file=sys.stderr)
+    return 0
+
+
+def _fmt(v, spec=".3g") -> str:
+    return "n/a" if v is None else format(v, spec)
+
+
+def analyze(args: argparse.Namespace) -> int:
+    from .results import analyze_study
+
+    store = _store(args.data)
+    try:
+        res = analyze_study(store, _pick_study(store, args.study))
+    finally:
+        store.close()
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    s = res["study"]
+    print(f"study {s['id']} {s['name']!r} ({s['ordering']}): {s['participants']} participants, "
+          f"{s['completed_trials']} completed trials")
+    for c, v in res["conditions"].items():
+        print(f"  {c:>7}: J_ratio {v['j_ratio_mean']:.3f} (SD {_fmt(v['j_ratio_sd'])}), "
+              f"theta_avg {v.get('theta_avg_mean', float('nan')):.2f}, landed {v.get('landed_rate', 0):.0%}")
+    o, r = res["one_way_anova"], res["rm_anova"]
+    if "F" in o:
+        print(f"  one-way ANOVA (trials): F({o['df_between']}, {o['df_within']}) = {o['F']:.2f}, p = {_fmt(o['p'])}")
+    if "F" in r:
+        print(f"  rm-ANOVA (participant means): F({r['df_condition']}, {r['df_error']}) = {r['F']:.2f}, "
+              f"p = {_fmt(r['p'])}, p_GG = {_fmt(r.get('p_gg'))}, ng2 = {_fmt(r['ng2'])}")
+    for key, f in res["findings"].items():
+        if "trial_level" in f:
+            pl = f.get("participant_level", {})
+            print(f"  {f['a']} vs {f['b']}: mean {f['mean_a']:.3f} vs {f['mean_b']:.3f}; trial level p = "
+                  f"{_fmt(f['trial_level']['p'])}, paired (Holm) p = {_fmt(pl.get('p_holm'))}; "
+                  f"p < {f['alpha']} by: {', '.join(f['significant_at']) or 'neither'}")
+        elif "spearman_rho" in f:
+            print(f"  manual J_ratio vs hybrid theta_avg: Spearman rho = {f['spearman_rho']:.3f} (p = {_fmt(f['p'])})")
+    return 0
+
+
+def add_study_commands(sub) -> None:
+    sm = sub.add_parser("simulate", help="run a whole study offline with simulated participants")
+    sm.add_argument("--data", default="data", help="data folder (SQLite database); default ./data")
+    sm.add_argument("--participants", type=int, default=6)
+    sm.add_argument("--seed", type=int, default=0)
+    sm.add_argument("--protocol", default="paper", help="shipped protocol name or path of a .toml file")
+    sm.add_argument("--trials", type=int, default=None, help="override trials per condition")
+    sm.add_argument("--learning", type=float, default=0.003,
+                    help="skill gap closed per trial, [0, 1); default 0.003 (~9%% of it over 30 trials)")
+    sm.add_argument("--name", default=None, help="study name (default simulated-PROTOCOL-seedN)")
+    sm.add_argument("--quiet", action="store_true", help="no progress bar")
+    sm.set_defaults(func=simulate)
+    ex = sub.add_parser("export", help="write a study's trial table (or ticks) as CSV or JSON")
+    ex.add_argument("--data", default="data")
+    ex.add_argument("--study", type=int, default=None, help="study id (default: the latest with data)")
+    ex.add_argument("--format", choices=("csv", "json"), default="csv")
+    ex.add_argument("--ticks", action="store_true", help="per-tick samples (long format) instead of trials")
+    ex.add_argument("--out", default=None, help="file to write (default: stdout)")
+    ex.set_defaults(func=export)
+    an = sub.add_parser("analyze", help="statistics of a study (ANOVA, pairwise, authority vs skill)")
+    an.add_argument("--data", default="data")
+    an.add_argument("--study", type=int, default=None, help="study id (default: the latest with data)")
+    an.add_argument("--json", action="store_true", help="print the full result as JSON")
+    an.set_defaults(func=analyze)

@@ -1,0 +1,172 @@
+"""Results of a study from the store: the tidy trial table, tick export, analysis, figures.
+
+* :func:`trial_table` - one row per trial attempt (columns :data:`TRIAL_COLUMNS`).
+* :func:`iter_trials_csv` / :func:`iter_trials_json` / :func:`iter_ticks_csv` /
+  :func:`iter_ticks_json` - exports as text chunks (streamed by the REST API and the CLI).
+* :func:`analysis_table` - the rows the statistics use: novices, not withdrawn, not practice.
+* :func:`analyze_study`, :func:`figure` - :mod:`studies.analysis` and :mod:`studies.figures`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Iterator
+
+import numpy as np
+import pandas as pd
+
+from server.store import Store
+
+from . import analysis, figures
+from .ordering import PRACTICE
+
+X0_NAMES = ("x", "y", "xdot", "ydot", "psi", "psidot")
+TRIAL_COLUMNS = (
+    "trial_id", "study_id", "participant_id", "role", "enrollment_index", "withdrawn", "condition",
+    "block", "trial_index", "attempt", "practice", *(f"x0_{n}" for n in X0_NAMES), "seed",
+    "j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
+    "touchdown_speed", "landing_error", "steps", "duration", "stale_ticks", "status", "end_reason",
+    "started_at", "ended_at")
+TICK_COLUMNS = (
+    "trial_id", "participant_id", "condition", "k", "t", "lateness",
+    *(f"x_{n}" for n in X0_NAMES), "uh_x", "uh_y", "ua_x", "ua_y", "u_x", "u_y", "theta", "mode", "stale")
+METRICS = ("j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
+           "touchdown_speed", "landing_error", "steps", "stale_ticks")
+
+
+def _trial_rows(store: Store, study_id: int) -> Iterator[dict]:
+    people = {p["id"]: p for p in store.list_participants(study_id)}
+    for t in store.list_trials(study_id=study_id):
+        p = people[t["participant_id"]]
+        m = t.get("metrics") or {}
+        row = {"trial_id": t["id"], "study_id": t["study_id"], "participant_id": t["participant_id"],
+               "role": p["role"], "enrollment_index": p["enrollment_index"],
+               "withdrawn": p.get("withdrawn_at") is not None, "condition": t["condition"],
+               "block": t["block"], "trial_index": t["idx"], "attempt": t["attempt"],
+               "practice": t["condition"] == PRACTICE,
+               **{f"x0_{n}": v for n, v in zip(X0_NAMES, t["x0"])}, "seed": t["seed"],
+               **{k: m.get(k) for k in METRICS},
+               "duration": (m["steps"] * t["dt"]) if m.get("steps") is not None else None,
+               "status": t["status"], "end_reason": t["end_reason"],
+               "started_at": t["started_at"], "ended_at": t["ended_at"]}
+        yield row
+
+
+def trial_table(store: Store, study_id: int) -> pd.DataFrame:
+    """The tidy trial table: one row per trial attempt, columns :data:`TRIAL_COLUMNS`."""
+    return pd.DataFrame(list(_trial_rows(store, study_id)), columns=list(TRIAL_COLUMNS))
+
+
+def analysis_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Rows for the statistics: novices' non-practice trials, withdrawn participants excluded."""
+    t = table
+    if "role" in t.columns:
+        t = t[t["role"] == "novice"]
+    if "withdrawn" in t.columns:
+        t = t[~t["withdrawn"].astype(bool)]
+    if "practice" in t.columns:
+        t = t[~t["practice"].astype(bool)]
+    return t.reset_index(drop=True)
+
+
+def _csv_line(values) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(["" if v is None else v for v in values])
+    return buf.getvalue()
+
+
+def _json_value(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def iter_trials_csv(store: Store, study_id: int) -> Iterator[str]:
+    yield _csv_line(TRIAL_COLUMNS)
+    for r in _trial_rows(store, study_id):
+        yield _csv_line(r[c] for c in TRIAL_COLUMNS)
+
+
+def iter_trials_json(store: Store, study_id: int) -> Iterator[str]:
+    """A JSON array of trial objects, one per line."""
+    yield "["
+    for i, r in enumerate(_trial_rows(store, study_id)):
+        yield ("," if i else "") + "\n" + json.dumps({k: _json_value(v) for k, v in r.items()})
+    yield "\n]\n"
+
+
+def _tick_rows(store: Store, study_id: int) -> Iterator[tuple]:
+    for t in store.list_trials(study_id=study_id):
+        for k in store.iter_ticks(t["id"]):
+            yield (t["id"], t["participant_id"], t["condition"], k["k"], k["t"], k["lateness"], *k["x"],
+                   *k["u_h"], *k["u_a"], *k["u"], k["theta"], k["mode"], int(k["stale"]))
+
+
+def iter_ticks_csv(store: Store, study_id: int) -> Iterator[str]:
+    """Per-tick samples in long format (one row per trial and tick), CSV, in chunks."""
+    yield _csv_line(TICK_COLUMNS)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    for i, row in enumerate(_tick_rows(store, study_id), 1):
+        w.writerow(row)
+        if i % 2000 == 0:
+            yield buf.getvalue()
+            buf.seek(0)
+            buf.truncate()
+    if buf.tell():
+        yield buf.getvalue()
+
+
+def iter_ticks_json(store: Store, study_id: int) -> Iterator[str]:
+    yield "["
+    for i, row in enumerate(_tick_rows(store, study_id)):
+        yield ("," if i else "") + "\n" + json.dumps(dict(zip(TICK_COLUMNS, row)))
+    yield "\n]\n"
+
+
+EXPORTS = {("csv", False): iter_trials_csv, ("csv", True): iter_ticks_csv,
+           ("json", False): iter_trials_json, ("json", True): iter_ticks_json}
+FORMATS = ("csv", "json")
+
+
+def export(store: Store, study_id: int, fmt: str = "csv", ticks: bool = False) -> Iterator[str]:
+    """The study's trial table (or, with ``ticks``, its ticks) as text chunks."""
+    if fmt not in FORMATS:
+        raise ValueError(f"unknown export format {fmt!r}; choose one of {FORMATS}")
+    store.get_study(study_id)  # NotFound before the first chunk
+    return EXPORTS[(fmt, bool(ticks))](store, study_id)
+
+
+def analyze_study(store: Store, study_id: int) -> dict:
+    """:func:`studies.analysis.analyze` of the study's analysis table, with what it covers."""
+    study = store.get_study(study_id)
+    table = analysis_table(trial_table(store, study_id))
+    out = {"study": {"id": study["id"], "name": study["name"],
+                     "ordering": study["protocol"].get("ordering"),
+                     "participants": int(table["participant_id"].nunique()),
+                     "completed_trials": int((table["status"] == "completed").sum())}}
+    out.update(analysis.analyze(table))
+    return out
+
+
+def trajectories(store: Store, study_id: int) -> dict[str, list[np.ndarray]]:
+    """(x, y) of every completed analysed trial per condition (Fig. 6 input)."""
+    table = analysis_table(trial_table(store, study_id))
+    out: dict[str, list[np.ndarray]] = {}
+    for _, r in table[table.status == "completed"].iterrows():
+        xy = [k["x"][:2] for k in store.iter_ticks(int(r.trial_id))]
+        if xy:
+            out.setdefault(r.condition, []).append(np.array(xy))
+    return out
+
+
+def figure(store: Store, study_id: int, name: str, fmt: str = "png") -> bytes:
+    """``fig5`` or ``fig6`` of the study as PNG or SVG bytes."""
+    if name == "fig5":
+        return figures.fig5(analysis_table(trial_table(store, study_id)), fmt)
+    if name == "fig6":
+        return figures.fig6(trajectories(store, study_id), fmt)
+    raise ValueError(f"unknown figure {name!r}; choose fig5 or fig6")
