@@ -1,0 +1,116 @@
+"""Acceptance: `hsc simulate --participants 6 --seed 0` then `hsc analyze --json` reproduces the
+paper's qualitative findings; the reported ANOVAs equal pingouin's and scipy's recomputed from
+the exported CSV (CLI and streamed REST export). Full paper settings (10 trials per condition)."""
+
+from __future__ import annotations
+
+import io
+import json
+import sqlite3
+
+import pandas as pd
+import pingouin as pg
+import pytest
+from scipy import stats
+
+from server.cli import main
+
+from studies_live import serve
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    data = tmp_path_factory.mktemp("sim")
+    assert main(["simulate", "--data", str(data), "--participants", "6", "--seed", "0", "--quiet"]) == 0
+    return data
+
+
+def run_cli(capsys, *argv) -> str:
+    capsys.readouterr()
+    assert main(list(argv)) == 0
+    return capsys.readouterr().out
+
+
+def test_simulation_writes_the_live_schema(simulated):
+    db = sqlite3.connect(simulated / "hsc.sqlite3")
+    n_part, = db.execute("SELECT COUNT(*) FROM participants WHERE role = 'novice'").fetchone()
+    statuses = dict(db.execute("SELECT status, COUNT(*) FROM trials GROUP BY status").fetchall())
+    steps = [json.loads(m)["steps"] for (m,) in db.execute("SELECT metrics FROM trials")]
+    n_ticks, = db.execute("SELECT COUNT(*) FROM ticks").fetchone()
+    orders = [tuple(json.loads(o)) for (o,) in db.execute("SELECT condition_order FROM participants")]
+    assert n_part == 6 and statuses == {"completed": 180}
+    assert n_ticks == sum(steps)  # every tick of every trial stored
+    assert all(sorted(o) == ["hybrid", "manual", "mda"] for o in orders)
+    # the ticks obey the hybrid rule u = clip(theta u_h + (1 - theta) u_a) (independent of the arbiter code)
+    rows = db.execute("SELECT uh0, uh1, ua0, ua1, u0, u1, theta FROM ticks JOIN trials ON trials.id = trial_id "
+                      "WHERE condition = 'hybrid' LIMIT 2000").fetchall()
+    for uh0, uh1, ua0, ua1, u0, u1, th in rows:
+        for uh, ua, u in ((uh0, ua0, u0), (uh1, ua1, u1)):
+            assert u == pytest.approx(min(1.0, max(-1.0, th * uh + (1 - th) * ua)), abs=1e-12)
+
+
+def test_acceptance_paper_findings(simulated, capsys):
+    res = json.loads(run_cli(capsys, "analyze", "--data", str(simulated), "--json"))
+    f = res["findings"]
+    hm = f["hybrid_vs_manual"]
+    assert hm["lower"] and hm["mean_a"] < hm["mean_b"]
+    # With 6 participants the paired test has 5 df; the claim p < 0.001 is carried by the
+    # paper's trial-level one-way ANOVA, and the output says so.
+    assert hm["trial_level"]["p"] < 0.001 and "trial_level" in hm["significant_at"]
+    assert "participant_level" in hm
+    assert res["one_way_anova"]["p"] < 0.01
+    assert f["more_skill_more_authority"]["spearman_rho"] < -0.5
+    assert "trial_level" in f["mda_vs_manual"] and "p" in f["mda_vs_manual"]["trial_level"]
+    assert res["rm_anova"]["n_participants"] == 6
+
+
+def test_acceptance_anova_recomputed_from_exported_csv(simulated, capsys, tmp_path):
+    out = tmp_path / "trials.csv"
+    run_cli(capsys, "export", "--data", str(simulated), "--format", "csv", "--out", str(out))
+    res = json.loads(run_cli(capsys, "analyze", "--data", str(simulated), "--json"))
+    t = pd.read_csv(out)
+    t = t[(t.status == "completed") & (t.role == "novice") & ~t.practice]
+    assert len(t) == 180
+    groups = [g.j_ratio.to_numpy() for _, g in t.groupby("condition")]
+    F, p = stats.f_oneway(*groups)
+    assert res["one_way_anova"]["F"] == pytest.approx(F, rel=1e-9)
+    assert res["one_way_anova"]["p"] == pytest.approx(p, rel=1e-6)
+    means = t.groupby(["participant_id", "condition"], as_index=False).j_ratio.mean()
+    aov = pg.rm_anova(data=means, dv="j_ratio", within="condition", subject="participant_id",
+                      correction=True, detailed=True)
+    assert res["rm_anova"]["F"] == pytest.approx(aov.loc[0, "F"], rel=1e-9)
+    assert res["rm_anova"]["p"] == pytest.approx(aov.loc[0, "p_unc"], rel=1e-6)
+    assert res["rm_anova"]["p_gg"] == pytest.approx(aov.loc[0, "p_GG_corr"], rel=1e-6)
+    assert (res["rm_anova"]["df_condition"], res["rm_anova"]["df_error"]) == (2, 10)
+    # the hybrid-vs-manual trial-level test, recomputed
+    hm = stats.f_oneway(t[t.condition == "hybrid"].j_ratio, t[t.condition == "manual"].j_ratio)
+    assert res["findings"]["hybrid_vs_manual"]["trial_level"]["p"] == pytest.approx(hm.pvalue, rel=1e-6)
+
+
+def test_rest_export_analysis_and_figures(simulated, capsys, tmp_path):
+    cli_csv = run_cli(capsys, "export", "--data", str(simulated), "--format", "csv")
+    cli_ticks = run_cli(capsys, "export", "--data", str(simulated), "--format", "csv", "--ticks")
+    with serve(simulated) as live, live.api() as c:
+        sid = next(s["id"] for s in c.get("/api/studies").json() if s["name"].startswith("simulated"))
+        with c.stream("GET", f"/api/studies/{sid}/export", params={"format": "csv", "ticks": 0}) as r:
+            assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+            assert "attachment" in r.headers["content-disposition"]
+            rest_csv = "".join(r.iter_text())
+        assert rest_csv == cli_csv
+        with c.stream("GET", f"/api/studies/{sid}/export", params={"format": "csv", "ticks": 1}) as r:
+            ticks = pd.read_csv(io.StringIO("".join(r.iter_text())))
+        assert len(ticks) == len(cli_ticks.splitlines()) - 1 == pd.read_csv(io.StringIO(cli_csv)).steps.sum()
+        assert {"trial_id", "k", "x_x", "x_y", "uh_x", "ua_x", "u_x", "theta"} <= set(ticks.columns)
+        js = c.get(f"/api/studies/{sid}/export", params={"format": "json"}).json()
+        assert len(js) == 180 and {"j_ratio", "theta_avg", "x0_x", "block"} <= set(js[0])
+        a = c.get(f"/api/studies/{sid}/analysis").json()
+        cli = json.loads(run_cli(capsys, "analyze", "--data", str(simulated), "--study", str(sid), "--json"))
+        assert a["one_way_anova"] == pytest.approx(cli["one_way_anova"])
+        assert a["rm_anova"] == pytest.approx(cli["rm_anova"])
+        for name in ("fig5", "fig6"):
+            png = c.get(f"/api/studies/{sid}/figures/{name}.png")
+            assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+        svg = c.get(f"/api/studies/{sid}/figures/fig5.svg")
+        assert svg.headers["content-type"].startswith("image/svg") and b"<svg" in svg.content
+        assert c.get(f"/api/studies/{sid}/figures/fig7.png").status_code == 404
+        assert c.get(f"/api/studies/{sid}/export", params={"format": "xml"}).status_code == 422
