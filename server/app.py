@@ -55,5 +55,13 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
                                            "the server and its API work without it"}, status_code=503)
         return FileResponse(page, media_type="text/html", headers={"Cache-Control": "no-store"})
 
+    @app.get("/dashboard", include_in_schema=False)
+    def dashboard_page():
+        """The experimenter dashboard (web/dashboard.html; it logs in with the experimenter token)."""
+        page = web / "dashboard.html"
+        if not page.is_file():
+            return JSONResponse({"detail": f"the dashboard is not installed ({page} is missing)"}, status_code=503)
+        return FileResponse(page, media_type="text/html", headers={"Cache-Control": "no-store"})
+
     app.mount("/static", StaticFiles(directory=web, check_dir=False), name="static")
     return app
