@@ -15,6 +15,7 @@ import argparse
 import asyncio
 import json
 import os
+import random
 import subprocess
 import sys
 import tempfile
@@ -93,8 +94,11 @@ async def client_main(url: str, tokens: list[str], duration: float, warmup: floa
     t_end = t_measure + duration
     results = []
 
-    async def one(token: str):
+    rng = random.Random(len(tokens))
+
+    async def one(token: str, offset: float):
         arrivals, gaps, last_k = [], 0, None
+        first = True
         try:
             async with connect(f"{url}/ws/participant/{token}", compression=None, open_timeout=60) as ws:
                 async for raw in ws:
@@ -104,6 +108,9 @@ async def client_main(url: str, tokens: list[str], duration: float, warmup: floa
                     m = json.loads(raw)
                     if m["type"] == "trial":
                         last_k = None
+                        if first:  # participants do not all start at the same instant
+                            first = False
+                            await asyncio.sleep(offset)
                         await ws.send('{"type":"ready"}')
                     elif m["type"] == "state":
                         if now >= t_measure:
@@ -118,7 +125,9 @@ async def client_main(url: str, tokens: list[str], duration: float, warmup: floa
         rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]) if len(arrivals) > 10 else 0.0
         results.append({"ok": True, "rate": rate, "gaps": gaps, "n": len(arrivals)})
 
-    await asyncio.gather(*(one(t) for t in tokens))
+    # Start offsets spread over one trial length (300 ticks): trial ends and the next trial's
+    # preparation are spread out as they are in a real study, not all on one tick.
+    await asyncio.gather(*(one(t, rng.uniform(0.0, min(warmup, 300 * DT))) for t in tokens))
     return {"sessions": results}
 
 
@@ -225,7 +234,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sessions", type=int, nargs="+", default=[100, 200, 300])
     ap.add_argument("--duration", type=float, default=10.0)
-    ap.add_argument("--warmup", type=float, default=3.0)
+    ap.add_argument("--warmup", type=float, default=10.0)
     ap.add_argument("--scheduler", choices=["shared", "per-session", "both"], default="shared")
     ap.add_argument("--echo-server", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--platform-server", type=int, help=argparse.SUPPRESS)

@@ -250,12 +250,26 @@ class HybridSharedController:
         return self.estimator.K
 
     def step(self, x: np.ndarray, u_h: np.ndarray) -> Decision:
-        x = np.asarray(x, dtype=float)
-        u_h = self._clip(np.asarray(u_h, dtype=float))
+        if self.begin(x, u_h):
+            return self.end(self.losses(self._x, self.estimator.K))
+        return self.end(None)
+
+    def begin(self, x: np.ndarray, u_h: np.ndarray) -> bool:
+        """First half of :meth:`step`: absorb ``(x, u_h)`` into the estimate.
+
+        Returns whether this step's guard needs the mode losses; then pass
+        ``self.losses(x, self.K_n)`` (or a row of :meth:`ModeLosses.many` over several
+        controllers sharing ``self.losses.key``) to :meth:`end`, else ``None``.
+        """
+        self._x = x = np.asarray(x, dtype=float)
+        self._u_h = u_h = self._clip(np.asarray(u_h, dtype=float))
         self.estimator.update(x, u_h)
-        losses = None
-        if self.k >= self._warmup_steps and self.estimator.ready:
-            losses = self.losses(x, self.estimator.K)
+        return self.k >= self._warmup_steps and self.estimator.ready
+
+    def end(self, losses: np.ndarray | None) -> Decision:
+        """Second half of :meth:`step`: the guard (19) on ``losses`` and the shared input (14)."""
+        x, u_h = self._x, self._u_h
+        if losses is not None:
             # Least loss (19); near-ties (rounding between the cached and the rolled-out
             # modes) go to the first, i.e. the most human authority.
             best = int(np.flatnonzero(losses <= losses.min() * (1.0 + 1e-12))[0])

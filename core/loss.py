@@ -26,7 +26,8 @@ def stacked_horizon_loss(x: np.ndarray, Phi: np.ndarray, M: np.ndarray, N: int,
 
     Parameters
     ----------
-    x : ndarray, shape (n,)
+    x : ndarray, shape (n,) or (modes, n)
+        Initial state, shared by all stacked modes or one per mode.
     Phi, M : ndarray, shape (modes, n, n)
     N : int
         Horizon; the sum has ``N + 1`` terms.
@@ -111,6 +112,9 @@ class ModeLosses:
         self._Q_pen = self.Q + self.alpha * (1 - t) ** 2 * (self.K_e.T @ self.R @ self.K_e)[None]
         self._Ke_part = (1 - t) * self.K_e[None]
         self._buffer = np.empty((self._varying.size, self.A.shape[0], self.N + 1))
+        # Controllers with equal keys can share one batched evaluation (:meth:`many`).
+        self.key = (self.A.tobytes(), self.B.tobytes(), self.Q.tobytes(), self.R.tobytes(),
+                    self.K_e.tobytes(), self.thetas.tobytes(), self.alpha, self.N)
         if self._fixed.size:
             # theta = 0: P = sum (Phi_e^T)^i M_e Phi_e^i, by doubling on matrices.
             Phi = self.A + self.B @ self.K_e
@@ -127,6 +131,35 @@ class ModeLosses:
             out[self._varying] = stacked_horizon_loss(x, Phi, M, self.N, self._buffer)
         if self._fixed.size:
             out[self._fixed] = x @ self._P_fixed @ x
+        return out
+
+    def many(self, xs: np.ndarray, K_ns: np.ndarray) -> np.ndarray:
+        """Losses of every mode for S states and gains at once (one stacked evaluation).
+
+        Parameters
+        ----------
+        xs : ndarray, shape (S, n)
+        K_ns : ndarray, shape (S, m, n)
+
+        Returns
+        -------
+        ndarray, shape (S, modes)
+            Row s equals ``self(xs[s], K_ns[s])``.
+        """
+        xs, K_ns = np.asarray(xs, float), np.asarray(K_ns, float)
+        S, n = xs.shape
+        out = np.empty((S, self.thetas.size))
+        V = self._varying.size
+        if V:
+            m = self.K_e.shape[0]
+            Ks = (self._t[None] * K_ns[:, None] + self._Ke_part[None]).reshape(S * V, m, n)
+            Phi = self.A + self.B @ Ks
+            M = np.tile(self._Q_pen, (S, 1, 1)) + np.swapaxes(Ks, 1, 2) @ (self.R @ Ks)
+            buffer = np.empty((S * V, n, self.N + 1))
+            losses = stacked_horizon_loss(np.repeat(xs, V, axis=0), Phi, M, self.N, buffer)
+            out[:, self._varying] = losses.reshape(S, V)
+        if self._fixed.size:
+            out[:, self._fixed] = np.einsum("si,ij,sj->s", xs, self._P_fixed, xs)[:, None]
         return out
 
 

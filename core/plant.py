@@ -141,7 +141,9 @@ class PlanarQuadrotor:
 
     def clip_input(self, u: np.ndarray) -> np.ndarray:
         """Clip an input to the bounds ``[-u_max, u_max]^2``."""
-        return np.clip(np.asarray(u, dtype=float), -self.params.u_max, self.params.u_max)
+        # np.minimum/np.maximum: np.clip's result at a fraction of its call overhead.
+        m = self.params.u_max
+        return np.minimum(np.maximum(np.asarray(u, dtype=float), -m), m)
 
     def is_saturated(self, u: np.ndarray, tol: float = 1e-9) -> np.ndarray:
         """Per-axis flag: ``|u_j|`` at (or beyond) the bound."""

@@ -122,17 +122,18 @@ class RobustSkillEstimator:
         self.lag = int(lag)
         self.skip_saturated = bool(skip_saturated)
         self._prior_nd = prior_gain / STATE_SCALE  # K~ with u = K~ z
-        c = (1.0 - self.rho) * self.lam  # prior weight re-added per step
-        self._ridge = c * np.eye(prior_gain.shape[1])
-        self._prior_step = c * self._prior_nd
+        # Re-adding (1 - rho) lam of prior each step while everything decays by rho keeps the
+        # prior's weight at exactly lam: G = lam I + G_data, b = lam K~prior + b_data, where
+        # only the data parts are stored and decayed.
+        self._ridge = self.lam * np.eye(prior_gain.shape[1])
+        self._prior_b = self.lam * self._prior_nd
         self._u_limit = plant.params.u_max - 1e-9
-        self._ones = np.ones(prior_gain.shape[0])
         self.reset()
 
     def reset(self) -> None:
         m, n = self._prior_nd.shape
-        self._G = np.repeat(self.lam * np.eye(n)[None], m, axis=0)  # (m, n, n)
-        self._b = self.lam * self._prior_nd.copy()  # (m, n)
+        self._G = np.zeros((m, n, n))  # data part of the information matrix, per input axis
+        self._b = np.zeros((m, n))  # data part of the right-hand side
         self._history: deque = deque()
         self._K_nd = self._prior_nd.copy()
         self.K = self._prior_nd * STATE_SCALE
@@ -148,20 +149,25 @@ class RobustSkillEstimator:
         if len(self._history) <= self.lag:
             return
         z = self._history.popleft()
+        uh = u_h.tolist()  # two axes: plain floats are cheaper than array ops here
         if self.skip_saturated:
             # A saturated sample is censored: it only says "at least this much". It is
             # uninformative (and would bias the gain down) when the current estimate
             # already asks for the bound in the same direction; otherwise it shows the
             # human demands more than the estimate does, so it is kept.
-            pred = self._K_nd @ z
-            use = ((np.abs(u_h) < self._u_limit) | (np.abs(pred) < self._u_limit)
-                   | (pred * u_h < 0)).astype(float)
+            lim = self._u_limit
+            pred = (self._K_nd @ z).tolist()
+            use = [abs(u) < lim or abs(p) < lim or p * u < 0 for u, p in zip(uh, pred)]
         else:
-            use = self._ones
+            use = [True] * len(uh)
         self._G *= self.rho
-        self._G += use[:, None, None] * (z[:, None] * z) + self._ridge
         self._b *= self.rho
-        self._b += (use * u_h)[:, None] * z + self._prior_step
+        if any(use):
+            zz = np.outer(z, z)
+            for j, used in enumerate(use):
+                if used:
+                    self._G[j] += zz
+                    self._b[j] += uh[j] * z
         self._n_samples += 1
-        self._K_nd = np.linalg.solve(self._G, self._b[..., None])[..., 0]
+        self._K_nd = np.linalg.solve(self._G + self._ridge, (self._b + self._prior_b)[..., None])[..., 0]
         self.K = self._K_nd * STATE_SCALE

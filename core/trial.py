@@ -87,9 +87,15 @@ class TrialRun:
         return self.k >= self.T or self.touchdown is not None
 
     def step(self, u_h: np.ndarray) -> TickRecord:
+        """One tick: the arbiter on the current state and ``u_h``, then the plant."""
         if self.done:
             raise RuntimeError("the trial is over; start a new TrialRun")
-        d = self.arbiter.step(self.x, u_h)
+        return self.apply(self.arbiter.step(self.x, u_h))
+
+    def apply(self, d) -> TickRecord:
+        """Advance the plant with an arbiter decision made on the current state."""
+        if self.done:
+            raise RuntimeError("the trial is over; start a new TrialRun")
         res = self.plant.step(self.x, d.u)
         rec = TickRecord(k=self.k, x=self.x, u_h=d.u_h, u_a=d.u_a, u=res.u,
                          theta=d.theta, mode=d.mode, x_next=res.x)
@@ -116,6 +122,38 @@ class TrialRun:
             touchdown_speed=td.speed if td else None, landing_error=abs(td.x) if td else None,
             time_to_land=self.k * self.plant.dt if td else None,
         )
+
+
+def step_many(runs: list[TrialRun], u_hs: list) -> list[TickRecord]:
+    """One tick of several trials at once; the same records as ``run.step(u_h)`` each.
+
+    Hybrid controllers that share a loss definition (``losses.key``: same plant, expert
+    and parameters) have their mode losses evaluated in one stacked computation
+    (:meth:`core.loss.ModeLosses.many`), which costs a fraction of separate calls; every
+    other arbiter steps on its own.
+    """
+    decisions: list = [None] * len(runs)
+    groups: dict = {}
+    for i, (run, u_h) in enumerate(zip(runs, u_hs)):
+        if run.done:
+            raise RuntimeError(f"trial {i} of the batch is over; start a new TrialRun")
+        arb = run.arbiter
+        if hasattr(arb, "begin"):
+            if arb.begin(run.x, u_h):
+                groups.setdefault(arb.losses.key, []).append(i)
+            else:
+                decisions[i] = arb.end(None)
+        else:
+            decisions[i] = arb.step(run.x, u_h)
+    for idx in groups.values():
+        arbs = [runs[i].arbiter for i in idx]
+        if len(idx) == 1:
+            losses = [arbs[0].losses(arbs[0]._x, arbs[0].K_n)]
+        else:
+            losses = arbs[0].losses.many(np.array([a._x for a in arbs]), np.array([a.K_n for a in arbs]))
+        for i, a, row in zip(idx, arbs, losses):
+            decisions[i] = a.end(row)
+    return [run.apply(d) for run, d in zip(runs, decisions)]
 
 
 def expert_reference(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray,

@@ -3,7 +3,8 @@
 :class:`SharedClock` (default): one task per process. Sessions are spread over ``slots``
 phase groups (the least-loaded slot on joining) so a batch is a fraction of all sessions;
 slot j of period k has the deadline ``start + (k + j / slots) * dt``. Each group is stepped in
-one synchronous batch; sends only enqueue, so a slow client never delays the batch.
+one synchronous batch (inputs of all, one :func:`core.trial.step_many`, outputs of all); sends
+only enqueue, so a slow client never delays the batch.
 :class:`PerSessionClock`: one sleeping task per session (measured against in bench/load.py).
 Neither clock ever sleeps "dt after the work": a late tick is followed by an on-time one, and
 missed deadlines are caught up (stepped at once), never skipped.
@@ -16,11 +17,17 @@ import logging
 import time
 from typing import Protocol
 
+from core.trial import step_many
+
 log = logging.getLogger("hsc.clock")
 
 
 class Tickable(Protocol):
-    def on_tick(self, deadline: float) -> None: ...
+    def on_tick(self, deadline: float) -> None: ...  # one whole tick (PerSessionClock)
+
+    def begin_tick(self, deadline: float): ...  # -> (TrialRun, u_h) or None (SharedClock)
+
+    def end_tick(self, record, deadline: float) -> None: ...
 
 
 class LatenessStats:
@@ -50,8 +57,38 @@ def _step(session: Tickable, deadline: float) -> None:
         log.exception("session tick failed")
 
 
+def _step_group(sessions: list, deadline: float) -> None:
+    """Tick a phase group together: inputs, one batched step of all runs, outputs.
+
+    Batching lets the hybrid controllers of the group share one stacked loss evaluation
+    (core.trial.step_many). A failure anywhere falls back to stepping sessions one by one,
+    so one broken session never stops the others.
+    """
+    begun = []
+    for s in sessions:
+        try:
+            b = s.begin_tick(deadline)
+        except Exception:
+            log.exception("session tick failed")
+            continue
+        if b is not None:
+            begun.append((s, b))
+    if not begun:
+        return
+    try:
+        recs = step_many([b[0] for _, b in begun], [b[1] for _, b in begun])
+    except Exception:
+        log.exception("batched step failed; stepping the group's sessions one by one")
+        recs = None
+    for i, (s, (run, u_h)) in enumerate(begun):
+        try:
+            s.end_tick(recs[i] if recs is not None else run.step(u_h), deadline)
+        except Exception:
+            log.exception("session tick failed")
+
+
 class SharedClock:
-    def __init__(self, dt: float, slots: int = 8) -> None:
+    def __init__(self, dt: float, slots: int = 32) -> None:
         self.dt, self.slots = dt, slots
         self._groups: list[dict[Tickable, None]] = [{} for _ in range(slots)]
         self._task: asyncio.Task | None = None
@@ -79,8 +116,8 @@ class SharedClock:
                 delay = deadline - time.monotonic()
                 if delay > 0:
                     await asyncio.sleep(delay)
-                for s in list(group):
-                    _step(s, deadline)
+                if group:
+                    _step_group(list(group), deadline)
             k += 1
 
     async def stop(self) -> None:

@@ -10,6 +10,8 @@ import json
 import math
 from dataclasses import dataclass
 
+import orjson
+
 CLIENT_TYPES = ("input", "ready", "meta", "visibility")
 
 
@@ -85,6 +87,16 @@ def parse_client(text: str) -> ClientMessage:
 def dumps(msg: dict) -> str:
     """Server messages are strict JSON (no NaN/Infinity)."""
     return json.dumps(msg, allow_nan=False, separators=(",", ":"))
+
+
+def dumps_state(msg: dict) -> str:
+    """The 30 Hz ``state`` frame, with orjson (~10x faster than json on float lists).
+
+    Its numbers come from the plant, which only ever sees finite inputs and states; orjson
+    would write a non-finite float as ``null`` rather than fail, so :func:`dumps` stays the
+    strict path for everything else.
+    """
+    return orjson.dumps(msg).decode()
 
 
 def error(code: str, message: str, **extra) -> str:

@@ -28,7 +28,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from core.trial import TrialRun, expert_reference
 
 from . import plan
-from .messages import BadMessage, dumps, error, parse_client
+from .messages import BadMessage, dumps, dumps_state, error, parse_client
 from .runtime import Runtime, StudyRuntime
 from .settings import PROTOCOL_VERSION
 from .states import CloseCode, SessionState, TrialStatus, check_session_transition
@@ -253,7 +253,17 @@ class ParticipantSession:
         self._event("ready")
 
     def on_tick(self, deadline: float) -> None:
-        """Called by the clock at every deadline (30 Hz)."""
+        """Called by a clock at every deadline (30 Hz): :meth:`begin_tick`, step, :meth:`end_tick`."""
+        begun = self.begin_tick(deadline)
+        if begun is not None:
+            self.end_tick(begun[0].step(begun[1]), deadline)
+
+    def begin_tick(self, deadline: float):
+        """The input half of a tick: ``(TrialRun, u_h)`` to step now, or None (no trial running).
+
+        The shared clock steps the runs of a whole phase group together
+        (:func:`core.trial.step_many`) and then calls :meth:`end_tick` with each record.
+        """
         if self.state is SessionState.COUNTDOWN:
             if self.countdown_left > 0:
                 self.countdown_left -= 1
@@ -263,12 +273,16 @@ class ParticipantSession:
             fut = self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"], TrialStatus.RUNNING)
             fut.add_done_callback(_log_failure)
         elif self.state is not SessionState.RUNNING:
-            return
+            return None
         now = time.monotonic()
         fresh = (not self.hidden) and now - max(self.u_at, self.t_start) <= self.rt.settings.stale_after
-        rec = self.run.step(self.u_latest if fresh else ZERO)
-        t = now - self.t_start
-        late = now - deadline
+        self._tick_t, self._tick_fresh = now - self.t_start, fresh  # t: when the input was sampled
+        return self.run, (self.u_latest if fresh else ZERO)
+
+    def end_tick(self, rec, deadline: float) -> None:
+        """The output half: record, stream and (at the end) finish the trial."""
+        t, fresh = self._tick_t, self._tick_fresh
+        late = time.monotonic() - deadline  # when the state is out, after the (batched) step
         self.rt.lateness.add(late)
         self.theta = rec.theta
         stale = 0 if fresh else 1
@@ -279,7 +293,7 @@ class ParticipantSession:
             mon.publish(self.p["id"], self._monitor_label, xn, rec.theta, rec.k)
         self.rt.writer.tick((self.trial_row["id"], rec.k, t, late, *rec.x.tolist(), *xn, *uh, *ua, *u,
                              rec.theta, rec.mode, stale))
-        self.outbox.put(dumps({"type": "state", "k": rec.k, "t": round(t, 5), "x": xn, "u": u, "u_h": uh,
+        self.outbox.put(dumps_state({"type": "state", "k": rec.k, "t": round(t, 5), "x": xn, "u": u, "u_h": uh,
                                "u_a": ua, "theta": rec.theta, "mode": rec.mode, "stale": bool(stale)}),
                         state=True)
         if self.run.done:

@@ -112,3 +112,23 @@ def test_zero_state_never_nan():
             assert not np.isnan(L) and L >= 0
     L = horizon_loss(np.zeros(6), PLANT.A, PLANT.B, EXPERT.Q, EXPERT.R, EXPERT.K, EXPERT.K, 1.0, 10.0, 200)
     assert L == 0.0
+
+
+@pytest.mark.parametrize("N", [0, 5, 200])
+def test_mode_losses_many_equals_brute_force_per_state(N):
+    """The stacked evaluation over S states and gains (used to batch sessions)."""
+    rng = np.random.default_rng(7)
+    thetas = [1.0, 0.5, 0.0]
+    ml = ModeLosses(PLANT.A, PLANT.B, EXPERT.Q, EXPERT.R, EXPERT.K, thetas, 2.0, N)
+    xs = rng.standard_normal((9, 6)) * np.array([200, 200, 30, 30, 0.1, 0.2])
+    K_ns = np.array([human_gain(EXPERT.K, s) for s in rng.uniform(0, 1, 9)])
+    K_ns[3] = -50 * EXPERT.K  # one destabilising gain among them
+    got = ml.many(xs, K_ns)
+    assert got.shape == (9, 3)
+    for s in range(9):
+        for q, theta in enumerate(thetas):
+            ref = brute_force(xs[s], PLANT.A, PLANT.B, EXPERT.Q, EXPERT.R, EXPERT.K, K_ns[s], theta, 2.0, N)
+            if s == 3 and theta > 0 and N == 200:
+                assert got[s, q] == np.inf or got[s, q] > 1e100
+            else:
+                assert got[s, q] == pytest.approx(ref, rel=1e-9)

@@ -128,3 +128,35 @@ def test_trial_validation_and_hybrid_reset():
         hyb.step(np.array([50.0, 300, 0, 0, 0, 0]), np.zeros(2))
     TrialRun(PLANT, hyb, np.array([50.0, 300, 0, 0, 0, 0]))
     assert hyb.k == 0  # TrialRun resets the arbiter
+
+
+def test_step_many_gives_the_records_of_separate_steps():
+    """Batched ticks (the server steps a group of sessions at once) change nothing."""
+    import copy
+
+    from core.arbiter import HybridSharedController, Manual, MaxwellsDemon
+    from core.humans import SimulatedNovice
+    from core.trial import step_many
+
+    plant = PlanarQuadrotor()
+    expert = ExpertModel.default(plant)
+    rng = np.random.default_rng(3)
+    arbiters = [HybridSharedController(plant, expert), Manual(plant), HybridSharedController(plant, expert),
+                MaxwellsDemon(plant, expert), HybridSharedController(plant, expert, preset="paper"),
+                HybridSharedController(plant, expert)]
+    x0s = [plant.sample_initial_state(rng) for _ in arbiters]
+    batched = [TrialRun(plant, a, x0, 120) for a, x0 in zip(arbiters, x0s)]
+    single = [TrialRun(plant, copy.deepcopy(a), x0, 120) for a, x0 in zip(arbiters, x0s)]
+    humans = [SimulatedNovice(plant, expert.K, s, np.random.default_rng(i)) for i, s in
+              enumerate([0.0, 0.3, 0.5, 0.7, 0.2, 0.9])]
+    switched = 0
+    while not all(r.done for r in batched):
+        live = [i for i, r in enumerate(batched) if not r.done]
+        u_hs = [humans[i].act(batched[i].x) for i in live]
+        recs = step_many([batched[i] for i in live], u_hs)
+        for i, u, rec in zip(live, u_hs, recs):
+            ref = single[i].step(u)
+            np.testing.assert_allclose(rec.x_next, ref.x_next, rtol=0, atol=1e-9)
+            assert rec.theta == ref.theta and rec.mode == ref.mode
+            switched += rec.theta != 1.0
+    assert switched > 0  # the hybrid controllers did use the losses
