@@ -60,6 +60,9 @@ def export(args: argparse.Namespace) -> int:
         try:
             for chunk in export_chunks(store, sid, args.format, args.ticks):
                 out.write(chunk)
+        except BrokenPipeError:  # `hsc export | head`: the reader is gone, not an error
+            sys.stdout = None
+            return 0
         finally:
             if args.out:
                 out.close()
