@@ -8,7 +8,7 @@ discretised with a zero-order hold at ``dt``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy.linalg import expm

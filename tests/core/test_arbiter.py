@@ -5,7 +5,6 @@ import pytest
 
 from core.arbiter import HybridParams, HybridSharedController, Manual, MaxwellsDemon
 from core.expert import ExpertModel
-from core.humans import novice_gain
 from core.plant import PlanarQuadrotor
 
 PLANT = PlanarQuadrotor()

@@ -9,58 +9,25 @@ from __future__ import annotations
 import asyncio
 import csv
 import io
-import os
-import socket
 import threading
-import time
-from pathlib import Path
 
-import httpx
 import pytest
-import uvicorn
 
-from server.app import create_app
 from server.bot import play
-from server.cli import uvicorn_config
-from server.runtime import Runtime
 from server.settings import Settings
+from tests.support import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, free_port, require_chromium, running_app
 
-CHROMIUM = Path("/usr/bin/chromium")
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-        "--disable-sync", "--no-first-run", "--enable-unsafe-swiftshader"]
+ARGS = [*CHROMIUM_ARGS, "--enable-unsafe-swiftshader"]
 ADMIN = "dashboard-admin-token-0123456789"
-ARTIFACTS = Path(__file__).resolve().parents[2] / "artifacts"
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    if not CHROMIUM.exists():
-        msg = f"Chromium not found at {CHROMIUM}; `apt-get install chromium` to run the dashboard test"
-        if os.environ.get("CI"):
-            pytest.fail(msg + " (CI is set: a failure, not a skip)")
-        pytest.skip(msg)
-    s = Settings.build(environ={}, data_dir=tmp_path_factory.mktemp("dash"), port=_free_port(),
+    require_chromium("the dashboard test")
+    s = Settings.build(environ={}, data_dir=tmp_path_factory.mktemp("dash"), port=free_port(),
                        admin_token=ADMIN, expert_demos=3, monitor=True)
-    rt = Runtime(s)
-    srv = uvicorn.Server(uvicorn_config(create_app(s, rt), s))
-    th = threading.Thread(target=srv.run, daemon=True)
-    th.start()
-    url = f"http://127.0.0.1:{s.port}"
-    for _ in range(400):
-        try:
-            if httpx.get(url + "/api/health", timeout=1).status_code == 200:
-                break
-        except httpx.HTTPError:
-            time.sleep(0.05)
-    yield url
-    srv.should_exit = True
-    th.join(timeout=15)
+    with running_app(s):
+        yield f"http://127.0.0.1:{s.port}"
 
 
 def test_dashboard_flow(server, tmp_path):

@@ -11,9 +11,8 @@ import pytest
 from core.plant import PlanarQuadrotor
 from core.trial import expert_reference
 from server.monitor import export_replay_html, study_expert
-from server.monitor_frames import replay_frames
 
-from monitor_helpers import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, ROOT, require_chromium
+from monitor_helpers import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, require_chromium
 
 
 def test_serves_the_viser_client_offline(monitor):

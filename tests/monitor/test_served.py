@@ -12,7 +12,8 @@ import pytest
 
 from server.bot import play
 from server.settings import Settings
-from tests.server.conftest import ADMIN, free_port, start_server
+from tests.server.conftest import ADMIN
+from tests.support import free_port, running_app
 
 pytestmark = pytest.mark.slow
 
@@ -22,10 +23,8 @@ def served(tmp_path_factory):
     settings = Settings.build(environ={}, data_dir=tmp_path_factory.mktemp("data"), port=free_port(),
                               admin_token=ADMIN, trials_per_block=1, trial_steps=150, countdown=0.0,
                               expert_demos=4, monitor=True)
-    rt, server, thread = start_server(settings)
-    yield rt, f"http://127.0.0.1:{settings.port}"
-    server.should_exit = True
-    thread.join(timeout=10)
+    with running_app(settings) as rt:
+        yield rt, f"http://127.0.0.1:{settings.port}"
 
 
 def test_monitor_route_serves_viser_and_shows_a_bots_quad_moving(served):
@@ -57,11 +56,7 @@ def test_monitor_route_serves_viser_and_shows_a_bots_quad_moving(served):
 def test_monitor_off_is_a_clear_404(tmp_path):
     settings = Settings.build(environ={}, data_dir=tmp_path, port=free_port(), admin_token=ADMIN,
                               expert_demos=4)
-    rt, server, thread = start_server(settings)
-    try:
+    with running_app(settings):
         r = httpx.get(f"http://127.0.0.1:{settings.port}/api/monitor",
                       headers={"Authorization": f"Bearer {ADMIN}"})
         assert r.status_code == 404 and "--no-monitor" in r.json()["detail"]
-    finally:
-        server.should_exit = True
-        thread.join(timeout=10)

@@ -8,8 +8,6 @@ Chromium missing: the tests skip with a message on a developer machine, and fail
 from __future__ import annotations
 
 import json
-import os
-import socket
 import threading
 import time
 from pathlib import Path
@@ -17,29 +15,14 @@ from pathlib import Path
 import httpx
 import pytest
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+from tests.support import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, ROOT, free_port, require_chromium  # noqa: F401
+
 FAKE_PAD_JS = Path(__file__).with_name("fakepad.js")
-ROOT = Path(__file__).resolve().parents[2]
-ARTIFACTS = ROOT / "artifacts"
 ADMIN_TOKEN = "web-tests-admin-token-0123456789"
 
 
 def _require_chromium() -> None:
-    if CHROMIUM.exists():
-        return
-    msg = (f"Chromium not found at {CHROMIUM}; install it with `apt-get install chromium` "
-           "(never `playwright install`) to run the participant-page tests")
-    if os.environ.get("CI"):
-        pytest.fail(msg + " -- CI is set, so this is a failure, not a skip")
-    pytest.skip(msg)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    require_chromium("the participant-page tests")
 
 
 class LiveServer:
@@ -49,9 +32,10 @@ class LiveServer:
         import uvicorn
 
         from server.app import create_app
+        from server.cli import uvicorn_config
         from server.settings import Settings
 
-        self.port = _free_port()
+        self.port = free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         # Few expert demos keep the first start (expert fit) short; studies made by the
         # tests bring their own short protocols.
@@ -59,9 +43,7 @@ class LiveServer:
                                   admin_token=ADMIN_TOKEN, expert_demos=3, trials_per_block=1,
                                   trial_steps=30, countdown=0.0)
         self.app = create_app(settings)
-        config = uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="warning",
-                                ws_per_message_deflate=False, lifespan="on")
-        self.server = uvicorn.Server(config)
+        self.server = uvicorn.Server(uvicorn_config(self.app, settings))
         self.thread = threading.Thread(target=self.server.run, name="uvicorn-web-tests", daemon=True)
         self.api = httpx.Client(base_url=self.base, timeout=10.0,
                                 headers={"Authorization": f"Bearer {ADMIN_TOKEN}"})

@@ -1,0 +1,72 @@
+"""What the test suites share: loopback ports, the real app under uvicorn in a thread, Chromium.
+
+Imported as ``tests.support`` (the repository root is on the path, see pyproject's
+``[tool.pytest.ini_options] pythonpath``).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import httpx
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+#: Flags for Debian's Chromium as root on a machine with no network but loopback.
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+ROOT = Path(__file__).resolve().parent.parent
+ARTIFACTS = ROOT / "artifacts"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def require_chromium(what: str) -> None:
+    """Skip without Chromium on a developer machine; fail in CI (env ``CI`` set)."""
+    if CHROMIUM.exists():
+        return
+    msg = (f"Chromium not found at {CHROMIUM}; install it with `apt-get install chromium` "
+           f"(never `playwright install`) to run {what}")
+    if os.environ.get("CI"):
+        pytest.fail(msg + " -- CI is set, so this is a failure, not a skip")
+    pytest.skip(msg)
+
+
+@contextmanager
+def running_app(settings, runtime=None):
+    """Serve ``create_app(settings)`` with the platform's uvicorn config; yield the Runtime."""
+    import uvicorn
+
+    from server.app import create_app
+    from server.cli import uvicorn_config
+    from server.runtime import Runtime
+
+    rt = runtime or Runtime(settings)
+    server = uvicorn.Server(uvicorn_config(create_app(settings, rt), settings))
+    thread = threading.Thread(target=server.run, name="uvicorn-tests", daemon=True)
+    thread.start()
+    url = f"http://{settings.host}:{settings.port}"
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            if httpx.get(url + "/api/health", timeout=1).status_code == 200:
+                break
+        except httpx.HTTPError:
+            pass
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError("the test server did not start; see the log above")
+        time.sleep(0.05)
+    try:
+        yield rt
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15)
