@@ -154,7 +154,6 @@ class Runtime:
 
         public = None if self.settings.monitor_host not in ("0.0.0.0", "::") else self.settings.host
         self.monitor = Monitor(self.store, host=self.settings.monitor_host, public_host=public).start()
-        log.info("monitor at %s", self.monitor.url)
 
     async def stop(self) -> None:
         if self.monitor is not None:
