@@ -20,6 +20,22 @@ DEFAULT_R = np.eye(2)
 FIT_METHODS = ("inverse-lqr", "kkt")
 
 
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_safe(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
 @dataclass
 class ExpertModel:
     """Quadratic objective and LQR gain of the expert.
@@ -106,7 +122,8 @@ class ExpertModel:
         return cls.from_weights(plant, w, diag)
 
     def to_dict(self) -> dict:
-        return {"w": self.w.tolist(), "K": self.K.tolist(), "diagnostics": self.diagnostics}
+        """JSON-ready form (numpy scalars to floats, non-finite numbers to None)."""
+        return {"w": self.w.tolist(), "K": self.K.tolist(), "diagnostics": _json_safe(self.diagnostics)}
 
     @classmethod
     def from_dict(cls, plant: PlanarQuadrotor, data: dict) -> "ExpertModel":

@@ -58,3 +58,16 @@ def test_dict_round_trip_keeps_gain():
     e2 = ExpertModel.from_dict(PLANT, e.to_dict())
     K = scipy_gain(e.Q, e.R)
     np.testing.assert_allclose(e2.K, K, rtol=1e-8, atol=1e-12 * np.abs(K).max())
+
+
+def test_to_dict_is_strict_json_even_with_kkt_diagnostics():
+    import json
+
+    plant = PlanarQuadrotor()
+    truth = ExpertModel.default(plant)
+    model = ExpertModel(w=truth.w, Q=truth.Q, R=truth.R, K=truth.K,
+                        diagnostics={"condition": [{"vertical": np.float64(np.inf)}], "rank": np.int64(4)})
+    text = json.dumps(model.to_dict(), allow_nan=False)
+    back = ExpertModel.from_dict(plant, json.loads(text))
+    np.testing.assert_allclose(back.K, truth.K, rtol=1e-12)
+    assert json.loads(text)["diagnostics"] == {"condition": [{"vertical": None}], "rank": 4}
