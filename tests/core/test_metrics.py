@@ -1,7 +1,5 @@
 """core.metrics: trial cost with the touchdown padding rule, J_ratio, theta_avg, mode switches."""
 
-import inspect
-
 import numpy as np
 import pytest
 
@@ -9,7 +7,6 @@ from core import metrics
 
 Q = np.diag([1e-4, 2e-4, 1e-5, 3e-5, 0.2, 0.03])
 R = np.diag([1.0, 0.5])
-FORFEIT_API = "forfeit" in inspect.signature(metrics.trial_cost).parameters
 
 
 def c(x):
@@ -34,8 +31,8 @@ def traj():
 def test_full_length_trial_is_plain_sum(traj):
     xs, us = traj
     T = len(us)
-    kw = {"forfeit": 0.7} if FORFEIT_API else {"crashed": True}  # irrelevant without an early end
-    assert metrics.trial_cost(xs, us, Q, R, T, **kw) == pytest.approx(hand_cost(xs, us, T, 0.0), rel=1e-12)
+    # the forfeit is irrelevant without an early end
+    assert metrics.trial_cost(xs, us, Q, R, T, forfeit=0.7) == pytest.approx(hand_cost(xs, us, T, 0.0), rel=1e-12)
 
 
 def test_soft_touchdown_pads_with_contact_state(traj):
@@ -49,14 +46,8 @@ def test_soft_touchdown_pads_with_contact_state(traj):
 def test_hard_touchdown_pads_with_x0(traj, f):
     xs, us = traj
     T = 20
-    if FORFEIT_API:
-        got = metrics.trial_cost(xs, us, Q, R, T, forfeit=f)
-        expected = hand_cost(xs, us, T, (1 - f) * c(xs[-1]) + f * c(xs[0]))
-    else:
-        if f not in (0.0, 1.0):
-            pytest.skip("binary crash rule")
-        got = metrics.trial_cost(xs, us, Q, R, T, crashed=bool(f))
-        expected = hand_cost(xs, us, T, c(xs[0]) if f else c(xs[-1]))
+    got = metrics.trial_cost(xs, us, Q, R, T, forfeit=f)
+    expected = hand_cost(xs, us, T, (1 - f) * c(xs[-1]) + f * c(xs[0]))
     assert got == pytest.approx(expected, rel=1e-12)
 
 
@@ -66,9 +57,8 @@ def test_trial_cost_validation(traj):
         metrics.trial_cost(xs, us, Q, R, T=3)  # longer than T
     with pytest.raises(ValueError):
         metrics.trial_cost(xs, us[:-1], Q, R, T=20)
-    if FORFEIT_API:
-        with pytest.raises(ValueError):
-            metrics.trial_cost(xs, us, Q, R, T=20, forfeit=1.5)
+    with pytest.raises(ValueError):
+        metrics.trial_cost(xs, us, Q, R, T=20, forfeit=1.5)
 
 
 def test_quadratic_cost_missing_last_input():

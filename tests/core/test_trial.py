@@ -6,12 +6,11 @@ import pytest
 from core.arbiter import HybridSharedController, Manual, MaxwellsDemon
 from core.expert import ExpertModel
 from core.humans import SimulatedNovice
-from core.plant import PlanarQuadrotor, Touchdown
+from core.plant import PlanarQuadrotor
 from core.trial import TrialRun, run_trial
 
 PLANT = PlanarQuadrotor()
 EXPERT = ExpertModel.default(PLANT)
-FORFEIT_API = "forfeit" in Touchdown.__dataclass_fields__
 
 
 def independent_rollout(x0, T, policy):
@@ -36,11 +35,9 @@ def independent_rollout(x0, T, policy):
 def forfeit_of(x_contact):
     p = PLANT.params
     speed, tilt = max(-x_contact[3], 0.0), abs(x_contact[4])
-    if FORFEIT_API:
-        if tilt > p.max_landing_tilt:
-            return 1.0
-        return float(np.clip((speed - 50.0) / 100.0, 0.0, 1.0))  # 0 at 50 px/s, 1/2 at 100, 1 at 150
-    return 1.0 if (speed > p.max_landing_speed or tilt > p.max_landing_tilt) else 0.0
+    if tilt > p.max_landing_tilt:
+        return 1.0
+    return float(np.clip((speed - 50.0) / 100.0, 0.0, 1.0))  # 0 at 50 px/s, 1/2 at 100, 1 at 150
 
 
 def independent_cost(xs, us, T, Q, R):
