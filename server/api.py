@@ -157,6 +157,16 @@ def build_router() -> APIRouter:
         lines = (json.dumps(t) + "\n" for t in store.iter_ticks(trial_id))
         return StreamingResponse(lines, media_type="application/x-ndjson")
 
+    @r.get("/participants/{participant_id}/events", dependencies=admin,
+           summary="A participant's session events: connects, gamepad/browser meta, visibility, errors")
+    def events(participant_id: int, request: Request) -> list[dict]:
+        store = runtime(request).store
+        try:
+            store.get_participant(participant_id)
+        except NotFound as exc:
+            raise _not_found(exc) from None
+        return store.list_events(participant_id)
+
     @r.get("/sessions", dependencies=admin, summary="Live participant sessions")
     def sessions(request: Request) -> list[dict]:
         return [s.describe() for s in list(runtime(request).sessions.values())]

@@ -21,6 +21,16 @@ def web_dir() -> Path:
     return Path(__file__).resolve().parent.parent / "web"  # = Path(server.__file__).parent.parent
 
 
+class _RevalidatedStaticFiles(StaticFiles):
+    """The page's modules with ``Cache-Control: no-cache``: a participant mid-study never keeps
+    an old ``main.js`` after an update (revalidation is cheap: ETag / Last-Modified)."""
+
+    def file_response(self, *args, **kwargs):
+        response = super().file_response(*args, **kwargs)
+        response.headers["Cache-Control"] = "no-cache"
+        return response
+
+
 def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
     rt = runtime or Runtime(settings)
 
@@ -63,5 +73,5 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
             return JSONResponse({"detail": f"the dashboard is not installed ({page} is missing)"}, status_code=503)
         return FileResponse(page, media_type="text/html", headers={"Cache-Control": "no-store"})
 
-    app.mount("/static", StaticFiles(directory=web, check_dir=False), name="static")
+    app.mount("/static", _RevalidatedStaticFiles(directory=web, check_dir=False), name="static")
     return app

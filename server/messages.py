@@ -73,7 +73,11 @@ def parse_client(text: str) -> ClientMessage:
         hidden = obj.get("hidden")
         if not isinstance(hidden, bool):
             raise BadMessage("bad_message", f"visibility.hidden must be true or false, found {hidden!r}"[:200])
-        return ClientMessage("visibility", hidden=hidden)
+        reason = obj.get("reason")
+        if reason is not None and not (isinstance(reason, str) and len(reason) <= 40):
+            raise BadMessage("bad_message", "visibility.reason must be a short string "
+                                            "(e.g. \"blur\", \"visibilitychange\") when given")
+        return ClientMessage("visibility", hidden=hidden, data={"reason": reason} if reason else None)
     if kind == "meta":
         data = {k: v for k, v in obj.items() if k != "type"}
         try:

@@ -359,7 +359,7 @@ class ParticipantSession:
             self._ready()
         elif m.type == "visibility":
             self.hidden = m.hidden
-            self._event("visibility", {"hidden": m.hidden})
+            self._event("visibility", {"hidden": m.hidden, **(m.data or {})})
         elif m.type == "meta":
             self._event("meta", m.data)
 

@@ -164,6 +164,8 @@ export class Flow {
     this.doneReceived = false;
     // Whether J_ratio is shown is a study setting; accept it from hello, its study or settings.
     this.showJRatio = Boolean(msg.show_j_ratio ?? msg.study?.show_j_ratio ?? msg.settings?.show_j_ratio ?? false);
+    // Landed / crashed after each trial is a study setting too (default: shown).
+    this.showOutcome = Boolean(msg.study?.show_outcome ?? true);
     this.updateProgress();
     if (this.device) this.sendMeta(); // each connection is a new server session: describe it again
     if (this.screen === Screen.CONNECTING) {
@@ -430,7 +432,8 @@ export class Flow {
       case Screen.FEEDBACK: {
         const r = this.lastTrialEnd || {};
         title.textContent = "Trial finished";
-        const [cls, text] = r.landed ? ["result-landed", "Landed on the pad"]
+        const [cls, text] = !this.showOutcome ? ["result-hidden", "Well done"]
+          : r.landed ? ["result-landed", "Landed on the pad"]
           : r.crashed ? ["result-crashed", "Crashed"]
           : r.touched_down ? ["result-other", "Touched down off the pad"]
           : ["result-other", "Time is up"];

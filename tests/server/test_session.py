@@ -78,7 +78,8 @@ def test_stale_input_holds_zero_and_is_flagged(live):
                 elif m["type"] == "state":
                     states.append(m)
                     if m["k"] == 5:
-                        await ws.send(json.dumps({"type": "visibility", "hidden": True}))
+                        await ws.send(json.dumps({"type": "visibility", "hidden": True, "reason": "blur"}))
+                        await ws.send(json.dumps({"type": "meta", "gamepad": {"id": "pad-7", "mapping": "standard"}}))
                 elif m["type"] == "done":
                     return states
 
@@ -89,5 +90,14 @@ def test_stale_input_holds_zero_and_is_flagged(live):
     with live.api() as c:
         (row,) = c.get(f"/api/studies/{study['id']}/trials").json()
         assert row["metrics"]["stale_ticks"] == sum(s["stale"] for s in states)
-        events = live.rt.store.list_events(p["id"])
-        assert any(e["kind"] == "visibility" and e["data"] == {"hidden": True} for e in events)
+        events = c.get(f"/api/participants/{p['id']}/events").json()
+        assert any(e["kind"] == "visibility" and e["data"] == {"hidden": True, "reason": "blur"} for e in events)
+        assert any(e["kind"] == "meta" and e["data"]["gamepad"]["id"] == "pad-7" for e in events)
+        assert c.get("/api/participants/999999/events").status_code == 404
+
+
+def test_page_modules_are_revalidated(live):
+    import httpx
+
+    r = httpx.get(live.url + "/static/favicon.svg")
+    assert r.status_code == 200 and r.headers["cache-control"] == "no-cache"
