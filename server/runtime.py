@@ -8,10 +8,13 @@ from __future__ import annotations
 import gc
 import hashlib
 import hmac
+import json
 import logging
 import secrets
 import sys
 from dataclasses import dataclass
+
+import numpy as np
 
 from core.expert import ExpertModel
 from core.plant import PlanarQuadrotor
@@ -45,6 +48,20 @@ class StudyRuntime:
     protocol: protocols.Protocol
     plant: PlanarQuadrotor
     expert: ExpertModel
+    expert_label: str = ""  # which model: "v<version>:<digest>", stored with every trial
+
+
+def expert_label(store: Store, study_id: int, expert: ExpertModel) -> str:
+    """Provenance of a study's current expert model, stored in each trial's metrics.
+
+    ``v0`` is the model the study was created with (the shipped default fit unless given);
+    ``vN`` the N-th fitted version (``expert_models``). The digest is of the gain K, so two
+    trials with the same digest were assisted by the same automation.
+    """
+    versions = store.list_expert_models(study_id)
+    version = versions[-1]["version"] if versions else 0
+    digest = hashlib.sha256(json.dumps(np.round(expert.K, 12).tolist()).encode()).hexdigest()[:12]
+    return f"v{version}:{digest}"
 
 
 class Runtime:
@@ -106,7 +123,8 @@ class Runtime:
             row = self.store.get_study(study_id)
             plant = PlanarQuadrotor()
             expert = ExpertModel.from_dict(plant, row["expert"]) if row["expert"] else ExpertModel.default(plant)
-            rt = StudyRuntime(row["id"], row["name"], protocols.coerce(row["protocol"]), plant, expert)
+            rt = StudyRuntime(row["id"], row["name"], protocols.coerce(row["protocol"]), plant, expert,
+                              expert_label(self.store, row["id"], expert))
             self._studies[study_id] = rt
         return rt
 

@@ -306,6 +306,7 @@ class ParticipantSession:
         summary = await asyncio.to_thread(run.summary, self.study.expert, self.reference)
         metrics = _finite(summary.to_dict())
         metrics["stale_ticks"] = self.stale_ticks
+        metrics["expert_model"] = self.study.expert_label
         try:
             await self.rt.writer.call(self.rt.store.transition_trial, row["id"], TrialStatus.COMPLETED,
                                       reason="touchdown" if run.touchdown else "time", metrics=metrics)

@@ -28,13 +28,14 @@ TRIAL_COLUMNS = (
     "trial_id", "study_id", "participant_id", "role", "enrollment_index", "withdrawn", "condition",
     "block", "trial_index", "attempt", "practice", *(f"x0_{n}" for n in X0_NAMES), "seed",
     "j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
-    "touchdown_speed", "landing_error", "steps", "duration", "stale_ticks", "status", "end_reason",
+    "touchdown_speed", "landing_error", "steps", "duration", "stale_ticks", "expert_model", "status",
+    "end_reason",
     "started_at", "ended_at")
 TICK_COLUMNS = (
     "trial_id", "participant_id", "condition", "k", "t", "lateness",
     *(f"x_{n}" for n in X0_NAMES), "uh_x", "uh_y", "ua_x", "ua_y", "u_x", "u_y", "theta", "mode", "stale")
 METRICS = ("j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
-           "touchdown_speed", "landing_error", "steps", "stale_ticks")
+           "touchdown_speed", "landing_error", "steps", "stale_ticks", "expert_model")
 
 
 def _trial_rows(store: Store, study_id: int) -> Iterator[dict]:

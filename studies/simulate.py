@@ -24,6 +24,7 @@ from core.humans import SimulatedNovice
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun, expert_reference
 from server import plan
+from server.runtime import expert_label
 from server.states import TrialStatus
 from server.store import Store
 
@@ -96,6 +97,7 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
     K_true = ExpertModel.default(plant).K  # the simulated world's expert (the humans' target)
     name = name or f"simulated-{protocol.name}-seed{seed}"
     study = store.create_study(name, protocol.to_dict(), seed=seed, expert=expert)
+    label = expert_label(store, study["id"], model)
     people = [store.enroll_participant(study["id"], f"sim-{secrets.token_urlsafe(12)}", plan.assign_order)
               for _ in range(participants)]
     plans = [plan.participant_plan(plant, protocol, p) for p in people]
@@ -122,7 +124,7 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
             ref = expert_reference(plant, model, x0, protocol.trial_steps)
             metrics = _finite(run.summary(model, ref).to_dict())
             step_s += time.perf_counter() - t0
-            metrics.update(stale_ticks=0, simulated=True, skill=skill_now)
+            metrics.update(stale_ticks=0, simulated=True, skill=skill_now, expert_model=label)
             with store.tx() as c:
                 store.transition_trial(tid, TrialStatus.RUNNING, conn=c)
                 store.insert_ticks(rows, conn=c)

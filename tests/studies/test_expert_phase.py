@@ -55,3 +55,7 @@ def test_expert_demonstrations_fit_and_novice_uses_it(live):
             lim = plant.params.u_max
             assert np.allclose(u_a, np.clip(x @ K_fit.T, -lim, lim), atol=1e-9)
             assert not np.allclose(u_a, np.clip(x @ K_old.T, -lim, lim), atol=1e-9)
+            # Provenance: the trial names the model version that assisted it.
+            assert t["metrics"]["expert_model"].startswith("v2:")
+        expert_trials = [t for t in c.get(f"/api/studies/{sid}/trials").json() if t["participant_id"] == ex["id"]]
+        assert all(t["metrics"]["expert_model"].startswith("v0:") for t in expert_trials)
