@@ -224,6 +224,7 @@ class HybridSharedController:
         # Order modes by decreasing authority so argmin breaks ties toward the human.
         self._order = np.argsort(-np.asarray(p.modes), kind="stable")
         self.thetas = np.asarray(p.modes, dtype=float)[self._order]
+        self._reordered = bool(np.any(self._order != np.arange(self._order.size)))
         self.losses = ModeLosses(plant.A, plant.B, expert.Q, expert.R, expert.K,
                                  self.thetas, p.alpha, p.horizon)
         self._warmup_steps = int(round(p.warmup / plant.dt))
@@ -284,7 +285,7 @@ class HybridSharedController:
         self.k += 1
         self._since_switch += 1
         mode = int(self._order[self.mode])
-        if losses is not None:  # report in the caller's mode order
+        if losses is not None and self._reordered:  # report in the caller's mode order
             ordered = np.empty_like(losses)
             ordered[self._order] = losses
             losses = ordered

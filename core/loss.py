@@ -20,8 +20,23 @@ def _shared_gains(K_e: np.ndarray, K_n: np.ndarray, thetas: np.ndarray) -> np.nd
     return t * K_n[None] + (1.0 - t) * K_e[None]  # (modes, m, n)
 
 
+def doubling_plan(N: int) -> list[tuple[slice, slice, bool]]:
+    """Column slices of the doubling rollout of ``N + 1`` states: (source, target, square after).
+
+    Step j writes ``Phi^(2^j) X[:, :, src]`` into ``X[:, :, dst]``; the power is squared after
+    every step but the last.
+    """
+    plan, filled, length = [], 1, N + 1
+    while filled < length:
+        take = min(filled, length - filled)
+        plan.append((slice(0, take), slice(filled, filled + take), filled + take < length))
+        filled += take
+    return plan
+
+
 def stacked_horizon_loss(x: np.ndarray, Phi: np.ndarray, M: np.ndarray, N: int,
-                         out: np.ndarray | None = None) -> np.ndarray:
+                         out: np.ndarray | None = None,
+                         plan: list[tuple[slice, slice, bool]] | None = None) -> np.ndarray:
     """``sum_{i=0}^{N} x_i^T M_q x_i`` with ``x_i = Phi_q^i x``, for each stacked mode q.
 
     Parameters
@@ -31,8 +46,10 @@ def stacked_horizon_loss(x: np.ndarray, Phi: np.ndarray, M: np.ndarray, N: int,
     Phi, M : ndarray, shape (modes, n, n)
     N : int
         Horizon; the sum has ``N + 1`` terms.
-    out : ndarray, shape (modes, n, >= N + 1), optional
+    out : ndarray, shape (modes, n, N + 1), optional
         Work buffer for the predicted states (saves an allocation per call).
+    plan : list, optional
+        :func:`doubling_plan` ``(N)``, precomputed by callers that repeat N.
 
     Returns
     -------
@@ -40,19 +57,17 @@ def stacked_horizon_loss(x: np.ndarray, Phi: np.ndarray, M: np.ndarray, N: int,
         Non-negative losses; ``inf`` where the prediction overflowed.
     """
     modes, n, _ = Phi.shape
-    length = N + 1
-    X = out if out is not None else np.empty((modes, n, length))
+    X = out if out is not None else np.empty((modes, n, N + 1))
+    if X.shape != (modes, n, N + 1):
+        raise ValueError(f"out must be {(modes, n, N + 1)}, found {X.shape}")
     X[:, :, 0] = x
-    filled, power = 1, Phi
+    power = Phi
     with np.errstate(over="ignore", invalid="ignore"):
-        while filled < length:
-            take = min(filled, length - filled)
-            np.matmul(power, X[:, :, :take], out=X[:, :, filled:filled + take])
-            filled += take
-            if filled < length:
+        for src, dst, square in plan if plan is not None else doubling_plan(N):
+            np.matmul(power, X[:, :, src], out=X[:, :, dst])
+            if square:
                 power = power @ power
-        Xs = X[:, :, :length]
-        loss = np.einsum("qit,qit->q", M @ Xs, Xs)
+        loss = np.vecdot((M @ X).reshape(modes, -1), X.reshape(modes, -1))
     loss[~(loss < np.inf)] = np.inf  # overflow gives inf or NaN: both mean "unbounded"
     return loss
 
@@ -112,6 +127,7 @@ class ModeLosses:
         self._Q_pen = self.Q + self.alpha * (1 - t) ** 2 * (self.K_e.T @ self.R @ self.K_e)[None]
         self._Ke_part = (1 - t) * self.K_e[None]
         self._buffer = np.empty((self._varying.size, self.A.shape[0], self.N + 1))
+        self._plan = doubling_plan(self.N)
         # Controllers with equal keys can share one batched evaluation (:meth:`many`).
         self.key = (self.A.tobytes(), self.B.tobytes(), self.Q.tobytes(), self.R.tobytes(),
                     self.K_e.tobytes(), self.thetas.tobytes(), self.alpha, self.N)
@@ -128,7 +144,7 @@ class ModeLosses:
             Ks = self._t * K_n + self._Ke_part
             Phi = self.A + self.B @ Ks
             M = (self._Q_pen + np.swapaxes(Ks, 1, 2) @ (self.R @ Ks))
-            out[self._varying] = stacked_horizon_loss(x, Phi, M, self.N, self._buffer)
+            out[self._varying] = stacked_horizon_loss(x, Phi, M, self.N, self._buffer, self._plan)
         if self._fixed.size:
             out[self._fixed] = x @ self._P_fixed @ x
         return out
@@ -156,7 +172,7 @@ class ModeLosses:
             Phi = self.A + self.B @ Ks
             M = np.tile(self._Q_pen, (S, 1, 1)) + np.swapaxes(Ks, 1, 2) @ (self.R @ Ks)
             buffer = np.empty((S * V, n, self.N + 1))
-            losses = stacked_horizon_loss(np.repeat(xs, V, axis=0), Phi, M, self.N, buffer)
+            losses = stacked_horizon_loss(np.repeat(xs, V, axis=0), Phi, M, self.N, buffer, self._plan)
             out[:, self._varying] = losses.reshape(S, V)
         if self._fixed.size:
             out[:, self._fixed] = np.einsum("si,ij,sj->s", xs, self._P_fixed, xs)[:, None]
