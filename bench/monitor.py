@@ -83,6 +83,15 @@ class BenchSession:
             self._new_trial()
         self.costs.append(time.perf_counter() - t0)
 
+    def begin_tick(self, deadline: float):
+        # The shared clock batches sessions (begin_tick / step_many / end_tick); this bench
+        # times each session's own tick, so it steps itself here and joins no batch.
+        self.on_tick(deadline)
+        return None
+
+    def end_tick(self, record, deadline: float) -> None:  # never called: begin_tick returns None
+        raise AssertionError("BenchSession steps itself in begin_tick")
+
 
 async def run_phase(n: int, seconds: float, monitor: Monitor | None, seed: int) -> dict:
     plant = PlanarQuadrotor()
