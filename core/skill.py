@@ -137,7 +137,6 @@ class RobustSkillEstimator:
         self._history: deque = deque()
         self._K_nd = self._prior_nd.copy()
         self.K = self._prior_nd * STATE_SCALE
-        self._n_samples = 0
 
     @property
     def ready(self) -> bool:
@@ -168,6 +167,5 @@ class RobustSkillEstimator:
                 if used:
                     self._G[j] += zz
                     self._b[j] += uh[j] * z
-        self._n_samples += 1
         self._K_nd = np.linalg.solve(self._G + self._ridge, (self._b + self._prior_b)[..., None])[..., 0]
         self.K = self._K_nd * STATE_SCALE
