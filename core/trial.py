@@ -9,6 +9,7 @@ metrics, with J_ratio against the expert reference from the same x0 (see
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -51,6 +52,12 @@ class TrialSummary:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def to_record(self) -> dict:
+        """:meth:`to_dict` for strict JSON storage: non-finite floats (a diverged trial's
+        J_ratio) become None."""
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in asdict(self).items()}
 
 
 class TrialRun:

@@ -88,11 +88,6 @@ class TokenBucket:
         return False
 
 
-def _finite(d: dict) -> dict:
-    """Metrics for JSON: non-finite floats become None (e.g. j_ratio of a diverged trial)."""
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
-
-
 class ParticipantSession:
     def __init__(self, rt: Runtime, ws: WebSocket, participant: dict) -> None:
         self.rt, self.ws, self.p = rt, ws, participant
@@ -304,7 +299,7 @@ class ParticipantSession:
         """Trial over: metrics, commit (after all its ticks), trial_end, then the next trial."""
         run, row, pt = self.run, self.trial_row, self.planned
         summary = await asyncio.to_thread(run.summary, self.study.expert, self.reference)
-        metrics = _finite(summary.to_dict())
+        metrics = summary.to_record()
         metrics["stale_ticks"] = self.stale_ticks
         metrics["expert_model"] = self.study.expert_label
         try:

@@ -60,10 +60,6 @@ def skills(n: int, skill_range: tuple[float, float] = (0.0, 0.9)) -> list[float]
     return [float(s) for s in np.linspace(lo, hi, n)] if n > 1 else [float(lo)]
 
 
-def _finite(d: dict) -> dict:
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
-
-
 def text_progress(stream=sys.stderr) -> Callable[[int, int, str], None]:
     """A plain-text progress bar on ``stream`` (carriage-return updated)."""
     t0 = time.perf_counter()
@@ -122,7 +118,7 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
                              *rec.u_h.tolist(), *rec.u_a.tolist(), *rec.u.tolist(), rec.theta, rec.mode, 0))
             human.end_trial()
             ref = expert_reference(plant, model, x0, protocol.trial_steps)
-            metrics = _finite(run.summary(model, ref).to_dict())
+            metrics = run.summary(model, ref).to_record()
             step_s += time.perf_counter() - t0
             metrics.update(stale_ticks=0, simulated=True, skill=skill_now, expert_model=label)
             with store.tx() as c:

@@ -16,16 +16,9 @@ import pytest
 from websockets.asyncio.client import connect
 
 from server.bot import play
-
+from tests.support import free_port
 
 ADMIN = "crash-test-admin-token-42"
-
-
-def free_port() -> int:
-    import socket
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def serve(data, port) -> subprocess.Popen:
