@@ -225,7 +225,9 @@ def run_platform(port: int, data: str, scheduler: str) -> None:
     from server.runtime import Runtime
     from server.settings import Settings
 
-    settings = Settings.build(port=port, data_dir=data, scheduler=scheduler, expert_demos=4)
+    slots = os.environ.get("HSC_CLOCK_SLOTS")  # to compare phase-group sizes
+    settings = Settings.build(port=port, data_dir=data, scheduler=scheduler, expert_demos=4,
+                              clock_slots=int(slots) if slots else None)
     rt = Runtime(settings)
     uvicorn.Server(uvicorn_config(create_app(settings, rt), settings)).run()
 

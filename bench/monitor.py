@@ -89,7 +89,10 @@ class BenchSession:
         self.on_tick(deadline)
         return None
 
-    def end_tick(self, record, deadline: float) -> None:  # never called: begin_tick returns None
+    def end_tick(self, row, deadline: float) -> None:  # never called: begin_tick returns None
+        raise AssertionError("BenchSession steps itself in begin_tick")
+
+    def tick_failed(self) -> None:  # never called: begin_tick returns None
         raise AssertionError("BenchSession steps itself in begin_tick")
 
 

@@ -13,6 +13,7 @@ All arbiters share one interface::
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import cached_property
 
 import numpy as np
 
@@ -66,6 +67,22 @@ class Manual:
         u_h = self.plant.clip_input(u_h)
         return Decision(u=u_h, theta=1.0, u_a=np.zeros(2), u_h=u_h)
 
+    @cached_property
+    def batch_key(self) -> tuple:
+        """Arbiters with equal keys can decide together (:meth:`decide_many`)."""
+        return ("manual", self.plant.params.u_max)
+
+    @staticmethod
+    def decide_many(arbiters: list["Manual"], X: np.ndarray, U_h: np.ndarray):
+        """:meth:`step` of S arbiters sharing a :attr:`batch_key`: X (S, 6), U_h (S, 2).
+
+        Returns ``(BatchDecision, commit)``; ``commit()`` stores any state change (none here).
+        """
+        u_h = _clip(U_h, arbiters[0].plant.params.u_max)
+        S = X.shape[0]
+        return BatchDecision(u=u_h, theta=np.ones(S), u_a=np.zeros((S, 2)), u_h=u_h,
+                             mode=np.zeros(S, dtype=int)), _no_commit
+
 
 class MaxwellsDemon:
     """Maxwell's demon algorithm (MDA), the paper's baseline [14].
@@ -104,6 +121,29 @@ class MaxwellsDemon:
         passed = np.sign(u_h) == np.sign(u_a)
         return Decision(u=np.where(passed, u_h, 0.0), theta=float(passed.mean()),
                         u_a=u_a, u_h=u_h, mode=int(2 - passed.sum()))
+
+    @cached_property
+    def batch_key(self) -> tuple:
+        """Arbiters with equal keys can decide together (:meth:`decide_many`)."""
+        return ("mda", self.rule, self.plant.params.u_max, self.expert.K.tobytes())
+
+    @staticmethod
+    def decide_many(arbiters: list["MaxwellsDemon"], X: np.ndarray, U_h: np.ndarray):
+        """:meth:`step` of S arbiters sharing a :attr:`batch_key`: X (S, 6), U_h (S, 2).
+
+        Returns ``(BatchDecision, commit)``; MDA is stateless, ``commit`` does nothing.
+        """
+        a = arbiters[0]
+        m = a.plant.params.u_max
+        u_h = _clip(U_h, m)
+        u_a = _clip(X @ a.expert.K.T, m)
+        if a.rule == "half-plane":
+            ok = np.einsum("si,si->s", u_h, u_a) >= 0.0
+            return BatchDecision(u=np.where(ok[:, None], u_h, 0.0), theta=ok.astype(float), u_a=u_a,
+                                 u_h=u_h, mode=np.where(ok, 0, 1)), _no_commit
+        passed = np.sign(u_h) == np.sign(u_a)
+        return BatchDecision(u=np.where(passed, u_h, 0.0), theta=passed.mean(axis=1), u_a=u_a, u_h=u_h,
+                             mode=2 - passed.sum(axis=1)), _no_commit
 
 
 @dataclass(frozen=True)
@@ -267,23 +307,29 @@ class HybridSharedController:
         self.estimator.update(x, u_h)
         return self.k >= self._warmup_steps and self.estimator.ready
 
-    def end(self, losses: np.ndarray | None) -> Decision:
-        """Second half of :meth:`step`: the guard (19) on ``losses`` and the shared input (14)."""
-        x, u_h = self._x, self._u_h
+    def _guard(self, losses: list[float] | None) -> tuple[int, int]:
+        """The guard (19) with dwell and hysteresis: ``(mode, steps since the switch)`` after
+        this step, for losses in authority order (None: keep the mode). Changes nothing."""
+        mode, since = self.mode, self._since_switch
         if losses is not None:
             # Least loss (19); near-ties (rounding between the cached and the rolled-out
             # modes) go to the first, i.e. the most human authority.
-            best = int(np.flatnonzero(losses <= losses.min() * (1.0 + 1e-12))[0])
-            if best != self.mode and self._since_switch >= self._dwell_steps:
-                current = losses[self.mode]
-                if losses[best] < current * (1.0 - self.params.hysteresis) or not np.isfinite(current):
-                    self.mode = best
-                    self._since_switch = 0
+            low = min(losses) * (1.0 + 1e-12)
+            best = next(i for i, v in enumerate(losses) if v <= low)
+            if best != mode and since >= self._dwell_steps:
+                current = losses[mode]
+                if losses[best] < current * (1.0 - self.params.hysteresis) or not current < np.inf:
+                    mode, since = best, 0
+        return mode, since + 1
+
+    def end(self, losses: np.ndarray | None) -> Decision:
+        """Second half of :meth:`step`: the guard (19) on ``losses`` and the shared input (14)."""
+        x, u_h = self._x, self._u_h
+        self.mode, self._since_switch = self._guard(None if losses is None else losses.tolist())
         theta = float(self.thetas[self.mode])
         u_a = self._clip(self.expert.K @ x)
         u = self._clip(theta * u_h + (1.0 - theta) * u_a)
         self.k += 1
-        self._since_switch += 1
         mode = int(self._order[self.mode])
         if losses is not None and self._reordered:  # report in the caller's mode order
             ordered = np.empty_like(losses)
@@ -291,6 +337,79 @@ class HybridSharedController:
             losses = ordered
         return Decision(u=u, theta=theta, u_a=u_a, u_h=u_h, mode=mode, losses=losses)
 
+    @cached_property
+    def batch_key(self) -> tuple:
+        """Controllers with equal keys can decide together (:meth:`decide_many`): same plant
+        bounds, expert, loss definition and estimator kind."""
+        est = getattr(self.estimator, "batch_key", ("per-object",))  # updated one by one
+        return ("hybrid", self._u_max, self.expert.K.tobytes(), self.losses.key, est)
+
+    @staticmethod
+    def decide_many(arbiters: list["HybridSharedController"], X: np.ndarray, U_h: np.ndarray):
+        """:meth:`step` of S controllers sharing a :attr:`batch_key`, in stacked arrays.
+
+        The estimators are updated together (``update_many``) and the mode losses of all
+        controllers past warm-up are evaluated in one :meth:`ModeLosses.many`. Returns
+        ``(BatchDecision, commit)``; nothing changes until ``commit()`` (the paper preset's
+        DMD estimator, which has no stacked update, is the exception: it absorbs the
+        sample at once).
+
+        Parameters
+        ----------
+        arbiters : list of HybridSharedController, length S
+        X : ndarray, shape (S, 6)
+        U_h : ndarray, shape (S, 2)
+        """
+        a0 = arbiters[0]
+        m = a0._u_max
+        u_h = _clip(U_h, m)
+        ests = [a.estimator for a in arbiters]
+        if hasattr(ests[0], "update_many"):
+            K_n, commit_est = type(ests[0]).update_many(ests, X, u_h)
+        else:
+            for e, x, u in zip(ests, X, u_h):
+                e.update(x, u)
+            K_n, commit_est = None, _no_commit
+        need = [s for s, a in enumerate(arbiters) if a.k >= a._warmup_steps and a.estimator.ready]
+        rows: list = [None] * len(arbiters)
+        if need:
+            K_need = K_n[need] if K_n is not None else np.array([ests[s].K for s in need])
+            for s, r in zip(need, a0.losses.many(X[need], K_need).tolist()):
+                rows[s] = r
+        guarded = [a._guard(r) for a, r in zip(arbiters, rows)]
+        theta = np.array([a.thetas[g[0]] for a, g in zip(arbiters, guarded)])
+        u_a = _clip(X @ a0.expert.K.T, m)
+        t = theta[:, None]
+        u = _clip(t * u_h + (1.0 - t) * u_a, m)
+        mode = np.array([a._order[g[0]] for a, g in zip(arbiters, guarded)], dtype=int)
+
+        def commit() -> None:
+            commit_est()
+            for a, (mode_, since) in zip(arbiters, guarded):
+                a.mode, a._since_switch = mode_, since
+                a.k += 1
+
+        return BatchDecision(u=u, theta=theta, u_a=u_a, u_h=u_h, mode=mode), commit
+
     def _clip(self, u: np.ndarray) -> np.ndarray:
-        # np.minimum/np.maximum: same result as np.clip at a fraction of its call overhead.
-        return np.minimum(np.maximum(u, -self._u_max), self._u_max)
+        return _clip(u, self._u_max)
+
+
+@dataclass(frozen=True)
+class BatchDecision:
+    """:class:`Decision` of S arbiters stacked: u, u_a, u_h (S, 2); theta (S,); mode (S,) int."""
+
+    u: np.ndarray
+    theta: np.ndarray
+    u_a: np.ndarray
+    u_h: np.ndarray
+    mode: np.ndarray
+
+
+def _clip(u: np.ndarray, u_max: float) -> np.ndarray:
+    # np.minimum/np.maximum: same result as np.clip at a fraction of its call overhead.
+    return np.minimum(np.maximum(u, -u_max), u_max)
+
+
+def _no_commit() -> None:
+    pass

@@ -179,6 +179,44 @@ class PlanarQuadrotor:
             touchdown = self.classify_touchdown(xn)
         return PlantStep(x=xn, u=u, touchdown=touchdown)
 
+    def step_many(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[int, Touchdown]]:
+        """:meth:`step` for S states at once (stacked rows), with the same domain rules.
+
+        Parameters
+        ----------
+        X : ndarray, shape (S, 6)
+        U : ndarray, shape (S, 2)
+            Requested inputs; clipped to the bounds before use.
+
+        Returns
+        -------
+        X_next : ndarray, shape (S, 6)
+        U_applied : ndarray, shape (S, 2)
+        touchdowns : dict
+            Row index -> :class:`Touchdown` for the rows that reached the ground.
+        """
+        p = self.params
+        m = p.u_max
+        U = np.minimum(np.maximum(U, -m), m)
+        Xn = X @ self.A.T + U @ self.B.T
+        lo, hi = p.x_bounds
+        px = Xn[:, 0]
+        out = (px < lo) | (px > hi)
+        if out.any():
+            Xn[out, 0] = np.minimum(np.maximum(px[out], lo), hi)
+            Xn[out, 2] = 0.0
+        ceiling = Xn[:, 1] > p.y_bounds[1]
+        if ceiling.any():
+            Xn[ceiling, 1] = p.y_bounds[1]
+            Xn[ceiling, 3] = np.minimum(Xn[ceiling, 3], 0.0)
+        touchdowns = {}
+        ground = Xn[:, 1] <= p.y_bounds[0]
+        if ground.any():
+            for s in np.flatnonzero(ground).tolist():
+                Xn[s, 1] = p.y_bounds[0]
+                touchdowns[s] = self.classify_touchdown(Xn[s])
+        return Xn, U, touchdowns
+
     def classify_touchdown(self, x: np.ndarray) -> Touchdown:
         """Classify a contact state x (6,) with ``y = 0`` (see :class:`PlantParams`)."""
         p = self.params

@@ -14,6 +14,7 @@ Two estimators share one interface (``reset()``, ``update(x, u_h)``, ``K``, ``re
 from __future__ import annotations
 
 from collections import deque
+from functools import cached_property
 
 import numpy as np
 
@@ -141,6 +142,76 @@ class RobustSkillEstimator:
     @property
     def ready(self) -> bool:
         return True  # the prior is a valid estimate from the start
+
+    @cached_property
+    def batch_key(self) -> tuple:
+        """Estimators with equal keys can be updated together (:meth:`update_many`)."""
+        return ("robust", self.rho, self.lam, self.lag, self.skip_saturated, self._u_limit,
+                self._prior_nd.tobytes())
+
+    @staticmethod
+    def update_many(estimators: list["RobustSkillEstimator"], X: np.ndarray, U_h: np.ndarray):
+        """:meth:`update` of S estimators sharing a :attr:`batch_key`, in stacked arrays.
+
+        Nothing changes until the returned ``commit()`` is called, so a failure anywhere in
+        a batched tick leaves every estimator as it was.
+
+        Parameters
+        ----------
+        estimators : list of RobustSkillEstimator, length S
+        X : ndarray, shape (S, 6)
+            States now.
+        U_h : ndarray, shape (S, 2)
+            Human inputs now (clipped).
+
+        Returns
+        -------
+        K : ndarray, shape (S, 2, 6)
+            The gain estimates after the update (raw units).
+        commit : callable
+            Stores the update in the estimators.
+        """
+        e0 = estimators[0]
+        Z_now = X * STATE_SCALE
+        lagged = []  # (row, z of `lag` steps ago) for the estimators whose history is full
+        for s, e in enumerate(estimators):
+            h = e._history
+            if len(h) >= e.lag:  # after appending z_now, len > lag: the oldest one is used
+                lagged.append((s, h[0] if h else Z_now[s]))
+        K = np.array([e.K for e in estimators])
+        new = None
+        if lagged:
+            rows = [s for s, _ in lagged]
+            Z = np.array([z for _, z in lagged])  # (m, 6)
+            uh = U_h[rows]  # (m, 2)
+            K_nd = np.array([estimators[s]._K_nd for s in rows])  # (m, 2, 6)
+            if e0.skip_saturated:  # censored samples, as in update()
+                lim = e0._u_limit
+                pred = (K_nd @ Z[:, :, None])[..., 0]
+                use = (np.abs(uh) < lim) | (np.abs(pred) < lim) | (pred * uh < 0)
+            else:
+                use = np.ones(uh.shape, dtype=bool)
+            w = use.astype(float)
+            G = np.array([estimators[s]._G for s in rows]) * e0.rho  # (m, 2, 6, 6)
+            b = np.array([estimators[s]._b for s in rows]) * e0.rho  # (m, 2, 6)
+            G += w[:, :, None, None] * (Z[:, :, None] * Z[:, None, :])[:, None]
+            b += (w * uh)[:, :, None] * Z[:, None, :]
+            K_nd = np.linalg.solve(G + e0._ridge, (b + e0._prior_b)[..., None])[..., 0]
+            K_raw = K_nd * STATE_SCALE
+            K[rows] = K_raw
+            new = (rows, G, b, K_nd, K_raw)
+
+        def commit() -> None:
+            for s, e in enumerate(estimators):
+                e._history.append(Z_now[s])
+            if new is not None:
+                rows, G, b, K_nd, K_raw = new
+                for j, s in enumerate(rows):
+                    e = estimators[s]
+                    e._history.popleft()
+                    e._G, e._b, e._K_nd, e.K = G[j], b[j], K_nd[j], K_raw[j]
+
+        return K, commit
 
     def update(self, x: np.ndarray, u_h: np.ndarray) -> None:
         """Absorb one sample: state x (6,) now, human input u_h (2,) now."""

@@ -1,8 +1,8 @@
 """One trial as a sans-I/O state machine: the server, bots and offline simulation step it.
 
 ``run = TrialRun(plant, arbiter, x0, T)``; each tick ``rec = run.step(u_h)`` applies the
-arbiter to the current state, advances the plant, and returns the tick's record; the
-trial is over when ``run.done`` (T steps or touchdown). ``run.summary(expert)`` gives the
+arbiter to the current state, advances the plant, and returns the tick's record (the server
+steps many runs at once with :func:`core.batch.step_many`); the trial is over when ``run.done`` (T steps or touchdown). ``run.summary(expert)`` gives the
 metrics, with J_ratio against the expert reference from the same x0 (see
 :mod:`core.metrics` for the cost after an early touchdown).
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -106,13 +107,17 @@ class TrialRun:
         res = self.plant.step(self.x, d.u)
         rec = TickRecord(k=self.k, x=self.x, u_h=d.u_h, u_a=d.u_a, u=res.u,
                          theta=d.theta, mode=d.mode, x_next=res.x)
-        self.x = res.x
-        self.xs.append(res.x)
-        self.us.append(res.u)
-        self.thetas.append(d.theta)
-        self.touchdown = res.touchdown
-        self.k += 1
+        self.advance(res.x, res.u, d.theta, res.touchdown)
         return rec
+
+    def advance(self, x_next: np.ndarray, u: np.ndarray, theta: float, touchdown: Touchdown | None) -> None:
+        """Record a step computed elsewhere (:func:`core.batch.step_many`): x_next (6,), u (2,)."""
+        self.x = x_next
+        self.xs.append(x_next)
+        self.us.append(u)
+        self.thetas.append(theta)
+        self.touchdown = touchdown
+        self.k += 1
 
     def summary(self, expert: ExpertModel, reference: tuple[np.ndarray, np.ndarray] | None = None) -> TrialSummary:
         """Metrics of the trial so far. ``reference``: precomputed expert trajectory."""
@@ -131,41 +136,14 @@ class TrialRun:
         )
 
 
-def step_many(runs: list[TrialRun], u_hs: list) -> list[TickRecord]:
-    """One tick of several trials at once; the same records as ``run.step(u_h)`` each.
-
-    Hybrid controllers that share a loss definition (``losses.key``: same plant, expert
-    and parameters) have their mode losses evaluated in one stacked computation
-    (:meth:`core.loss.ModeLosses.many`), which costs a fraction of separate calls; every
-    other arbiter steps on its own.
-    """
-    decisions: list = [None] * len(runs)
-    groups: dict = {}
-    for i, (run, u_h) in enumerate(zip(runs, u_hs)):
-        if run.done:
-            raise RuntimeError(f"trial {i} of the batch is over; start a new TrialRun")
-        arb = run.arbiter
-        if hasattr(arb, "begin"):
-            if arb.begin(run.x, u_h):
-                groups.setdefault(arb.losses.key, []).append(i)
-            else:
-                decisions[i] = arb.end(None)
-        else:
-            decisions[i] = arb.step(run.x, u_h)
-    for idx in groups.values():
-        arbs = [runs[i].arbiter for i in idx]
-        if len(idx) == 1:
-            losses = [arbs[0].losses(arbs[0]._x, arbs[0].K_n)]
-        else:
-            losses = arbs[0].losses.many(np.array([a._x for a in arbs]), np.array([a.K_n for a in arbs]))
-        for i, a, row in zip(idx, arbs, losses):
-            decisions[i] = a.end(row)
-    return [run.apply(d) for run, d in zip(runs, decisions)]
-
-
 def expert_reference(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray,
                      T: int = DEFAULT_STEPS) -> tuple[np.ndarray, np.ndarray]:
     """The expert's trajectory ``u = clip(K_e x)`` from x0 through the plant (D_e of J_ratio).
+
+    Where the input is unsaturated and the state stays clear of walls, ceiling and ground,
+    the closed loop is linear, ``x_{k+j} = (A + B K_e)^j x_k``: those stretches are taken
+    in one stacked product with cached powers; every other step is :meth:`plant.step`.
+    The result equals the step-by-step rollout to rounding.
 
     Returns
     -------
@@ -173,16 +151,50 @@ def expert_reference(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray
     us : ndarray, shape (k, 2)
         ``k = T`` or the touchdown step.
     """
+    K, p = expert.K, plant.params
+    powers = _closed_loop_powers(plant.A, plant.B, K, int(T))  # (T, 6, 6): M^1 .. M^T
+    lo, hi = p.x_bounds
     x = np.asarray(x0, float)
-    xs, us = [x], []
-    for _ in range(T):
-        res = plant.step(x, expert.K @ x)
-        x = res.x
-        xs.append(x)
-        us.append(res.u)
+    xs, us = [x[None]], []
+    k = 0
+    while k < T:
+        u = K @ x
+        if np.abs(u).max() <= p.u_max:
+            ahead = powers[:T - k] @ x  # (T - k, 6): the next states if nothing intervenes
+            clear = (ahead[:, 0] >= lo) & (ahead[:, 0] <= hi) & (ahead[:, 1] <= p.y_bounds[1]) & \
+                    (ahead[:, 1] > p.y_bounds[0])
+            clear[1:] &= np.abs(ahead[:-1] @ K.T).max(axis=1) <= p.u_max  # input into step j
+            n = int(clear.argmin()) if not clear.all() else clear.size
+            if n:
+                xs.append(ahead[:n])
+                us.append(np.vstack([x, ahead[:n - 1]]) @ K.T)
+                x, k = ahead[n - 1], k + n
+                continue
+        res = plant.step(x, u)
+        xs.append(res.x[None])
+        us.append(res.u[None])
+        x, k = res.x, k + 1
         if res.touchdown is not None:
             break
-    return np.array(xs), np.array(us)
+    return np.concatenate(xs), (np.concatenate(us) if us else np.empty((0, 2)))
+
+
+@lru_cache(maxsize=16)
+def _powers_cached(A: bytes, B: bytes, K: bytes, T: int) -> np.ndarray:
+    A_, B_, K_ = (np.frombuffer(b).reshape(shape) for b, shape in ((A, (6, 6)), (B, (6, 2)), (K, (2, 6))))
+    M = A_ + B_ @ K_
+    out = np.empty((T, 6, 6))
+    out[0] = M
+    for j in range(1, T):
+        out[j] = M @ out[j - 1]
+    out.flags.writeable = False
+    return out
+
+
+def _closed_loop_powers(A: np.ndarray, B: np.ndarray, K: np.ndarray, T: int) -> np.ndarray:
+    """``(A + B K)^j`` for j = 1..T, shape (T, 6, 6), cached per plant, gain and T."""
+    return _powers_cached(np.ascontiguousarray(A, float).tobytes(), np.ascontiguousarray(B, float).tobytes(),
+                          np.ascontiguousarray(K, float).tobytes(), T)
 
 
 def reference_cost(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray, T: int,

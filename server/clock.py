@@ -3,7 +3,7 @@
 :class:`SharedClock` (default): one task per process. Sessions are spread over ``slots``
 phase groups (the least-loaded slot on joining) so a batch is a fraction of all sessions;
 slot j of period k has the deadline ``start + (k + j / slots) * dt``. Each group is stepped in
-one synchronous batch (inputs of all, one :func:`core.trial.step_many`, outputs of all); sends
+one synchronous batch (inputs of all, one :func:`core.batch.step_many`, outputs of all); sends
 only enqueue, so a slow client never delays the batch.
 :class:`PerSessionClock`: one sleeping task per session (measured against in bench/load.py).
 Neither clock ever sleeps "dt after the work": a late tick is followed by an on-time one, and
@@ -17,7 +17,7 @@ import logging
 import time
 from typing import Protocol
 
-from core.trial import step_many
+from core.batch import step_many
 
 log = logging.getLogger("hsc.clock")
 
@@ -27,7 +27,9 @@ class Tickable(Protocol):
 
     def begin_tick(self, deadline: float): ...  # -> (TrialRun, u_h) or None (SharedClock)
 
-    def end_tick(self, record, deadline: float) -> None: ...
+    def end_tick(self, row, deadline: float) -> None: ...  # row: core.batch.TickRow
+
+    def tick_failed(self) -> None: ...  # its step raised: end the session, keep its data
 
 
 class LatenessStats:
@@ -60,9 +62,9 @@ def _step(session: Tickable, deadline: float) -> None:
 def _step_group(sessions: list, deadline: float) -> None:
     """Tick a phase group together: inputs, one batched step of all runs, outputs.
 
-    Batching lets the hybrid controllers of the group share one stacked loss evaluation
-    (core.trial.step_many). A failure anywhere falls back to stepping sessions one by one,
-    so one broken session never stops the others.
+    One :func:`core.batch.step_many` steps the whole group in stacked arrays. It changes
+    nothing unless it succeeds, so when it fails the group is stepped again session by
+    session; a session whose own step fails is ended (its data kept), never the others.
     """
     begun = []
     for s in sessions:
@@ -75,20 +77,32 @@ def _step_group(sessions: list, deadline: float) -> None:
             begun.append((s, b))
     if not begun:
         return
+    runs, u_hs = [b[0] for _, b in begun], [b[1] for _, b in begun]
     try:
-        recs = step_many([b[0] for _, b in begun], [b[1] for _, b in begun])
+        rows = step_many(runs, u_hs).rows()
     except Exception:
         log.exception("batched step failed; stepping the group's sessions one by one")
-        recs = None
-    for i, (s, (run, u_h)) in enumerate(begun):
+        rows = [_step_alone(run, u_h) for run, u_h in zip(runs, u_hs)]
+    for (s, _), row in zip(begun, rows):
         try:
-            s.end_tick(recs[i] if recs is not None else run.step(u_h), deadline)
+            if row is None:
+                s.tick_failed()
+            else:
+                s.end_tick(row, deadline)
         except Exception:
             log.exception("session tick failed")
 
 
+def _step_alone(run, u_h):
+    try:
+        return step_many([run], [u_h]).rows()[0]
+    except Exception:
+        log.exception("session step failed; ending that session")
+        return None
+
+
 class SharedClock:
-    def __init__(self, dt: float, slots: int = 32) -> None:
+    def __init__(self, dt: float, slots: int = 8) -> None:
         self.dt, self.slots = dt, slots
         self._groups: list[dict[Tickable, None]] = [{} for _ in range(slots)]
         self._task: asyncio.Task | None = None

@@ -76,7 +76,7 @@ class Runtime:
         self.default_study_id = self._ensure_default_study()
         self.writer = TickWriter(self.store, settings.flush_interval)
         dt = PlanarQuadrotor().dt
-        self.clock = SharedClock(dt) if settings.scheduler == "shared" else PerSessionClock(dt)
+        self.clock = SharedClock(dt, settings.clock_slots) if settings.scheduler == "shared" else PerSessionClock(dt)
         self.lateness = LatenessStats()
         self.sessions: dict[str, object] = {}  # participant token -> live ParticipantSession
         self.monitor = None  # server.monitor.Monitor while running, when settings.monitor

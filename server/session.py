@@ -25,6 +25,7 @@ from collections import deque
 import numpy as np
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
+from core.batch import TickRow, step_many
 from core.trial import TrialRun, expert_reference
 
 from . import plan
@@ -35,7 +36,8 @@ from .states import CloseCode, SessionState, TrialStatus, check_session_transiti
 
 log = logging.getLogger("hsc.session")
 ZERO = (0.0, 0.0)
-CLOSE_NORMAL = "\x00close"  # outbox sentinel (compared by identity)
+CLOSE_NORMAL = "\x00close"  # outbox sentinels (compared by identity)
+CLOSE_INTERNAL = "\x00close-internal"
 
 
 class Outbox:
@@ -192,8 +194,8 @@ class ParticipantSession:
         try:
             while True:
                 text = await self.outbox.get()
-                if text is CLOSE_NORMAL:
-                    await self.ws.close(CloseCode.NORMAL)
+                if text is CLOSE_NORMAL or text is CLOSE_INTERNAL:
+                    await self.ws.close(CloseCode.NORMAL if text is CLOSE_NORMAL else CloseCode.INTERNAL_ERROR)
                     return
                 await self.ws.send_text(text)
         except (WebSocketDisconnect, RuntimeError, OSError):
@@ -251,7 +253,24 @@ class ParticipantSession:
         """Called by a clock at every deadline (30 Hz): :meth:`begin_tick`, step, :meth:`end_tick`."""
         begun = self.begin_tick(deadline)
         if begun is not None:
-            self.end_tick(begun[0].step(begun[1]), deadline)
+            try:
+                row = step_many([begun[0]], [begun[1]]).rows()[0]
+            except Exception:
+                log.exception("session step failed; ending that session")
+                self.tick_failed()
+                return
+            self.end_tick(row, deadline)
+
+    def tick_failed(self) -> None:
+        """This session's step raised (a bug): stop ticking it and close with 1011.
+
+        The receive loop then sees the close, and the running trial is stored as interrupted
+        with every tick so far; reconnecting resumes the protocol as after any disconnect.
+        """
+        self.rt.clock.discard(self)
+        self.outbox.put(error("internal_error", "the server could not step this trial (an internal error, "
+                              "logged); the trial is kept as interrupted: reconnect to resume"))
+        self.outbox.put(CLOSE_INTERNAL)
 
     def begin_tick(self, deadline: float):
         """The input half of a tick: ``(TrialRun, u_h)`` to step now, or None (no trial running).
@@ -274,22 +293,20 @@ class ParticipantSession:
         self._tick_t, self._tick_fresh = now - self.t_start, fresh  # t: when the input was sampled
         return self.run, (self.u_latest if fresh else ZERO)
 
-    def end_tick(self, rec, deadline: float) -> None:
+    def end_tick(self, row: TickRow, deadline: float) -> None:
         """The output half: record, stream and (at the end) finish the trial."""
         t, fresh = self._tick_t, self._tick_fresh
         late = time.monotonic() - deadline  # when the state is out, after the (batched) step
         self.rt.lateness.add(late)
-        self.theta = rec.theta
+        self.theta = theta = row.theta
         stale = 0 if fresh else 1
         self.stale_ticks += stale
-        xn = rec.x_next.tolist()
-        uh, ua, u = rec.u_h.tolist(), rec.u_a.tolist(), rec.u.tolist()
+        k, xn, uh, ua, u = row.k, row.x_next, row.u_h, row.u_a, row.u
         if (mon := self.rt.monitor) is not None:  # O(1): stores the newest sample only
-            mon.publish(self.p["id"], self._monitor_label, xn, rec.theta, rec.k)
-        self.rt.writer.tick((self.trial_row["id"], rec.k, t, late, *rec.x.tolist(), *xn, *uh, *ua, *u,
-                             rec.theta, rec.mode, stale))
-        self.outbox.put(dumps_state({"type": "state", "k": rec.k, "t": round(t, 5), "x": xn, "u": u, "u_h": uh,
-                               "u_a": ua, "theta": rec.theta, "mode": rec.mode, "stale": bool(stale)}),
+            mon.publish(self.p["id"], self._monitor_label, xn, theta, k)
+        self.rt.writer.tick((self.trial_row["id"], k, t, late, *row.x, *xn, *uh, *ua, *u, theta, row.mode, stale))
+        self.outbox.put(dumps_state({"type": "state", "k": k, "t": round(t, 5), "x": xn, "u": u, "u_h": uh,
+                                     "u_a": ua, "theta": theta, "mode": row.mode, "stale": bool(stale)}),
                         state=True)
         if self.run.done:
             self._to(SessionState.FINISHING)

@@ -34,6 +34,7 @@ class Settings:
     expert_seed: int = 20240601
     # Session loop.
     scheduler: str = "shared"  # one 30 Hz clock for all sessions, or one task per session
+    clock_slots: int = 8  # shared clock: phase groups per tick, each stepped as one batch
     stale_after: float = 0.5  # s without input before ticks hold zero input, flagged stale
     rate_limit: float = 200.0  # client messages per second per connection (token bucket)
     rate_burst: int = 100
@@ -55,7 +56,8 @@ class Settings:
         if not 0 < self.flush_interval <= 1.0:
             raise ValueError(f"flush_interval must be in (0, 1] s so kill -9 loses at most 1 s, "
                              f"found {self.flush_interval}")
-        for name in ("trials_per_block", "trial_steps", "expert_demos", "send_queue_states", "rate_burst"):
+        for name in ("trials_per_block", "trial_steps", "expert_demos", "send_queue_states", "rate_burst",
+                     "clock_slots"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be a positive integer, found {getattr(self, name)}")
         if self.countdown < 0 or self.stale_after <= 0 or self.rate_limit <= 0:

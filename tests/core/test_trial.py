@@ -133,7 +133,7 @@ def test_step_many_gives_the_records_of_separate_steps():
 
     from core.arbiter import HybridSharedController, Manual, MaxwellsDemon
     from core.humans import SimulatedNovice
-    from core.trial import step_many
+    from core.batch import step_many
 
     plant = PlanarQuadrotor()
     expert = ExpertModel.default(plant)
@@ -150,10 +150,39 @@ def test_step_many_gives_the_records_of_separate_steps():
     while not all(r.done for r in batched):
         live = [i for i, r in enumerate(batched) if not r.done]
         u_hs = [humans[i].act(batched[i].x) for i in live]
-        recs = step_many([batched[i] for i in live], u_hs)
+        batch = step_many([batched[i] for i in live], u_hs)
+        recs = [batch.record(j) for j in range(len(batch))]
         for i, u, rec in zip(live, u_hs, recs):
             ref = single[i].step(u)
             np.testing.assert_allclose(rec.x_next, ref.x_next, rtol=0, atol=1e-9)
             assert rec.theta == ref.theta and rec.mode == ref.mode
             switched += rec.theta != 1.0
     assert switched > 0  # the hybrid controllers did use the losses
+
+
+def test_expert_reference_equals_the_step_by_step_rollout():
+    """The closed-loop jumps of expert_reference change nothing: saturation, walls, any T."""
+    from core.trial import expert_reference
+
+    rng = np.random.default_rng(11)
+    shapes = set()
+    for i in range(120):
+        x0 = PLANT.sample_initial_state(rng)
+        if i % 3 == 0:  # fast sideways starts that reach the walls
+            x0[0], x0[2] = rng.uniform(-512, 512), rng.normal(0, 400)
+        T = int(rng.integers(1, 400))
+        x, xs, us = x0, [x0], []
+        for _ in range(T):
+            res = PLANT.step(x, EXPERT.K @ x)
+            x = res.x
+            xs.append(x)
+            us.append(res.u)
+            if res.touchdown is not None:
+                break
+        got_xs, got_us = expert_reference(PLANT, EXPERT, x0, T)
+        assert got_xs.shape == (len(xs), 6) and got_us.shape == (len(us), 2)
+        np.testing.assert_allclose(got_xs, xs, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(got_us, us, rtol=1e-9, atol=1e-9)
+        shapes.add("landed" if len(us) < T else "ran out")
+        shapes.add("wall" if np.any(np.abs(np.array(xs)[:, 0]) == 512) else "no wall")
+    assert shapes == {"landed", "ran out", "wall", "no wall"}

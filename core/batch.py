@@ -1,0 +1,124 @@
+"""Many trials stepped as one tick in stacked arrays (the server's shared clock).
+
+``rec = step_many(runs, u_hs)`` gives, row by row, what ``run.step(u_h)`` gives for each run
+(to rounding: a stacked product sums in another order): arbiters that share a
+``batch_key`` decide together (``decide_many``: stacked clips and expert gains, one batched
+estimator update and one stacked loss evaluation for the hybrid controllers), and every run
+of a plant advances in one :meth:`PlanarQuadrotor.step_many`. Nothing in any run or
+arbiter changes until every decision and plant step of the batch has been computed, so a
+failure leaves the whole batch as it was.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .trial import TickRecord, TrialRun
+
+
+class TickRow(NamedTuple):
+    """One trial's tick from a :class:`BatchRecord`, as plain Python numbers and lists."""
+
+    k: int
+    x: list[float]  # (6,) state at the start of the tick
+    u_h: list[float]  # (2,)
+    u_a: list[float]  # (2,)
+    u: list[float]  # (2,) shared input applied
+    theta: float
+    mode: int
+    x_next: list[float]  # (6,)
+
+
+@dataclass(frozen=True)
+class BatchRecord:
+    """One tick of S trials; row s is trial s of the batch (fields as :class:`TickRecord`).
+
+    Attributes
+    ----------
+    k : ndarray, shape (S,) int
+    x, x_next : ndarray, shape (S, 6)
+    u_h, u_a, u : ndarray, shape (S, 2)
+    theta : ndarray, shape (S,)
+    mode : ndarray, shape (S,) int
+    """
+
+    k: np.ndarray
+    x: np.ndarray
+    u_h: np.ndarray
+    u_a: np.ndarray
+    u: np.ndarray
+    theta: np.ndarray
+    mode: np.ndarray
+    x_next: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.k)
+
+    def record(self, s: int) -> TickRecord:
+        """Row s as a :class:`TickRecord` (arrays)."""
+        return TickRecord(k=int(self.k[s]), x=self.x[s], u_h=self.u_h[s], u_a=self.u_a[s], u=self.u[s],
+                          theta=float(self.theta[s]), mode=int(self.mode[s]), x_next=self.x_next[s])
+
+    def rows(self) -> list[TickRow]:
+        """Every row as a :class:`TickRow`: one ``tolist`` per field for the whole batch."""
+        return [TickRow(*r) for r in zip(self.k.tolist(), self.x.tolist(), self.u_h.tolist(),
+                                         self.u_a.tolist(), self.u.tolist(), self.theta.tolist(),
+                                         self.mode.tolist(), self.x_next.tolist())]
+
+
+def step_many(runs: list[TrialRun], u_hs) -> BatchRecord:
+    """One tick of S trials at once.
+
+    Parameters
+    ----------
+    runs : list of TrialRun, length S
+        None of them over.
+    u_hs : array_like, shape (S, 2)
+        Human input of each run (clipped by its arbiter).
+
+    Returns
+    -------
+    BatchRecord
+        Row s equals ``runs[s].step(u_hs[s])`` (to rounding).
+    """
+    S = len(runs)
+    for s, run in enumerate(runs):
+        if run.done:
+            raise RuntimeError(f"trial {s} of the batch is over; start a new TrialRun")
+    X = np.array([run.x for run in runs], dtype=float).reshape(S, -1)
+    U_h = np.asarray(u_hs, dtype=float).reshape(S, 2)
+    u_h, u_a, u = np.empty((S, 2)), np.empty((S, 2)), np.empty((S, 2))
+    theta, mode = np.empty(S), np.empty(S, dtype=int)
+    commits = []
+    for rows, arbiters in _groups(runs, lambda r: r.arbiter.batch_key, lambda r: r.arbiter):
+        ix = rows if len(rows) < S else slice(None)
+        d, commit = type(arbiters[0]).decide_many(arbiters, X[ix], U_h[ix])
+        u_h[ix], u_a[ix], u[ix], theta[ix], mode[ix] = d.u_h, d.u_a, d.u, d.theta, d.mode
+        commits.append(commit)
+    X_next, U, touchdowns = np.empty_like(X), np.empty_like(u), {}
+    for rows, plants in _groups(runs, lambda r: id(r.plant), lambda r: r.plant):
+        ix = rows if len(rows) < S else slice(None)
+        X_next[ix], U[ix], td = plants[0].step_many(X[ix], u[ix])
+        touchdowns.update((rows[i], t) for i, t in td.items())
+    # Everything is computed: now change the arbiters and the runs.
+    for commit in commits:
+        commit()
+    k = np.array([run.k for run in runs], dtype=int)
+    for s, (run, th) in enumerate(zip(runs, theta.tolist())):
+        run.advance(X_next[s], U[s], th, touchdowns.get(s))
+    return BatchRecord(k=k, x=X, u_h=u_h, u_a=u_a, u=U, theta=theta, mode=mode, x_next=X_next)
+
+
+def _groups(runs, key, item):
+    """``[(row indices, items)]`` of the runs grouped by ``key(run)``, in first-seen order."""
+    groups: dict = {}
+    for s, run in enumerate(runs):
+        g = groups.get(k := key(run))
+        if g is None:
+            groups[k] = g = ([], [])
+        g[0].append(s)
+        g[1].append(item(run))
+    return list(groups.values())
