@@ -178,7 +178,8 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
                "--scheduler", scheduler]
     else:
         cmd = [sys.executable, str(Path(__file__).resolve()), "--echo-server", str(port)]
-    srv = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    srv_log = open(Path(tmp) / "server.log", "w")  # noqa: SIM115 (closed with the run)
+    srv = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=srv_log,
                            preexec_fn=lambda: os.sched_setaffinity(0, {0}))
     try:
         wait_up(url)
@@ -208,6 +209,9 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
             srv.wait(timeout=10)
         except subprocess.TimeoutExpired:
             srv.kill()
+        srv_log.close()
+        if os.environ.get("BENCH_VERBOSE"):
+            print((Path(tmp) / "server.log").read_text()[-2000:], file=sys.stderr)
     held = sum(1 for s in sessions if s["ok"] and s["gaps"] == 0 and 29.5 <= s["rate"] <= 30.5)
     p99 = stats["lateness"]["p99"]
     if os.environ.get("BENCH_VERBOSE"):

@@ -73,7 +73,7 @@ class Manual:
         return ("manual", self.plant.params.u_max)
 
     @staticmethod
-    def decide_many(arbiters: list["Manual"], X: np.ndarray, U_h: np.ndarray):
+    def decide_many(arbiters: list[Manual], X: np.ndarray, U_h: np.ndarray):
         """:meth:`step` of S arbiters sharing a :attr:`batch_key`: X (S, 6), U_h (S, 2).
 
         Returns ``(BatchDecision, commit)``; ``commit()`` stores any state change (none here).
@@ -128,7 +128,7 @@ class MaxwellsDemon:
         return ("mda", self.rule, self.plant.params.u_max, self.expert.K.tobytes())
 
     @staticmethod
-    def decide_many(arbiters: list["MaxwellsDemon"], X: np.ndarray, U_h: np.ndarray):
+    def decide_many(arbiters: list[MaxwellsDemon], X: np.ndarray, U_h: np.ndarray):
         """:meth:`step` of S arbiters sharing a :attr:`batch_key`: X (S, 6), U_h (S, 2).
 
         Returns ``(BatchDecision, commit)``; MDA is stateless, ``commit`` does nothing.
@@ -197,7 +197,7 @@ class HybridParams:
     hysteresis: float = 0.05
 
     @classmethod
-    def preset(cls, name: str, **overrides) -> "HybridParams":
+    def preset(cls, name: str, **overrides) -> HybridParams:
         """``"default"`` (works on realistic humans) or ``"paper"`` (exact settings)."""
         if name == "default":
             base = {}
@@ -209,7 +209,7 @@ class HybridParams:
         return cls.from_dict({**base, **overrides})
 
     @classmethod
-    def from_dict(cls, values: dict) -> "HybridParams":
+    def from_dict(cls, values: dict) -> HybridParams:
         known = {f.name: f for f in fields(cls)}
         unknown = sorted(set(values) - set(known))
         if unknown:
@@ -345,7 +345,7 @@ class HybridSharedController:
         return ("hybrid", self._u_max, self.expert.K.tobytes(), self.losses.key, est)
 
     @staticmethod
-    def decide_many(arbiters: list["HybridSharedController"], X: np.ndarray, U_h: np.ndarray):
+    def decide_many(arbiters: list[HybridSharedController], X: np.ndarray, U_h: np.ndarray):
         """:meth:`step` of S controllers sharing a :attr:`batch_key`, in stacked arrays.
 
         The estimators are updated together (``update_many``) and the mode losses of all

@@ -64,9 +64,9 @@ class BatchRecord:
 
     def rows(self) -> list[TickRow]:
         """Every row as a :class:`TickRow`: one ``tolist`` per field for the whole batch."""
-        return [TickRow(*r) for r in zip(self.k.tolist(), self.x.tolist(), self.u_h.tolist(),
-                                         self.u_a.tolist(), self.u.tolist(), self.theta.tolist(),
-                                         self.mode.tolist(), self.x_next.tolist())]
+        return list(map(TickRow._make, zip(self.k.tolist(), self.x.tolist(), self.u_h.tolist(),
+                                           self.u_a.tolist(), self.u.tolist(), self.theta.tolist(),
+                                           self.mode.tolist(), self.x_next.tolist())))
 
 
 def step_many(runs: list[TrialRun], u_hs) -> BatchRecord:
@@ -85,40 +85,55 @@ def step_many(runs: list[TrialRun], u_hs) -> BatchRecord:
         Row s equals ``runs[s].step(u_hs[s])`` (to rounding).
     """
     S = len(runs)
+    groups: dict = {}  # arbiter batch key -> (rows, arbiters)
+    plant = runs[0].plant if S else None
+    one_plant = True
     for s, run in enumerate(runs):
-        if run.done:
+        if run.k >= run.T or run.touchdown is not None:
             raise RuntimeError(f"trial {s} of the batch is over; start a new TrialRun")
+        arb = run.arbiter
+        g = groups.get(key := arb.batch_key)
+        if g is None:
+            groups[key] = g = ([], [])
+        g[0].append(s)
+        g[1].append(arb)
+        one_plant = one_plant and run.plant is plant
+    # Work in group order, so that every group is a contiguous slice of the stacked arrays.
+    order = [s for rows, _ in groups.values() for s in rows]
+    grouped = order != list(range(S))
+    if grouped:
+        runs = [runs[s] for s in order]
     X = np.array([run.x for run in runs], dtype=float).reshape(S, -1)
     U_h = np.asarray(u_hs, dtype=float).reshape(S, 2)
+    if grouped:
+        U_h = U_h[order]
     u_h, u_a, u = np.empty((S, 2)), np.empty((S, 2)), np.empty((S, 2))
     theta, mode = np.empty(S), np.empty(S, dtype=int)
-    commits = []
-    for rows, arbiters in _groups(runs, lambda r: r.arbiter.batch_key, lambda r: r.arbiter):
-        ix = rows if len(rows) < S else slice(None)
+    commits, start = [], 0
+    for rows, arbiters in groups.values():
+        ix = slice(start, start + len(rows))
+        start += len(rows)
         d, commit = type(arbiters[0]).decide_many(arbiters, X[ix], U_h[ix])
         u_h[ix], u_a[ix], u[ix], theta[ix], mode[ix] = d.u_h, d.u_a, d.u, d.theta, d.mode
         commits.append(commit)
-    X_next, U, touchdowns = np.empty_like(X), np.empty_like(u), {}
-    for rows, plants in _groups(runs, lambda r: id(r.plant), lambda r: r.plant):
-        ix = rows if len(rows) < S else slice(None)
-        X_next[ix], U[ix], td = plants[0].step_many(X[ix], u[ix])
-        touchdowns.update((rows[i], t) for i, t in td.items())
+    if one_plant:
+        X_next, U, touchdowns = plant.step_many(X, u)
+    else:
+        X_next, U, touchdowns = np.empty_like(X), np.empty_like(u), {}
+        by_plant: dict = {}
+        for s, run in enumerate(runs):
+            by_plant.setdefault(id(run.plant), (run.plant, []))[1].append(s)
+        for p, rows in by_plant.values():
+            X_next[rows], U[rows], td = p.step_many(X[rows], u[rows])
+            touchdowns.update((rows[i], t) for i, t in td.items())
     # Everything is computed: now change the arbiters and the runs.
     for commit in commits:
         commit()
     k = np.array([run.k for run in runs], dtype=int)
-    for s, (run, th) in enumerate(zip(runs, theta.tolist())):
-        run.advance(X_next[s], U[s], th, touchdowns.get(s))
-    return BatchRecord(k=k, x=X, u_h=u_h, u_a=u_a, u=U, theta=theta, mode=mode, x_next=X_next)
-
-
-def _groups(runs, key, item):
-    """``[(row indices, items)]`` of the runs grouped by ``key(run)``, in first-seen order."""
-    groups: dict = {}
-    for s, run in enumerate(runs):
-        g = groups.get(k := key(run))
-        if g is None:
-            groups[k] = g = ([], [])
-        g[0].append(s)
-        g[1].append(item(run))
-    return list(groups.values())
+    for s, (run, th, x_next, u_s) in enumerate(zip(runs, theta.tolist(), X_next, U)):
+        run.advance(x_next, u_s, th, touchdowns.get(s) if touchdowns else None)
+    rec = BatchRecord(k=k, x=X, u_h=u_h, u_a=u_a, u=U, theta=theta, mode=mode, x_next=X_next)
+    if grouped:  # back to the callers' order
+        back = np.argsort(order)
+        rec = BatchRecord(*(getattr(rec, f)[back] for f in BatchRecord.__dataclass_fields__))
+    return rec

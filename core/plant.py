@@ -66,7 +66,7 @@ class PlantParams:
     pad_half_width: float = 64.0
 
     @classmethod
-    def from_dict(cls, values: dict) -> "PlantParams":
+    def from_dict(cls, values: dict) -> PlantParams:
         """Build from a mapping, refusing unknown keys."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)

@@ -150,7 +150,7 @@ class RobustSkillEstimator:
                 self._prior_nd.tobytes())
 
     @staticmethod
-    def update_many(estimators: list["RobustSkillEstimator"], X: np.ndarray, U_h: np.ndarray):
+    def update_many(estimators: list[RobustSkillEstimator], X: np.ndarray, U_h: np.ndarray):
         """:meth:`update` of S estimators sharing a :attr:`batch_key`, in stacked arrays.
 
         Nothing changes until the returned ``commit()`` is called, so a failure anywhere in

@@ -179,11 +179,13 @@ def build_router() -> APIRouter:
                                      "(hsc serve starts it by default)")
         return mon.describe()
 
-    @r.get("/stats", dependencies=admin, summary="Tick lateness since the last call, writer counters")
+    @r.get("/stats", dependencies=admin, summary="Tick lateness since the last call, writer and collector counters")
     def stats(request: Request) -> dict:
         rt = runtime(request)
+        pacing = getattr(rt.clock, "pacing", None)
         return {"lateness": rt.lateness.take(), "sessions": len(rt.sessions),
-                "rows_written": rt.writer.rows_written, "commits": rt.writer.commits}
+                "rows_written": rt.writer.rows_written, "commits": rt.writer.commits,
+                "gc": pacing.stats() if pacing is not None else None}
 
     add_study_routes(r, admin)
     return r

@@ -12,7 +12,7 @@ from fastapi.staticfiles import StaticFiles
 
 from .api import build_router
 from .runtime import Runtime
-from .session import participant_endpoint
+from .session import ParticipantSockets
 from .settings import Settings
 
 
@@ -54,7 +54,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
                            allow_methods=["GET", "POST"], allow_headers=["Authorization", "Content-Type"])
     app.include_router(build_router())
-    app.add_api_websocket_route("/ws/participant/{token}", participant_endpoint)
+    app.add_middleware(ParticipantSockets)  # the participant WebSocket, /ws/participant/{token}
     web = web_dir()
 
     @app.get("/p/{token}", include_in_schema=False)

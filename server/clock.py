@@ -19,6 +19,8 @@ from typing import Protocol
 
 from core.batch import step_many
 
+from .gc_pacing import CollectorPacing
+
 log = logging.getLogger("hsc.clock")
 
 
@@ -102,11 +104,15 @@ def _step_alone(run, u_h):
 
 
 class SharedClock:
-    def __init__(self, dt: float, slots: int = 8) -> None:
+    """The default clock; ``gc_pacing``: run the cyclic collector in the gaps between groups
+    (:mod:`server.gc_pacing`) instead of wherever allocations trigger it."""
+
+    def __init__(self, dt: float, slots: int = 8, gc_pacing: bool = True) -> None:
         self.dt, self.slots = dt, slots
         self._groups: list[dict[Tickable, None]] = [{} for _ in range(slots)]
         self._task: asyncio.Task | None = None
         self.start = time.monotonic()
+        self.pacing = CollectorPacing() if gc_pacing else None
 
     def add(self, session: Tickable) -> None:
         min(self._groups, key=len)[session] = None
@@ -124,15 +130,24 @@ class SharedClock:
         k = 0
         self.start = time.monotonic()
         sub = self.dt / self.slots
-        while True:
-            for j, group in enumerate(self._groups):
-                deadline = self.start + k * self.dt + j * sub
-                delay = deadline - time.monotonic()
-                if delay > 0:
-                    await asyncio.sleep(delay)
-                if group:
-                    _step_group(list(group), deadline)
-            k += 1
+        pacing = self.pacing
+        if pacing is not None:
+            pacing.start()
+        try:
+            while True:
+                for j, group in enumerate(self._groups):
+                    deadline = self.start + k * self.dt + j * sub
+                    if pacing is not None:
+                        pacing.collect_before(deadline)
+                    delay = deadline - time.monotonic()
+                    if delay > 0:
+                        await asyncio.sleep(delay)
+                    if group:
+                        _step_group(list(group), deadline)
+                k += 1
+        finally:
+            if pacing is not None:
+                pacing.stop()
 
     async def stop(self) -> None:
         if self._task is not None:

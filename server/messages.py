@@ -44,11 +44,15 @@ def _number(v, what: str) -> float:
 def parse_client(text: str) -> ClientMessage:
     """One client frame to a :class:`ClientMessage`, or :class:`BadMessage`."""
     try:
-        obj = json.loads(text, parse_constant=_reject_constant)
-    except BadMessage:
-        raise
-    except (ValueError, RecursionError) as exc:
-        raise BadMessage("invalid_json", f"the frame is not valid JSON ({exc}); send one JSON object per frame") from None
+        obj = orjson.loads(text)  # fast path: strict JSON (no NaN/Infinity literals)
+    except orjson.JSONDecodeError:
+        try:  # the standard parser names what is wrong (NaN/Infinity: non_finite)
+            obj = json.loads(text, parse_constant=_reject_constant)
+        except BadMessage:
+            raise
+        except (ValueError, RecursionError) as exc:
+            raise BadMessage("invalid_json", f"the frame is not valid JSON ({exc}); "
+                                             "send one JSON object per frame") from None
     if not isinstance(obj, dict):
         raise BadMessage("bad_message", f"a message must be a JSON object with a \"type\", found {type(obj).__name__}")
     kind = obj.get("type")

@@ -47,7 +47,7 @@ class Outbox:
         self.max_states = max_states
         self._items: deque[tuple[bool, str]] = deque()
         self._states = 0
-        self._wake = asyncio.Event()
+        self._waiter: asyncio.Future | None = None  # the send task, when it waits for a frame
         self.dropped_states = 0
 
     def put(self, text: str, state: bool = False) -> None:
@@ -61,12 +61,20 @@ class Outbox:
                 self.dropped_states += 1
             self._states += 1
         self._items.append((state, text))
-        self._wake.set()
+        w = self._waiter
+        if w is not None:
+            self._waiter = None
+            if not w.done():
+                w.set_result(None)
 
     async def get(self) -> str:
         while not self._items:
-            self._wake.clear()
-            await self._wake.wait()
+            self._waiter = w = asyncio.get_running_loop().create_future()
+            try:
+                await w
+            finally:
+                if self._waiter is w:
+                    self._waiter = None
         is_state, text = self._items.popleft()
         if is_state:
             self._states -= 1
@@ -91,8 +99,11 @@ class TokenBucket:
 
 
 class ParticipantSession:
-    def __init__(self, rt: Runtime, ws: WebSocket, participant: dict) -> None:
+    def __init__(self, rt: Runtime, ws: WebSocket, participant: dict, receive=None, send=None) -> None:
         self.rt, self.ws, self.p = rt, ws, participant
+        # The 30 Hz path uses the server's ASGI callables directly when given (ParticipantSockets).
+        self._receive = receive or ws.receive
+        self._send = send or ws.send
         self.token = participant["token"]
         s = rt.settings
         self.state = SessionState.CONNECTED
@@ -110,6 +121,8 @@ class ParticipantSession:
         self.t_start = 0.0
         self.theta = None
         self.stale_ticks = 0
+        self._ticks: list[tuple] = []  # tick rows not yet handed to the writer (one block)
+        self._block = s.tick_block
         # Input holder (written by the receive task, read by the tick).
         self.u_latest = ZERO
         self.u_at = -math.inf
@@ -169,6 +182,7 @@ class ParticipantSession:
             self._to(SessionState.CLOSED)
         if old in (SessionState.COUNTDOWN, SessionState.RUNNING) and self.trial_row:
             # Ordered after every tick already queued: the interrupted trial keeps them all.
+            self._flush_ticks()
             try:
                 await self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"],
                                           TrialStatus.INTERRUPTED, reason="disconnected")
@@ -191,13 +205,15 @@ class ParticipantSession:
             pass
 
     async def _send_loop(self) -> None:
+        get, send = self.outbox.get, self._send
         try:
             while True:
-                text = await self.outbox.get()
+                text = await get()
                 if text is CLOSE_NORMAL or text is CLOSE_INTERNAL:
-                    await self.ws.close(CloseCode.NORMAL if text is CLOSE_NORMAL else CloseCode.INTERNAL_ERROR)
+                    code = CloseCode.NORMAL if text is CLOSE_NORMAL else CloseCode.INTERNAL_ERROR
+                    await send({"type": "websocket.close", "code": int(code), "reason": ""})
                     return
-                await self.ws.send_text(text)
+                await send({"type": "websocket.send", "text": text})
         except (WebSocketDisconnect, RuntimeError, OSError):
             pass  # the receive loop sees the disconnect and cleans up
 
@@ -215,11 +231,16 @@ class ParticipantSession:
         """Create (or reuse a never-started) attempt of trial ``pt`` and send ``trial``."""
         attempts = [t for t in (trials or []) if t["idx"] == pt.index]
         reuse = attempts[-1] if attempts and attempts[-1]["status"] == TrialStatus.CREATED.value else None
-        # Off the loop: the DB insert, the arbiter and the expert reference (~2 ms of numpy).
-        row, run, ref = await asyncio.to_thread(self._prepare, pt, reuse)
+        # The insert goes through the writer (no second thread contending for the database);
+        # the arbiter and the expert reference are computed here, on the loop, between ticks:
+        # ~0.3 ms, less than a worker thread would cost the ticks by holding the GIL.
+        st, proto = self.study, self.study.protocol
+        row = reuse or await self.rt.writer.call(
+            self.rt.store.create_trial, self.p["id"], pt.index, pt.block, pt.condition, list(pt.x0), pt.seed,
+            proto.trial_steps, st.plant.dt)
         if self.state is SessionState.CLOSED:
             return
-        proto = self.study.protocol
+        run, ref = self._prepare(pt)
         self.planned, self.trial_row, self.run, self.reference = pt, row, run, ref
         self._monitor_label = f"P{self.p['id']} · trial {pt.index + 1}/{len(self.plan)} · {pt.condition}"
         self.theta, self.stale_ticks = None, 0
@@ -231,14 +252,13 @@ class ParticipantSession:
             "dt": self.study.plant.dt, "countdown": proto.countdown,
             "show_j_ratio": proto.feedback.show_j_ratio}}))
 
-    def _prepare(self, pt: plan.PlannedTrial, reuse: dict | None):
+    def _prepare(self, pt: plan.PlannedTrial):
+        """The trial's arbiter and run, and the expert reference from its x0 (J_ratio)."""
         st, proto = self.study, self.study.protocol
-        row = reuse or self.rt.store.create_trial(self.p["id"], pt.index, pt.block, pt.condition, list(pt.x0),
-                                                  pt.seed, proto.trial_steps, st.plant.dt)
         arbiter = plan.make_arbiter(pt.condition, st.plant, st.expert, proto)
         x0 = np.array(pt.x0)
         run = TrialRun(st.plant, arbiter, x0, proto.trial_steps)
-        return row, run, expert_reference(st.plant, st.expert, x0, proto.trial_steps)
+        return run, expert_reference(st.plant, st.expert, x0, proto.trial_steps)
 
     def _ready(self) -> None:
         if self.state is not SessionState.AWAITING_READY:
@@ -304,7 +324,10 @@ class ParticipantSession:
         k, xn, uh, ua, u = row.k, row.x_next, row.u_h, row.u_a, row.u
         if (mon := self.rt.monitor) is not None:  # O(1): stores the newest sample only
             mon.publish(self.p["id"], self._monitor_label, xn, theta, k)
-        self.rt.writer.tick((self.trial_row["id"], k, t, late, *row.x, *xn, *uh, *ua, *u, theta, row.mode, stale))
+        buf = self._ticks
+        buf.append((self.trial_row["id"], k, t, late, *row.x, *xn, *uh, *ua, *u, theta, row.mode, stale))
+        if len(buf) >= self._block or self.run.done:
+            self._flush_ticks()
         self.outbox.put(dumps_state({"type": "state", "k": k, "t": round(t, 5), "x": xn, "u": u, "u_h": uh,
                                      "u_a": ua, "theta": theta, "mode": row.mode, "stale": bool(stale)}),
                         state=True)
@@ -312,10 +335,15 @@ class ParticipantSession:
             self._to(SessionState.FINISHING)
             self._finishing = asyncio.get_running_loop().create_task(self._finish())
 
+    def _flush_ticks(self) -> None:
+        if self._ticks:
+            self.rt.writer.ticks(self._ticks)
+            self._ticks = []
+
     async def _finish(self) -> None:
         """Trial over: metrics, commit (after all its ticks), trial_end, then the next trial."""
         run, row, pt = self.run, self.trial_row, self.planned
-        summary = await asyncio.to_thread(run.summary, self.study.expert, self.reference)
+        summary = run.summary(self.study.expert, self.reference)  # ~0.1 ms, on the loop (see _announce)
         metrics = summary.to_record()
         metrics["stale_ticks"] = self.stale_ticks
         metrics["expert_model"] = self.study.expert_label
@@ -341,8 +369,9 @@ class ParticipantSession:
     # -- receiving -----------------------------------------------------------------------------
     async def _receive_loop(self) -> None:
         limit = self.rt.settings.max_message_bytes
+        receive = self._receive
         while True:
-            msg = await self.ws.receive()
+            msg = await receive()
             if msg["type"] == "websocket.disconnect":
                 return
             now = time.monotonic()
@@ -393,7 +422,7 @@ async def refuse(ws: WebSocket, code: str, message: str, close_code: CloseCode) 
     await ws.close(close_code)
 
 
-async def participant_endpoint(ws: WebSocket, token: str) -> None:
+async def participant_endpoint(ws: WebSocket, token: str, receive=None, send=None) -> None:
     rt: Runtime = ws.app.state.runtime
     participant = await asyncio.to_thread(rt.store.participant_by_token, token)
     if participant is None:
@@ -404,7 +433,7 @@ async def participant_endpoint(ws: WebSocket, token: str) -> None:
         await refuse(ws, "already_connected", "this participant is already connected in another tab or window; "
                      "close it first, then reload", CloseCode.ALREADY_CONNECTED)
         return
-    session = ParticipantSession(rt, ws, participant)
+    session = ParticipantSession(rt, ws, participant, receive, send)
     rt.sessions[token] = session  # claimed before the first await below: no double claim
     try:
         await ws.accept()
@@ -414,3 +443,28 @@ async def participant_endpoint(ws: WebSocket, token: str) -> None:
     finally:
         if rt.sessions.get(token) is session:
             del rt.sessions[token]
+
+
+class ParticipantSockets:
+    """ASGI middleware: ``/ws/participant/{token}`` goes straight to :func:`participant_endpoint`.
+
+    The session then exchanges its 30 Hz frames with the server's own ``receive``/``send``,
+    without the routing and exception-handling wrappers every frame would otherwise pass
+    through (about 3 µs a frame). Every other request goes on to the app.
+    """
+
+    PREFIX = "/ws/participant/"
+
+    def __init__(self, app) -> None:
+        self.app = app
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] == "websocket":
+            path, root = scope["path"], scope.get("root_path", "")
+            if root and path.startswith(root):
+                path = path[len(root):]
+            token = path[len(self.PREFIX):] if path.startswith(self.PREFIX) else ""
+            if token and "/" not in token:
+                await participant_endpoint(WebSocket(scope, receive, send), token, receive, send)
+                return
+        await self.app(scope, receive, send)

@@ -10,6 +10,7 @@ from pathlib import Path
 PROTOCOL_VERSION = 1
 ADMIN_TOKEN_ENV = "HSC_ADMIN_TOKEN"
 SCHEDULERS = ("shared", "per-session")
+TICK_SECONDS = 0.033  # the plant's dt (core.plant.PlantParams.dt): one session tick
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,8 @@ class Settings:
     max_message_bytes: int = 64 * 1024  # larger frames close the connection (1009)
     send_queue_states: int = 8  # state frames buffered per client before the oldest drop
     # Storage.
-    flush_interval: float = 0.25  # s between tick-batch commits (kill -9 loses at most this)
+    flush_interval: float = 0.25  # s between the writer's commits
+    tick_block: int = 8  # ticks a session gathers into one stored block (8 = 0.26 s at 30 Hz)
     # HTTP.
     cors_origins: tuple[str, ...] = ()  # closed by default
     # viser 3D monitor (docs/monitor.md): its own port and thread; `hsc serve` turns it on.
@@ -53,11 +55,13 @@ class Settings:
         object.__setattr__(self, "cors_origins", tuple(self.cors_origins))
         if self.scheduler not in SCHEDULERS:
             raise ValueError(f"scheduler must be one of {SCHEDULERS}, found {self.scheduler!r}")
-        if not 0 < self.flush_interval <= 1.0:
-            raise ValueError(f"flush_interval must be in (0, 1] s so kill -9 loses at most 1 s, "
-                             f"found {self.flush_interval}")
+        # A kill -9 loses at most one block being filled plus one writer interval of ticks.
+        at_risk = self.flush_interval + self.tick_block * TICK_SECONDS
+        if self.flush_interval <= 0 or at_risk > 1.0:
+            raise ValueError(f"flush_interval + tick_block / 30 Hz must be at most 1 s (what a kill -9 may "
+                             f"lose), found {self.flush_interval} s + {self.tick_block} ticks = {at_risk:.2f} s")
         for name in ("trials_per_block", "trial_steps", "expert_demos", "send_queue_states", "rate_burst",
-                     "clock_slots"):
+                     "clock_slots", "tick_block"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be a positive integer, found {getattr(self, name)}")
         if self.countdown < 0 or self.stale_after <= 0 or self.rate_limit <= 0:
@@ -67,7 +71,7 @@ class Settings:
                              f"found {len(self.admin_token)}; unset {ADMIN_TOKEN_ENV} to generate one")
 
     @classmethod
-    def build(cls, environ: dict | None = None, **overrides) -> "Settings":
+    def build(cls, environ: dict | None = None, **overrides) -> Settings:
         """Settings from keyword overrides plus the environment; unknown keys are errors."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(overrides) - known)
@@ -79,7 +83,7 @@ class Settings:
             values["admin_token"] = env[ADMIN_TOKEN_ENV]
         return cls(**values)
 
-    def with_(self, **changes) -> "Settings":
+    def with_(self, **changes) -> Settings:
         return replace(self, **changes)
 
     @property

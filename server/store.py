@@ -1,5 +1,8 @@
 """SQLite (WAL) store: studies, participants, trials, ticks, session events, config.
 
+Ticks are stored in blocks: one row of ``tick_blocks`` holds consecutive ticks of one trial
+as a float64 array (columns ``TICK_COLUMNS`` without trial_id), so a 30 Hz session costs the
+database one row every few ticks; :meth:`Store.iter_ticks` gives them back one dict per tick.
 Thread-safe: every thread gets its own connection. The tick path never calls this module
 directly; it goes through :class:`server.writer.TickWriter`, which batches writes in a thread.
 Rows come back as plain dicts (JSON columns decoded).
@@ -9,12 +12,17 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import sys
 import threading
 import time
+from array import array
 from collections.abc import Callable, Iterator
+from itertools import chain
 from pathlib import Path
 
 from .states import IllegalTransition, TrialStatus, sources_of
+
+_BIG_ENDIAN = sys.byteorder == "big"  # blocks are little-endian on every machine
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS config (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -36,13 +44,9 @@ CREATE TABLE IF NOT EXISTS trials (
     started_at REAL, ended_at REAL, end_reason TEXT, metrics TEXT,
     UNIQUE (participant_id, idx, attempt));
 CREATE INDEX IF NOT EXISTS trials_by_study ON trials (study_id, participant_id, idx);
-CREATE TABLE IF NOT EXISTS ticks (
-    trial_id INTEGER NOT NULL, k INTEGER NOT NULL, t REAL NOT NULL, lateness REAL NOT NULL,
-    x0 REAL, x1 REAL, x2 REAL, x3 REAL, x4 REAL, x5 REAL,
-    xn0 REAL, xn1 REAL, xn2 REAL, xn3 REAL, xn4 REAL, xn5 REAL,
-    uh0 REAL, uh1 REAL, ua0 REAL, ua1 REAL, u0 REAL, u1 REAL,
-    theta REAL NOT NULL, mode INTEGER NOT NULL, stale INTEGER NOT NULL,
-    PRIMARY KEY (trial_id, k)) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS tick_blocks (
+    trial_id INTEGER NOT NULL, k0 INTEGER NOT NULL, k1 INTEGER NOT NULL, n INTEGER NOT NULL,
+    data BLOB NOT NULL, PRIMARY KEY (trial_id, k0)) WITHOUT ROWID;
 CREATE TABLE IF NOT EXISTS events (
     id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL, trial_id INTEGER,
     t_wall REAL NOT NULL, kind TEXT NOT NULL, data TEXT);
@@ -55,7 +59,10 @@ CREATE TABLE IF NOT EXISTS expert_models (
 TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", "x5",
                 "xn0", "xn1", "xn2", "xn3", "xn4", "xn5", "uh0", "uh1", "ua0", "ua1",
                 "u0", "u1", "theta", "mode", "stale")
-INSERT_TICK = f"INSERT OR REPLACE INTO ticks ({', '.join(TICK_COLUMNS)}) VALUES ({', '.join('?' * len(TICK_COLUMNS))})"
+#: A tick row is ``TICK_COLUMNS``; a block stores the rows of consecutive ticks of one trial
+#: without trial_id, as float64 little-endian, row-major (``TICK_WIDTH`` values per tick).
+TICK_WIDTH = len(TICK_COLUMNS) - 1
+INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, k0, k1, n, data) VALUES (?, ?, ?, ?, ?)"
 INSERT_EVENT = "INSERT INTO events (participant_id, trial_id, t_wall, kind, data) VALUES (?, ?, ?, ?, ?)"
 
 #: Function ``(protocol, enrollment_index, study_seed, counts) -> (condition_order, participant_seed)``;
@@ -92,12 +99,19 @@ class Store:
         self._migrate()
 
     def _migrate(self) -> None:
-        """Columns added after the first release (databases created before them)."""
+        """Changes since the first release, applied to databases created before them."""
         c = self.conn()
         cols = {r[1] for r in c.execute("PRAGMA table_info(participants)")}
         for col, decl in (("withdrawn_at", "REAL"), ("withdrawn_reason", "TEXT")):
             if col not in cols:
                 c.execute(f"ALTER TABLE participants ADD COLUMN {col} {decl}")
+        if c.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'ticks'").fetchone():
+            # One row per tick (first release) -> blocks of ticks: copied, then the old table dropped.
+            with self.tx(immediate=True) as tx:
+                cur = tx.execute(f"SELECT {', '.join(TICK_COLUMNS)} FROM ticks ORDER BY trial_id, k")
+                while rows := cur.fetchmany(10_000):
+                    self.insert_ticks(rows, conn=tx)
+                tx.execute("DROP TABLE ticks")
 
     # -- connections -------------------------------------------------------------------
     def conn(self) -> sqlite3.Connection:
@@ -273,21 +287,27 @@ class Store:
 
     # -- trials --------------------------------------------------------------------------
     def create_trial(self, participant_id: int, idx: int, block: int, condition: str,
-                     x0: list[float], seed: int, T: int, dt: float) -> dict:
-        """A new attempt (status created) of trial ``idx``; attempts count from 1."""
-        with self.tx(immediate=True) as c:
-            p = c.execute("SELECT study_id FROM participants WHERE id = ?", (participant_id,)).fetchone()
-            if p is None:
-                raise NotFound(f"no participant with id {participant_id}")
-            attempt = 1 + c.execute("SELECT COUNT(*) FROM trials WHERE participant_id = ? AND idx = ?",
-                                    (participant_id, idx)).fetchone()[0]
-            cur = c.execute(
-                "INSERT INTO trials (participant_id, study_id, idx, attempt, block, condition, status, x0,"
-                " seed, T, dt, created_at) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
-                (participant_id, p[0], idx, attempt, block, condition, TrialStatus.CREATED.value,
-                 json.dumps([float(v) for v in x0]), int(seed), int(T), float(dt), time.time()))
-            tid = cur.lastrowid
-        return self.get_trial(tid)
+                     x0: list[float], seed: int, T: int, dt: float,
+                     conn: sqlite3.Connection | None = None) -> dict:
+        """A new attempt (status created) of trial ``idx``; attempts count from 1.
+
+        ``conn``: run inside that connection's open transaction (the tick writer's)."""
+        if conn is None:
+            with self.tx(immediate=True) as c:
+                return self.create_trial(participant_id, idx, block, condition, x0, seed, T, dt, conn=c)
+        c = conn
+        p = c.execute("SELECT study_id FROM participants WHERE id = ?", (participant_id,)).fetchone()
+        if p is None:
+            raise NotFound(f"no participant with id {participant_id}")
+        attempt = 1 + c.execute("SELECT COUNT(*) FROM trials WHERE participant_id = ? AND idx = ?",
+                                (participant_id, idx)).fetchone()[0]
+        cur = c.execute(
+            "INSERT INTO trials (participant_id, study_id, idx, attempt, block, condition, status, x0,"
+            " seed, T, dt, created_at) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+            (participant_id, p[0], idx, attempt, block, condition, TrialStatus.CREATED.value,
+             json.dumps([float(v) for v in x0]), int(seed), int(T), float(dt), time.time()))
+        tid = cur.lastrowid
+        return _decode(c.execute("SELECT * FROM trials WHERE id = ?", (tid,)).fetchone(), ("x0", "metrics"))
 
     def get_trial(self, trial_id: int) -> dict:
         row = self.conn().execute("SELECT * FROM trials WHERE id = ?", (trial_id,)).fetchone()
@@ -344,22 +364,47 @@ class Store:
 
     # -- ticks and events ----------------------------------------------------------------
     def insert_ticks(self, rows: list[tuple], conn: sqlite3.Connection | None = None) -> None:
-        (conn or self.conn()).executemany(INSERT_TICK, rows)
+        """Store tick rows (tuples in ``TICK_COLUMNS`` order, a trial's ticks in k order):
+        each run of consecutive rows of one trial becomes one block."""
+        blocks, start = [], 0
+        for i in range(1, len(rows) + 1):
+            if i == len(rows) or rows[i][0] != rows[start][0] or rows[i][1] != rows[i - 1][1] + 1:
+                run = rows[start:i]
+                data = array("d", chain.from_iterable(r[1:] for r in run))
+                if len(data) != TICK_WIDTH * len(run):
+                    raise ValueError(f"tick rows must have {len(TICK_COLUMNS)} values ({', '.join(TICK_COLUMNS)})")
+                if _BIG_ENDIAN:
+                    data.byteswap()
+                blocks.append((run[0][0], run[0][1], run[-1][1], len(run), data.tobytes()))
+                start = i
+        (conn or self.conn()).executemany(INSERT_BLOCK, blocks)
 
     def count_ticks(self, trial_id: int) -> int:
-        return self.conn().execute("SELECT COUNT(*) FROM ticks WHERE trial_id = ?", (trial_id,)).fetchone()[0]
+        return self.conn().execute("SELECT COALESCE(SUM(n), 0) FROM tick_blocks WHERE trial_id = ?",
+                                   (trial_id,)).fetchone()[0]
 
-    def iter_ticks(self, trial_id: int, batch: int = 1000) -> Iterator[dict]:
+    def iter_ticks(self, trial_id: int, batch: int = 100) -> Iterator[dict]:
         """Ticks of a trial in k order, as dicts with list-valued x, x_next, u_h, u_a, u."""
         self.get_trial(trial_id)
         c = sqlite3.connect(self.path, timeout=30.0)  # own cursor: safe to stream across threads
         try:
-            cur = c.execute(f"SELECT {', '.join(TICK_COLUMNS)} FROM ticks WHERE trial_id = ? ORDER BY k", (trial_id,))
-            while rows := cur.fetchmany(batch):
-                for r in rows:
-                    yield {"k": r[1], "t": r[2], "lateness": r[3], "x": list(r[4:10]), "x_next": list(r[10:16]),
-                           "u_h": list(r[16:18]), "u_a": list(r[18:20]), "u": list(r[20:22]),
-                           "theta": r[22], "mode": r[23], "stale": bool(r[24])}
+            cur = c.execute("SELECT data FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (trial_id,))
+            last_k = -1
+            while blocks := cur.fetchmany(batch):
+                for (data,) in blocks:
+                    values = array("d")
+                    values.frombytes(data)
+                    if _BIG_ENDIAN:
+                        values.byteswap()
+                    for i in range(0, len(values), TICK_WIDTH):
+                        r = values[i:i + TICK_WIDTH]
+                        k = int(r[0])
+                        if k <= last_k:  # a re-stored tick: the first copy is kept
+                            continue
+                        last_k = k
+                        yield {"k": k, "t": r[1], "lateness": r[2], "x": r[3:9].tolist(),
+                               "x_next": r[9:15].tolist(), "u_h": r[15:17].tolist(), "u_a": r[17:19].tolist(),
+                               "u": r[19:21].tolist(), "theta": r[21], "mode": int(r[22]), "stale": bool(r[23])}
         finally:
             c.close()
 

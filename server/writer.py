@@ -1,15 +1,17 @@
 """Batched, ordered writes off the tick path.
 
-Sessions append tick rows, event rows and small calls (trial transitions) to one queue; a
-thread drains it every ``interval`` seconds (or at once when flushed) and commits everything
-drained in one transaction, in order. A ``kill -9`` therefore loses at most ``interval`` of
-ticks. ``await writer.flush()`` returns once everything queued before it is committed.
+Sessions append blocks of tick rows, event rows and small calls (trial transitions) to one
+queue; a thread drains it every ``interval`` seconds (or at once when flushed) and commits
+everything drained in one transaction, in order. A ``kill -9`` therefore loses at most
+``interval`` of queued ticks, plus the block a session is still filling.
+``await writer.flush()`` returns once everything queued before it is committed.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import os
 import queue
 import threading
 from collections.abc import Callable
@@ -43,8 +45,9 @@ class TickWriter:
             self._thread.join(timeout=10)
 
     # -- producers (event-loop thread) -------------------------------------------------------
-    def tick(self, row: tuple) -> None:
-        self._q.put((_TICK, row))
+    def ticks(self, rows: list[tuple]) -> None:
+        """A block of tick rows (``store.TICK_COLUMNS``), consecutive ticks of one trial."""
+        self._q.put((_TICK, rows))
 
     def event(self, row: tuple) -> None:
         self._q.put((_EVENT, row))
@@ -66,6 +69,7 @@ class TickWriter:
 
     # -- writer thread -------------------------------------------------------------------------
     def _run(self) -> None:
+        _lower_priority()
         while True:
             self._wake.wait(self.interval)
             self._wake.clear()
@@ -94,7 +98,7 @@ class TickWriter:
         try:
             for kind, payload in items:
                 if kind == _TICK:
-                    ticks.append(payload)
+                    ticks.extend(payload)
                     continue
                 if kind == _EVENT:
                     events.append(payload)
@@ -145,3 +149,16 @@ def _resolve(fut: asyncio.Future, result, exc) -> None:
         fut.set_exception(exc)
     else:
         fut.set_result(result)
+
+
+def _lower_priority(niceness: int = 10) -> None:
+    """Give this thread a lower OS priority than the tick loop's (Linux: per-thread nice).
+
+    Its SQLite work runs without the GIL; where the process has one core, the scheduler
+    would otherwise preempt the event loop for whole time slices (several ms) to run it.
+    The writer still gets the core whenever the loop waits between ticks.
+    """
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), niceness)
+    except (AttributeError, OSError):  # not Linux, or not permitted: keep the default priority
+        log.debug("could not lower the writer thread's priority")

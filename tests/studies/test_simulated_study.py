@@ -8,14 +8,14 @@ import io
 import json
 import sqlite3
 
+import numpy as np
 import pandas as pd
 import pingouin as pg
 import pytest
 from scipy import stats
+from studies_live import serve
 
 from server.cli import main
-
-from studies_live import serve
 
 
 @pytest.fixture(scope="module")
@@ -36,14 +36,21 @@ def test_simulation_writes_the_live_schema(simulated):
     n_part, = db.execute("SELECT COUNT(*) FROM participants WHERE role = 'novice'").fetchone()
     statuses = dict(db.execute("SELECT status, COUNT(*) FROM trials GROUP BY status").fetchall())
     steps = [json.loads(m)["steps"] for (m,) in db.execute("SELECT metrics FROM trials")]
-    n_ticks, = db.execute("SELECT COUNT(*) FROM ticks").fetchone()
+    n_ticks, = db.execute("SELECT SUM(n) FROM tick_blocks").fetchone()
     orders = [tuple(json.loads(o)) for (o,) in db.execute("SELECT condition_order FROM participants")]
     assert n_part == 6 and statuses == {"completed": 180}
     assert n_ticks == sum(steps)  # every tick of every trial stored
     assert all(sorted(o) == ["hybrid", "manual", "mda"] for o in orders)
     # the ticks obey the hybrid rule u = clip(theta u_h + (1 - theta) u_a) (independent of the arbiter code)
-    rows = db.execute("SELECT uh0, uh1, ua0, ua1, u0, u1, theta FROM ticks JOIN trials ON trials.id = trial_id "
-                      "WHERE condition = 'hybrid' LIMIT 2000").fetchall()
+    # Blocks as documented (server/store.py): float64 little-endian, one row of TICK_COLUMNS
+    # without trial_id per tick; decoded here with numpy, independently of Store.iter_ticks.
+    cols = ["k", "t", "lateness", *[f"x{i}" for i in range(6)], *[f"xn{i}" for i in range(6)],
+            "uh0", "uh1", "ua0", "ua1", "u0", "u1", "theta", "mode", "stale"]
+    blocks = db.execute("SELECT n, data FROM tick_blocks JOIN trials ON trials.id = trial_id "
+                        "WHERE condition = 'hybrid' LIMIT 300").fetchall()
+    ticks = np.concatenate([np.frombuffer(data, dtype="<f8").reshape(n, len(cols)) for n, data in blocks])
+    assert len(ticks) > 2000
+    rows = ticks[:, [cols.index(c) for c in ("uh0", "uh1", "ua0", "ua1", "u0", "u1", "theta")]].tolist()
     for uh0, uh1, ua0, ua1, u0, u1, th in rows:
         for uh, ua, u in ((uh0, ua0, u0), (uh1, ua1, u1)):
             assert u == pytest.approx(min(1.0, max(-1.0, th * uh + (1 - th) * ua)), abs=1e-12)
