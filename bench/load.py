@@ -1,12 +1,16 @@
 """Load bench: K bot sessions against the full platform and against a bare 30 Hz echo loop.
 
-    .venv/bin/python bench/load.py --sessions 100 200 300 --duration 10
+    .venv/bin/python bench/load.py --sessions 300 350 400 450 500 --duration 10
 
 One server process (pinned to CPU 0) and one client process (pinned to CPU 1) per run. For each
 K it prints: sessions held at 30 Hz (no k gap, client rate 29.5-30.5 Hz), p99 tick lateness
-(server-side, actual - deadline), dropped ticks (gaps in k seen by the clients), server CPU.
-The bare loop is the ceiling measured in the same run: one task per connection, absolute
-deadlines, a state-sized frame each tick, no arbiter, no storage.
+(server-side: when the tick's state frame is queued, minus the deadline), dropped ticks (gaps in
+k seen by the clients), server and client CPU. The bare loop is measured in the same run: one
+task per connection, absolute deadlines, a state-sized frame each tick, no arbiter, no storage.
+
+A K *passes* when every session is held, none drops a tick and p99 lateness is at most 5 ms;
+each server's ceiling is the largest K of the list it passes (the list should go past the bare
+loop's). The last lines compare the two ceilings (the target is at least 0.8).
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 ADMIN = "bench-admin-token-0123456789"
 DT = 0.033
+P99_TARGET_MS = 5.0
 
 
 # -- bare echo server ----------------------------------------------------------------------------
@@ -132,7 +137,11 @@ async def client_main(url: str, tokens: list[str], duration: float, warmup: floa
 
 
 def run_client(args) -> None:
+    import gc
+
     import uvloop
+
+    gc.disable()  # a collector pause here would show as a server's late ticks (runs are short)
 
     tokens = json.loads(Path(args.tokens).read_text())
     out = uvloop.run(client_main(args.client, tokens, args.duration, args.warmup))
@@ -197,9 +206,9 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
                                preexec_fn=lambda: os.sched_setaffinity(0, {1}))
         time.sleep(warmup)
         httpx.get(url + "/api/stats", headers=auth)  # reset the lateness window
-        c0, t0 = cpu_seconds(srv.pid), time.monotonic()
+        c0, k0, t0 = cpu_seconds(srv.pid), cpu_seconds(cli.pid), time.monotonic()
         time.sleep(duration)
-        c1, t1 = cpu_seconds(srv.pid), time.monotonic()
+        c1, k1, t1 = cpu_seconds(srv.pid), cpu_seconds(cli.pid), time.monotonic()
         stats = httpx.get(url + "/api/stats", headers=auth).json()
         out, _ = cli.communicate(timeout=120)
         sessions = json.loads(out.strip().splitlines()[-1])["sessions"]
@@ -218,7 +227,7 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
         print(kind, scheduler, stats, file=sys.stderr)
     return {"kind": kind, "k": k, "held": held, "p99_ms": None if p99 is None else p99 * 1e3,
             "dropped": sum(s.get("gaps", 0) for s in sessions), "failed": sum(not s["ok"] for s in sessions),
-            "cpu": (c1 - c0) / (t1 - t0)}
+            "cpu": (c1 - c0) / (t1 - t0), "client_cpu": (k1 - k0) / (t1 - t0)}
 
 
 def run_platform(port: int, data: str, scheduler: str) -> None:
@@ -255,18 +264,26 @@ def main() -> None:
     if args.client:
         return run_client(args)
     schedulers = ["shared", "per-session"] if args.scheduler == "both" else [args.scheduler]
-    print(f"{'server':<22}{'K':>5}{'held@30Hz':>11}{'p99 late ms':>13}{'dropped':>9}{'failed':>8}{'server CPU':>12}")
+    print(f"{'server':<22}{'K':>5}{'held@30Hz':>11}{'p99 late ms':>13}{'dropped':>9}{'failed':>8}{'server CPU':>12}"
+          f"{'client CPU':>12}")
+    passed: dict[str, list[int]] = {}
     for k in args.sessions:
         rows = [run_one("bare-echo", k, args.duration, args.warmup, "shared")]
         rows += [run_one("platform", k, args.duration, args.warmup, s) for s in schedulers]
         for r, s in zip(rows, ["per-connection"] + schedulers):
             name = "bare echo loop" if r["kind"] == "bare-echo" else f"platform ({s})"
             p99 = "-" if r["p99_ms"] is None else f"{r['p99_ms']:.2f}"
-            print(f"{name:<22}{k:>5}{r['held']:>11}{p99:>13}{r['dropped']:>9}{r['failed']:>8}{r['cpu']:>11.0%}",
-                  flush=True)
-        bare = rows[0]["held"]
-        for r, s in zip(rows[1:], schedulers):
-            print(f"  platform ({s}) / bare ceiling at K={k}: {r['held'] / max(bare, 1):.2f}", flush=True)
+            ok = r["held"] == k and r["dropped"] == 0 and r["p99_ms"] is not None and r["p99_ms"] <= P99_TARGET_MS
+            if ok:
+                passed.setdefault(name, []).append(k)
+            print(f"{name:<22}{k:>5}{r['held']:>11}{p99:>13}{r['dropped']:>9}{r['failed']:>8}{r['cpu']:>11.0%}"
+                  f"{r['client_cpu']:>12.0%}{'  pass' if ok else ''}", flush=True)
+    print(f"ceilings (largest K passing: all held, no drops, p99 <= {P99_TARGET_MS:g} ms) over K = {args.sessions}:")
+    bare = max(passed.get("bare echo loop", [0]))
+    for name in ["bare echo loop"] + [f"platform ({s})" for s in schedulers]:
+        ceiling = max(passed.get(name, [0]))
+        ratio = "" if name.startswith("bare") else f"  = {ceiling / bare:.2f} of the bare loop's" if bare else ""
+        print(f"  {name:<22}{ceiling:>5}{ratio}", flush=True)
 
 
 if __name__ == "__main__":

@@ -121,7 +121,7 @@ class ParticipantSession:
         self.t_start = 0.0
         self.theta = None
         self.stale_ticks = 0
-        self._ticks: list[tuple] = []  # tick rows not yet handed to the writer (one block)
+        self._ticks: list[tuple] = []  # this trial's tick rows not yet handed to the writer (a block)
         self._block = s.tick_block
         # Input holder (written by the receive task, read by the tick).
         self.u_latest = ZERO
@@ -296,7 +296,7 @@ class ParticipantSession:
         """The input half of a tick: ``(TrialRun, u_h)`` to step now, or None (no trial running).
 
         The shared clock steps the runs of a whole phase group together
-        (:func:`core.trial.step_many`) and then calls :meth:`end_tick` with each record.
+        (:func:`core.batch.step_many`) and then calls :meth:`end_tick` with each row.
         """
         if self.state is SessionState.COUNTDOWN:
             if self.countdown_left > 0:
@@ -325,7 +325,7 @@ class ParticipantSession:
         if (mon := self.rt.monitor) is not None:  # O(1): stores the newest sample only
             mon.publish(self.p["id"], self._monitor_label, xn, theta, k)
         buf = self._ticks
-        buf.append((self.trial_row["id"], k, t, late, *row.x, *xn, *uh, *ua, *u, theta, row.mode, stale))
+        buf.append((k, t, late, *row.x, *xn, *uh, *ua, *u, theta, row.mode, stale))
         if len(buf) >= self._block or self.run.done:
             self._flush_ticks()
         self.outbox.put(dumps_state({"type": "state", "k": k, "t": round(t, 5), "x": xn, "u": u, "u_h": uh,
@@ -337,7 +337,7 @@ class ParticipantSession:
 
     def _flush_ticks(self) -> None:
         if self._ticks:
-            self.rt.writer.ticks(self._ticks)
+            self.rt.writer.ticks(self.trial_row["id"], self._ticks)
             self._ticks = []
 
     async def _finish(self) -> None:

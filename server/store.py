@@ -369,15 +369,23 @@ class Store:
         blocks, start = [], 0
         for i in range(1, len(rows) + 1):
             if i == len(rows) or rows[i][0] != rows[start][0] or rows[i][1] != rows[i - 1][1] + 1:
-                run = rows[start:i]
-                data = array("d", chain.from_iterable(r[1:] for r in run))
-                if len(data) != TICK_WIDTH * len(run):
-                    raise ValueError(f"tick rows must have {len(TICK_COLUMNS)} values ({', '.join(TICK_COLUMNS)})")
-                if _BIG_ENDIAN:
-                    data.byteswap()
-                blocks.append((run[0][0], run[0][1], run[-1][1], len(run), data.tobytes()))
+                blocks.append((rows[start][0], [r[1:] for r in rows[start:i]]))
                 start = i
-        (conn or self.conn()).executemany(INSERT_BLOCK, blocks)
+        self.insert_tick_blocks(blocks, conn=conn)
+
+    def insert_tick_blocks(self, blocks: list[tuple[int, list[tuple]]],
+                           conn: sqlite3.Connection | None = None) -> None:
+        """Store blocks ``(trial_id, rows)``; rows: consecutive ticks of that trial, each a tuple
+        of ``TICK_COLUMNS`` without trial_id (k first)."""
+        out = []
+        for trial_id, rows in blocks:
+            data = array("d", chain.from_iterable(rows))
+            if len(data) != TICK_WIDTH * len(rows):
+                raise ValueError(f"tick rows must have {len(TICK_COLUMNS)} values ({', '.join(TICK_COLUMNS)})")
+            if _BIG_ENDIAN:
+                data.byteswap()
+            out.append((trial_id, rows[0][0], rows[-1][0], len(rows), data.tobytes()))
+        (conn or self.conn()).executemany(INSERT_BLOCK, out)
 
     def count_ticks(self, trial_id: int) -> int:
         return self.conn().execute("SELECT COALESCE(SUM(n), 0) FROM tick_blocks WHERE trial_id = ?",

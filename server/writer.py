@@ -45,9 +45,10 @@ class TickWriter:
             self._thread.join(timeout=10)
 
     # -- producers (event-loop thread) -------------------------------------------------------
-    def ticks(self, rows: list[tuple]) -> None:
-        """A block of tick rows (``store.TICK_COLUMNS``), consecutive ticks of one trial."""
-        self._q.put((_TICK, rows))
+    def ticks(self, trial_id: int, rows: list[tuple]) -> None:
+        """A block: consecutive ticks of one trial, rows in ``store.TICK_COLUMNS`` order
+        without trial_id."""
+        self._q.put((_TICK, (trial_id, rows)))
 
     def event(self, row: tuple) -> None:
         self._q.put((_EVENT, row))
@@ -98,7 +99,7 @@ class TickWriter:
         try:
             for kind, payload in items:
                 if kind == _TICK:
-                    ticks.extend(payload)
+                    ticks.append(payload)
                     continue
                 if kind == _EVENT:
                     events.append(payload)
@@ -136,8 +137,8 @@ class TickWriter:
 
     def _write(self, conn, ticks: list, events: list) -> None:
         if ticks:
-            self.store.insert_ticks(ticks, conn=conn)
-            self.rows_written += len(ticks)
+            self.store.insert_tick_blocks(ticks, conn=conn)
+            self.rows_written += sum(len(rows) for _, rows in ticks)
         if events:
             self.store.insert_events(events, conn=conn)
 

@@ -3,84 +3,72 @@
 from __future__ import annotations
 
 import asyncio
-import gc
 import os
+import subprocess
 import sys
 import threading
 import time
-import weakref
 from pathlib import Path
 
 import pytest
 
-from server.gc_pacing import CollectorPacing
 from server.session import Outbox
 from server.store import Store
 from server.writer import TickWriter
 
+ROOT = Path(__file__).resolve().parents[2]
+
+
+# The collector is process-wide and a live test server's clock collects in its own gaps, so the
+# pacing is checked in a fresh interpreter.
+PACING_CHECKS = r"""
+import gc, time, weakref
+from server.gc_pacing import CollectorPacing
 
 class Node:
     def __init__(self):
         self.other = self
 
+def garbage(n):
+    return [weakref.ref(Node()) for _ in range(n)]  # unreachable cycles, alive until collected
 
-@pytest.fixture
-def pacing():
-    p = CollectorPacing(full_every=3600)
-    gc.collect()
-    p.start()
-    try:
-        yield p
-    finally:
-        p.stop()
+gc.collect()
+p = CollectorPacing(full_every=3600)
+p.start()
+assert not gc.isenabled()
+refs = garbage(5 * p.threshold0)
+assert all(r() is not None for r in refs), "the automatic collector ran"
+p.collect_before(time.monotonic() + 1.0)  # a 1 s gap: the due pass fits
+assert sum(p.passes) == 1 and all(r() is None for r in refs), p.passes
 
+refs = garbage(2 * p.threshold0)
+p.collect_before(time.monotonic() - 1.0)  # no time left before the deadline: wait
+assert sum(p.passes) == 1 and all(r() is not None for r in refs), p.passes
+refs += garbage(25 * p.threshold0)  # far past the threshold: runs anyway
+p.collect_before(time.monotonic() - 1.0)
+assert sum(p.passes) == 2 and all(r() is None for r in refs), p.passes
+for _ in range(3 * p.threshold1):
+    garbage(p.threshold0 + 10)
+    p.collect_before(time.monotonic() + 1.0)
+assert p.passes[1] > 0 and p.passes[2] == 0, p.passes  # full passes bounded by full_every
+p.stop()
+assert gc.isenabled()
 
-def cyclic_garbage(n: int) -> list[weakref.ref]:
-    refs = []
-    for _ in range(n):
-        node = Node()
-        refs.append(weakref.ref(node))
-    return refs  # each Node is unreachable but alive in its cycle until a collection
-
-
-def test_pacing_turns_the_automatic_collector_off_and_collects_in_gaps(pacing):
-    assert not gc.isenabled()
-    refs = cyclic_garbage(5 * pacing.threshold0)
-    assert all(r() is not None for r in refs), "no automatic collection ran"
-    pacing.collect_before(time.monotonic() + 1.0)  # a gap of 1 s: the due pass fits
-    assert pacing.passes[0] + pacing.passes[1] == 1
-    assert all(r() is None for r in refs)
-
-
-def test_pacing_waits_for_a_gap_unless_far_behind(pacing):
-    refs = cyclic_garbage(2 * pacing.threshold0)
-    pacing.collect_before(time.monotonic() - 1.0)  # no time left before the deadline
-    assert pacing.passes == [0, 0, 0] and all(r() is not None for r in refs)
-    refs += cyclic_garbage(25 * pacing.threshold0)  # far past the threshold: runs anyway
-    pacing.collect_before(time.monotonic() - 1.0)
-    assert sum(pacing.passes) == 1 and all(r() is None for r in refs)
+q = CollectorPacing(full_every=0.0)
+q.start()
+for _ in range(3 * q.threshold1):
+    garbage(q.threshold0 + 10)
+    q.collect_before(time.monotonic() + 1.0)
+assert q.passes[2] > 0, q.passes
+q.stop()
+print("ok", p.stats(), q.stats())
+"""
 
 
-def test_pacing_bounds_full_collections():
-    p = CollectorPacing(full_every=0.0)
-    p.start()
-    try:
-        for _ in range(3 * p.threshold1):  # enough gen-0 passes to make gen 1 due each time
-            cyclic_garbage(p.threshold0 + 10)
-            p.collect_before(time.monotonic() + 1.0)
-        assert p.passes[2] > 0, p.passes
-    finally:
-        p.stop()
-    assert gc.isenabled()
-    q = CollectorPacing(full_every=3600.0)
-    q.start()
-    try:
-        for _ in range(3 * q.threshold1):
-            cyclic_garbage(q.threshold0 + 10)
-            q.collect_before(time.monotonic() + 1.0)
-        assert q.passes[2] == 0 and q.passes[1] > 0, q.passes
-    finally:
-        q.stop()
+def test_collector_pacing_in_a_fresh_interpreter():
+    res = subprocess.run([sys.executable, "-c", PACING_CHECKS], cwd=ROOT, capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 0 and res.stdout.startswith("ok"), res.stdout + res.stderr
 
 
 def test_outbox_keeps_control_frames_and_the_newest_states():
