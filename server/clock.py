@@ -20,16 +20,23 @@ from typing import Protocol
 from core.batch import step_many
 
 from .gc_pacing import CollectorPacing
+from .store import tick_table
 
 log = logging.getLogger("hsc.clock")
 
 
 class Tickable(Protocol):
-    def on_tick(self, deadline: float) -> None: ...  # one whole tick (PerSessionClock)
+    """A session as the clocks see it (server.session.ParticipantSession)."""
 
-    def begin_tick(self, deadline: float): ...  # -> (TrialRun, u_h) or None (SharedClock)
+    tick_t: float  # this tick's t (s since the trial's first tick), set by begin_tick
+    tick_late: float  # this tick's lateness (s), set by end_tick
+    tick_stale: int  # 1 if this tick held zero input (stale), set by begin_tick
 
-    def end_tick(self, row, deadline: float) -> None: ...  # row: core.batch.TickRow
+    def begin_tick(self, deadline: float): ...  # -> (TrialRun, u_h) or None
+
+    def end_tick(self, row, deadline: float) -> None: ...  # row: core.batch.TickRow; streams it
+
+    def store_tick(self, k: int, record: bytes) -> None: ...  # the tick's stored row (store.tick_table)
 
     def tick_failed(self) -> None: ...  # its step raised: end the session, keep its data
 
@@ -54,15 +61,8 @@ class LatenessStats:
         return {"ticks": ticks, "p50": s[n // 2], "p99": s[min(n - 1, int(n * 0.99))], "max": s[-1]}
 
 
-def _step(session: Tickable, deadline: float) -> None:
-    try:
-        session.on_tick(deadline)
-    except Exception:  # one broken session must not stop the others' clock
-        log.exception("session tick failed")
-
-
 def _step_group(sessions: list, deadline: float) -> None:
-    """Tick a phase group together: inputs, one batched step of all runs, outputs.
+    """Tick a phase group together: inputs, one batched step of all runs, outputs, records.
 
     One :func:`core.batch.step_many` steps the whole group in stacked arrays. It changes
     nothing unless it succeeds, so when it fails the group is stepped again session by
@@ -79,28 +79,38 @@ def _step_group(sessions: list, deadline: float) -> None:
             begun.append((s, b))
     if not begun:
         return
-    runs, u_hs = [b[0] for _, b in begun], [b[1] for _, b in begun]
     try:
-        rows = step_many(runs, u_hs).rows()
+        batch = step_many([b[0] for _, b in begun], [b[1] for _, b in begun])
     except Exception:
         log.exception("batched step failed; stepping the group's sessions one by one")
-        rows = [_step_alone(run, u_h) for run, u_h in zip(runs, u_hs)]
-    for (s, _), row in zip(begun, rows):
-        try:
-            if row is None:
+        for s, (run, u_h) in begun:
+            try:
+                one = step_many([run], [u_h])
+            except Exception:
+                log.exception("session step failed; ending that session")
                 s.tick_failed()
-            else:
-                s.end_tick(row, deadline)
+                continue
+            _emit([s], one, deadline)
+        return
+    _emit([s for s, _ in begun], batch, deadline)
+
+
+def _emit(sessions: list, batch, deadline: float) -> None:
+    """Each session streams its row of ``batch``, then stores it (one stacked table for all)."""
+    rows = batch.rows()
+    for s, row in zip(sessions, rows):
+        try:
+            s.end_tick(row, deadline)
         except Exception:
             log.exception("session tick failed")
-
-
-def _step_alone(run, u_h):
-    try:
-        return step_many([run], [u_h]).rows()[0]
-    except Exception:
-        log.exception("session step failed; ending that session")
-        return None
+    stored = tick_table(batch, [s.tick_t for s in sessions], [s.tick_late for s in sessions],
+                        [s.tick_stale for s in sessions]).tobytes()
+    width = len(stored) // len(sessions)
+    for i, (s, row) in enumerate(zip(sessions, rows)):
+        try:
+            s.store_tick(row.k, stored[i * width:(i + 1) * width])
+        except Exception:
+            log.exception("session tick could not be stored")
 
 
 class SharedClock:
@@ -181,7 +191,7 @@ class PerSessionClock:
             delay = deadline - time.monotonic()
             if delay > 0:
                 await asyncio.sleep(delay)
-            _step(session, deadline)
+            _step_group([session], deadline)
             k += 1
 
     async def stop(self) -> None:

@@ -3,8 +3,9 @@
 Three concurrent parts per connection, none awaiting another session:
 
 * the receive task parses frames and only *stores* the newest input (with arrival time);
-* the clock calls :meth:`ParticipantSession.on_tick` at each deadline: read input -> TrialRun
-  step (arbiter, plant) -> tick row to the writer -> state frame to the outbox;
+* the clock ticks it at each deadline with its phase group: :meth:`begin_tick` (read input),
+  one batched step of the group (arbiter, plant), :meth:`end_tick` (state frame to the
+  outbox), :meth:`store_tick` (the tick's row, handed to the writer in blocks);
 * the send task drains the outbox; when a client falls behind, the oldest state frames are
   dropped (counted), control messages never.
 
@@ -25,7 +26,7 @@ from collections import deque
 import numpy as np
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
-from core.batch import TickRow, step_many
+from core.batch import TickRow
 from core.trial import TrialRun, expert_reference
 
 from . import plan
@@ -121,7 +122,9 @@ class ParticipantSession:
         self.t_start = 0.0
         self.theta = None
         self.stale_ticks = 0
-        self._ticks: list[tuple] = []  # this trial's tick rows not yet handed to the writer (a block)
+        self._ticks: list[bytes] = []  # this trial's stored tick rows not yet handed to the writer
+        self._ticks_k0 = 0
+        self.tick_t, self.tick_late, self.tick_stale = 0.0, 0.0, 0  # the current tick (see clock)
         self._block = s.tick_block
         # Input holder (written by the receive task, read by the tick).
         self.u_latest = ZERO
@@ -269,18 +272,6 @@ class ParticipantSession:
         self.countdown_left = int(round(self.study.protocol.countdown / self.study.plant.dt))
         self._event("ready")
 
-    def on_tick(self, deadline: float) -> None:
-        """Called by a clock at every deadline (30 Hz): :meth:`begin_tick`, step, :meth:`end_tick`."""
-        begun = self.begin_tick(deadline)
-        if begun is not None:
-            try:
-                row = step_many([begun[0]], [begun[1]]).rows()[0]
-            except Exception:
-                log.exception("session step failed; ending that session")
-                self.tick_failed()
-                return
-            self.end_tick(row, deadline)
-
     def tick_failed(self) -> None:
         """This session's step raised (a bug): stop ticking it and close with 1011.
 
@@ -310,34 +301,38 @@ class ParticipantSession:
             return None
         now = time.monotonic()
         fresh = (not self.hidden) and now - max(self.u_at, self.t_start) <= self.rt.settings.stale_after
-        self._tick_t, self._tick_fresh = now - self.t_start, fresh  # t: when the input was sampled
+        self.tick_t, self.tick_stale = now - self.t_start, 0 if fresh else 1  # t: when the input was sampled
         return self.run, (self.u_latest if fresh else ZERO)
 
     def end_tick(self, row: TickRow, deadline: float) -> None:
-        """The output half: record, stream and (at the end) finish the trial."""
-        t, fresh = self._tick_t, self._tick_fresh
-        late = time.monotonic() - deadline  # when the state is out, after the (batched) step
-        self.rt.lateness.add(late)
+        """The output half: stream the tick (the clock then stores it with :meth:`store_tick`)."""
+        self.tick_late = time.monotonic() - deadline  # when the state is out, after the (batched) step
+        self.rt.lateness.add(self.tick_late)
         self.theta = theta = row.theta
-        stale = 0 if fresh else 1
+        stale = self.tick_stale
         self.stale_ticks += stale
-        k, xn, uh, ua, u = row.k, row.x_next, row.u_h, row.u_a, row.u
+        k, xn = row.k, row.x_next
         if (mon := self.rt.monitor) is not None:  # O(1): stores the newest sample only
             mon.publish(self.p["id"], self._monitor_label, xn, theta, k)
-        buf = self._ticks
-        buf.append((k, t, late, *row.x, *xn, *uh, *ua, *u, theta, row.mode, stale))
-        if len(buf) >= self._block or self.run.done:
-            self._flush_ticks()
-        self.outbox.put(dumps_state({"type": "state", "k": k, "t": round(t, 5), "x": xn, "u": u, "u_h": uh,
-                                     "u_a": ua, "theta": theta, "mode": row.mode, "stale": bool(stale)}),
-                        state=True)
+        self.outbox.put(dumps_state({"type": "state", "k": k, "t": round(self.tick_t, 5), "x": xn, "u": row.u,
+                                     "u_h": row.u_h, "u_a": row.u_a, "theta": theta, "mode": row.mode,
+                                     "stale": stale == 1}), state=True)
         if self.run.done:
             self._to(SessionState.FINISHING)
             self._finishing = asyncio.get_running_loop().create_task(self._finish())
 
+    def store_tick(self, k: int, record: bytes) -> None:
+        """Keep the tick's stored row; hand a block to the writer every ``tick_block`` ticks and
+        at the trial's end (always before the trial's status change is queued)."""
+        if not self._ticks:
+            self._ticks_k0 = k
+        self._ticks.append(record)
+        if len(self._ticks) >= self._block or self.state is not SessionState.RUNNING:
+            self._flush_ticks()
+
     def _flush_ticks(self) -> None:
         if self._ticks:
-            self.rt.writer.ticks(self.trial_row["id"], self._ticks)
+            self.rt.writer.ticks(self.trial_row["id"], self._ticks_k0, len(self._ticks), b"".join(self._ticks))
             self._ticks = []
 
     async def _finish(self) -> None:

@@ -20,6 +20,8 @@ from collections.abc import Callable, Iterator
 from itertools import chain
 from pathlib import Path
 
+import numpy as np
+
 from .states import IllegalTransition, TrialStatus, sources_of
 
 _BIG_ENDIAN = sys.byteorder == "big"  # blocks are little-endian on every machine
@@ -63,6 +65,24 @@ TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", 
 #: without trial_id, as float64 little-endian, row-major (``TICK_WIDTH`` values per tick).
 TICK_WIDTH = len(TICK_COLUMNS) - 1
 INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, k0, k1, n, data) VALUES (?, ?, ?, ?, ?)"
+
+
+def tick_table(batch, t, lateness, stale) -> np.ndarray:
+    """Stored rows of one batched tick (:class:`core.batch.BatchRecord`), shape (S, TICK_WIDTH),
+    little-endian float64 in ``TICK_COLUMNS`` order without trial_id; t, lateness, stale: (S,)."""
+    out = np.empty((len(batch), TICK_WIDTH), dtype="<f8")
+    out[:, 0] = batch.k
+    out[:, 1] = t
+    out[:, 2] = lateness
+    out[:, 3:9] = batch.x
+    out[:, 9:15] = batch.x_next
+    out[:, 15:17] = batch.u_h
+    out[:, 17:19] = batch.u_a
+    out[:, 19:21] = batch.u
+    out[:, 21] = batch.theta
+    out[:, 22] = batch.mode
+    out[:, 23] = stale
+    return out
 INSERT_EVENT = "INSERT INTO events (participant_id, trial_id, t_wall, kind, data) VALUES (?, ?, ?, ?, ?)"
 
 #: Function ``(protocol, enrollment_index, study_seed, counts) -> (condition_order, participant_seed)``;
@@ -384,8 +404,17 @@ class Store:
                 raise ValueError(f"tick rows must have {len(TICK_COLUMNS)} values ({', '.join(TICK_COLUMNS)})")
             if _BIG_ENDIAN:
                 data.byteswap()
-            out.append((trial_id, rows[0][0], rows[-1][0], len(rows), data.tobytes()))
-        (conn or self.conn()).executemany(INSERT_BLOCK, out)
+            out.append((trial_id, rows[0][0], len(rows), data.tobytes()))
+        self.insert_tick_bytes(out, conn=conn)
+
+    def insert_tick_bytes(self, blocks: list[tuple[int, int, int, bytes]],
+                          conn: sqlite3.Connection | None = None) -> None:
+        """Store encoded blocks ``(trial_id, k0, n, data)``: ticks k0 .. k0 + n - 1 of the trial,
+        ``data`` as :func:`tick_table` rows (``8 * TICK_WIDTH`` bytes per tick)."""
+        for trial_id, k0, n, data in blocks:
+            if len(data) != 8 * TICK_WIDTH * n:
+                raise ValueError(f"a block of {n} ticks must hold {8 * TICK_WIDTH * n} bytes, found {len(data)}")
+        (conn or self.conn()).executemany(INSERT_BLOCK, [(tid, k0, k0 + n - 1, n, data) for tid, k0, n, data in blocks])
 
     def count_ticks(self, trial_id: int) -> int:
         return self.conn().execute("SELECT COALESCE(SUM(n), 0) FROM tick_blocks WHERE trial_id = ?",

@@ -45,10 +45,9 @@ class TickWriter:
             self._thread.join(timeout=10)
 
     # -- producers (event-loop thread) -------------------------------------------------------
-    def ticks(self, trial_id: int, rows: list[tuple]) -> None:
-        """A block: consecutive ticks of one trial, rows in ``store.TICK_COLUMNS`` order
-        without trial_id."""
-        self._q.put((_TICK, (trial_id, rows)))
+    def ticks(self, trial_id: int, k0: int, n: int, data: bytes) -> None:
+        """A block: ticks k0 .. k0 + n - 1 of one trial, as ``store.tick_table`` rows."""
+        self._q.put((_TICK, (trial_id, k0, n, data)))
 
     def event(self, row: tuple) -> None:
         self._q.put((_EVENT, row))
@@ -137,8 +136,8 @@ class TickWriter:
 
     def _write(self, conn, ticks: list, events: list) -> None:
         if ticks:
-            self.store.insert_tick_blocks(ticks, conn=conn)
-            self.rows_written += sum(len(rows) for _, rows in ticks)
+            self.store.insert_tick_bytes(ticks, conn=conn)
+            self.rows_written += sum(b[2] for b in ticks)
         if events:
             self.store.insert_events(events, conn=conn)
 

@@ -79,3 +79,37 @@ def test_the_first_releases_tick_table_is_migrated(tmp_path):
     assert store.get_ticks(a) == [expected(r) for r in old[:300]]
     assert [t["k"] for t in store.get_ticks(b)] == [0, 1, 2, 5, 6]
     assert store.conn().execute("SELECT name FROM sqlite_master WHERE name = 'ticks'").fetchone() is None
+
+
+def test_a_batched_ticks_table_reads_back_as_its_rows(tmp_path):
+    """What the clock stores (tick_table bytes) is what Store.iter_ticks gives back."""
+    from core.arbiter import HybridSharedController, Manual
+    from core.batch import step_many
+    from core.expert import ExpertModel
+    from core.plant import PlanarQuadrotor
+    from core.trial import TrialRun
+    from server.store import tick_table
+
+    store = Store(tmp_path / "db.sqlite3")
+    a, b = make_trials(store, 2)
+    plant = PlanarQuadrotor()
+    expert = ExpertModel.default(plant)
+    runs = [TrialRun(plant, HybridSharedController(plant, expert), np.array([100.0, 600, 0, 0, 0, 0])),
+            TrialRun(plant, Manual(plant), np.array([-50.0, 580, 0, 0, 0, 0]))]
+    rng = np.random.default_rng(2)
+    stored = {a: [], b: []}
+    expect = {a: [], b: []}
+    for k in range(12):
+        batch = step_many(runs, rng.uniform(-1, 1, (2, 2)))
+        t, late, stale = [k * 0.033, k * 0.033 + 1e-4], [1e-3, 2e-3], [0, k % 2]
+        rows = tick_table(batch, t, late, stale).tobytes()
+        for i, tid in enumerate((a, b)):
+            stored[tid].append(rows[i * len(rows) // 2:(i + 1) * len(rows) // 2])
+            r = batch.record(i)
+            expect[tid].append({"k": k, "t": t[i], "lateness": late[i], "x": r.x.tolist(), "x_next": r.x_next.tolist(),
+                                "u_h": r.u_h.tolist(), "u_a": r.u_a.tolist(), "u": r.u.tolist(), "theta": r.theta,
+                                "mode": r.mode, "stale": bool(stale[i])})
+    store.insert_tick_bytes([(tid, 0, 12, b"".join(stored[tid])) for tid in (a, b)])
+    assert store.get_ticks(a) == expect[a] and store.get_ticks(b) == expect[b]
+    with pytest.raises(ValueError, match="bytes"):
+        store.insert_tick_bytes([(a, 12, 2, b"\0" * 8)])
