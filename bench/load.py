@@ -6,7 +6,8 @@ One server process (pinned to CPU 0) and one client process (pinned to CPU 1) pe
 K it prints: sessions held at 30 Hz (no k gap, client rate 29.5-30.5 Hz), p99 tick lateness
 (server-side: when the tick's state frame is queued, minus the deadline), dropped ticks (gaps in
 k seen by the clients), server and client CPU. The bare loop is measured in the same run: one
-task per connection, absolute deadlines, a state-sized frame each tick, no arbiter, no storage.
+task per connection, absolute deadlines, a state-sized frame each tick, no arbiter, no storage,
+no garbage collection.
 
 A K *passes* when every session is held, none drops a tick and p99 lateness is at most 5 ms;
 each server's ceiling is the largest K of the list it passes (the list should go past the bare
@@ -86,6 +87,7 @@ def run_echo(port: int) -> None:
 
     gc.collect()
     gc.freeze()  # as the platform does (server.runtime.Runtime.start)
+    gc.disable()  # the baseline at its best: no collector pauses at all (the platform paces its own)
 
     uvicorn.run(echo_app(), host="127.0.0.1", port=port, ws_per_message_deflate=False, loop="uvloop",
                 log_level="warning")
@@ -225,6 +227,8 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
     p99 = stats["lateness"]["p99"]
     if os.environ.get("BENCH_VERBOSE"):
         print(kind, scheduler, stats, file=sys.stderr)
+        print("  not held:", [s for s in sessions if not (s["ok"] and s["gaps"] == 0 and 29.5 <= s["rate"] <= 30.5)][:10],
+              file=sys.stderr)
     return {"kind": kind, "k": k, "held": held, "p99_ms": None if p99 is None else p99 * 1e3,
             "dropped": sum(s.get("gaps", 0) for s in sessions), "failed": sum(not s["ok"] for s in sessions),
             "cpu": (c1 - c0) / (t1 - t0), "client_cpu": (k1 - k0) / (t1 - t0)}
@@ -251,6 +255,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--warmup", type=float, default=10.0)
     ap.add_argument("--scheduler", choices=["shared", "per-session", "both"], default="shared")
+    ap.add_argument("--platform-only", action="store_true", help="skip the bare loop (A/B runs of the platform)")
     ap.add_argument("--echo-server", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--platform-server", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--data", help=argparse.SUPPRESS)
@@ -268,9 +273,9 @@ def main() -> None:
           f"{'client CPU':>12}")
     passed: dict[str, list[int]] = {}
     for k in args.sessions:
-        rows = [run_one("bare-echo", k, args.duration, args.warmup, "shared")]
+        rows = [] if args.platform_only else [run_one("bare-echo", k, args.duration, args.warmup, "shared")]
         rows += [run_one("platform", k, args.duration, args.warmup, s) for s in schedulers]
-        for r, s in zip(rows, ["per-connection"] + schedulers):
+        for r, s in zip(rows, ([] if args.platform_only else ["per-connection"]) + schedulers):
             name = "bare echo loop" if r["kind"] == "bare-echo" else f"platform ({s})"
             p99 = "-" if r["p99_ms"] is None else f"{r['p99_ms']:.2f}"
             ok = r["held"] == k and r["dropped"] == 0 and r["p99_ms"] is not None and r["p99_ms"] <= P99_TARGET_MS

@@ -85,6 +85,33 @@ class Outbox:
         return len(self._items)
 
 
+class _Resume:
+    """A send that began in :meth:`ParticipantSession._send_state` and had to wait (the
+    transport paused writing): the send task finishes it, exactly as a task would run it."""
+
+    __slots__ = ("coro", "waiting")
+
+    def __init__(self, coro, waiting) -> None:
+        self.coro, self.waiting = coro, waiting
+
+    async def finish(self) -> None:
+        coro, waiting = self.coro, self.waiting
+        try:
+            while True:
+                try:
+                    if waiting is None:  # a bare yield
+                        await asyncio.sleep(0)
+                    else:  # a future: wait for it as a task would (which clears the flag first)
+                        waiting._asyncio_future_blocking = False
+                        await waiting
+                except BaseException as exc:  # cancellation or failure: into the send, as a task would
+                    waiting = coro.throw(exc)
+                    continue
+                waiting = coro.send(None)
+        except StopIteration:
+            return
+
+
 class TokenBucket:
     def __init__(self, rate: float, burst: int) -> None:
         self.rate, self.burst = rate, float(burst)
@@ -109,6 +136,8 @@ class ParticipantSession:
         s = rt.settings
         self.state = SessionState.CONNECTED
         self.outbox = Outbox(s.send_queue_states)
+        self._sending = False  # the send task is in the middle of a send
+        self._send_failed = False  # the connection refused a send: stop sending
         self.bucket = TokenBucket(s.rate_limit, s.rate_burst)
         self.study: StudyRuntime = rt.study(participant["study_id"])
         self.plan = plan.participant_plan(self.study.plant, self.study.protocol, participant)
@@ -212,13 +241,44 @@ class ParticipantSession:
         try:
             while True:
                 text = await get()
-                if text is CLOSE_NORMAL or text is CLOSE_INTERNAL:
-                    code = CloseCode.NORMAL if text is CLOSE_NORMAL else CloseCode.INTERNAL_ERROR
-                    await send({"type": "websocket.close", "code": int(code), "reason": ""})
-                    return
-                await send({"type": "websocket.send", "text": text})
+                self._sending = True
+                try:
+                    if type(text) is _Resume:
+                        await text.finish()
+                    elif text is CLOSE_NORMAL or text is CLOSE_INTERNAL:
+                        code = CloseCode.NORMAL if text is CLOSE_NORMAL else CloseCode.INTERNAL_ERROR
+                        await send({"type": "websocket.close", "code": int(code), "reason": ""})
+                        return
+                    else:
+                        await send({"type": "websocket.send", "text": text})
+                finally:
+                    self._sending = False
         except (WebSocketDisconnect, RuntimeError, OSError):
-            pass  # the receive loop sees the disconnect and cleans up
+            self._send_failed = True  # the receive loop sees the disconnect and cleans up
+
+    def _send_state(self, text: str) -> None:
+        """Send a state frame at once when nothing is queued or being sent, else queue it.
+
+        The ASGI send of a frame normally completes without waiting (it writes to the
+        transport), so it is run right here rather than by waking the send task: that saves a
+        task switch per session and tick. When it does wait (the client is not reading and the
+        transport paused writing), the send task finishes it and later states queue in the
+        bounded outbox behind it, the oldest dropped first.
+        """
+        if self._sending or len(self.outbox) or self._send_failed:
+            if not self._send_failed:
+                self.outbox.put(text, state=True)
+            return
+        coro = self._send({"type": "websocket.send", "text": text})
+        try:
+            waiting = coro.send(None)
+        except StopIteration:
+            return
+        except (WebSocketDisconnect, RuntimeError, OSError):
+            self._send_failed = True
+            return
+        self._sending = True  # until the send task has finished this send
+        self.outbox.put(_Resume(coro, waiting))
 
     # -- protocol ------------------------------------------------------------------------------
     async def _next_or_done(self, trials: list[dict] | None = None) -> None:
@@ -314,9 +374,9 @@ class ParticipantSession:
         k, xn = row.k, row.x_next
         if (mon := self.rt.monitor) is not None:  # O(1): stores the newest sample only
             mon.publish(self.p["id"], self._monitor_label, xn, theta, k)
-        self.outbox.put(dumps_state({"type": "state", "k": k, "t": round(self.tick_t, 5), "x": xn, "u": row.u,
-                                     "u_h": row.u_h, "u_a": row.u_a, "theta": theta, "mode": row.mode,
-                                     "stale": stale == 1}), state=True)
+        self._send_state(dumps_state({"type": "state", "k": k, "t": round(self.tick_t, 5), "x": xn, "u": row.u,
+                                      "u_h": row.u_h, "u_a": row.u_a, "theta": theta, "mode": row.mode,
+                                      "stale": stale == 1}))
         if self.run.done:
             self._to(SessionState.FINISHING)
             self._finishing = asyncio.get_running_loop().create_task(self._finish())

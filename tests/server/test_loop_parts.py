@@ -104,3 +104,40 @@ def test_the_writer_thread_runs_at_a_lower_priority(tmp_path):
     finally:
         writer.stop()
     assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == int(mine[16])
+
+
+def test_state_frames_go_out_at_once_and_queue_behind_a_paused_transport():
+    """ParticipantSession._send_state against an ASGI send that waits while "paused", as
+    uvicorn's does (``await writable.wait()``) when a client stops reading."""
+    from server.session import ParticipantSession
+
+    async def run():
+        sent, writable = [], asyncio.Event()
+        writable.set()
+
+        async def asgi_send(message):
+            await writable.wait()
+            sent.append(message["text"])
+
+        s = ParticipantSession.__new__(ParticipantSession)  # only the send path is exercised
+        s.outbox, s._send, s._sending, s._send_failed = Outbox(max_states=2), asgi_send, False, False
+        sender = asyncio.create_task(s._send_loop())
+        s._send_state("s0")
+        assert sent == ["s0"], "sent within the call, no task switch"
+        writable.clear()  # the transport pauses
+        for k in range(1, 6):
+            s._send_state(f"s{k}")
+        assert sent == ["s0"] and s._sending
+        await asyncio.sleep(0.01)
+        assert sent == ["s0"], "nothing overtakes the waiting send"
+        writable.set()
+        for _ in range(50):
+            await asyncio.sleep(0.001)
+            if not s._sending and not len(s.outbox):
+                break
+        assert sent == ["s0", "s1", "s4", "s5"] and s.outbox.dropped_states == 2  # s2, s3 dropped
+        s._send_state("s6")
+        assert sent[-1] == "s6"
+        sender.cancel()
+
+    asyncio.run(run())

@@ -1,0 +1,71 @@
+"""A phase group's tick: core.batch.step_many against stepping each trial alone, same run.
+
+    .venv/bin/python bench/batch.py [--sizes 1 12 48 96] [--ticks 400]
+
+Groups of the paper's condition mix (a third each manual, MDA, hybrid) with random stick
+input and trials restarted at touchdown, as the server's shared clock steps them. Prints the
+CPU time per session-tick of ``step_many(runs, u_hs)`` (plus the rows the server streams) and
+of ``[run.step(u_h) for ...]`` on copies of the same trials, and their ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from core.arbiter import HybridSharedController, Manual, MaxwellsDemon  # noqa: E402
+from core.batch import step_many  # noqa: E402
+from core.expert import ExpertModel  # noqa: E402
+from core.plant import PlanarQuadrotor  # noqa: E402
+from core.trial import TrialRun  # noqa: E402
+
+
+def make_group(plant, expert, n: int, rng) -> list[TrialRun]:
+    kinds = [lambda: Manual(plant), lambda: MaxwellsDemon(plant, expert), lambda: HybridSharedController(plant, expert)]
+    return [TrialRun(plant, kinds[i % 3](), plant.sample_initial_state(rng), 300) for i in range(n)]
+
+
+def per_session_tick(runs, plant, ticks: int, seed: int, batched: bool) -> float:
+    rng = np.random.default_rng(seed)
+    best = []
+    for _ in range(3):
+        t0 = time.process_time()
+        for _ in range(ticks):
+            for i, r in enumerate(runs):
+                if r.done:
+                    runs[i] = TrialRun(plant, r.arbiter, plant.sample_initial_state(rng), 300)
+            u = rng.uniform(-1, 1, (len(runs), 2))
+            if batched:
+                step_many(runs, u).rows()
+            else:
+                for r, u_h in zip(runs, u):
+                    r.step(u_h)
+        best.append((time.process_time() - t0) / (ticks * len(runs)))
+    return min(best)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 12, 48, 96])
+    ap.add_argument("--ticks", type=int, default=400)
+    args = ap.parse_args()
+    plant = PlanarQuadrotor()
+    expert = ExpertModel.default(plant)
+    print(f"{'group size':>10}{'step_many us':>14}{'one by one us':>15}{'speed-up':>10}   (CPU per session-tick)")
+    for n in args.sizes:
+        runs = make_group(plant, expert, n, np.random.default_rng(n))
+        alone = copy.deepcopy(runs)
+        b = per_session_tick(runs, plant, args.ticks, 1, batched=True)
+        a = per_session_tick(alone, plant, args.ticks, 1, batched=False)
+        print(f"{n:>10}{b * 1e6:>14.1f}{a * 1e6:>15.1f}{a / b:>9.1f}x", flush=True)
+
+
+if __name__ == "__main__":
+    main()
