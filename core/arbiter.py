@@ -370,7 +370,10 @@ class HybridSharedController:
             for e, x, u in zip(ests, X, u_h):
                 e.update(x, u)
             K_n, commit_est = None, _no_commit
-        need = [s for s, a in enumerate(arbiters) if a.k >= a._warmup_steps and a.estimator.ready]
+        # Losses only for controllers whose guard may switch now: past warm-up and out of the
+        # dwell after their last switch (inside it the guard keeps the mode whatever the losses).
+        need = [s for s, a in enumerate(arbiters)
+                if a.k >= a._warmup_steps and a._since_switch >= a._dwell_steps and a.estimator.ready]
         rows: list = [None] * len(arbiters)
         if need:
             K_need = K_n[need] if K_n is not None else np.array([ests[s].K for s in need])
