@@ -102,10 +102,12 @@ async def client_main(url: str, tokens: list[str], duration: float, warmup: floa
     results = []
 
     rng = random.Random(len(tokens))
+    pauses: list[float] = []
 
     async def one(token: str, offset: float):
         arrivals, gaps, last_k = [], 0, None
         first = True
+        ended_at = None  # trial_end arrival: the pause until the next trial's first state
         try:
             async with connect(f"{url}/ws/participant/{token}", compression=None, open_timeout=60) as ws:
                 async for raw in ws:
@@ -119,7 +121,12 @@ async def client_main(url: str, tokens: list[str], duration: float, warmup: floa
                             first = False
                             await asyncio.sleep(offset)
                         await ws.send('{"type":"ready"}')
+                    elif m["type"] == "trial_end":
+                        ended_at = now
                     elif m["type"] == "state":
+                        if ended_at is not None:
+                            pauses.append(now - ended_at)
+                            ended_at = None
                         if now >= t_measure:
                             arrivals.append(now)
                             if last_k is not None and m["k"] != last_k + 1:
@@ -135,7 +142,10 @@ async def client_main(url: str, tokens: list[str], duration: float, warmup: floa
     # Start offsets spread over one trial length (300 ticks): trial ends and the next trial's
     # preparation are spread out as they are in a real study, not all on one tick.
     await asyncio.gather(*(one(t, rng.uniform(0.0, min(warmup, 300 * DT))) for t in tokens))
-    return {"sessions": results}
+    pauses.sort()
+    between = {"n": len(pauses), **({"p50": pauses[len(pauses) // 2], "p99": pauses[int(len(pauses) * 0.99)],
+                                      "max": pauses[-1]} if pauses else {})}
+    return {"sessions": results, "between_trials": between}
 
 
 def run_client(args) -> None:
@@ -213,7 +223,8 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
         c1, k1, t1 = cpu_seconds(srv.pid), cpu_seconds(cli.pid), time.monotonic()
         stats = httpx.get(url + "/api/stats", headers=auth).json()
         out, _ = cli.communicate(timeout=120)
-        sessions = json.loads(out.strip().splitlines()[-1])["sessions"]
+        client = json.loads(out.strip().splitlines()[-1])
+        sessions, between = client["sessions"], client["between_trials"]
     finally:
         srv.terminate()
         try:
@@ -226,10 +237,10 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
     held = sum(1 for s in sessions if s["ok"] and s["gaps"] == 0 and 29.5 <= s["rate"] <= 30.5)
     p99 = stats["lateness"]["p99"]
     if os.environ.get("BENCH_VERBOSE"):
-        print(kind, scheduler, stats, file=sys.stderr)
+        print(kind, scheduler, stats, "between trials (s):", between, file=sys.stderr)
         print("  not held:", [s for s in sessions if not (s["ok"] and s["gaps"] == 0 and 29.5 <= s["rate"] <= 30.5)][:10],
               file=sys.stderr)
-    return {"kind": kind, "k": k, "held": held, "p99_ms": None if p99 is None else p99 * 1e3,
+    return {"kind": kind, "k": k, "held": held, "between_p99_ms": 1e3 * between["p99"] if "p99" in between else None, "p99_ms": None if p99 is None else p99 * 1e3,
             "dropped": sum(s.get("gaps", 0) for s in sessions), "failed": sum(not s["ok"] for s in sessions),
             "cpu": (c1 - c0) / (t1 - t0), "client_cpu": (k1 - k0) / (t1 - t0)}
 

@@ -42,23 +42,44 @@ class Tickable(Protocol):
 
 
 class LatenessStats:
-    """Tick lateness samples (s) since the last :meth:`take`, for the stats endpoint."""
+    """Histogram of tick lateness since the last :meth:`take`, for the stats endpoint.
 
-    def __init__(self) -> None:
-        self.samples: list[float] = []
+    Bins of ``resolution`` seconds up to ``limit`` (later ticks share the last bin; the
+    maximum is kept exactly): :meth:`add` is O(1) on the tick path and :meth:`take` costs
+    the same for any number of ticks (sorting a list of every sample stalled the loop for
+    ~15 ms per call at 300 sessions). Quantiles are the upper edge of their bin.
+    """
+
+    def __init__(self, resolution: float = 50e-6, limit: float = 0.2) -> None:
+        self.resolution = resolution
+        self._scale = 1.0 / resolution
+        self._last = int(limit * self._scale)
+        self._bins = [0] * (self._last + 1)
         self.ticks = 0
+        self.max = None
 
     def add(self, lateness: float) -> None:
         self.ticks += 1
-        if len(self.samples) < 1_000_000:
-            self.samples.append(lateness)
+        i = int(lateness * self._scale)
+        self._bins[i if 0 <= i < self._last else (0 if i < 0 else self._last)] += 1
+        if self.max is None or lateness > self.max:
+            self.max = lateness
 
     def take(self) -> dict:
-        s, self.samples = sorted(self.samples), []
-        n, ticks, self.ticks = len(s), self.ticks, 0
+        bins, n, mx = self._bins, self.ticks, self.max
+        self._bins, self.ticks, self.max = [0] * (self._last + 1), 0, None
         if not n:
-            return {"ticks": ticks, "p50": None, "p99": None, "max": None}
-        return {"ticks": ticks, "p50": s[n // 2], "p99": s[min(n - 1, int(n * 0.99))], "max": s[-1]}
+            return {"ticks": 0, "p50": None, "p99": None, "max": None}
+        return {"ticks": n, "p50": self._quantile(bins, n, 0.5, mx), "p99": self._quantile(bins, n, 0.99, mx),
+                "max": mx}
+
+    def _quantile(self, bins: list[int], n: int, q: float, mx: float) -> float:
+        rank, seen = min(n - 1, int(n * q)), 0
+        for i, c in enumerate(bins):
+            seen += c
+            if seen > rank:
+                return min((i + 1) * self.resolution, mx) if i < self._last else mx
+        return mx
 
 
 def _step_group(sessions: list, deadline: float) -> None:

@@ -141,3 +141,25 @@ def test_state_frames_go_out_at_once_and_queue_behind_a_paused_transport():
         sender.cancel()
 
     asyncio.run(run())
+
+
+def test_lateness_quantiles_match_the_sorted_samples_to_a_bin():
+    import numpy as np
+
+    from server.clock import LatenessStats
+
+    rng = np.random.default_rng(4)
+    samples = np.concatenate([rng.exponential(1e-3, 20000), rng.uniform(0.02, 0.5, 300), [-1e-4]])
+    stats = LatenessStats()
+    for v in samples.tolist():
+        stats.add(v)
+    got = stats.take()
+    s = np.sort(samples)
+    n = len(s)
+    assert got["ticks"] == n and got["max"] == s[-1]
+    for q, key in ((0.5, "p50"), (0.99, "p99")):
+        exact = s[min(n - 1, int(n * q))]
+        assert exact <= got[key] <= exact + stats.resolution, (key, exact, got[key])
+    assert stats.take() == {"ticks": 0, "p50": None, "p99": None, "max": None}
+    stats.add(0.7)  # beyond the last bin: the exact maximum
+    assert stats.take()["p99"] == 0.7
