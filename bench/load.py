@@ -240,7 +240,8 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
         print(kind, scheduler, stats, "between trials (s):", between, file=sys.stderr)
         print("  not held:", [s for s in sessions if not (s["ok"] and s["gaps"] == 0 and 29.5 <= s["rate"] <= 30.5)][:10],
               file=sys.stderr)
-    return {"kind": kind, "k": k, "held": held, "between_p99_ms": 1e3 * between["p99"] if "p99" in between else None, "p99_ms": None if p99 is None else p99 * 1e3,
+    return {"kind": kind, "k": k, "held": held, "p99_ms": None if p99 is None else p99 * 1e3,
+            "between_p99_ms": 1e3 * between["p99"] if "p99" in between else None,
             "dropped": sum(s.get("gaps", 0) for s in sessions), "failed": sum(not s["ok"] for s in sessions),
             "cpu": (c1 - c0) / (t1 - t0), "client_cpu": (k1 - k0) / (t1 - t0)}
 
