@@ -12,6 +12,11 @@ no garbage collection.
 A K *passes* when every session is held, none drops a tick and p99 lateness is at most 5 ms;
 each server's ceiling is the largest K of the list it passes (the list should go past the bare
 loop's). The last lines compare the two ceilings (the target is at least 0.8).
+
+Knobs for experiments: ``--platform-only`` (A/B runs), ``HSC_CLOCK_SLOTS`` (phase groups of
+the shared clock, default 8), ``HSC_BENCH_T`` (trial length in ticks, default 300: longer
+trials mean fewer trial transitions in the window), ``BENCH_VERBOSE=1`` (server stats, the
+pause between trials and the sessions not held).
 """
 
 from __future__ import annotations
@@ -207,7 +212,8 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
         tokens = [f"echo-{i}" for i in range(k)]
         if kind == "platform":
             study = httpx.post(url + "/api/studies", headers=auth, timeout=30, json={
-                "name": "bench", "protocol": {"trials_per_block": 100, "T": 300, "countdown": 0}}).json()
+                "name": "bench", "protocol": {"trials_per_block": 100, "T": int(os.environ.get("HSC_BENCH_T", 300)),
+                                              "countdown": 0}}).json()
             with httpx.Client(base_url=url, headers=auth, timeout=30) as c:
                 tokens = [c.post(f"/api/studies/{study['id']}/participants").json()["token"] for _ in range(k)]
         tok_file = Path(tmp) / "tokens.json"
