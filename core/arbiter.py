@@ -78,7 +78,7 @@ class Manual:
 
         Returns ``(BatchDecision, commit)``; ``commit()`` stores any state change (none here).
         """
-        u_h = _clip(U_h, arbiters[0].plant.params.u_max)
+        u_h = arbiters[0].plant.clip_input(U_h)
         S = X.shape[0]
         return BatchDecision(u=u_h, theta=np.ones(S), u_a=np.zeros((S, 2)), u_h=u_h,
                              mode=np.zeros(S, dtype=int)), _no_commit
@@ -134,9 +134,8 @@ class MaxwellsDemon:
         Returns ``(BatchDecision, commit)``; MDA is stateless, ``commit`` does nothing.
         """
         a = arbiters[0]
-        m = a.plant.params.u_max
-        u_h = _clip(U_h, m)
-        u_a = _clip(X @ a.expert.K.T, m)
+        u_h = a.plant.clip_input(U_h)
+        u_a = a.plant.clip_input(X @ a.expert.K.T)
         if a.rule == "half-plane":
             ok = np.einsum("si,si->s", u_h, u_a) >= 0.0
             return BatchDecision(u=np.where(ok[:, None], u_h, 0.0), theta=ok.astype(float), u_a=u_a,

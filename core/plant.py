@@ -196,8 +196,7 @@ class PlanarQuadrotor:
             Row index -> :class:`Touchdown` for the rows that reached the ground.
         """
         p = self.params
-        m = p.u_max
-        U = np.minimum(np.maximum(U, -m), m)
+        U = self.clip_input(U)
         Xn = X @ self.A.T + U @ self.B.T
         lo, hi = p.x_bounds
         px = Xn[:, 0]

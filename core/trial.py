@@ -2,7 +2,8 @@
 
 ``run = TrialRun(plant, arbiter, x0, T)``; each tick ``rec = run.step(u_h)`` applies the
 arbiter to the current state, advances the plant, and returns the tick's record (the server
-steps many runs at once with :func:`core.batch.step_many`); the trial is over when ``run.done`` (T steps or touchdown). ``run.summary(expert)`` gives the
+steps many runs at once with :func:`core.batch.step_many`); the trial is over when
+``run.done`` (T steps or touchdown). ``run.summary(expert)`` gives the
 metrics, with J_ratio against the expert reference from the same x0 (see
 :mod:`core.metrics` for the cost after an early touchdown).
 """

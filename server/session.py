@@ -127,11 +127,10 @@ class TokenBucket:
 
 
 class ParticipantSession:
-    def __init__(self, rt: Runtime, ws: WebSocket, participant: dict, receive=None, send=None) -> None:
+    def __init__(self, rt: Runtime, ws: WebSocket, participant: dict, receive, send) -> None:
         self.rt, self.ws, self.p = rt, ws, participant
-        # The 30 Hz path uses the server's ASGI callables directly when given (ParticipantSockets).
-        self._receive = receive or ws.receive
-        self._send = send or ws.send
+        # The 30 Hz path uses the server's own ASGI callables (see ParticipantSockets).
+        self._receive, self._send = receive, send
         self.token = participant["token"]
         s = rt.settings
         self.state = SessionState.CONNECTED
@@ -477,7 +476,7 @@ async def refuse(ws: WebSocket, code: str, message: str, close_code: CloseCode) 
     await ws.close(close_code)
 
 
-async def participant_endpoint(ws: WebSocket, token: str, receive=None, send=None) -> None:
+async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None:
     rt: Runtime = ws.app.state.runtime
     participant = await asyncio.to_thread(rt.store.participant_by_token, token)
     if participant is None:

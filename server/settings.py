@@ -6,11 +6,13 @@ import os
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
+from core.plant import PlantParams
+
 #: Version of the participant WebSocket protocol (docs/protocol.md).
 PROTOCOL_VERSION = 1
 ADMIN_TOKEN_ENV = "HSC_ADMIN_TOKEN"
 SCHEDULERS = ("shared", "per-session")
-TICK_SECONDS = 0.033  # the plant's dt (core.plant.PlantParams.dt): one session tick
+TICK_SECONDS = PlantParams.dt  # one session tick
 
 
 @dataclass(frozen=True)

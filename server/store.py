@@ -12,19 +12,15 @@ from __future__ import annotations
 
 import json
 import sqlite3
-import sys
 import threading
 import time
-from array import array
 from collections.abc import Callable, Iterator
-from itertools import chain
 from pathlib import Path
 
 import numpy as np
 
 from .states import IllegalTransition, TrialStatus, sources_of
 
-_BIG_ENDIAN = sys.byteorder == "big"  # blocks are little-endian on every machine
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS config (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -64,13 +60,14 @@ TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", 
 #: A tick row is ``TICK_COLUMNS``; a block stores the rows of consecutive ticks of one trial
 #: without trial_id, as float64 little-endian, row-major (``TICK_WIDTH`` values per tick).
 TICK_WIDTH = len(TICK_COLUMNS) - 1
+TICK_DTYPE = "<f8"  # on every machine
 INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, k0, k1, n, data) VALUES (?, ?, ?, ?, ?)"
 
 
 def tick_table(batch, t, lateness, stale) -> np.ndarray:
     """Stored rows of one batched tick (:class:`core.batch.BatchRecord`), shape (S, TICK_WIDTH),
     little-endian float64 in ``TICK_COLUMNS`` order without trial_id; t, lateness, stale: (S,)."""
-    out = np.empty((len(batch), TICK_WIDTH), dtype="<f8")
+    out = np.empty((len(batch), TICK_WIDTH), dtype=TICK_DTYPE)
     out[:, 0] = batch.k
     out[:, 1] = t
     out[:, 2] = lateness
@@ -389,23 +386,13 @@ class Store:
         blocks, start = [], 0
         for i in range(1, len(rows) + 1):
             if i == len(rows) or rows[i][0] != rows[start][0] or rows[i][1] != rows[i - 1][1] + 1:
-                blocks.append((rows[start][0], [r[1:] for r in rows[start:i]]))
+                run = rows[start:i]
+                if any(len(r) != len(TICK_COLUMNS) for r in run):
+                    raise ValueError(f"tick rows must have {len(TICK_COLUMNS)} values ({', '.join(TICK_COLUMNS)})")
+                data = np.array([r[1:] for r in run], dtype=TICK_DTYPE).tobytes()
+                blocks.append((run[0][0], run[0][1], len(run), data))
                 start = i
-        self.insert_tick_blocks(blocks, conn=conn)
-
-    def insert_tick_blocks(self, blocks: list[tuple[int, list[tuple]]],
-                           conn: sqlite3.Connection | None = None) -> None:
-        """Store blocks ``(trial_id, rows)``; rows: consecutive ticks of that trial, each a tuple
-        of ``TICK_COLUMNS`` without trial_id (k first)."""
-        out = []
-        for trial_id, rows in blocks:
-            data = array("d", chain.from_iterable(rows))
-            if len(data) != TICK_WIDTH * len(rows):
-                raise ValueError(f"tick rows must have {len(TICK_COLUMNS)} values ({', '.join(TICK_COLUMNS)})")
-            if _BIG_ENDIAN:
-                data.byteswap()
-            out.append((trial_id, rows[0][0], len(rows), data.tobytes()))
-        self.insert_tick_bytes(out, conn=conn)
+        self.insert_tick_bytes(blocks, conn=conn)
 
     def insert_tick_bytes(self, blocks: list[tuple[int, int, int, bytes]],
                           conn: sqlite3.Connection | None = None) -> None:
@@ -429,19 +416,14 @@ class Store:
             last_k = -1
             while blocks := cur.fetchmany(batch):
                 for (data,) in blocks:
-                    values = array("d")
-                    values.frombytes(data)
-                    if _BIG_ENDIAN:
-                        values.byteswap()
-                    for i in range(0, len(values), TICK_WIDTH):
-                        r = values[i:i + TICK_WIDTH]
+                    for r in np.frombuffer(data, dtype=TICK_DTYPE).reshape(-1, TICK_WIDTH).tolist():
                         k = int(r[0])
                         if k <= last_k:  # a re-stored tick: the first copy is kept
                             continue
                         last_k = k
-                        yield {"k": k, "t": r[1], "lateness": r[2], "x": r[3:9].tolist(),
-                               "x_next": r[9:15].tolist(), "u_h": r[15:17].tolist(), "u_a": r[17:19].tolist(),
-                               "u": r[19:21].tolist(), "theta": r[21], "mode": int(r[22]), "stale": bool(r[23])}
+                        yield {"k": k, "t": r[1], "lateness": r[2], "x": r[3:9], "x_next": r[9:15],
+                               "u_h": r[15:17], "u_a": r[17:19], "u": r[19:21], "theta": r[21],
+                               "mode": int(r[22]), "stale": bool(r[23])}
         finally:
             c.close()
 
