@@ -11,8 +11,11 @@ from .settings import Settings
 
 
 def uvicorn_config(app, settings: Settings, **extra):
-    """uvicorn settings the platform relies on: no per-message deflate, bounded frames, uvloop."""
+    """uvicorn settings the platform relies on: no per-message deflate, bounded frames, uvloop,
+    and uvicorn's sans-I/O WebSocket protocol with the session fast paths (server.socket_protocol)."""
     import uvicorn
+
+    from .socket_protocol import SessionSocketProtocol
 
     try:
         import uvloop  # noqa: F401
@@ -21,7 +24,7 @@ def uvicorn_config(app, settings: Settings, **extra):
     except ImportError:
         loop = "asyncio"
     return uvicorn.Config(app, host=settings.host, port=settings.port, ws_per_message_deflate=False,
-                          ws_max_size=settings.max_message_bytes, loop=loop, ws="websockets-sansio",
+                          ws_max_size=settings.max_message_bytes, loop=loop, ws=SessionSocketProtocol,
                           log_level="warning", **extra)
 
 

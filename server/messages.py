@@ -97,14 +97,14 @@ def dumps(msg: dict) -> str:
     return json.dumps(msg, allow_nan=False, separators=(",", ":"))
 
 
-def dumps_state(msg: dict) -> str:
-    """The 30 Hz ``state`` frame, with orjson (~10x faster than json on float lists).
+def dumps_state(msg: dict) -> bytes:
+    """The 30 Hz ``state`` frame as UTF-8 JSON, with orjson (~10x faster than json on float lists).
 
     Its numbers come from the plant, which only ever sees finite inputs and states; orjson
     would write a non-finite float as ``null`` rather than fail, so :func:`dumps` stays the
     strict path for everything else.
     """
-    return orjson.dumps(msg).decode()
+    return orjson.dumps(msg)
 
 
 def error(code: str, message: str, **extra) -> str:

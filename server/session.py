@@ -30,6 +30,7 @@ from core.batch import TickRow
 from core.trial import TrialRun, expert_reference
 
 from . import plan
+from .socket_protocol import SessionSocketProtocol
 from .messages import BadMessage, dumps, dumps_state, error, parse_client
 from .runtime import Runtime, StudyRuntime
 from .settings import PROTOCOL_VERSION
@@ -131,6 +132,7 @@ class ParticipantSession:
         self.rt, self.ws, self.p = rt, ws, participant
         # The 30 Hz path uses the server's own ASGI callables (see ParticipantSockets).
         self._receive, self._send = receive, send
+        self._socket = SessionSocketProtocol.of(send)  # the fast paths, under the platform's uvicorn config
         self.token = participant["token"]
         s = rt.settings
         self.state = SessionState.CONNECTED
@@ -138,6 +140,7 @@ class ParticipantSession:
         self._sending = False  # the send task is in the middle of a send
         self._send_failed = False  # the connection refused a send: stop sending
         self.bucket = TokenBucket(s.rate_limit, s.rate_burst)
+        self._limit = s.max_message_bytes
         self.study: StudyRuntime = rt.study(participant["study_id"])
         self.plan = plan.participant_plan(self.study.plant, self.study.protocol, participant)
         self.completed: set[int] = set()
@@ -255,20 +258,22 @@ class ParticipantSession:
         except (WebSocketDisconnect, RuntimeError, OSError):
             self._send_failed = True  # the receive loop sees the disconnect and cleans up
 
-    def _send_state(self, text: str) -> None:
-        """Send a state frame at once when nothing is queued or being sent, else queue it.
+    def _send_state(self, payload: bytes) -> None:
+        """Send a state frame (UTF-8 JSON) at once when nothing is queued or being sent, else queue it.
 
-        The ASGI send of a frame normally completes without waiting (it writes to the
-        transport), so it is run right here rather than by waking the send task: that saves a
-        task switch per session and tick. When it does wait (the client is not reading and the
-        transport paused writing), the send task finishes it and later states queue in the
-        bounded outbox behind it, the oldest dropped first.
+        The frame is normally written straight to the socket
+        (:meth:`server.socket_protocol.SessionSocketProtocol.write_text`: no send task, no ASGI send). Where that declines, the ASGI send is run right here,
+        and when it has to wait (the client is not reading and the transport paused writing)
+        the send task finishes it and later states queue in the bounded outbox behind it, the
+        oldest dropped first.
         """
         if self._sending or len(self.outbox) or self._send_failed:
             if not self._send_failed:
-                self.outbox.put(text, state=True)
+                self.outbox.put(payload.decode(), state=True)
             return
-        coro = self._send({"type": "websocket.send", "text": text})
+        if self._socket is not None and self._socket.write_text(payload):
+            return
+        coro = self._send({"type": "websocket.send", "text": payload.decode()})
         try:
             waiting = coro.send(None)
         except StopIteration:
@@ -422,31 +427,55 @@ class ParticipantSession:
 
     # -- receiving -----------------------------------------------------------------------------
     async def _receive_loop(self) -> None:
-        limit = self.rt.settings.max_message_bytes
-        receive = self._receive
+        """Until the client leaves: each text frame to :meth:`_on_text`.
+
+        Under the platform's uvicorn config the frames are tapped as they are parsed
+        (:meth:`~server.socket_protocol.SessionSocketProtocol.tap_text`) once nothing waits in
+        the ASGI queue; ``receive`` then only brings what uvicorn keeps for itself (binary
+        frames, the disconnect).
+        """
+        receive, sock, tapped = self._receive, self._socket, False
         while True:
+            if sock is not None and not tapped:
+                tapped = sock.tap_text(self._on_text_tapped)
             msg = await receive()
             if msg["type"] == "websocket.disconnect":
                 return
-            now = time.monotonic()
-            if not self.bucket.allow(now):
-                self.suppressed += 1
-                if now - self._last_limit_error >= 1.0:
-                    self._last_limit_error = now
-                    self._send_error("rate_limited", f"more than {self.rt.settings.rate_limit:g} messages/s; "
-                                     "messages are being dropped: send input at most once per frame")
-                continue
             text = msg.get("text")
             if text is None:
-                self._send_error("binary_frame", "binary frames are not accepted; send JSON text frames")
+                if self._allow(time.monotonic()):
+                    self._send_error("binary_frame", "binary frames are not accepted; send JSON text frames")
                 continue
-            if len(text) > limit:
-                self._send_error("too_large", f"message of {len(text)} bytes exceeds {limit}")
-                continue
-            try:
-                self._handle(parse_client(text), now)
-            except BadMessage as exc:
-                self._send_error(exc.code, exc.message)
+            self._on_text(text)
+
+    def _on_text_tapped(self, text: str) -> None:
+        try:
+            self._on_text(text)
+        except Exception:  # inside the protocol's data_received: log, never raise
+            log.exception("participant %s: a message could not be handled", self.p["id"])
+
+    def _allow(self, now: float) -> bool:
+        """The flood limit: False (and an error at most once a second) past the rate."""
+        if self.bucket.allow(now):
+            return True
+        self.suppressed += 1
+        if now - self._last_limit_error >= 1.0:
+            self._last_limit_error = now
+            self._send_error("rate_limited", f"more than {self.rt.settings.rate_limit:g} messages/s; "
+                             "messages are being dropped: send input at most once per frame")
+        return False
+
+    def _on_text(self, text: str) -> None:
+        now = time.monotonic()
+        if not self._allow(now):
+            return
+        if len(text) > self._limit:
+            self._send_error("too_large", f"message of {len(text)} bytes exceeds {self._limit}")
+            return
+        try:
+            self._handle(parse_client(text), now)
+        except BadMessage as exc:
+            self._send_error(exc.code, exc.message)
 
     def _handle(self, m, now: float) -> None:
         if m.type == "input":

@@ -121,12 +121,13 @@ def test_state_frames_go_out_at_once_and_queue_behind_a_paused_transport():
 
         s = ParticipantSession.__new__(ParticipantSession)  # only the send path is exercised
         s.outbox, s._send, s._sending, s._send_failed = Outbox(max_states=2), asgi_send, False, False
+        s._socket = None  # not the platform's uvicorn protocol: the ASGI path
         sender = asyncio.create_task(s._send_loop())
-        s._send_state("s0")
+        s._send_state(b"s0")
         assert sent == ["s0"], "sent within the call, no task switch"
         writable.clear()  # the transport pauses
         for k in range(1, 6):
-            s._send_state(f"s{k}")
+            s._send_state(f"s{k}".encode())
         assert sent == ["s0"] and s._sending
         await asyncio.sleep(0.01)
         assert sent == ["s0"], "nothing overtakes the waiting send"
@@ -136,7 +137,7 @@ def test_state_frames_go_out_at_once_and_queue_behind_a_paused_transport():
             if not s._sending and not len(s.outbox):
                 break
         assert sent == ["s0", "s1", "s4", "s5"] and s.outbox.dropped_states == 2  # s2, s3 dropped
-        s._send_state("s6")
+        s._send_state(b"s6")
         assert sent[-1] == "s6"
         sender.cancel()
 
