@@ -4,7 +4,8 @@
 phase groups (the least-loaded slot on joining) so a batch is a fraction of all sessions;
 slot j of period k has the deadline ``start + (k + j / slots) * dt``. Each group is stepped in
 one synchronous batch (inputs of all, one :func:`core.batch.step_many`, outputs of all); sends
-only enqueue, so a slow client never delays the batch.
+only enqueue, so a slow client never delays the batch. Sessions call :meth:`SharedClock.poll`
+as they handle each client frame, so a due group runs before the rest of a burst of frames.
 :class:`PerSessionClock`: one sleeping task per session (measured against in bench/load.py).
 Neither clock ever sleeps "dt after the work": a late tick is followed by an on-time one, and
 missed deadlines are caught up (stepped at once), never skipped.
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import time
 from typing import Protocol
 
@@ -136,7 +138,14 @@ def _emit(sessions: list, batch, deadline: float) -> None:
 
 class SharedClock:
     """The default clock; ``gc_pacing``: run the cyclic collector in the gaps between groups
-    (:mod:`server.gc_pacing`) instead of wherever allocations trigger it."""
+    (:mod:`server.gc_pacing`) instead of wherever allocations trigger it.
+
+    Ticks come before input handling: :meth:`poll`, which every session calls as it handles
+    a client frame, steps any group whose deadline has passed right there. A burst of
+    frames (after a catch-up, every client answers at once) is handled in one event-loop
+    iteration, ~20 µs a frame, and would otherwise hold the next groups back for its whole
+    length: with ``poll`` they wait at most one frame.
+    """
 
     def __init__(self, dt: float, slots: int = 8, gc_pacing: bool = True) -> None:
         self.dt, self.slots = dt, slots
@@ -144,6 +153,9 @@ class SharedClock:
         self._task: asyncio.Task | None = None
         self.start = time.monotonic()
         self.pacing = CollectorPacing() if gc_pacing else None
+        self._k, self._j = 0, 0  # the next group to step: slot j of period k
+        self._next = math.inf  # its deadline (monotonic s); inf while the clock is not running
+        self._stepping = False
 
     def add(self, session: Tickable) -> None:
         min(self._groups, key=len)[session] = None
@@ -157,26 +169,46 @@ class SharedClock:
     def __len__(self) -> int:
         return sum(map(len, self._groups))
 
+    def poll(self) -> None:
+        """Step the groups that are due, if any (cheap when none is: one clock read)."""
+        if time.monotonic() >= self._next:
+            self._step_due()
+
+    def _step_due(self) -> None:
+        """Step, in order, every group whose deadline has passed (late ones at once: caught
+        up, never skipped)."""
+        if self._stepping:  # a poll from inside a group's own step
+            return
+        self._stepping = True
+        try:
+            while self._next <= time.monotonic():
+                deadline, group = self._next, self._groups[self._j]
+                self._j += 1
+                if self._j == self.slots:
+                    self._k, self._j = self._k + 1, 0
+                self._next = self.start + self._k * self.dt + self._j * (self.dt / self.slots)
+                if group:
+                    _step_group(list(group), deadline)
+        finally:
+            self._stepping = False
+
     async def _run(self) -> None:
-        k = 0
         self.start = time.monotonic()
-        sub = self.dt / self.slots
+        self._k, self._j, self._next = 0, 0, self.start
         pacing = self.pacing
         if pacing is not None:
             pacing.start()
         try:
             while True:
-                for j, group in enumerate(self._groups):
-                    deadline = self.start + k * self.dt + j * sub
-                    if pacing is not None:
-                        pacing.collect_before(deadline)
-                    delay = deadline - time.monotonic()
-                    if delay > 0:
-                        await asyncio.sleep(delay)
-                    if group:
-                        _step_group(list(group), deadline)
-                k += 1
+                deadline = self._next
+                if pacing is not None:
+                    pacing.collect_before(deadline)
+                delay = deadline - time.monotonic()
+                if delay > 0:
+                    await asyncio.sleep(delay)
+                self._step_due()
         finally:
+            self._next = math.inf
             if pacing is not None:
                 pacing.stop()
 
@@ -204,6 +236,9 @@ class PerSessionClock:
 
     def __len__(self) -> int:
         return len(self._tasks)
+
+    def poll(self) -> None:
+        """Nothing to do: each session's task keeps its own deadlines."""
 
     async def _run(self, session: Tickable) -> None:
         start, k = time.monotonic(), 0

@@ -466,6 +466,7 @@ class ParticipantSession:
         return False
 
     def _on_text(self, text: str) -> None:
+        self.rt.clock.poll()  # due ticks first (see SharedClock.poll)
         now = time.monotonic()
         if not self._allow(now):
             return

@@ -152,12 +152,20 @@ def _resolve(fut: asyncio.Future, result, exc) -> None:
 
 
 def _lower_priority(niceness: int = 10) -> None:
-    """Give this thread a lower OS priority than the tick loop's (Linux: per-thread nice).
+    """Run this thread only when the tick loop leaves the core idle (Linux: ``SCHED_IDLE``).
 
-    Its SQLite work runs without the GIL; where the process has one core, the scheduler
-    would otherwise preempt the event loop for whole time slices (several ms) to run it.
-    The writer still gets the core whenever the loop waits between ticks.
+    Its SQLite work runs without the GIL, so on the loop's core the scheduler would
+    otherwise give it time slices while a phase group is waiting to run: with nice +10 it
+    still took 4-6 ms from a group now and then at 300 sessions. ``SCHED_IDLE`` yields to
+    the loop at once; the loop leaves the core idle between groups (20-30 % of the time at
+    300 sessions) and the writer needs ~3 %. Where that policy is not available, the thread
+    gets nice ``niceness`` instead.
     """
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))  # 0: this thread
+        return
+    except (AttributeError, OSError):
+        pass
     try:
         os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), niceness)
     except (AttributeError, OSError):  # not Linux, or not permitted: keep the default priority

@@ -91,19 +91,62 @@ def test_outbox_keeps_control_frames_and_the_newest_states():
     asyncio.run(run())
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux-only")
-def test_the_writer_thread_runs_at_a_lower_priority(tmp_path):
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread scheduling policy is Linux-only")
+def test_the_writer_thread_runs_only_when_the_loop_leaves_the_core_idle(tmp_path):
     writer = TickWriter(Store(tmp_path / "db.sqlite3"))
     writer.start()
     try:
         time.sleep(0.05)
-        tid = writer._thread.native_id
-        stat = Path(f"/proc/self/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()
-        mine = Path(f"/proc/self/task/{threading.get_native_id()}/stat").read_text().rsplit(")", 1)[1].split()
-        assert int(stat[16]) == int(mine[16]) + 10 or int(stat[16]) == 19, (stat[16], mine[16])
+        assert os.sched_getscheduler(writer._thread.native_id) == os.SCHED_IDLE
     finally:
         writer.stop()
-    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == int(mine[16])
+    assert os.sched_getscheduler(threading.get_native_id()) == os.SCHED_OTHER, "only the writer's thread"
+
+
+class _Recorder:
+    """A Tickable that is never in a trial: records the deadlines it was ticked at."""
+
+    tick_t = tick_late = tick_stale = 0
+
+    def __init__(self, clock=None) -> None:
+        self.deadlines, self.clock = [], clock
+
+    def begin_tick(self, deadline):
+        self.deadlines.append(deadline)
+        if self.clock is not None:
+            self.clock.poll()  # from inside a group's step: must not step again
+        return None
+
+
+def test_poll_steps_the_due_groups_at_once_in_order_never_twice():
+    from server.clock import SharedClock
+
+    dt, slots = 0.04, 4
+    clock = SharedClock(dt, slots, gc_pacing=False)
+
+    async def run():
+        sessions = [_Recorder(clock) if j == 0 else _Recorder() for j in range(slots)]  # one per slot
+        for s in sessions:
+            clock.add(s)
+        await asyncio.sleep(0.06)  # the clock task runs its first groups
+        before = sum(len(s.deadlines) for s in sessions)
+        time.sleep(0.1)  # the loop is held past ~10 deadlines (as by a burst of input frames)
+        clock.poll()
+        polled_at = time.monotonic()
+        after = [list(s.deadlines) for s in sessions]
+        await asyncio.sleep(0.1)
+        await clock.stop()
+        return before, polled_at, after, sessions
+
+    before, polled_at, after, sessions = asyncio.run(run())
+    due = [clock.start + k * dt + j * dt / slots for k in range(20) for j in range(slots)]
+    due = [d for d in due if d <= polled_at - 1e-3]
+    stepped = sorted(d for ds in after for d in ds)
+    assert len(stepped) > before + 8, "poll stepped the groups that came due while the loop was held"
+    assert stepped[:len(due)] == pytest.approx(due, abs=1e-9), "every due group, in deadline order, once"
+    for j, ds in enumerate(after):  # each slot's own deadlines: its phase, one period apart
+        assert ds == pytest.approx([clock.start + k * dt + j * dt / slots for k in range(len(ds))], abs=1e-9)
+    assert all(s.deadlines == sorted(set(s.deadlines)) for s in sessions)
 
 
 def test_state_frames_go_out_at_once_and_queue_behind_a_paused_transport():
