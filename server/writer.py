@@ -151,21 +151,16 @@ def _resolve(fut: asyncio.Future, result, exc) -> None:
         fut.set_result(result)
 
 
-def _lower_priority(niceness: int = 10) -> None:
-    """Run this thread only when the tick loop leaves the core idle (Linux: ``SCHED_IDLE``).
+def _lower_priority(niceness: int = 19) -> None:
+    """Give this thread the lowest OS priority (Linux: per-thread nice 19).
 
-    Its SQLite work runs without the GIL, so on the loop's core the scheduler would
-    otherwise give it time slices while a phase group is waiting to run: with nice +10 it
-    still took 4-6 ms from a group now and then at 300 sessions. ``SCHED_IDLE`` yields to
-    the loop at once; the loop leaves the core idle between groups (20-30 % of the time at
-    300 sessions) and the writer needs ~3 %. Where that policy is not available, the thread
-    gets nice ``niceness`` instead.
+    Its SQLite work runs without the GIL, so on the loop's core the scheduler gives it time
+    slices while a phase group waits to run: at nice +10 it still took 4-6 ms from a group
+    now and then at 300 sessions. At nice 19 (weight 15 against the loop's 1024) it yields
+    almost at once and mostly runs while the loop waits between groups. ``SCHED_IDLE``
+    (never run while the loop is runnable) starved it instead: at 350 sessions a trial's
+    end waited up to 0.35 s for its commit, against 0.05-0.1 s at nice 19.
     """
-    try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))  # 0: this thread
-        return
-    except (AttributeError, OSError):
-        pass
     try:
         os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), niceness)
     except (AttributeError, OSError):  # not Linux, or not permitted: keep the default priority

@@ -91,16 +91,18 @@ def test_outbox_keeps_control_frames_and_the_newest_states():
     asyncio.run(run())
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread scheduling policy is Linux-only")
-def test_the_writer_thread_runs_only_when_the_loop_leaves_the_core_idle(tmp_path):
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux-only")
+def test_the_writer_thread_runs_at_the_lowest_priority(tmp_path):
+    mine = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
     writer = TickWriter(Store(tmp_path / "db.sqlite3"))
     writer.start()
     try:
         time.sleep(0.05)
-        assert os.sched_getscheduler(writer._thread.native_id) == os.SCHED_IDLE
+        stat = Path(f"/proc/self/task/{writer._thread.native_id}/stat").read_text().rsplit(")", 1)[1].split()
+        assert int(stat[16]) == 19, stat[16]  # field 19 of stat: nice
     finally:
         writer.stop()
-    assert os.sched_getscheduler(threading.get_native_id()) == os.SCHED_OTHER, "only the writer's thread"
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == mine, "only the writer's thread"
 
 
 class _Recorder:
