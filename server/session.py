@@ -285,26 +285,44 @@ class ParticipantSession:
         self.outbox.put(_Resume(coro, waiting))
 
     # -- protocol ------------------------------------------------------------------------------
-    async def _next_or_done(self, trials: list[dict] | None = None) -> None:
-        nxt = next((t for t in self.plan if t.index not in self.completed), None)
+    def _next_planned(self) -> plan.PlannedTrial | None:
+        return next((t for t in self.plan if t.index not in self.completed), None)
+
+    def _create_row(self, pt: plan.PlannedTrial) -> asyncio.Future:
+        """Queue the insert of a new attempt of ``pt`` (through the writer: no second thread
+        contending for the database)."""
+        st, proto = self.study, self.study.protocol
+        return self.rt.writer.call(self.rt.store.create_trial, self.p["id"], pt.index, pt.block, pt.condition,
+                                   list(pt.x0), pt.seed, proto.trial_steps, st.plant.dt)
+
+    async def _next_or_done(self, trials: list[dict] | None = None,
+                            created: tuple[plan.PlannedTrial, asyncio.Future] | None = None) -> None:
+        """Announce the next trial, or say done. ``created``: a trial and its row's insert, queued."""
+        nxt = self._next_planned()
+        if created is not None and created[0] is not nxt:  # not the one announced after all
+            created[1].add_done_callback(_log_failure)
+            created = None
         if nxt is None:
             self._to(SessionState.DONE)
             self.outbox.put(dumps({"type": "done", "progress": {"done": len(self.completed), "total": len(self.plan)}}))
             self._close_when_sent()
             return
-        await self._announce(nxt, trials)
+        await self._announce(nxt, trials, created[1] if created is not None else None)
 
-    async def _announce(self, pt: plan.PlannedTrial, trials: list[dict] | None) -> None:
-        """Create (or reuse a never-started) attempt of trial ``pt`` and send ``trial``."""
+    async def _announce(self, pt: plan.PlannedTrial, trials: list[dict] | None,
+                        created: asyncio.Future | None = None) -> None:
+        """Create (or reuse a never-started) attempt of trial ``pt`` and send ``trial``.
+
+        The arbiter and the expert reference are computed here, on the loop, between ticks:
+        ~0.3 ms, less than a worker thread would cost the ticks by holding the GIL.
+        """
         attempts = [t for t in (trials or []) if t["idx"] == pt.index]
         reuse = attempts[-1] if attempts and attempts[-1]["status"] == TrialStatus.CREATED.value else None
-        # The insert goes through the writer (no second thread contending for the database);
-        # the arbiter and the expert reference are computed here, on the loop, between ticks:
-        # ~0.3 ms, less than a worker thread would cost the ticks by holding the GIL.
-        st, proto = self.study, self.study.protocol
-        row = reuse or await self.rt.writer.call(
-            self.rt.store.create_trial, self.p["id"], pt.index, pt.block, pt.condition, list(pt.x0), pt.seed,
-            proto.trial_steps, st.plant.dt)
+        proto = self.study.protocol
+        if reuse is not None:
+            row = reuse
+        else:
+            row = await (created if created is not None else self._create_row(pt))
         if self.state is SessionState.CLOSED:
             return
         run, ref = self._prepare(pt)
@@ -400,24 +418,37 @@ class ParticipantSession:
             self._ticks = []
 
     async def _finish(self) -> None:
-        """Trial over: metrics, commit (after all its ticks), trial_end, then the next trial."""
+        """Trial over: metrics, commit (after all its ticks), trial_end, then the next trial.
+
+        The next trial's row is queued with the commit, so both are written in one writer
+        transaction: one round trip between trials instead of two (the pause between trials
+        was 0.1-0.2 s at p99 with 400 sessions, each round trip waiting on the writer).
+        If this commit fails, that row stays a never-started attempt, reused on reconnect.
+        """
         run, row, pt = self.run, self.trial_row, self.planned
         summary = run.summary(self.study.expert, self.reference)  # ~0.1 ms, on the loop (see _announce)
         metrics = summary.to_record()
         metrics["stale_ticks"] = self.stale_ticks
         metrics["expert_model"] = self.study.expert_label
+        completed = self.rt.writer.call(self.rt.store.transition_trial, row["id"], TrialStatus.COMPLETED,
+                                        reason="touchdown" if run.touchdown else "time", metrics=metrics)
+        nxt = next((t for t in self.plan if t.index not in self.completed and t.index != pt.index), None)
+        created = self._create_row(nxt) if nxt is not None else None
         try:
-            await self.rt.writer.call(self.rt.store.transition_trial, row["id"], TrialStatus.COMPLETED,
-                                      reason="touchdown" if run.touchdown else "time", metrics=metrics)
+            await completed
         except Exception:
             log.exception("could not store the end of trial %s", row["id"])
+            if created is not None:
+                created.add_done_callback(_log_failure)
             return
         self.completed.add(pt.index)
         self.outbox.put(dumps({"type": "trial_end", "trial": {
             "id": row["id"], "index": pt.index, "total": len(self.plan), "condition": pt.condition,
             **metrics, "progress": {"done": len(self.completed), "total": len(self.plan)}}}))
         if self.state is SessionState.FINISHING:
-            await self._next_or_done()
+            await self._next_or_done(created=(nxt, created) if created is not None else None)
+        elif created is not None:
+            created.add_done_callback(_log_failure)
 
     def _close_when_sent(self) -> None:
         """Close with 1000 after everything queued so far has been sent (ordered via the outbox)."""
