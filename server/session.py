@@ -30,10 +30,10 @@ from core.batch import TickRow
 from core.trial import TrialRun, expert_reference
 
 from . import plan
-from .socket_protocol import SessionSocketProtocol
 from .messages import BadMessage, dumps, dumps_state, error, parse_client
 from .runtime import Runtime, StudyRuntime
 from .settings import PROTOCOL_VERSION
+from .socket_protocol import SessionSocketProtocol
 from .states import CloseCode, SessionState, TrialStatus, check_session_transition
 
 log = logging.getLogger("hsc.session")
@@ -262,10 +262,10 @@ class ParticipantSession:
         """Send a state frame (UTF-8 JSON) at once when nothing is queued or being sent, else queue it.
 
         The frame is normally written straight to the socket
-        (:meth:`server.socket_protocol.SessionSocketProtocol.write_text`: no send task, no ASGI send). Where that declines, the ASGI send is run right here,
-        and when it has to wait (the client is not reading and the transport paused writing)
-        the send task finishes it and later states queue in the bounded outbox behind it, the
-        oldest dropped first.
+        (:meth:`server.socket_protocol.SessionSocketProtocol.write_text`: no send task, no ASGI
+        send). Where that declines, the ASGI send is run right here, and when it has to wait
+        (the client is not reading and the transport paused writing) the send task finishes
+        it and later states queue in the bounded outbox behind it, the oldest dropped first.
         """
         if self._sending or len(self.outbox) or self._send_failed:
             if not self._send_failed:
@@ -285,8 +285,9 @@ class ParticipantSession:
         self.outbox.put(_Resume(coro, waiting))
 
     # -- protocol ------------------------------------------------------------------------------
-    def _next_planned(self) -> plan.PlannedTrial | None:
-        return next((t for t in self.plan if t.index not in self.completed), None)
+    def _next_planned(self, finishing: int | None = None) -> plan.PlannedTrial | None:
+        """The first planned trial not completed (nor ``finishing``, the trial being committed)."""
+        return next((t for t in self.plan if t.index not in self.completed and t.index != finishing), None)
 
     def _create_row(self, pt: plan.PlannedTrial) -> asyncio.Future:
         """Queue the insert of a new attempt of ``pt`` (through the writer: no second thread
@@ -295,23 +296,19 @@ class ParticipantSession:
         return self.rt.writer.call(self.rt.store.create_trial, self.p["id"], pt.index, pt.block, pt.condition,
                                    list(pt.x0), pt.seed, proto.trial_steps, st.plant.dt)
 
-    async def _next_or_done(self, trials: list[dict] | None = None,
-                            created: tuple[plan.PlannedTrial, asyncio.Future] | None = None) -> None:
-        """Announce the next trial, or say done. ``created``: a trial and its row's insert, queued."""
+    async def _next_or_done(self, trials: list[dict] | None = None) -> None:
         nxt = self._next_planned()
-        if created is not None and created[0] is not nxt:  # not the one announced after all
-            created[1].add_done_callback(_log_failure)
-            created = None
         if nxt is None:
             self._to(SessionState.DONE)
             self.outbox.put(dumps({"type": "done", "progress": {"done": len(self.completed), "total": len(self.plan)}}))
             self._close_when_sent()
             return
-        await self._announce(nxt, trials, created[1] if created is not None else None)
+        await self._announce(nxt, trials)
 
     async def _announce(self, pt: plan.PlannedTrial, trials: list[dict] | None,
                         created: asyncio.Future | None = None) -> None:
-        """Create (or reuse a never-started) attempt of trial ``pt`` and send ``trial``.
+        """Create (or reuse a never-started) attempt of trial ``pt`` and send ``trial``;
+        ``created``: the insert of its row, already queued (see :meth:`_finish`).
 
         The arbiter and the expert reference are computed here, on the loop, between ticks:
         ~0.3 ms, less than a worker thread would cost the ticks by holding the GIL.
@@ -432,7 +429,7 @@ class ParticipantSession:
         metrics["expert_model"] = self.study.expert_label
         completed = self.rt.writer.call(self.rt.store.transition_trial, row["id"], TrialStatus.COMPLETED,
                                         reason="touchdown" if run.touchdown else "time", metrics=metrics)
-        nxt = next((t for t in self.plan if t.index not in self.completed and t.index != pt.index), None)
+        nxt = self._next_planned(finishing=pt.index)
         created = self._create_row(nxt) if nxt is not None else None
         try:
             await completed
@@ -446,7 +443,7 @@ class ParticipantSession:
             "id": row["id"], "index": pt.index, "total": len(self.plan), "condition": pt.condition,
             **metrics, "progress": {"done": len(self.completed), "total": len(self.plan)}}}))
         if self.state is SessionState.FINISHING:
-            await self._next_or_done(created=(nxt, created) if created is not None else None)
+            await (self._announce(nxt, None, created) if nxt is not None else self._next_or_done())
         elif created is not None:
             created.add_done_callback(_log_failure)
 

@@ -26,13 +26,10 @@ Everything else is uvicorn's. The subclass uses attributes of uvicorn's class
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable
 
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 from websockets.protocol import State
-
-log = logging.getLogger("hsc.socket")
 
 _TEXT_FIN = 0x81  # FIN bit + text opcode
 
