@@ -1,35 +1,56 @@
-"""Cost of one HybridSharedController.step against a naive reference, measured in one run.
+"""The hybrid guard's cost against the literal per-session rollout loop, measured in one run.
 
-Ours: estimator update, closed-form loss (16) of every mode (stacked doubling, cached
-theta = 0 term), guard. Naive reference: the same estimator and guard, with the loss of
-each mode summed term by term as eq. (16) is written - a plain Python loop over the
-N + 1 predicted states with numpy matrix-vector products
-(x^T Q x + u^^T R u^ + alpha (1 - theta)^2 u_a^T R u_a, then x <- (A + B K_s) x).
+Ours: the estimator update, the loss of every mode (stacked doubling, closed-form prefix,
+cached theta = 0 term) and the guard. The literal reference: the same estimator and guard,
+with each mode's loss rolled out step by step as it is written - a plain Python loop over
+the N + 1 predicted states with numpy matrix-vector products (per step x^T Q x + u^T R u +
+alpha (1 - theta)^2 u_a^T R u_a, then x <- (A + B K_s) x; the task-aware loss stops at the
+first y <= 0 and charges the rest of the horizon by the trial's touchdown rule).
 
-Usage: python bench/arbiter.py [--steps 2000] [--seed 0]
+Two measurements, each for the task-aware loss (the default) and the quadratic loss (16):
+
+1. one session: ``HybridSharedController.step`` (median per step);
+2. a phase group of 48 hybrid sessions whose guards all need losses:
+   ``HybridSharedController.decide_many`` (CPU time per session).
+
+Usage: python bench/arbiter.py [--steps 2000] [--group 48] [--seed 0]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from core.arbiter import HybridSharedController
-from core.expert import ExpertModel
-from core.humans import SimulatedNovice
-from core.plant import PlanarQuadrotor
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from core.arbiter import HybridSharedController  # noqa: E402
+from core.expert import ExpertModel  # noqa: E402
+from core.humans import SimulatedNovice  # noqa: E402
+from core.plant import PlanarQuadrotor  # noqa: E402
 
 
-def naive_losses(x, A, B, Q, R, K_e, K_n, thetas, alpha, N):
+def literal_losses(x, c_start, plant, Q, R, K_e, K_n, thetas, alpha, N, task):
+    """Each mode's loss rolled out step by step (the reference both losses are timed against)."""
+    A, B, p = plant.A, plant.B, plant.params
     out = []
     for theta in thetas:
         K_s = theta * K_n + (1.0 - theta) * K_e
         Phi = A + B @ K_s
-        xi, total = x.copy(), 0.0
-        for _ in range(N + 1):
+        xi, total = np.array(x, float), 0.0
+        for i in range(N + 1):
+            if task and i > 0 and xi[1] <= 0.0:  # the prediction reaches the ground at step i
+                xi[1] = 0.0
+                speed, tilt = max(-xi[3], 0.0), abs(xi[4])
+                ramp = (speed - p.soft_landing_speed) / (2.0 * (p.max_landing_speed - p.soft_landing_speed))
+                f = 1.0 if tilt > p.max_landing_tilt else min(max(ramp, 0.0), 1.0)
+                c_td = xi @ Q @ xi
+                total += c_td + (N - i) * ((1.0 - f) * c_td + f * c_start)
+                break
             u_hat = K_s @ xi
             u_a = K_e @ xi
             total += xi @ Q @ xi + u_hat @ R @ u_hat + alpha * (1.0 - theta) ** 2 * (u_a @ R @ u_a)
@@ -38,19 +59,18 @@ def naive_losses(x, A, B, Q, R, K_e, K_n, thetas, alpha, N):
     return np.array(out)
 
 
-class NaiveController(HybridSharedController):
-    """The same controller with the loss computed by :func:`naive_losses`."""
+class LiteralController(HybridSharedController):
+    """The same controller with each loss computed by :func:`literal_losses`."""
 
     def __init__(self, plant, expert, **params):
         super().__init__(plant, expert, **params)
-        p = self.params
-        thetas = self.thetas
-        self.losses = lambda x, K_n: naive_losses(
-            x, plant.A, plant.B, expert.Q, expert.R, expert.K, K_n, thetas, p.alpha, p.horizon)
+        p, thetas, task = self.params, self.thetas, self.params.loss == "task"
+        self.losses = lambda x, K_n, c_start: literal_losses(
+            x, c_start, plant, expert.Q, expert.R, expert.K, K_n, thetas, p.alpha, p.horizon, task)
 
 
 def inputs(plant, expert, steps, seed):
-    """A recorded novice trajectory (states and inputs) to replay into both controllers."""
+    """A recorded novice trajectory (states and inputs) to replay into the controllers."""
     rng = np.random.default_rng(seed)
     xs, us = [], []
     while len(xs) < steps:
@@ -69,7 +89,7 @@ def inputs(plant, expert, steps, seed):
 
 
 def time_steps(ctrl, xs, us, warm):
-    ctrl.reset()
+    ctrl.reset(xs[0])
     for x, u in zip(xs[:warm], us[:warm]):  # past the warm-up: the loss runs every step
         ctrl.step(x, u)
     times = []
@@ -80,32 +100,68 @@ def time_steps(ctrl, xs, us, warm):
     return statistics.median(times) / 1e3
 
 
+def group_decide(plant, expert, size, xs, us, loss, ticks=60):
+    """CPU us per session of ``decide_many`` over a group whose guards all need losses."""
+    group = [HybridSharedController(plant, expert, loss=loss, min_dwell=0.0) for _ in range(size)]
+    starts = np.arange(size) * 7 % (len(xs) - ticks - 20)
+    for a, s in zip(group, starts):
+        a.reset(xs[s])
+        a.k = a._warmup_steps  # past warm-up, out of the dwell: every guard evaluates its losses
+    best = np.inf
+    for _ in range(3):
+        t0 = time.process_time()
+        for k in range(ticks):
+            X = np.array([xs[s + k] for s in starts])
+            U = np.array([us[s + k] for s in starts])
+            _, commit = HybridSharedController.decide_many(group, X, U)
+            commit()
+        best = min(best, (time.process_time() - t0) / (ticks * size))
+    return best * 1e6
+
+
+def group_literal(plant, expert, xs, us, loss, count=40):
+    """us per session of the literal loop deciding for the same kind of sessions (one by one)."""
+    ctrl = LiteralController(plant, expert, loss=loss, min_dwell=0.0)
+    ctrl.reset(xs[0])
+    ctrl.k = ctrl._warmup_steps
+    t0 = time.process_time()
+    for x, u in zip(xs[:count], us[:count]):
+        ctrl.step(x, u)
+    return (time.process_time() - t0) / count * 1e6
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--group", type=int, default=48)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     plant = PlanarQuadrotor()
     expert = ExpertModel.default(plant)
-    ours = HybridSharedController(plant, expert)
-    naive = NaiveController(plant, expert)
-    warm = ours._warmup_steps + 1
+    probe = HybridSharedController(plant, expert)
+    warm = probe._warmup_steps + 1
     xs, us = inputs(plant, expert, args.steps + warm, args.seed)
-    naive_steps = max(200, args.steps // 10)
-    # Same decisions: the two loss computations agree (checked on the replay).
-    for x, u in zip(xs[warm:warm + 50], us[warm:warm + 50]):
-        a = ours.losses(x, ours.estimator.K)
-        b = naive.losses(x, ours.estimator.K)
-        assert np.allclose(a, b, rtol=1e-9), (a, b)
-    t_ours = time_steps(ours, xs, us, warm)
-    t_naive = time_steps(naive, xs[: warm + naive_steps], us[: warm + naive_steps], warm)
-    print(f"HybridSharedController.step, median over {args.steps} steps (N={ours.params.horizon}, "
-          f"modes={list(ours.params.modes)})")
-    print(f"  ours  (closed-form loss) : {t_ours:9.1f} us")
-    print(f"  naive (eq. 16 loop)      : {t_naive:9.1f} us   ({naive_steps} steps)")
-    print(f"  speed-up                 : {t_naive / t_ours:9.1f}x   (target >= 50x)")
-    print(f"  session-ticks per core-second at 30 Hz: ours {1e6 / t_ours / 30:.0f} sessions, "
-          f"naive {1e6 / t_naive / 30:.0f} sessions")
+    literal_steps = max(100, args.steps // 20)
+    print(f"hybrid guard, N = {probe.params.horizon}, modes = {list(probe.params.modes)}")
+    for loss in ("task", "quadratic"):
+        ours = HybridSharedController(plant, expert, loss=loss)
+        literal = LiteralController(plant, expert, loss=loss)
+        # Same numbers: the two loss computations agree on the replay (checked, not assumed).
+        c_start = float(xs[0] @ expert.Q @ xs[0])
+        for x in xs[warm:warm + 50]:
+            a, b = ours.losses(x, ours.estimator.K, c_start), literal.losses(x, ours.estimator.K, c_start)
+            assert np.allclose(a, b, rtol=1e-9), (loss, a, b)
+        t_ours = time_steps(ours, xs, us, warm)
+        t_lit = time_steps(literal, xs[: warm + literal_steps], us[: warm + literal_steps], warm)
+        g_ours = group_decide(plant, expert, args.group, xs, us, loss)
+        g_lit = group_literal(plant, expert, xs, us, loss)
+        print(f"\n{loss} loss")
+        print(f"  one session, step (median)        ours {t_ours:8.1f} us   literal loop {t_lit:8.1f} us"
+              f"   {t_lit / t_ours:6.1f}x  (target >= 50x)")
+        print(f"  group of {args.group}, decide_many per session  ours {g_ours:8.1f} us   literal loop "
+              f"{g_lit:8.1f} us   {g_lit / g_ours:6.1f}x  (target >= 150x; 500x = {g_lit / 500:.1f} us)")
+        print(f"  sessions a core decides at 30 Hz: one by one {1e6 / t_ours / 30:.0f}, "
+              f"in groups {1e6 / g_ours / 30:.0f}, literal {1e6 / g_lit / 30:.0f}")
 
 
 if __name__ == "__main__":

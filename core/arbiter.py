@@ -18,7 +18,7 @@ from functools import cached_property
 import numpy as np
 
 from .expert import ExpertModel
-from .loss import ModeLosses
+from .loss import ModeLosses, TaskModeLosses
 from .plant import PlanarQuadrotor
 from .skill import DMDSkillEstimator, RobustSkillEstimator
 
@@ -145,6 +145,9 @@ class MaxwellsDemon:
                              mode=2 - passed.sum(axis=1)), _no_commit
 
 
+LOSSES = ("task", "quadratic")
+
+
 @dataclass(frozen=True)
 class HybridParams:
     """Parameters of :class:`HybridSharedController`.
@@ -157,6 +160,10 @@ class HybridParams:
         Penalty on assistance in eq. (16). Paper: 10; default 2, which lets the
         controller assist novices whose predicted loss is a few times the expert's
         (at 10 it assists only nearly unstable ones; measured in tests/core).
+    loss : {"task", "quadratic"}
+        How each mode's prediction is scored (:mod:`core.loss`): ``"task"`` (default) by the
+        trial's own touchdown rule, so a predicted crash forfeits the rest of the horizon;
+        ``"quadratic"`` is eq. (16) exactly (the ``paper`` preset), which cannot see a crash.
     horizon : int
         ``N`` in steps (paper: 200, about 7 s).
     warmup : float
@@ -184,6 +191,7 @@ class HybridParams:
 
     modes: tuple[float, ...] = (1.0, 0.5, 0.0)
     alpha: float = 2.0
+    loss: str = "task"
     horizon: int = 200
     warmup: float = 0.5
     estimator: str = "robust"
@@ -202,7 +210,7 @@ class HybridParams:
             base = {}
         elif name == "paper":
             base = dict(estimator="dmd", sigma=0.9, alpha=10.0, warmup=1.7, min_dwell=0.0,
-                        hysteresis=0.0)
+                        hysteresis=0.0, loss="quadratic")
         else:
             raise ValueError(f"unknown preset {name!r}; choose 'default' or 'paper'")
         return cls.from_dict({**base, **overrides})
@@ -229,6 +237,8 @@ class HybridParams:
             raise ValueError(f"alpha must be >= 0, found {self.alpha}")
         if int(self.horizon) != self.horizon or self.horizon < 0:
             raise ValueError(f"horizon must be a non-negative integer number of steps, found {self.horizon}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {list(LOSSES)}, found {self.loss!r}")
         if self.estimator not in ("robust", "dmd"):
             raise ValueError(f"estimator must be 'robust' or 'dmd', found {self.estimator!r}")
         for name in ("warmup", "min_dwell", "hysteresis"):
@@ -264,8 +274,11 @@ class HybridSharedController:
         self._order = np.argsort(-np.asarray(p.modes), kind="stable")
         self.thetas = np.asarray(p.modes, dtype=float)[self._order]
         self._reordered = bool(np.any(self._order != np.arange(self._order.size)))
-        self.losses = ModeLosses(plant.A, plant.B, expert.Q, expert.R, expert.K,
-                                 self.thetas, p.alpha, p.horizon)
+        if p.loss == "task":
+            self.losses = TaskModeLosses(plant, expert.Q, expert.R, expert.K, self.thetas, p.alpha, p.horizon)
+        else:
+            self.losses = ModeLosses(plant.A, plant.B, expert.Q, expert.R, expert.K,
+                                     self.thetas, p.alpha, p.horizon)
         self._warmup_steps = int(round(p.warmup / plant.dt))
         self._dwell_steps = int(round(p.min_dwell / plant.dt))
         self._u_max = plant.params.u_max
@@ -279,7 +292,10 @@ class HybridSharedController:
         self.reset()
 
     def reset(self, x0: np.ndarray | None = None) -> None:
+        """Start a trial from x0 (6,); without x0 the first state seen stands for it (the
+        task-aware loss charges a forfeited step at the trial's initial state)."""
         self.estimator.reset()
+        self._c_start = None if x0 is None else self._start_cost(x0)
         self.k = 0
         self.mode = 0  # index into self.thetas: the largest authority
         self._since_switch = 0
@@ -289,19 +305,25 @@ class HybridSharedController:
         """Current novice-gain estimate, shape (2, 6), or None before it exists."""
         return self.estimator.K
 
+    def _start_cost(self, x0: np.ndarray) -> float:
+        x0 = np.asarray(x0, dtype=float)
+        return float(x0 @ self.expert.Q @ x0)
+
     def step(self, x: np.ndarray, u_h: np.ndarray) -> Decision:
         if self.begin(x, u_h):
-            return self.end(self.losses(self._x, self.estimator.K))
+            return self.end(self.losses(self._x, self.estimator.K, self._c_start))
         return self.end(None)
 
     def begin(self, x: np.ndarray, u_h: np.ndarray) -> bool:
         """First half of :meth:`step`: absorb ``(x, u_h)`` into the estimate.
 
         Returns whether this step's guard needs the mode losses; then pass
-        ``self.losses(x, self.K_n)`` (or a row of :meth:`ModeLosses.many` over several
+        ``self.losses(x, self.K_n, c_start)`` (or a row of :meth:`ModeLosses.many` over several
         controllers sharing ``self.losses.key``) to :meth:`end`, else ``None``.
         """
         self._x = x = np.asarray(x, dtype=float)
+        if self._c_start is None:
+            self._c_start = self._start_cost(x)
         self._u_h = u_h = self._clip(np.asarray(u_h, dtype=float))
         self.estimator.update(x, u_h)
         return self.k >= self._warmup_steps and self.estimator.ready
@@ -371,12 +393,14 @@ class HybridSharedController:
             K_n, commit_est = None, _no_commit
         # Losses only for controllers whose guard may switch now: past warm-up and out of the
         # dwell after their last switch (inside it the guard keeps the mode whatever the losses).
+        starts = [a._c_start if a._c_start is not None else a._start_cost(x) for a, x in zip(arbiters, X)]
         need = [s for s, a in enumerate(arbiters)
                 if a.k >= a._warmup_steps and a._since_switch >= a._dwell_steps and a.estimator.ready]
         rows: list = [None] * len(arbiters)
         if need:
             K_need = K_n[need] if K_n is not None else np.array([ests[s].K for s in need])
-            for s, r in zip(need, a0.losses.many(X[need], K_need).tolist()):
+            c_starts = np.array([starts[s] for s in need])
+            for s, r in zip(need, a0.losses.many(X[need], K_need, c_starts).tolist()):
                 rows[s] = r
         guarded = [a._guard(r) for a, r in zip(arbiters, rows)]
         theta = np.array([a.thetas[g[0]] for a, g in zip(arbiters, guarded)])
@@ -387,8 +411,8 @@ class HybridSharedController:
 
         def commit() -> None:
             commit_est()
-            for a, (mode_, since) in zip(arbiters, guarded):
-                a.mode, a._since_switch = mode_, since
+            for a, (mode_, since), c_start in zip(arbiters, guarded, starts):
+                a.mode, a._since_switch, a._c_start = mode_, since, c_start
                 a.k += 1
 
         return BatchDecision(u=u, theta=theta, u_a=u_a, u_h=u_h, mode=mode), commit

@@ -66,8 +66,25 @@ def trial_cost(xs: np.ndarray, us: np.ndarray, Q: np.ndarray, R: np.ndarray, T: 
         raise ValueError(f"forfeit must be in [0, 1], found {forfeit}")
     recorded = quadratic_cost(xs, us, Q, R)
     x_end, x0 = xs[-1], xs[0]
-    per_step = (1.0 - forfeit) * (x_end @ Q @ x_end) + forfeit * (x0 @ Q @ x0)
-    return float(recorded + (T - k) * per_step)
+    return float(recorded + (T - k) * after_touchdown_step_cost(x_end @ Q @ x_end, x0 @ Q @ x0, forfeit))
+
+
+def after_touchdown_step_cost(c_contact, c_start, forfeit):
+    """Charge of each step after a touchdown: ``(1 - f) c(x_td) + f c(x0)`` (the rule above).
+
+    Works elementwise on arrays (the task-aware arbitration loss charges stacked predictions
+    by the same rule).
+
+    Parameters
+    ----------
+    c_contact : float or ndarray
+        ``x_td^T Q x_td`` of the contact state.
+    c_start : float or ndarray
+        ``x0^T Q x0`` of the trial's initial state.
+    forfeit : float or ndarray
+        ``f`` in [0, 1] (:meth:`core.plant.PlanarQuadrotor.touchdown_outcome`).
+    """
+    return (1.0 - forfeit) * c_contact + forfeit * c_start
 
 
 def j_ratio(j_novice: float, j_expert: float) -> float:

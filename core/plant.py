@@ -93,6 +93,44 @@ class Touchdown:
     forfeit: float = 0.0  # fraction of the remaining trial forfeited, in [0, 1]
 
 
+def touchdown_rule(speed: float, tilt: float, offset: float, max_speed: float, soft_speed: float,
+                   max_tilt: float, pad_half_width: float) -> tuple[bool, bool, float]:
+    """The one definition of how a touchdown is judged (:class:`PlantParams` holds the limits).
+
+    Plain scalar arithmetic, so that the task-aware arbitration loss compiles this same
+    function into its kernel (:mod:`core.loss`).
+
+    Parameters
+    ----------
+    speed : float
+        Vertical speed at contact, px/s, positive downward.
+    tilt : float
+        ``|psi|`` at contact, rad.
+    offset : float
+        ``|x|`` at contact, px.
+    max_speed, soft_speed, max_tilt, pad_half_width : float
+        ``PlantParams.max_landing_speed``, ``soft_landing_speed``, ``max_landing_tilt`` and
+        ``pad_half_width``.
+
+    Returns
+    -------
+    crashed : bool
+        Too fast or too tilted.
+    landed : bool
+        Not crashed and on the pad.
+    forfeit : float
+        Fraction of the rest of the trial forfeited, in [0, 1] (see :mod:`core.metrics`).
+    """
+    tilted = tilt > max_tilt
+    crashed = speed > max_speed or tilted
+    landed = not crashed and offset <= pad_half_width
+    if tilted:
+        forfeit = 1.0
+    else:
+        forfeit = min(max((speed - soft_speed) / (2.0 * (max_speed - soft_speed)), 0.0), 1.0)
+    return crashed, landed, forfeit
+
+
 @dataclass(frozen=True)
 class PlantStep:
     """Result of one :meth:`PlanarQuadrotor.step`."""
@@ -219,17 +257,10 @@ class PlanarQuadrotor:
     def classify_touchdown(self, x: np.ndarray) -> Touchdown:
         """Classify a contact state x (6,) with ``y = 0`` (see :class:`PlantParams`)."""
         p = self.params
-        speed = max(-float(x[3]), 0.0)
-        tilt = abs(float(x[4]))
-        crashed = speed > p.max_landing_speed or tilt > p.max_landing_tilt
-        landed = not crashed and abs(float(x[0])) <= p.pad_half_width
-        if tilt > p.max_landing_tilt:
-            forfeit = 1.0
-        else:
-            ramp = (speed - p.soft_landing_speed) / (2.0 * (p.max_landing_speed - p.soft_landing_speed))
-            forfeit = min(max(ramp, 0.0), 1.0)
-        return Touchdown(speed=speed, x=float(x[0]), tilt=tilt, landed=landed,
-                         crashed=crashed, forfeit=forfeit)
+        speed, tilt = max(-float(x[3]), 0.0), abs(float(x[4]))
+        crashed, landed, forfeit = touchdown_rule(speed, tilt, abs(float(x[0])), p.max_landing_speed,
+                                                  p.soft_landing_speed, p.max_landing_tilt, p.pad_half_width)
+        return Touchdown(speed=speed, x=float(x[0]), tilt=tilt, landed=landed, crashed=crashed, forfeit=forfeit)
 
     def sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         """Draw x0 from the paper's distribution: x ~ U[-412, 412], y ~ U[568, 668], rest 0."""

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.expert import ExpertModel
+from core.loss import compile_task_loss
 from core.plant import PlanarQuadrotor
 from studies import protocol as protocols
 
@@ -160,6 +161,9 @@ class Runtime:
         # Worker threads (trial preparation, summaries, the writer) hold the GIL in slices;
         # a short switch interval keeps the tick loop's wake-ups within ~1 ms of the deadline.
         sys.setswitchinterval(0.001)
+        # The task-aware loss is a compiled kernel: compile (or load) it now, not inside the
+        # first hybrid tick (a cold compile takes ~2 s, a cached load ~0.15 s).
+        compile_task_loss()
         # Start-up objects (numpy, FastAPI, pydantic models) never die: keep them out of the
         # cyclic GC, whose full passes over them otherwise stall every session for ~100 ms.
         gc.collect()
