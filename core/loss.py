@@ -35,6 +35,8 @@ overflows before any crossing gives ``+inf``, never NaN.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from .loss_kernel import Y, task_losses
@@ -249,17 +251,13 @@ class TaskModeLosses(_Modes):
         self._limits = np.array([p.max_landing_speed, p.soft_landing_speed, p.max_landing_tilt,
                                  p.pad_half_width], dtype=float)
         self.key = self.key + (self._limits.tobytes(),)
-        n = self.A.shape[0]
-        # theta = 0 does not depend on the novice: Phi_e^i (i = 0..N), the heights e_y^T Phi_e^i
-        # and the prefix sums sum_{i<c} (Phi_e^T)^i M_e Phi_e^i, once.
-        powers = np.empty((self.N + 1 if self._fixed.size else 0, n, n))
-        powers[:1] = np.eye(n)
-        for i in range(1, len(powers)):
-            powers[i] = self._Phi_e @ powers[i - 1]
-        prefix = np.zeros((len(powers) + 1, n, n))
-        np.cumsum(np.swapaxes(powers, 1, 2) @ self._M_e @ powers, axis=0, out=prefix[1:])
-        self._E_powers, self._E_prefix = powers, prefix
-        self._E_heights = np.ascontiguousarray(powers[:, Y, :])  # (N + 1, n)
+        if self._fixed.size:
+            self._E_powers, self._E_heights, self._E_prefix = _expert_tables(
+                self._Phi_e.tobytes(), self._M_e.tobytes(), self.A.shape[0], self.N)
+        else:
+            n = self.A.shape[0]
+            self._E_powers, self._E_heights, self._E_prefix = _read_only(
+                np.empty((0, n, n)), np.empty((0, n)), np.empty((1, n, n)))  # one compiled signature
 
     def many(self, xs: np.ndarray, K_ns: np.ndarray, c_starts: np.ndarray) -> np.ndarray:
         """Losses of every mode for S states, gains and trial starts at once.
@@ -290,6 +288,27 @@ class TaskModeLosses(_Modes):
                      self._KeRKe, self.alpha, self.N, self._E_powers, self._E_heights, self._E_prefix,
                      self._limits, out)
         return out
+
+
+@lru_cache(maxsize=32)
+def _expert_tables(Phi_e: bytes, M_e: bytes, n: int, N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """theta = 0 does not depend on the novice: ``Phi_e^i`` (i = 0..N), the heights
+    ``e_y^T Phi_e^i`` and the prefix sums ``sum_{i<c} (Phi_e^T)^i M_e Phi_e^i`` (c = 0..N + 1),
+    computed once per expert, objective and horizon (read-only)."""
+    Phi, M = np.frombuffer(Phi_e).reshape(n, n), np.frombuffer(M_e).reshape(n, n)
+    powers = np.empty((N + 1, n, n))
+    powers[0] = np.eye(n)
+    for i in range(1, N + 1):
+        powers[i] = Phi @ powers[i - 1]
+    prefix = np.zeros((N + 2, n, n))
+    np.cumsum(np.swapaxes(powers, 1, 2) @ M @ powers, axis=0, out=prefix[1:])
+    return _read_only(powers, np.ascontiguousarray(powers[:, Y, :]), prefix)
+
+
+def _read_only(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
 
 
 def compile_task_loss() -> None:

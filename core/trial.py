@@ -180,6 +180,42 @@ def expert_reference(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray
     return np.concatenate(xs), (np.concatenate(us) if us else np.empty((0, 2)))
 
 
+def expert_references(plant: PlanarQuadrotor, expert: ExpertModel, x0s: np.ndarray,
+                      T: int = DEFAULT_STEPS) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`expert_reference` of S initial states at once: the stacked closed loops
+    ``u = clip(K_e x)`` through :meth:`PlanarQuadrotor.step_many` (offline simulation's path;
+    equal to the one-by-one references to rounding).
+
+    Parameters
+    ----------
+    x0s : ndarray, shape (S, 6)
+
+    Returns
+    -------
+    list of (xs (k_s + 1, 6), us (k_s, 2)), one per initial state
+    """
+    X = np.array(x0s, dtype=float).reshape(-1, 6)
+    S = X.shape[0]
+    xs = np.empty((S, T + 1, 6))
+    us = np.empty((S, T, 2))
+    xs[:, 0] = X
+    steps = np.full(S, T)
+    active = np.arange(S)
+    for k in range(T):
+        X_next, U, touchdowns = plant.step_many(X, X @ expert.K.T)
+        xs[active, k + 1], us[active, k] = X_next, U
+        if touchdowns:
+            down = np.array(sorted(touchdowns))
+            steps[active[down]] = k + 1
+            keep = np.ones(active.size, dtype=bool)
+            keep[down] = False
+            active, X_next = active[keep], X_next[keep]
+            if not active.size:
+                break
+        X = X_next
+    return [(xs[s, :n + 1], us[s, :n]) for s, n in enumerate(steps.tolist())]
+
+
 @lru_cache(maxsize=16)
 def _powers_cached(A: bytes, B: bytes, K: bytes, T: int) -> np.ndarray:
     A_, B_, K_ = (np.frombuffer(b).reshape(shape) for b, shape in ((A, (6, 6)), (B, (6, 2)), (K, (2, 6))))

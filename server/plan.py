@@ -7,15 +7,17 @@ counterbalancing and trial sequences come from :mod:`studies.ordering`.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from core.arbiter import HybridSharedController, Manual, MaxwellsDemon
 from core.expert import ExpertModel
 from core.humans import simulated_expert
-from core.plant import PlanarQuadrotor
+from core.plant import PlanarQuadrotor, PlantParams
 from studies import ordering
 from studies.protocol import CONDITIONS, Protocol, coerce, load
 
@@ -105,9 +107,32 @@ def expert_demonstrations(plant: PlanarQuadrotor, n: int, seed: int, T: int = 30
     return demos
 
 
-def fit_default_expert(plant: PlanarQuadrotor, n: int, seed: int) -> dict:
-    """The shipped expert model as stored JSON (with how it was obtained)."""
+#: The default expert model fitted once (``fit_default_expert(PlanarQuadrotor(), 10, 20240601)``)
+#: and shipped, so that starting a server or a simulation does not refit it (~0.5 s);
+#: tests/server/test_plan.py refits it and fails if the file is stale.
+SHIPPED_EXPERT = Path(__file__).resolve().parent.parent / "studies" / "default_expert.json"
+
+
+def fit_default_expert(plant: PlanarQuadrotor, n: int, seed: int, use_shipped: bool = True) -> dict:
+    """The shipped expert model as stored JSON (with how it was obtained).
+
+    Fitted from ``n`` seeded simulated-expert demonstrations; the fit of the default plant,
+    10 demonstrations and seed 20240601 is read from :data:`SHIPPED_EXPERT` unless
+    ``use_shipped`` is false.
+    """
+    source = {"kind": "simulated-expert", "demos": n, "seed": seed, "fit": "ExpertModel.fit"}
+    if use_shipped and plant.params == PlantParams() and SHIPPED_EXPERT.is_file():
+        shipped = json.loads(SHIPPED_EXPERT.read_text())
+        if shipped.get("source") == source:
+            return shipped
     model = ExpertModel.fit(plant, expert_demonstrations(plant, n, seed))
     d = model.to_dict()
-    d["source"] = {"kind": "simulated-expert", "demos": n, "seed": seed, "fit": "ExpertModel.fit"}
+    d["source"] = source
     return d
+
+
+def write_shipped_expert() -> Path:
+    """Refit the default expert and write :data:`SHIPPED_EXPERT` (after a change to the fit)."""
+    d = fit_default_expert(PlanarQuadrotor(), 10, 20240601, use_shipped=False)
+    SHIPPED_EXPERT.write_text(json.dumps(d, indent=1) + "\n")
+    return SHIPPED_EXPERT

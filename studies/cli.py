@@ -33,15 +33,17 @@ def _pick_study(store, study: int | None) -> int:
 
 def simulate(args: argparse.Namespace) -> int:
     from .protocol import load
-    from .simulate import simulate_study, text_progress
+    from .simulate import simulate_study, skills, text_progress
 
+    skills(args.participants, tuple(args.skills))  # a bad range fails before the data folder is touched
     protocol = load(args.protocol)
     if args.trials is not None:
         protocol = protocol.with_overrides({"trials_per_condition": args.trials})
     store = _store(args.data, must_exist=False)
     try:
         res = simulate_study(store, protocol, participants=args.participants, seed=args.seed, name=args.name,
-                             learning=args.learning, progress=None if args.quiet else text_progress())
+                             learning=args.learning, progress=None if args.quiet else text_progress(),
+                             skill_range=tuple(args.skills), population_kind=args.population)
     finally:
         store.close()
     print(f"study {res.study['id']} {res.study['name']!r}: {res.participants} participants, {res.trials} trials, "
@@ -122,6 +124,11 @@ def add_study_commands(sub) -> None:
     sm.add_argument("--learning", type=float, default=0.003,
                     help="skill gap closed per trial, [0, 1); default 0.003 (~9%% of it over 30 trials)")
     sm.add_argument("--name", default=None, help="study name (default simulated-PROTOCOL-seedN)")
+    sm.add_argument("--population", choices=("mixed", "scaled"), default="mixed",
+                    help="simulated novices: mixed (default: too-fast descent, over-steering, gains of their own "
+                         "and the original family, with reaction delays and tremor) or scaled (the original family)")
+    sm.add_argument("--skills", type=float, nargs=2, default=(0.0, 0.6), metavar=("LO", "HI"),
+                    help="initial skills spread evenly over [LO, HI] (1 = the expert); default 0 0.6")
     sm.add_argument("--quiet", action="store_true", help="no progress bar")
     sm.set_defaults(func=simulate)
     ex = sub.add_parser("export", help="write a study's trial table (or ticks) as CSV or JSON")

@@ -3,9 +3,17 @@
 Same code path as a live session, minus the clock and the socket: enrollment through
 ``Store.enroll_participant`` (same counterbalancing transaction), the trial plan from
 ``server.plan.participant_plan``, arbiters from ``server.plan.make_arbiter``, each trial a
-``core.trial.TrialRun``; trials, metrics and every tick are written to the same tables
-(ticks in one batch per trial). Participants are ``core.humans.SimulatedNovice`` of graded
-skill (evenly spread over ``skill_range``) who learn across trials.
+``core.trial.TrialRun``, and every trial of every participant stepped together through the
+server's batched path (``core.batch.step_many``: arbiters sharing a batch key decide in stacked
+arrays). That is possible offline because a simulated person's skill at their j-th trial is
+known in advance (:func:`core.humans.skill_after`) and each trial has its own seeded random
+stream, so the trials do not depend on one another. Trials, metrics and every tick are
+written to the same tables as a live session's (the ticks of a trial in one block).
+
+Participants: :func:`core.humans.mixed_population` (``population="mixed"``, the default:
+novices who come down too fast, over-steer, have gain shapes of their own, and the original
+family), or the original family alone (``population="scaled"``); skills evenly spread over
+``skill_range``, closing ``learning`` of their gap after each trial.
 """
 
 from __future__ import annotations
@@ -19,14 +27,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.batch import step_many
 from core.expert import ExpertModel
-from core.humans import SimulatedNovice
+from core.humans import NoviceProfile, SimulatedHumans, mixed_population, skill_after
 from core.plant import PlanarQuadrotor
-from core.trial import TrialRun, expert_reference
+from core.trial import TrialRun, expert_references
 from server import plan
 from server.runtime import expert_label
 from server.states import TrialStatus
-from server.store import Store
+from server.store import TICK_DTYPE, TICK_WIDTH, Store, tick_table
 
 from .ordering import derive_seed
 from .protocol import Protocol
@@ -35,6 +44,10 @@ from .protocol import Protocol
 DEFAULT_EXPERT_DEMOS = 10
 DEFAULT_EXPERT_SEED = 20240601
 HUMAN_STREAM = 0x48554D  # seed stream of the simulated humans
+POPULATION_STREAM = 0x504F50  # seed stream of the population's profiles
+POPULATIONS = ("mixed", "scaled")
+#: Trials stepped together at most (memory: about 60 kB of ticks per trial in flight).
+WAVE = 1024
 
 
 @dataclass
@@ -45,19 +58,28 @@ class SimulationResult:
     ticks: int
     wall_s: float  # wall-clock time of the simulation
     simulated_s: float  # trial time simulated (ticks x dt)
-    step_s: float  # time spent stepping trials (arbiter + plant), excluding storage
+    step_s: float  # time spent stepping trials (humans, arbiters, plant), excluding storage
 
     @property
     def speedup(self) -> float:
         return self.simulated_s / self.wall_s if self.wall_s > 0 else math.inf
 
 
-def skills(n: int, skill_range: tuple[float, float] = (0.0, 0.9)) -> list[float]:
+def skills(n: int, skill_range: tuple[float, float] = (0.0, 0.6)) -> list[float]:
     """``n`` initial skills evenly spread over ``skill_range`` (inclusive)."""
     lo, hi = skill_range
     if not 0 <= lo <= hi <= 1:
         raise ValueError(f"skill_range must satisfy 0 <= lo <= hi <= 1, found {skill_range}")
     return [float(s) for s in np.linspace(lo, hi, n)] if n > 1 else [float(lo)]
+
+
+def population(n: int, kind: str, seed: int) -> list[NoviceProfile]:
+    """The simulated participants' profiles: ``"mixed"`` (seeded) or ``"scaled"`` (the original family)."""
+    if kind not in POPULATIONS:
+        raise ValueError(f"unknown population {kind!r}; choose one of {list(POPULATIONS)}")
+    if kind == "scaled":
+        return [NoviceProfile() for _ in range(n)]
+    return mixed_population(n, np.random.default_rng(derive_seed(seed, POPULATION_STREAM)))
 
 
 def text_progress(stream=sys.stderr) -> Callable[[int, int, str], None]:
@@ -78,57 +100,93 @@ def text_progress(stream=sys.stderr) -> Callable[[int, int, str], None]:
     return show
 
 
+@dataclass
+class _PlannedRun:
+    """One trial to simulate: who, which planned trial, the stored row, the human's skill then."""
+
+    participant: int  # position in the study's enrollment
+    trial: plan.PlannedTrial
+    trial_id: int
+    skill: float
+    profile: NoviceProfile
+
+
 def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed: int = 0,
-                   name: str | None = None, skill_range: tuple[float, float] = (0.0, 0.9),
+                   name: str | None = None, skill_range: tuple[float, float] = (0.0, 0.6),
                    learning: float = 0.003, expert: dict | None = None,
-                   progress: Callable[[int, int, str], None] | None = None) -> SimulationResult:
+                   progress: Callable[[int, int, str], None] | None = None,
+                   population_kind: str = "mixed") -> SimulationResult:
     """Create a study in ``store`` and run ``participants`` simulated novices through it."""
     if participants < 1:
         raise ValueError(f"participants must be >= 1, found {participants}")
+    if not 0.0 <= learning < 1.0:
+        raise ValueError(f"learning must be in [0, 1), found {learning}")
+    initial_skills = skills(participants, skill_range)  # validated before anything is stored
     t_wall = time.perf_counter()
     plant = PlanarQuadrotor()
     if expert is None:
         expert = plan.fit_default_expert(plant, DEFAULT_EXPERT_DEMOS, DEFAULT_EXPERT_SEED)
     model = ExpertModel.from_dict(plant, expert)
     K_true = ExpertModel.default(plant).K  # the simulated world's expert (the humans' target)
+    profiles = population(participants, population_kind, seed)
     name = name or f"simulated-{protocol.name}-seed{seed}"
     study = store.create_study(name, protocol.to_dict(), seed=seed, expert=expert)
     label = expert_label(store, study["id"], model)
     people = [store.enroll_participant(study["id"], f"sim-{secrets.token_urlsafe(12)}", plan.assign_order)
               for _ in range(participants)]
-    plans = [plan.participant_plan(plant, protocol, p) for p in people]
-    total = sum(len(pl) for pl in plans)
+    planned: list[_PlannedRun] = []
+    with store.tx() as c:
+        for i, (p, s0) in enumerate(zip(people, initial_skills)):
+            for j, pt in enumerate(plan.participant_plan(plant, protocol, p)):
+                row = store.create_trial(p["id"], pt.index, pt.block, pt.condition, list(pt.x0), pt.seed,
+                                         protocol.trial_steps, plant.dt, conn=c)
+                planned.append(_PlannedRun(i, pt, row["id"], skill_after(s0, learning, j), profiles[i]))
     done = n_ticks = 0
     step_s = 0.0
-    for i, (p, pl, skill) in enumerate(zip(people, plans, skills(participants, skill_range))):
-        human = SimulatedNovice(plant, K_true, skill, np.random.default_rng(derive_seed(seed, HUMAN_STREAM, i)),
-                                learning=learning)
-        for pt in pl:
-            row = store.create_trial(p["id"], pt.index, pt.block, pt.condition, list(pt.x0), pt.seed,
-                                     protocol.trial_steps, plant.dt)
-            t0 = time.perf_counter()
-            x0 = np.array(pt.x0)
-            run = TrialRun(plant, plan.make_arbiter(pt.condition, plant, model, protocol), x0, protocol.trial_steps)
-            human.reset(x0)
-            tid, rows = row["id"], []
-            skill_now = human.skill
-            while not run.done:
-                rec = run.step(human.act(run.x))
-                rows.append((tid, rec.k, rec.k * plant.dt, 0.0, *rec.x.tolist(), *rec.x_next.tolist(),
-                             *rec.u_h.tolist(), *rec.u_a.tolist(), *rec.u.tolist(), rec.theta, rec.mode, 0))
-            human.end_trial()
-            ref = expert_reference(plant, model, x0, protocol.trial_steps)
-            metrics = run.summary(model, ref).to_record()
-            step_s += time.perf_counter() - t0
-            metrics.update(stale_ticks=0, simulated=True, skill=skill_now, expert_model=label)
-            with store.tx() as c:
-                store.transition_trial(tid, TrialStatus.RUNNING, conn=c)
-                store.insert_ticks(rows, conn=c)
-                store.transition_trial(tid, TrialStatus.COMPLETED, reason="touchdown" if run.touchdown else "time",
-                                       metrics=metrics, conn=c)
-            n_ticks += len(rows)
-            done += 1
-            if progress:
-                progress(done, total, f"P{i + 1}/{participants} skill {skill_now:.2f}")
+    for start in range(0, len(planned), WAVE):
+        wave = planned[start:start + WAVE]
+        n, t_step = _simulate_wave(store, plant, model, K_true, protocol, wave, seed, label)
+        n_ticks += n
+        step_s += t_step
+        done += len(wave)
+        if progress:
+            last = wave[-1]
+            progress(done, len(planned), f"P{last.participant + 1}/{participants}")
     return SimulationResult(store.get_study(study["id"]), participants, done, n_ticks,
                             time.perf_counter() - t_wall, n_ticks * plant.dt, step_s)
+
+
+def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_true: np.ndarray,
+                   protocol: Protocol, wave: list[_PlannedRun], seed: int, label: str) -> tuple[int, float]:
+    """Step the trials of ``wave`` together to their ends and store them; (ticks, stepping seconds)."""
+    t0 = time.perf_counter()
+    T = protocol.trial_steps
+    x0s = np.array([w.trial.x0 for w in wave])
+    runs = [TrialRun(plant, plan.make_arbiter(w.trial.condition, plant, model, protocol), x0, T)
+            for w, x0 in zip(wave, x0s)]
+    humans = SimulatedHumans(
+        plant, np.array([w.profile.gain(K_true, w.skill) for w in wave]),
+        [np.random.default_rng(derive_seed(seed, HUMAN_STREAM, w.participant, w.trial.index)) for w in wave],
+        [w.profile.delay for w in wave], [w.profile.tremor_std for w in wave],
+        [w.profile.tremor_corr for w in wave], x0s, T)
+    ticks = np.empty((len(wave), T, TICK_WIDTH), dtype=TICK_DTYPE)
+    active, X = np.arange(len(wave)), x0s
+    while active.size:
+        live = [runs[s] for s in active]
+        rec = step_many(live, humans.act(X, active))
+        ticks[active, rec.k] = tick_table(rec, rec.k * plant.dt, 0.0, 0.0)
+        going = np.array([not r.done for r in live])
+        active, X = active[going], rec.x_next[going]
+    references = expert_references(plant, model, x0s, T)
+    summaries = [run.summary(model, ref).to_record() for run, ref in zip(runs, references)]
+    step_s = time.perf_counter() - t0
+    total = 0
+    for w, run, table, metrics in zip(wave, runs, ticks, summaries):
+        metrics.update(stale_ticks=0, simulated=True, skill=w.skill, human=w.profile.kind, expert_model=label)
+        with store.tx() as c:
+            store.transition_trial(w.trial_id, TrialStatus.RUNNING, conn=c)
+            store.insert_tick_bytes([(w.trial_id, 0, run.k, table[:run.k].tobytes())], conn=c)
+            store.transition_trial(w.trial_id, TrialStatus.COMPLETED, reason="touchdown" if run.touchdown else "time",
+                                   metrics=metrics, conn=c)
+        total += run.k
+    return total, step_s

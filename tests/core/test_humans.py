@@ -73,3 +73,69 @@ def test_simulated_expert_no_noise_is_clipped_lqr():
     x = np.array([120.0, 400, 5, -3, 0.01, 0])
     h.reset(x)
     np.testing.assert_allclose(h.act(x), np.clip(EXPERT.K @ x, -1, 1))
+
+
+def test_profile_gain_factors_coupling_and_overrides():
+    from core.humans import NoviceProfile
+    from core.scaling import STATE_SCALE
+    C = np.arange(12, dtype=float).reshape(2, 6) / 100
+    p = NoviceProfile(shape=(0.5, 0.5, 0.5, 0.5, 0.5, 0.5), vertical_damping=0.2, attitude_gain=2.0,
+                      attitude_damping=0.1, coupling=tuple(C.ravel()))
+    np.testing.assert_allclose(p.factors(), [0.5, 0.5, 0.5, 0.2, 2.0, 0.1])
+    np.testing.assert_allclose(p.gain(EXPERT.K, 1.0), EXPERT.K, rtol=1e-15)  # skill 1: the expert, no coupling
+    np.testing.assert_allclose(p.gain(EXPERT.K, 0.0), EXPERT.K * p.factors() + C * STATE_SCALE, rtol=1e-14)
+    half = EXPERT.K * np.sqrt(p.factors()) + 0.5 * C * STATE_SCALE
+    np.testing.assert_allclose(p.gain(EXPERT.K, 0.5), half, rtol=1e-14)
+    for bad in (dict(delay=0.6), dict(delay=-0.1), dict(tremor_corr=1.0), dict(shape=(1, 1, 1)),
+                dict(vertical_damping=0.0), dict(coupling=(0.0,) * 6)):
+        with pytest.raises(ValueError):
+            NoviceProfile(**bad)
+    with pytest.raises(ValueError, match="skill"):
+        p.gain(EXPERT.K, 1.2)
+
+
+def test_mixed_population_cycles_kinds_seeded_and_in_range():
+    from core.humans import POPULATION_KINDS, mixed_population
+    a = mixed_population(12, np.random.default_rng(3))
+    assert a == mixed_population(12, np.random.default_rng(3))
+    assert a != mixed_population(12, np.random.default_rng(4))
+    assert [p.kind for p in a] == [POPULATION_KINDS[i % 4] for i in range(12)]
+    for p in a:
+        assert 0.0 <= p.delay <= 0.25
+        f = p.factors()
+        if p.kind == "fast-descent":
+            assert 0.2 <= f[3] <= 0.35
+        if p.kind == "over-steer":
+            assert f[4] > 1.5 and f[5] <= 0.5
+        if p.kind == "mixed":
+            assert np.any(np.array(p.coupling) != 0)  # not a scaled copy of the expert's gain
+            g = p.gain(EXPERT.K, 0.0)
+            assert np.abs(g[0, 3]) > 10 * np.abs(EXPERT.K[0, 3]) or np.abs(g[1, 0]) > 10 * np.abs(EXPERT.K[1, 0])
+    with pytest.raises(TypeError):
+        mixed_population(3, 7)
+
+
+@pytest.mark.parametrize("delays", [(0.0, 0.1, 0.25, 0.033), (0.2, 0.2, 0.2, 0.2)])
+def test_stacked_humans_equal_one_by_one(delays):
+    """SimulatedHumans: the arithmetic and random streams of one SimulatedHuman each, also when
+    their trials end at different ticks (rows drop out of the acting set)."""
+    from core.humans import SimulatedHumans
+    S, T = len(delays), 40
+    rng = np.random.default_rng(12)
+    gains = np.array([EXPERT.K * rng.uniform(0.3, 1.5, (2, 6)) for _ in range(S)])
+    std, corr = rng.uniform(0.02, 0.1, S), rng.uniform(0.0, 0.95, S)
+    x0s = np.array([PLANT.sample_initial_state(rng) for _ in range(S)])
+    many = SimulatedHumans(PLANT, gains, [np.random.default_rng(100 + s) for s in range(S)], delays, std, corr,
+                           x0s, T)
+    one = [SimulatedHuman(PLANT, gains[s], np.random.default_rng(100 + s), delays[s], std[s], corr[s])
+           for s in range(S)]
+    for h, x0 in zip(one, x0s):
+        h.reset(x0)
+    lengths = [T, 25, 31, 7]
+    X = x0s.copy()
+    for k in range(T):
+        rows = np.array([s for s in range(S) if k < lengths[s]])
+        got = many.act(X[rows], rows)
+        for r, s in enumerate(rows):
+            np.testing.assert_array_equal(got[r], one[s].act(X[s]))
+        X = X + rng.standard_normal(X.shape) * [5, 5, 3, 3, 0.02, 0.05]

@@ -186,3 +186,17 @@ def test_expert_reference_equals_the_step_by_step_rollout():
         shapes.add("landed" if len(us) < T else "ran out")
         shapes.add("wall" if np.any(np.abs(np.array(xs)[:, 0]) == 512) else "no wall")
     assert shapes == {"landed", "ran out", "wall", "no wall"}
+
+
+def test_expert_references_equal_one_by_one():
+    from core.trial import expert_reference, expert_references
+    rng = np.random.default_rng(31)
+    x0s = np.array([PLANT.sample_initial_state(rng) for _ in range(25)])
+    x0s[3] = [500.0, 700.0, 80.0, 0.0, 0.0, 0.0]  # pushed into the wall
+    for T in (300, 40):
+        many = expert_references(PLANT, EXPERT, x0s, T)
+        for x0, (xs, us) in zip(x0s, many):
+            xs1, us1 = expert_reference(PLANT, EXPERT, x0, T)
+            assert xs.shape == xs1.shape and us.shape == us1.shape
+            np.testing.assert_allclose(xs, xs1, rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(us, us1, rtol=1e-9, atol=1e-12)

@@ -61,12 +61,18 @@ def test_acceptance_paper_findings(simulated, capsys):
     f = res["findings"]
     hm = f["hybrid_vs_manual"]
     assert hm["lower"] and hm["mean_a"] < hm["mean_b"]
-    # With 6 participants the paired test has 5 df; the claim p < 0.001 is carried by the
-    # paper's trial-level one-way ANOVA, and the output says so.
+    # The paper's claim (p < 0.001) is carried by the trial-level one-way ANOVA; the
+    # within-subject test on the 6 participants' means (paired, Holm) must hold at 0.05 too.
     assert hm["trial_level"]["p"] < 0.001 and "trial_level" in hm["significant_at"]
-    assert "participant_level" in hm
-    assert res["one_way_anova"]["p"] < 0.01
+    assert hm["participant_level"]["p_holm"] < 0.05
+    assert res["one_way_anova"]["p"] < 0.001
+    means = {c: res["conditions"][c]["j_ratio_mean"] for c in ("manual", "mda", "hybrid")}
+    assert means["hybrid"] == min(means.values())
     assert f["more_skill_more_authority"]["spearman_rho"] < -0.5
+    print(f"\n[simulated study, seed 0] one-way p = {res['one_way_anova']['p']:.3g}; hybrid vs manual paired "
+          f"(Holm) p = {hm['participant_level']['p_holm']:.3g}; mda vs manual trial-level p = "
+          f"{f['mda_vs_manual']['trial_level']['p']:.3g}; Spearman rho = "
+          f"{f['more_skill_more_authority']['spearman_rho']:.3f}")
     assert "trial_level" in f["mda_vs_manual"] and "p" in f["mda_vs_manual"]["trial_level"]
     assert res["rm_anova"]["n_participants"] == 6
 
