@@ -34,7 +34,7 @@ class FailsAfter(Manual):
         return Manual.decide_many(arbiters, X, U_h)
 
 
-async def until_closed(url: str, token: str) -> tuple[list[dict], int | None]:
+async def until_closed(url: str, token: str, first_state: asyncio.Event) -> tuple[list[dict], int | None]:
     msgs = []
     async with connect(f"{url}/ws/participant/{token}", compression=None) as ws:
         try:
@@ -44,6 +44,7 @@ async def until_closed(url: str, token: str) -> tuple[list[dict], int | None]:
                 if m["type"] == "trial":
                     await ws.send('{"type": "ready"}')
                 elif m["type"] == "state":
+                    first_state.set()
                     await ws.send('{"type": "input", "u": [0, 0]}')
         except ConnectionClosedError:
             pass
@@ -60,8 +61,9 @@ def test_a_failing_step_ends_only_its_session(live, monkeypatch):
     broken_flag = [True]
 
     async def both():
-        first = asyncio.create_task(until_closed(live.ws, broken["token"]))
-        await asyncio.sleep(0.05)  # the broken session's arbiter is made first
+        running = asyncio.Event()
+        first = asyncio.create_task(until_closed(live.ws, broken["token"], running))
+        await asyncio.wait_for(running.wait(), 30)  # the broken session's arbiter is made (and ticking) first
         broken_flag[0] = False
         other = asyncio.create_task(play(live.ws, healthy["token"], policy=lambda x: np.zeros(2)))
         return await first, await other
