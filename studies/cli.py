@@ -42,7 +42,7 @@ def simulate(args: argparse.Namespace) -> int:
     store = _store(args.data, must_exist=False)
     try:
         res = simulate_study(store, protocol, participants=args.participants, seed=args.seed, name=args.name,
-                             learning=args.learning, progress=None if args.quiet else text_progress(),
+                             learning=args.learning, progress=None if args.quiet else text_progress(participants=args.participants),
                              skill_range=tuple(args.skills), population_kind=args.population)
     finally:
         store.close()
@@ -76,10 +76,6 @@ def export(args: argparse.Namespace) -> int:
     return 0
 
 
-def _fmt(v, spec=".3g") -> str:
-    return "n/a" if v is None else format(v, spec)
-
-
 def analyze(args: argparse.Namespace) -> int:
     from .results import analyze_study
 
@@ -91,26 +87,9 @@ def analyze(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
-    s = res["study"]
-    print(f"study {s['id']} {s['name']!r} ({s['ordering']}): {s['participants']} participants, "
-          f"{s['completed_trials']} completed trials")
-    for c, v in res["conditions"].items():
-        print(f"  {c:>7}: J_ratio {v['j_ratio_mean']:.3f} (SD {_fmt(v['j_ratio_sd'])}), "
-              f"theta_avg {v.get('theta_avg_mean', float('nan')):.2f}, landed {v.get('landed_rate', 0):.0%}")
-    o, r = res["one_way_anova"], res["rm_anova"]
-    if "F" in o:
-        print(f"  one-way ANOVA (trials): F({o['df_between']}, {o['df_within']}) = {o['F']:.2f}, p = {_fmt(o['p'])}")
-    if "F" in r:
-        print(f"  rm-ANOVA (participant means): F({r['df_condition']}, {r['df_error']}) = {r['F']:.2f}, "
-              f"p = {_fmt(r['p'])}, p_GG = {_fmt(r.get('p_gg'))}, ng2 = {_fmt(r['ng2'])}")
-    for key, f in res["findings"].items():
-        if "trial_level" in f:
-            pl = f.get("participant_level", {})
-            print(f"  {f['a']} vs {f['b']}: mean {f['mean_a']:.3f} vs {f['mean_b']:.3f}; trial level p = "
-                  f"{_fmt(f['trial_level']['p'])}, paired (Holm) p = {_fmt(pl.get('p_holm'))}; "
-                  f"p < {f['alpha']} by: {', '.join(f['significant_at']) or 'neither'}")
-        elif "spearman_rho" in f:
-            print(f"  manual J_ratio vs hybrid theta_avg: Spearman rho = {f['spearman_rho']:.3f} (p = {_fmt(f['p'])})")
+    from .report import report
+
+    print("\n".join(report(res)))
     return 0
 
 

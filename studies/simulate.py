@@ -82,20 +82,34 @@ def population(n: int, kind: str, seed: int) -> list[NoviceProfile]:
     return mixed_population(n, np.random.default_rng(derive_seed(seed, POPULATION_STREAM)))
 
 
-def text_progress(stream=sys.stderr) -> Callable[[int, int, str], None]:
-    """A plain-text progress bar on ``stream`` (carriage-return updated)."""
+#: ``progress(trials_done, trials_total, participant, participant_done)``: called after each
+#: stored trial; ``participant`` is the 0-based position of the trial's participant and
+#: ``participant_done`` says that this was their last trial.
+Progress = Callable[[int, int, int, bool], None]
+
+
+def text_progress(stream=sys.stderr, participants: int | None = None) -> Progress:
+    """Progress on ``stream``: a bar updated in place on a terminal (at most once per percent),
+    otherwise one line per participant whose trials are all stored (a pipe or a log file)."""
     t0 = time.perf_counter()
     shown = [-1]
+    tty = hasattr(stream, "isatty") and stream.isatty()
 
-    def show(done: int, total: int, label: str) -> None:
+    def show(done: int, total: int, participant: int, participant_done: bool) -> None:
+        if not tty:
+            if participant_done:
+                of = f"/{participants}" if participants else ""
+                stream.write(f"simulate: participant {participant + 1}{of} done ({done}/{total} trials, "
+                             f"{time.perf_counter() - t0:.1f} s)\n")
+                stream.flush()
+            return
         frac = done / total if total else 1.0
         if int(100 * frac) == shown[0] and done < total:
-            return  # at most one update per percent
+            return
         shown[0] = int(100 * frac)
         bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
         end = "\n" if done >= total else ""
-        stream.write(f"\rsimulate [{bar}] {done}/{total} trials {frac:4.0%} {label} "
-                     f"({time.perf_counter() - t0:.1f} s){end}")
+        stream.write(f"\rsimulate [{bar}] {done}/{total} trials {frac:4.0%} ({time.perf_counter() - t0:.1f} s){end}")
         stream.flush()
     return show
 
@@ -114,7 +128,7 @@ class _PlannedRun:
 def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed: int = 0,
                    name: str | None = None, skill_range: tuple[float, float] = (0.0, 0.6),
                    learning: float = 0.003, expert: dict | None = None,
-                   progress: Callable[[int, int, str], None] | None = None,
+                   progress: Progress | None = None,
                    population_kind: str = "mixed") -> SimulationResult:
     """Create a study in ``store`` and run ``participants`` simulated novices through it."""
     if participants < 1:
@@ -141,23 +155,29 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
                 row = store.create_trial(p["id"], pt.index, pt.block, pt.condition, list(pt.x0), pt.seed,
                                          protocol.trial_steps, plant.dt, conn=c)
                 planned.append(_PlannedRun(i, pt, row["id"], skill_after(s0, learning, j), profiles[i]))
-    done = n_ticks = 0
+    n_ticks = 0
     step_s = 0.0
+    last_trial = {w.participant: i for i, w in enumerate(planned)}
+    counter = iter(range(1, len(planned) + 1))
+
+    def stored(i: int) -> None:
+        if progress:
+            w = planned[i]
+            progress(next(counter), len(planned), w.participant, last_trial[w.participant] == i)
+
     for start in range(0, len(planned), WAVE):
-        wave = planned[start:start + WAVE]
-        n, t_step = _simulate_wave(store, plant, model, K_true, protocol, wave, seed, label)
+        n, t_step = _simulate_wave(store, plant, model, K_true, protocol, planned[start:start + WAVE], seed, label,
+                                   lambda j: stored(start + j))
         n_ticks += n
         step_s += t_step
-        done += len(wave)
-        if progress:
-            last = wave[-1]
-            progress(done, len(planned), f"P{last.participant + 1}/{participants}")
+    done = len(planned)
     return SimulationResult(store.get_study(study["id"]), participants, done, n_ticks,
                             time.perf_counter() - t_wall, n_ticks * plant.dt, step_s)
 
 
 def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_true: np.ndarray,
-                   protocol: Protocol, wave: list[_PlannedRun], seed: int, label: str) -> tuple[int, float]:
+                   protocol: Protocol, wave: list[_PlannedRun], seed: int, label: str,
+                   stored: Callable[[int], None]) -> tuple[int, float]:
     """Step the trials of ``wave`` together to their ends and store them; (ticks, stepping seconds)."""
     t0 = time.perf_counter()
     T = protocol.trial_steps
@@ -181,7 +201,7 @@ def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_t
     summaries = [run.summary(model, ref).to_record() for run, ref in zip(runs, references)]
     step_s = time.perf_counter() - t0
     total = 0
-    for w, run, table, metrics in zip(wave, runs, ticks, summaries):
+    for j, (w, run, table, metrics) in enumerate(zip(wave, runs, ticks, summaries)):
         metrics.update(stale_ticks=0, simulated=True, skill=w.skill, human=w.profile.kind, expert_model=label)
         with store.tx() as c:
             store.transition_trial(w.trial_id, TrialStatus.RUNNING, conn=c)
@@ -189,4 +209,5 @@ def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_t
             store.transition_trial(w.trial_id, TrialStatus.COMPLETED, reason="touchdown" if run.touchdown else "time",
                                    metrics=metrics, conn=c)
         total += run.k
+        stored(j)
     return total, step_s
