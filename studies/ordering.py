@@ -24,6 +24,7 @@ from .protocol import Protocol
 
 PRACTICE = "practice"  # condition name of practice trials (manual control, block -1)
 X0_SAME_STREAM = 0x5A4E  # seed stream of the shared x0 set (same_x0_across_conditions)
+X0_PRACTICE_STREAM = 0x5052  # seed stream of the practice trials' x0
 
 
 def derive_seed(*parts: int) -> int:
@@ -90,9 +91,11 @@ def interleaved_sequence(order: list[str], rounds: int, seed: int) -> list[str]:
 def trial_sequence(protocol: Protocol, order: list[str], seed: int, role: str = "novice") -> list[Slot]:
     """Every trial of a participant, in the order they are run.
 
-    ``seed`` is the participant's seed. Each trial's x0 seed is derived from it and the
-    trial index, or - with ``same_x0_across_conditions`` - from the repetition number only,
-    so the same x0 set repeats in every condition.
+    ``seed`` is the participant's seed. Each scored trial's x0 seed is derived from it and
+    the trial's position among the scored trials (so the length of the practice block does
+    not change them), or - with ``same_x0_across_conditions`` - from the repetition number
+    only, so the same x0 set repeats in every condition. Practice trials draw from their own
+    stream.
     """
     slots: list[tuple[int, str, int]] = []
     if role == "expert":
@@ -108,10 +111,13 @@ def trial_sequence(protocol: Protocol, order: list[str], seed: int, role: str = 
         else:
             slots += [(b, c, j) for b, c in enumerate(order) for j in range(n)]
     out = []
+    n_practice = sum(cond == PRACTICE for _, cond, _ in slots)
     for i, (block, cond, rep) in enumerate(slots):
-        if protocol.same_x0_across_conditions and cond != PRACTICE:
+        if cond == PRACTICE:
+            s = derive_seed(seed, X0_PRACTICE_STREAM, rep)
+        elif protocol.same_x0_across_conditions:
             s = derive_seed(seed, X0_SAME_STREAM, rep)
         else:
-            s = derive_seed(seed, i)
+            s = derive_seed(seed, i - n_practice)
         out.append(Slot(i, block, cond, rep, s))
     return out

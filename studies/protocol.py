@@ -25,7 +25,7 @@ DEFAULT_PROTOCOL = "paper"
 
 TOP_KEYS = ("name", "description", "conditions", "condition_params", "trials_per_condition",
             "practice_trials", "trial_steps", "countdown", "feedback", "ordering",
-            "same_x0_across_conditions", "expert_trials", "abandon_after")
+            "same_x0_across_conditions", "expert_trials", "abandon_after", "invert_x")
 FEEDBACK_KEYS = ("show_outcome", "show_j_ratio")
 #: Older spellings (server issue's dict protocol) accepted in overrides.
 ALIASES = {"trials_per_block": "trials_per_condition", "T": "trial_steps"}
@@ -71,6 +71,7 @@ class Protocol:
     same_x0_across_conditions: bool = False
     expert_trials: int = 10
     abandon_after: float = 3600.0  # s enrolled without ever connecting -> abandoned
+    invert_x: bool = False  # True: stick right = +u_x (raw torque, the craft moves left)
 
     @property
     def condition_names(self) -> tuple[str, ...]:
@@ -92,7 +93,8 @@ class Protocol:
                 "feedback": {"show_outcome": self.feedback.show_outcome,
                              "show_j_ratio": self.feedback.show_j_ratio},
                 "ordering": self.ordering, "same_x0_across_conditions": self.same_x0_across_conditions,
-                "expert_trials": self.expert_trials, "abandon_after": self.abandon_after}
+                "expert_trials": self.expert_trials, "abandon_after": self.abandon_after,
+                "invert_x": self.invert_x}
 
     @classmethod
     def from_dict(cls, data: Mapping, source: str = "protocol") -> "Protocol":
@@ -260,6 +262,7 @@ def _parse(data: Mapping, source: str) -> Protocol:
         same_x0_across_conditions=_bool(full, "same_x0_across_conditions", source),
         expert_trials=_int(full, "expert_trials", source, 1),
         abandon_after=_num(full, "abandon_after", source, 0.0, 1e9),
+        invert_x=_bool(full, "invert_x", source),
     )
 
 

@@ -25,6 +25,7 @@ class Live:
         return httpx.Client(base_url=self.url, headers={"Authorization": f"Bearer {self.admin}"}, timeout=30)
 
     def study(self, name: str, **protocol) -> dict:
+        protocol.setdefault("practice_trials", 0)  # the tests bring their own short protocols
         with self.api() as c:
             r = c.post("/api/studies", json={"name": name, "protocol": protocol, "seed": 7})
             r.raise_for_status()

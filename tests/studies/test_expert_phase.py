@@ -17,7 +17,7 @@ def test_expert_demonstrations_fit_and_novice_uses_it(live):
     with live.api() as c:
         r = c.post("/api/studies", json={"name": "expert-phase", "protocol": "paper", "seed": 3, "overrides": {
             "conditions": ["hybrid", "mda"], "trials_per_condition": 1, "expert_trials": 4,
-            "trial_steps": 240, "countdown": 0}})
+            "trial_steps": 240, "countdown": 0, "practice_trials": 0}})
         assert r.status_code == 201, r.text
         sid = r.json()["id"]
         before = c.get(f"/api/studies/{sid}").json()["expert"]  # the shipped default model

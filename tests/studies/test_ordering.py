@@ -29,7 +29,7 @@ def test_blocked_random_is_seeded_and_pure():
 
 
 def test_interleaved_alternates_and_balances():
-    p = load().with_overrides({"ordering": "interleaved", "trials_per_condition": 10})
+    p = load().with_overrides({"ordering": "interleaved", "trials_per_condition": 10, "practice_trials": 0})
     order, seed = ordering.assign_order(p, 0, 9)
     seq = [s.condition for s in ordering.trial_sequence(p, order, seed)]
     assert Counter(seq) == {c: 10 for c in p.condition_names}
@@ -53,3 +53,17 @@ def test_same_x0_across_conditions_and_practice():
     off = plan.participant_plan(plant, p.with_overrides({"same_x0_across_conditions": False}), part)
     assert len({t.x0 for t in off}) == len(off)
     assert np.all(np.array([t.x0 for t in trials])[:, 1] > 0)
+
+
+def test_practice_block_length_leaves_the_scored_trials_x0_alone():
+    """Practice trials draw their x0 from their own stream: a study that changes its practice
+    block keeps the same scored starting positions (and a practice x0 repeats none of them)."""
+    plant = PlanarQuadrotor()
+    part = {"condition_order": ["hybrid", "manual", "mda"], "seed": 31, "role": "novice"}
+    plans = {n: plan.participant_plan(plant, load().with_overrides({"practice_trials": n}), part) for n in (0, 3, 5)}
+    scored = {n: [(t.condition, t.x0) for t in pl if t.condition != "practice"] for n, pl in plans.items()}
+    assert scored[0] == scored[3] == scored[5] and len(scored[0]) == 30
+    practice = [t for t in plans[5] if t.condition == "practice"]
+    assert [t.index for t in practice] == list(range(5)) and [t.block for t in practice] == [-1] * 5
+    assert [t.x0 for t in practice[:3]] == [t.x0 for t in plans[3][:3]]
+    assert not {t.x0 for t in practice} & {x0 for _, x0 in scored[0]}

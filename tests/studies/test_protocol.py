@@ -12,7 +12,19 @@ def test_paper_is_the_papers_study():
     assert (p.trials_per_condition, p.trial_steps, p.ordering) == (10, 300, "blocked-random")
     assert p.condition("mda").params["rule"] == "half-plane"
     assert p.condition("hybrid").hybrid_params() == HybridParams.preset("default")
+    # The paper's "exercise session before recording": a manual practice block of 3 trials;
+    # stick right moves the craft right unless a study asks for the raw torque mapping.
+    assert (p.practice_trials, p.invert_x) == (3, False)
     assert P.Protocol.from_dict(p.to_dict()) == p  # stored form round-trips
+
+
+def test_invert_x_is_a_checked_protocol_option():
+    p = P.load().with_overrides({"invert_x": True})
+    assert p.invert_x is True and p.to_dict()["invert_x"] is True
+    stored = {k: v for k, v in P.load().to_dict().items() if k != "invert_x"}  # a study stored before it
+    assert P.Protocol.from_dict(stored).invert_x is False
+    with pytest.raises(P.ProtocolError, match="invert_x must be true or false, found 'yes'"):
+        P.load().with_overrides({"invert_x": "yes"})
 
 
 def write(tmp_path, text):
@@ -43,6 +55,8 @@ def test_unknown_keys_are_named(tmp_path, text, named):
     ('ordering = "latin"\n' + BASE, "ordering"),
     ("countdown = -1\n" + BASE, "countdown"),
     ("same_x0_across_conditions = 1\n" + BASE, "same_x0_across_conditions"),
+    ("invert_x = 0\n" + BASE, "invert_x"),
+    ("practice_trials = -1\n" + BASE, "practice_trials"),
     ("[feedback]\nshow_outcome = 'yes'\n" + BASE, "show_outcome"),
     ('[conditions.mda]\nrule = "quarter-plane"\n', "rule"),
     (BASE + "alpha = -2\n", "alpha"),

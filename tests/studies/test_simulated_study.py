@@ -38,7 +38,10 @@ def test_simulation_writes_the_live_schema(simulated):
     steps = [json.loads(m)["steps"] for (m,) in db.execute("SELECT metrics FROM trials")]
     n_ticks, = db.execute("SELECT SUM(n) FROM tick_blocks").fetchone()
     orders = [tuple(json.loads(o)) for (o,) in db.execute("SELECT condition_order FROM participants")]
-    assert n_part == 6 and statuses == {"completed": 180}
+    # The paper protocol: 3 practice trials, then 3 blocks of 10 (practice is flown, not analysed).
+    assert n_part == 6 and statuses == {"completed": 6 * (3 + 30)}
+    n_practice, = db.execute("SELECT COUNT(*) FROM trials WHERE condition = 'practice' AND block = -1").fetchone()
+    assert n_practice == 6 * 3
     assert n_ticks == sum(steps)  # every tick of every trial stored
     assert all(sorted(o) == ["hybrid", "manual", "mda"] for o in orders)
     # the ticks obey the hybrid rule u = clip(theta u_h + (1 - theta) u_a) (independent of the arbiter code)
@@ -109,7 +112,7 @@ def test_rest_export_analysis_and_figures(simulated, capsys, tmp_path):
         assert len(ticks) == len(cli_ticks.splitlines()) - 1 == pd.read_csv(io.StringIO(cli_csv)).steps.sum()
         assert {"trial_id", "k", "x_x", "x_y", "uh_x", "ua_x", "u_x", "theta"} <= set(ticks.columns)
         js = c.get(f"/api/studies/{sid}/export", params={"format": "json"}).json()
-        assert len(js) == 180 and {"j_ratio", "theta_avg", "x0_x", "block"} <= set(js[0])
+        assert len(js) == 198 and sum(r["practice"] for r in js) == 18 and {"j_ratio", "theta_avg", "x0_x", "block"} <= set(js[0])
         a = c.get(f"/api/studies/{sid}/analysis").json()
         cli = json.loads(run_cli(capsys, "analyze", "--data", str(simulated), "--study", str(sid), "--json"))
         assert a["one_way_anova"] == pytest.approx(cli["one_way_anova"])

@@ -66,6 +66,7 @@ class LiveServer:
 
     # -- experimenter REST helpers -------------------------------------------------------------
     def new_study(self, name: str, **protocol) -> dict:
+        protocol.setdefault("practice_trials", 0)  # the tests bring their own short protocols
         r = self.api.post("/api/studies", json={"name": name, "protocol": protocol})
         assert r.status_code in (200, 201), r.text
         return r.json()
