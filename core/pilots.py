@@ -29,16 +29,16 @@ from .plant import PlanarQuadrotor
 from .trial import TrialRun
 
 #: The page's keyboard ramp (web/input.js KEY_RISE_S / KEY_FALL_S), s.
-KEY_RISE_S = 0.2
-KEY_FALL_S = 0.1
+KEY_RISE_S = 0.05
+KEY_FALL_S = 0.025
 FRAME_S = 1.0 / 60.0  # animation frame of a 60 Hz display
 
 
 def approach(value: float, target: float, dt: float, rise_s: float, fall_s: float) -> float:
     """One frame of the ramp, as ``approach`` in web/input.js (rise_s = 0: a step)."""
-    toward0 = abs(target) < abs(value) or np.sign(target) != np.sign(value)
+    toward0 = abs(target) < abs(value) or (value != 0 and np.sign(target) != np.sign(value))
     s = fall_s if toward0 else rise_s
-    step = np.inf if s <= 0 else dt / s
+    step = dt / s if s > 0 else np.inf
     if abs(target - value) <= step:
         return float(target)
     return float(value + np.sign(target - value) * step)
@@ -75,9 +75,11 @@ def stick_to_u(stick: np.ndarray, invert_x: bool = False) -> np.ndarray:
 
 def held_impulse(hold_s: float, rise_s: float, fall_s: float) -> float:
     """Integral of the ramped axis (axis-seconds) after holding a key ``hold_s`` s, then letting go."""
-    peak = 1.0 if rise_s <= 0 else min(1.0, hold_s / rise_s)
-    up = hold_s - (peak * rise_s) / 2.0  # ramp to the peak, then flat at 1
-    return max(up, 0.0) + peak * peak * fall_s / 2.0
+    if rise_s <= 0 or hold_s >= rise_s:  # ramp to 1 (a triangle), then flat at 1
+        peak, up = 1.0, hold_s - max(rise_s, 0.0) / 2.0
+    else:  # let go on the way up
+        peak, up = hold_s / rise_s, hold_s * hold_s / (2.0 * rise_s)
+    return up + peak * peak * max(fall_s, 0.0) / 2.0  # and the way back down
 
 
 def hold_for(impulse: float, rise_s: float, fall_s: float, longest: float) -> float:
@@ -108,6 +110,8 @@ class PilotParams:
     feel_error: float = 0.3  # log-std of the pilot's sense of a tap's effect (per trial)
     noise: float = 0.1  # relative error of perceived speeds and rates
     shortest_tap: float = 0.05  # s
+    hold_error: float = 0.2  # relative error of a key hold's length (motor timing)
+    hold_jitter: float = 0.02  # s, std of a key hold's length on top of that
     longest_hold: float = 0.8  # s
     cruise_speed: float = 120.0  # px/s toward the pad, at most
     approach_gain: float = 0.5  # 1/s: wanted speed = gain * distance (slower near the pad)
@@ -194,7 +198,8 @@ class NaivePilot:
                 continue
             hold = hold_for(abs(change[i]) / (self.gain[i] * self.feel[i]), self.ramp.rise_s, self.ramp.fall_s,
                             p.longest_hold)
-            hold = max(hold, p.shortest_tap)
+            hold *= 1.0 + p.hold_error * self.rng.standard_normal()
+            hold = max(hold + p.hold_jitter * self.rng.standard_normal(), p.shortest_tap)
             self.keys[i] = np.sign(change[i])
             self.release[i] = t + hold
             self.next_look[i] = t + hold + self.delay  # then look at what the tap did
