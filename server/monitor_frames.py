@@ -15,10 +15,9 @@ from functools import lru_cache
 
 import numpy as np
 
-PX_PER_UNIT = 100.0
+from . import authority
 
-#: theta = 0 red, 0.5 yellow, 1 blue (the participant page's indicator colours).
-THETA_STOPS = ((0.0, (220, 40, 40)), (0.5, (240, 200, 20)), (1.0, (40, 90, 230)))
+PX_PER_UNIT = 100.0
 
 #: Fig. 6 colours, one per condition (distinct from the theta colours).
 CONDITION_COLOURS = {"manual": (120, 120, 120), "mda": (230, 120, 20), "hybrid": (30, 160, 80)}
@@ -55,7 +54,8 @@ def attitude_wxyz(psi: float) -> tuple[float, float, float, float]:
 
 
 def theta_rgb(theta: float | None) -> tuple[int, int, int]:
-    """Authority colour: red (0) -> yellow (0.5) -> blue (1), linear in between.
+    """Authority colour: red (0) -> yellow (0.5) -> blue (1), linear in between, as the page's
+    hybrid indicator (both from ``web/authority.json``).
 
     ``None`` or NaN (no authority yet, e.g. during the countdown) is grey. Theta is
     quantised to steps of 1/200 (invisible) so that colours come from a small cache.
@@ -68,11 +68,12 @@ def theta_rgb(theta: float | None) -> tuple[int, int, int]:
 @lru_cache(maxsize=256)
 def _theta_rgb_q(q: int) -> tuple[int, int, int]:
     t = q / 200
-    for (t0, c0), (t1, c1) in zip(THETA_STOPS, THETA_STOPS[1:]):
+    stops = authority.theta_stops("hybrid")  # the participant page's hybrid colours (web/authority.json)
+    for (t0, c0), (t1, c1) in zip(stops, stops[1:]):
         if t <= t1:
             a = (t - t0) / (t1 - t0)
             return tuple(int(round(v0 + a * (v1 - v0))) for v0, v1 in zip(c0, c1))
-    return THETA_STOPS[-1][1]
+    return stops[-1][1]
 
 
 def condition_rgb(condition: str) -> tuple[int, int, int]:

@@ -12,6 +12,7 @@ import viser
 
 from core.plant import PlantParams
 
+from . import authority
 from .monitor_frames import PX_PER_UNIT, attitude_wxyz, polyline_segments, theta_rgb, to_scene
 
 BODY_DIMS = (0.6, 0.16, 0.08)  # scene units (60 x 8 px in the plane of motion)
@@ -35,7 +36,7 @@ def add_field(server: viser.ViserServer, params: PlantParams | None = None, titl
     s.add_line_segments("/field/bounds", polyline_segments(corners), colors=(90, 90, 90), thickness=0.02)
     s.add_label("/field/title", title, position=(x0, 0.0, z1 + 0.7), anchor="bottom-left",
                 font_screen_scale=1.3)
-    s.add_label("/field/legend", "colour = human authority \u03b8:  red 0 \u00b7 yellow 0.5 \u00b7 blue 1",
+    s.add_label("/field/legend", f"colour = human authority \u03b8:  {authority.legend('hybrid')}",
                 position=(x0, 0.0, z1 + 0.2), anchor="bottom-left")
     # Looking along +y at the field's centre, shifted right so the GUI panel does not hide it.
     cx, cz = (x0 + x1) / 2 + 1.8, (z0 + z1) / 2

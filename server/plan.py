@@ -46,6 +46,21 @@ def assign_order(protocol: Mapping | Protocol, enrollment_index: int, study_seed
     return ordering.assign_order(coerce(protocol), enrollment_index, study_seed, counts)
 
 
+def task_description(plant: PlanarQuadrotor, protocol: Mapping | Protocol) -> dict:
+    """What the participant page tells about the task (``hello.task``, docs/protocol.md).
+
+    The touchdown thresholds are the plant's (px, px/s, rad), with the scale that makes them
+    plain units on the page (``px_per_m``: the plant's g is 9.81 m/s^2); the plant's gains let
+    the instruction screen animate the real dynamics; ``invert_x`` is the study's mapping.
+    """
+    p, proto = plant.params, coerce(protocol)
+    return {"px_per_m": p.g / 9.81, "pad_half_width": p.pad_half_width,
+            "soft_landing_speed": p.soft_landing_speed, "max_landing_speed": p.max_landing_speed,
+            "max_landing_tilt": p.max_landing_tilt, "g": p.g, "a_y": p.a_y, "b_psi": p.b_psi,
+            "trial_seconds": proto.trial_steps * plant.dt, "practice_trials": proto.practice_trials,
+            "invert_x": proto.invert_x}
+
+
 @dataclass(frozen=True)
 class PlannedTrial:
     index: int  # 0-based over the whole protocol

@@ -198,6 +198,7 @@ class ParticipantSession:
                                          "show_j_ratio": self.study.protocol.feedback.show_j_ratio,
                                          "show_outcome": self.study.protocol.feedback.show_outcome},
                                "order": self.p["condition_order"],
+                               "task": plan.task_description(self.study.plant, self.study.protocol),
                                "progress": {"done": len(self.completed), "total": len(self.plan)}}))
         sender = asyncio.create_task(self._send_loop())
         self.rt.clock.add(self)
@@ -540,6 +541,11 @@ async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None
     if participant is None:
         await refuse(ws, "unknown_participant", "no participant has this token; check the link you were given",
                      CloseCode.UNKNOWN_PARTICIPANT)
+        return
+    if participant.get("withdrawn_at") is not None:
+        await refuse(ws, "withdrawn", "the experimenter has withdrawn this participation, so this link no longer "
+                     "runs trials; your data so far are kept. Contact the experimenter if this is a mistake",
+                     CloseCode.WITHDRAWN)
         return
     if token in rt.sessions:
         await refuse(ws, "already_connected", "this participant is already connected in another tab or window; "

@@ -72,5 +72,6 @@ class CloseCode(enum.IntEnum):
     GOING_AWAY = 1001  # server shutting down
     TOO_BIG = 1009  # frame larger than the limit (sent by the WebSocket layer)
     INTERNAL_ERROR = 1011  # the server failed to step the session (a bug; the data are kept)
+    WITHDRAWN = 4403  # the experimenter withdrew the participant: no more trials with this link
     UNKNOWN_PARTICIPANT = 4404
     ALREADY_CONNECTED = 4409

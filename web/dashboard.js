@@ -1,6 +1,8 @@
 // Experimenter dashboard: plain ES module, talks to the REST API with the Bearer token kept
 // in sessionStorage (gone when the tab closes). Live sessions are polled every second.
 
+import { indicator } from "./authority.js";
+
 const TOKEN_KEY = "hsc.admin";
 const $ = (id) => document.getElementById(id);
 let studyId = null;
@@ -145,9 +147,24 @@ async function refreshLive() {
   fill("sessions", mine, (tr, s) => {
     cell(tr, s.participant_id); cell(tr, s.state);
     cell(tr, s.trial_index === null ? "–" : `${s.trial_index + 1} / ${s.total}`); cell(tr, s.condition); cell(tr, num(s.theta, 2));
+    indicatorCell(tr, s);
     tr.dataset.participant = s.participant_id;
   });
   await refreshStudy();
+}
+
+/** The participant's authority indicator as their page shows it (web/authority.json). */
+function indicatorCell(tr, s) {
+  const td = cell(tr, "–");
+  if (!s.condition || s.theta === null || s.theta === undefined) return;
+  const ind = indicator(s.condition, Number(s.theta));
+  if (!ind.show) { td.textContent = "no indicator"; return; }
+  const swatch = document.createElement("span");
+  swatch.className = "swatch";
+  swatch.style.background = ind.color;
+  td.replaceChildren(swatch, ` ${ind.label}`);
+  td.dataset.color = ind.color;
+  td.dataset.label = ind.label;
 }
 
 async function enroll() {

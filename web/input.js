@@ -1,8 +1,9 @@
-// Input manager: gamepad (Gamepad API) and keyboard, emitting the two control axes.
+// Input manager: gamepad (Gamepad API) and keyboard, emitting the stick position.
 //
-// u = [u_x, u_y] in [-1, 1]^2. Left stick horizontal -> u_x (= +stick x, as the issue
-// states); left stick vertical -> u_y with pushing up = climb, i.e. u_y = -axis1 on a
-// standard-mapping pad (pushing up gives a negative axis value).
+// stick = [right, up] in [-1, 1]^2: left stick horizontal (right = +), left stick vertical with
+// pushing up = + (a standard-mapping pad reports up as a negative axis 1); on the keyboard the
+// ramped Left/Right (A/D) and Down/Up (S/W) axes. The stick is not the plant's input: the one
+// mapping to (u_x, u_y) is in controls.js.
 //
 // The page polls `poll(now)` once per animation frame: Chrome's getGamepads() returns
 // snapshots, so polling is the only reliable way to read a pad.
@@ -10,13 +11,14 @@
 export const DEFAULT_DEADZONE = 0.12;
 
 // Keyboard ramp: time (s) for a held key to take an axis from 0 to full deflection, and
-// for a released axis to return to 0. A ramp (not a step) lets a keyboard user make small
-// corrections by tapping (a 50 ms tap gives 0.25); a slow ramp adds lag that makes landing
-// harder. Checked offline with a crude keyboard pilot (keys pressed when clip(K x) exceeds
-// 0.3, 2-tick reaction delay, 40 seeded starts): 0.2 / 0.1 s landed 40 of 40, an earlier
-// 0.35 / 0.2 s only 9 of 40.
-const KEY_RISE_S = 0.2;
-const KEY_FALL_S = 0.1;
+// for a released axis to return to 0. Lag is what makes this task hard, so the ramp is short:
+// it only softens the shortest taps (a 25 ms tap reaches 0.5). Measured with core/pilots.py's
+// naive keyboard pilot (taps judged from what it sees, 0.25 s reaction delay, timing errors;
+// 300 seeded manual trials): the former 0.2 / 0.1 s landed 26 % (34 % crashed), 0.1 / 0.05 s
+// 46 %, 0.05 / 0.025 s 63 % (13 % crashed), a step 71 %. core/pilots.py reproduces this ramp;
+// tests/web/test_controls.py checks it against this module, tests/core/test_pilots.py the figures.
+export const KEY_RISE_S = 0.05;
+export const KEY_FALL_S = 0.025;
 
 const KEYS = {
   ArrowLeft: ["x", -1], KeyA: ["x", -1],
@@ -37,18 +39,19 @@ export function radialDeadzone(x, y, dz = DEFAULT_DEADZONE) {
 
 const clamp1 = (v) => Math.max(-1, Math.min(1, v));
 
-/** Approach `target` from `value` at `rate` per second over `dt` seconds. */
-function approach(value, target, dt, riseS, fallS) {
-  const toward0 = Math.abs(target) < Math.abs(value) || Math.sign(target) !== Math.sign(value);
-  const rate = 1 / (toward0 ? fallS : riseS);
-  const step = rate * dt;
+/** Approach `target` from `value`: 0 -> 1 in `riseS`, back to 0 in `fallS` (per frame of `dt` s). */
+export function approach(value, target, dt, riseS, fallS) {
+  // Back toward 0 (released, or reversed while still on the other side): the fall rate.
+  const toward0 = Math.abs(target) < Math.abs(value) || (value !== 0 && Math.sign(target) !== Math.sign(value));
+  const s = toward0 ? fallS : riseS;
+  const step = s > 0 ? dt / s : Infinity; // 0 s: a step
   if (Math.abs(target - value) <= step) return target;
   return value + Math.sign(target - value) * step;
 }
 
 /**
  * Axis mapping for one pad: which axis is stick x / stick y and the sign that makes
- * "right" positive u_x and "up" positive u_y.
+ * "right" and "up" positive.
  */
 export function standardMapping() {
   return { xAxis: 0, xSign: 1, yAxis: 1, ySign: -1, source: "standard" };
@@ -72,8 +75,7 @@ export class InputManager {
     this.prevButtons = [];
     this.lastNow = null;
     this.source = null; // "gamepad" | "keyboard" | null: what moved last
-    this.u = [0, 0];
-    this.buttonPressedEdge = false;
+    this.stick = [0, 0];
 
     win.addEventListener("keydown", (e) => {
       if (e.code in KEYS) {
@@ -163,8 +165,8 @@ export class InputManager {
   /**
    * Read the inputs for this animation frame.
    * @param {number} now  performance.now() in ms
-   * @returns {{u: number[], source: string|null, pressed: boolean}} pressed: a gamepad
-   *   button went down since the previous poll.
+   * @returns {{stick: number[], source: string|null, pressed: boolean}} stick: [right, up];
+   *   pressed: a gamepad button went down since the previous poll.
    */
   poll(now) {
     const dt = this.lastNow === null ? 0 : Math.min(0.1, Math.max(0, (now - this.lastNow) / 1000));
@@ -180,30 +182,30 @@ export class InputManager {
       this.keyAxes[axis] = approach(this.keyAxes[axis], clamp1(target[axis]), dt, KEY_RISE_S, KEY_FALL_S);
     }
 
-    let padU = [0, 0];
+    let padStick = [0, 0];
     let pressed = false;
     const pad = this._currentPad();
     if (pad) {
       const m = this.mapping;
       const sx = m.xSign * (pad.axes[m.xAxis] ?? 0);
       const sy = m.ySign * (pad.axes[m.yAxis] ?? 0);
-      padU = radialDeadzone(sx, sy, this.deadzone);
+      padStick = radialDeadzone(sx, sy, this.deadzone);
       const buttons = pad.buttons.map((b) => b.pressed);
       pressed = buttons.some((b, i) => b && !this.prevButtons[i]);
       this.prevButtons = buttons;
       this.padInfo.timestamp = Number(pad.timestamp);
-      if (padU[0] !== 0 || padU[1] !== 0) this.source = "gamepad";
+      if (padStick[0] !== 0 || padStick[1] !== 0) this.source = "gamepad";
     }
 
-    const keyU = [this.keyAxes.x, this.keyAxes.y];
-    const keyActive = keyU[0] !== 0 || keyU[1] !== 0;
-    const padActive = padU[0] !== 0 || padU[1] !== 0;
+    const keyStick = [this.keyAxes.x, this.keyAxes.y];
+    const keyActive = keyStick[0] !== 0 || keyStick[1] !== 0;
+    const padActive = padStick[0] !== 0 || padStick[1] !== 0;
     // The device that moved last wins; an idle device never overrides an active one.
-    let u = [0, 0];
-    if (padActive && (!keyActive || this.source === "gamepad")) u = padU;
-    else if (keyActive) u = keyU;
-    this.u = [clamp1(u[0]), clamp1(u[1])];
-    return { u: this.u, source: this.source, pressed };
+    let stick = [0, 0];
+    if (padActive && (!keyActive || this.source === "gamepad")) stick = padStick;
+    else if (keyActive) stick = keyStick;
+    this.stick = [clamp1(stick[0]), clamp1(stick[1])];
+    return { stick: this.stick, source: this.source, pressed };
   }
 }
 
@@ -241,7 +243,7 @@ export class StickCalibration {
       const i = this._dominant(axes, this.found.xAxis);
       if (i >= 0) {
         this.found.yAxis = i;
-        this.found.ySign = Math.sign(axes[i]); // so that "up" maps to +u_y
+        this.found.ySign = Math.sign(axes[i]); // so that "up" is positive
         this.step = "release";
       }
     } else if (this.step === "release") {

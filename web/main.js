@@ -91,7 +91,8 @@ function start() {
     const polled = input.poll(now);
     flow.frame(now, polled);
     if (flow.wantsInput() && now - lastSend >= MIN_SEND_MS) {
-      if (transport.send({ type: "input", u: polled.u })) lastSend = now;
+      // The stick becomes (u_x, u_y) in one place: the study's mapping (controls.js).
+      if (transport.send({ type: "input", u: flow.inputFor(polled.stick) })) lastSend = now;
     }
     renderer.draw(now);
     requestAnimationFrame(loop);

@@ -12,6 +12,7 @@ export const FIELD_W = 1024;
 export const FIELD_H = 768;
 const TRAIL_S = 1.5; // seconds of trail
 const MAX_FRAME_DT = 0.1; // s: clamp after a hidden tab wakes (rAF pauses in background)
+const DEMO_CENTRE = 0.28; // the instruction animation's pad, as a fraction of the field width
 
 const lerp = (a, b, t) => a + (b - a) * t;
 
@@ -29,6 +30,8 @@ export class Renderer {
     this.rotor = 0; // propeller animation phase
     this.thrust = 0;
     this.banner = null; // text drawn over the field (e.g. countdown), or null
+    this.demo = null; // the instruction animation (demo.js) drawn instead of the trial, or null
+    this.trialId = null; // the trial whose x0 / states are drawn
     this.resize();
   }
 
@@ -51,6 +54,7 @@ export class Renderer {
     this.prev = null;
     this.cur = { x: x0, at: performance.now() };
     this.trail = [];
+    this.trialId = trial.id ?? null;
   }
 
   /** A state message arrived (x: [x, y, xdot, ydot, psi, psidot], u: applied input). */
@@ -95,6 +99,10 @@ export class Renderer {
     ctx.setTransform(s, 0, 0, -s, ox + (FIELD_W / 2) * s, oy + FIELD_H * s);
 
     this._sky(ctx);
+    if (this.demo) {
+      this._drawDemo(ctx, now, s, ox, oy);
+      return;
+    }
     this._ground(ctx);
     this._trail(ctx, now);
     const x = this.stateAt(now);
@@ -108,6 +116,19 @@ export class Renderer {
       ctx.textBaseline = "middle";
       ctx.fillText(this.banner, canvas.width / 2, oy + FIELD_H * s * 0.42);
     }
+  }
+
+  /** The instruction animation (demo.js) in the left part of the field, zoomed in a little. */
+  _drawDemo(ctx, now, s, ox, oy) {
+    const f = this.demo.frame(now);
+    const z = s; // the trial's own scale
+    const cx = ox + FIELD_W * s * DEMO_CENTRE;
+    ctx.setTransform(z, 0, 0, -z, cx, oy + FIELD_H * s);
+    this._ground(ctx, FIELD_W);
+    this._quad(ctx, f.x[0], f.x[1], f.x[4]);
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    const width = FIELD_W * s * 0.52; // left of the instruction panel
+    this.demo.drawOverlay(ctx, f, { left: ox, top: oy, width, unit: Math.max(10, 22 * s) });
   }
 
   _sky(ctx) {
@@ -131,12 +152,12 @@ export class Renderer {
     ctx.stroke();
   }
 
-  _ground(ctx) {
+  _ground(ctx, half = FIELD_W / 2) {
     // Ground surface at y = 0, drawn as a band just above it so it stays inside the field.
     ctx.fillStyle = "#3b4a2f";
-    ctx.fillRect(-FIELD_W / 2, 0, FIELD_W, 14);
+    ctx.fillRect(-half, 0, 2 * half, 14);
     ctx.fillStyle = "#56693f";
-    ctx.fillRect(-FIELD_W / 2, 12, FIELD_W, 3);
+    ctx.fillRect(-half, 12, 2 * half, 3);
     // Landing pad centred on the origin.
     const w = this.padHalfWidth;
     ctx.fillStyle = "#e9edf2";
@@ -204,23 +225,3 @@ export class Renderer {
   }
 }
 
-/** Authority colour: red (theta=0) -> yellow (0.5) -> blue (1), linear in between. */
-export const AUTHORITY_STOPS = [
-  [0, [214, 39, 40]],
-  [0.5, [242, 197, 0]],
-  [1, [31, 111, 214]],
-];
-
-export function authorityColor(theta) {
-  const t = Math.max(0, Math.min(1, Number.isFinite(theta) ? theta : 1));
-  for (let i = 1; i < AUTHORITY_STOPS.length; i++) {
-    const [t0, c0] = AUTHORITY_STOPS[i - 1];
-    const [t1, c1] = AUTHORITY_STOPS[i];
-    if (t <= t1) {
-      const f = (t - t0) / (t1 - t0);
-      const c = c0.map((v, j) => Math.round(lerp(v, c1[j], f)));
-      return `rgb(${c[0]}, ${c[1]}, ${c[2]})`;
-    }
-  }
-  return "rgb(31, 111, 214)";
-}

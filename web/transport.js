@@ -54,7 +54,7 @@ export function participantSocketUrl(loc) {
 
 // Close codes after which reconnecting cannot help (the server said why in an error).
 // 4409 (already connected: another tab, or our previous socket not yet closed) retries.
-const FINAL_CLOSE_CODES = new Set([1008, 4404]);
+const FINAL_CLOSE_CODES = new Set([1008, 4403, 4404]);
 
 export class Transport {
   /**

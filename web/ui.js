@@ -1,22 +1,29 @@
 // Participant flow: an explicit screen state machine driven by server messages and by the
 // participant's "continue" presses (gamepad button, Enter/Space, or the panel button).
 //
-//   connecting -> welcome -> press -> [calibrate] -> ready -> countdown -> running
-//        ^                                             ^                     |
-//        |  (reconnect: hello again, resume at ready)  +------ feedback <----+
-//        +------------------------------------------------------ done / refused
+//   connecting -> welcome -> press -> [calibrate] -> instructions -> ready -> countdown -> running
+//        ^   \                                                        ^                      |
+//        |    elsewhere (link open in another tab: retrying)          +-- feedback <---------+
+//        |  (reconnect: hello again, resume at ready)
+//        +------------------------------------------------------------------ done / refused
 //
-// The server owns the protocol position: after a reload or a reconnect it says, in
-// `hello` and `trial`, where the participant is, and the page simply follows.
+// The server owns the protocol position: after a reload or a reconnect it says, in `hello`
+// and `trial`, where the participant is, and the page simply follows. What each screen says
+// is in screens.js; the authority indicator's colours and words in authority.js.
 
-import { authorityColor } from "./renderer.js";
+import { indicator } from "./authority.js";
+import { inputMapping } from "./controls.js";
+import { Demo } from "./demo.js";
 import { StickCalibration } from "./input.js";
+import { PRACTICE_LABEL, SCREENS } from "./screens.js";
 
 export const Screen = Object.freeze({
   CONNECTING: "connecting",
+  ELSEWHERE: "elsewhere",
   WELCOME: "welcome",
   PRESS: "press",
   CALIBRATE: "calibrate",
+  INSTRUCTIONS: "instructions",
   READY: "ready",
   COUNTDOWN: "countdown",
   RUNNING: "running",
@@ -25,36 +32,27 @@ export const Screen = Object.freeze({
   REFUSED: "refused",
 });
 
+const LEAVE = ["done", "refused", "connecting", "elsewhere"]; // reachable from (almost) anywhere
 const ALLOWED = {
-  connecting: ["welcome", "ready", "done", "refused", "connecting"],
-  welcome: ["press", "done", "refused", "connecting", "welcome"],
-  press: ["calibrate", "ready", "done", "refused", "connecting"],
-  calibrate: ["ready", "done", "refused", "connecting"],
-  ready: ["countdown", "ready", "feedback", "done", "refused", "connecting"],
-  countdown: ["running", "feedback", "ready", "done", "refused", "connecting"],
-  running: ["feedback", "ready", "done", "refused", "connecting"],
-  feedback: ["countdown", "ready", "done", "refused", "connecting"],
+  connecting: ["welcome", "ready", ...LEAVE],
+  elsewhere: ["welcome", "ready", ...LEAVE],
+  welcome: ["press", "welcome", ...LEAVE],
+  press: ["calibrate", "instructions", ...LEAVE],
+  calibrate: ["instructions", ...LEAVE],
+  instructions: ["ready", ...LEAVE],
+  ready: ["countdown", "ready", "feedback", ...LEAVE],
+  countdown: ["running", "feedback", "ready", ...LEAVE],
+  running: ["feedback", "ready", ...LEAVE],
+  feedback: ["ready", ...LEAVE],
   done: ["done"],
   refused: ["refused", "connecting"],
 };
 
 const LOG_SIZE = 400;
 // The feedback screen ignores "continue" this long, so a button still pressed from the
-// flight (or mashed at touchdown) does not skip the feedback and start the next trial.
+// flight (or mashed at touchdown) does not skip the feedback. Its button is disabled and its
+// hint names no key meanwhile.
 export const FEEDBACK_GUARD_MS = 600;
-
-function el(tag, attrs = {}, ...children) {
-  const node = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, v);
-  for (const c of children) node.append(c);
-  return node;
-}
-
-function para(...children) {
-  return el("p", {}, ...children);
-}
-
-const kbd = (text) => el("kbd", {}, text);
 
 export class Flow {
   /**
@@ -67,9 +65,14 @@ export class Flow {
     this.doc = doc;
     this.screen = Screen.CONNECTING;
     this.hello = null;
+    this.task = null; // hello.task: thresholds, trial length, practice count, mapping
+    this.controls = inputMapping(); // replaced by the study's at hello
     this.trial = null; // the announced trial not yet started/finished
+    this.lastTrialAnnounced = null; // the trial flown last (the feedback names it)
+    this.previousCondition = null;
     this.lastTrialEnd = null;
     this.doneReceived = false;
+    this.finishedBefore = false; // done arrived before any trial on this page: completed earlier
     this.device = null; // "gamepad" | "keyboard" once the press step has passed
     this.calibration = null;
     this.readySentAt = null;
@@ -78,6 +81,8 @@ export class Flow {
     this.log = []; // last LOG_SIZE server messages, newest last (for diagnostics and tests)
     this.metaSent = false;
     this.showJRatio = false;
+    this.showOutcome = true;
+    this.refusal = null;
 
     this.$ = (id) => doc.getElementById(id);
     this.$("panel-action").addEventListener("click", (e) => {
@@ -92,22 +97,33 @@ export class Flow {
     if (!ALLOWED[this.screen].includes(next)) {
       throw new Error(`page flow: cannot go from "${this.screen}" to "${next}"`);
     }
+    const prev = this.screen;
     this.screen = next;
+    if (next === Screen.READY) this.showTrialOnCanvas(); // the next x0 appears with its card
+    if (prev === Screen.INSTRUCTIONS || next === Screen.INSTRUCTIONS) {
+      this.renderer.demo = next === Screen.INSTRUCTIONS ? new Demo(this.task, this.controls, this.device) : null;
+    }
+    if (next !== Screen.RUNNING && next !== Screen.COUNTDOWN) this.hideAuthority();
     this.render();
     this.updateProgress();
   }
 
   /** The participant pressed continue (button, Enter/Space, gamepad button). */
   advance() {
+    if (this.$("panel-action").hidden || this.$("panel-action").disabled) return; // no key works now
     switch (this.screen) {
       case Screen.WELCOME:
         this.go(Screen.PRESS);
         break;
+      case Screen.INSTRUCTIONS:
+        this.toTrialOrDone();
+        break;
       case Screen.READY:
+        if (this.trial) this.startTrial();
+        break;
       case Screen.FEEDBACK:
-        if (this.$("panel-action").disabled) break; // feedback guard
         if (this.doneReceived) this.go(Screen.DONE);
-        else if (this.trial) this.startTrial();
+        else if (this.trial) this.go(Screen.READY);
         break;
       default:
         break; // nothing to continue on this screen
@@ -118,31 +134,38 @@ export class Flow {
   anyPress(device) {
     if (this.screen !== Screen.PRESS) return false;
     this.device = device;
-    if (device === "keyboard") this.sendMeta();
     if (device === "gamepad" && this.input.needsCalibration()) {
       this.calibration = new StickCalibration();
       this.go(Screen.CALIBRATE);
     } else {
-      if (device === "gamepad") this.sendMeta();
-      this.toTrialOrDone();
+      this.sendMeta();
+      this.go(Screen.INSTRUCTIONS);
     }
     return true;
   }
 
   toTrialOrDone() {
-    if (this.doneReceived) this.go(Screen.DONE);
-    else this.go(Screen.READY);
+    this.go(this.doneReceived ? Screen.DONE : Screen.READY);
   }
 
   startTrial() {
     this.send({ type: "ready" });
     this.readySentAt = performance.now();
+    this.lastTrialAnnounced = this.trial;
     this.go(Screen.COUNTDOWN);
+    this.setHud(null);
+  }
+
+  /** Draw the announced trial at its x0, unless the last trial's final frame is on show. */
+  showTrialOnCanvas() {
+    if (this.trial && this.screen !== Screen.FEEDBACK && this.renderer.trialId !== this.trial.id) {
+      this.renderer.setTrial(this.trial);
+    }
   }
 
   sendMeta() {
     const info = this.input.padInfo;
-    const msg = { type: "meta", user_agent: navigator.userAgent, input: this.device };
+    const msg = { type: "meta", user_agent: navigator.userAgent, input: this.device, controls: this.controls.describe() };
     if (info) {
       msg.gamepad = { id: info.id, mapping: info.mapping, timestamp: info.timestamp };
       msg.calibration = info.mapping === "standard" ? null : this.input.mapping;
@@ -159,16 +182,20 @@ export class Flow {
 
   onHello(msg) {
     this.record(msg);
+    if (!msg.task || typeof msg.task !== "object") {
+      throw new Error("the server's hello has no \"task\" (thresholds, trial length): the server and this page do not match; reload the page");
+    }
     this.hello = msg;
+    this.task = msg.task;
+    this.controls = inputMapping({ invertX: Boolean(msg.task.invert_x) });
     this.trial = null;
     this.doneReceived = false;
-    // Whether J_ratio is shown is a study setting; accept it from hello, its study or settings.
-    this.showJRatio = Boolean(msg.show_j_ratio ?? msg.study?.show_j_ratio ?? msg.settings?.show_j_ratio ?? false);
-    // Landed / crashed after each trial is a study setting too (default: shown).
+    // Whether J_ratio / the outcome are shown after a trial are study settings (hello.study).
+    this.showJRatio = Boolean(msg.study?.show_j_ratio ?? false);
     this.showOutcome = Boolean(msg.study?.show_outcome ?? true);
     this.updateProgress();
     if (this.device) this.sendMeta(); // each connection is a new server session: describe it again
-    if (this.screen === Screen.CONNECTING) {
+    if (this.screen === Screen.CONNECTING || this.screen === Screen.ELSEWHERE) {
       this.go(this.device ? Screen.READY : Screen.WELCOME); // resume after a reconnect
     } else {
       this.render();
@@ -179,7 +206,7 @@ export class Flow {
     this.record(msg);
     this.trial = msg.trial;
     if (msg.trial.show_j_ratio !== undefined) this.showJRatio = Boolean(msg.trial.show_j_ratio);
-    this.renderer.setTrial(msg.trial);
+    this.showTrialOnCanvas();
     this.updateProgress();
     // A trial announced while we show a running/countdown trial means the server moved
     // on (e.g. the old one was interrupted): follow it.
@@ -203,7 +230,7 @@ export class Flow {
   onTrialEnd(msg) {
     this.record(msg);
     this.lastTrialEnd = msg.trial;
-    this.lastTrialIndex = Number.isFinite(msg.trial?.index) ? msg.trial.index : this.trial?.index;
+    this.previousCondition = this.lastTrialAnnounced?.condition ?? msg.trial?.condition ?? null;
     this.trial = null;
     this.$("hud").textContent = "";
     this.renderer.banner = null;
@@ -214,13 +241,13 @@ export class Flow {
         ? p.done
         : Math.min(this.hello.progress.total, (this.hello.progress.done ?? 0) + 1);
     }
-    this.updateProgress();
     this.go(Screen.FEEDBACK);
   }
 
   onDone(msg) {
     this.record(msg);
     this.doneReceived = true;
+    this.finishedBefore = this.lastTrialEnd === null;
     this.trial = null;
     if (this.hello && this.hello.progress) this.hello.progress.done = this.hello.progress.total;
     // Let the participant read the last feedback first; anywhere else finish at once.
@@ -231,8 +258,10 @@ export class Flow {
   onError(msg) {
     this.record(msg);
     this.lastError = msg;
-    const text = `Server: ${msg.message || msg.code || "unspecified error"}`;
-    this.status(text);
+    // A refusal's reason is the refusal screen's text; everything else goes to the status line.
+    if (!["already_connected", "unknown_participant", "withdrawn"].includes(msg.code)) {
+      this.status(`Server: ${msg.message || msg.code || "unspecified error"}`);
+    }
     // "already_connected" is expected for a moment after a reload (the old socket is still
     // closing on the server); the transport retries, so it is not a page problem.
     if (msg.code !== "already_connected") console.warn(`hsc server error ${msg.code}: ${msg.message}`);
@@ -242,21 +271,22 @@ export class Flow {
   onConnection(st) {
     const node = this.$("connection");
     node.dataset.state = st.state;
+    const retry = `retrying in ${Math.ceil((st.delay || 0) / 1000)} s`;
     const labels = {
       connecting: "Connecting…",
       open: "Connected",
-      reconnecting: st.code === 4409
-        ? `Open in another tab – retrying in ${Math.ceil((st.delay || 0) / 1000)} s`
-        : `Connection lost – retrying in ${Math.ceil((st.delay || 0) / 1000)} s`,
+      reconnecting: st.code === 4409 ? `Open in another tab – ${retry}` : `Connection lost – ${retry}`,
       refused: "Disconnected",
       closed: "Finished",
     };
     node.textContent = labels[st.state] || st.state;
     if (st.state === "reconnecting" && this.screen !== Screen.DONE) {
       this.renderer.banner = null;
-      if (this.screen !== Screen.CONNECTING) this.go(Screen.CONNECTING);
+      this.retryText = ` (next try in ${Math.ceil((st.delay || 0) / 1000)} s)`;
+      const next = st.code === 4409 ? Screen.ELSEWHERE : Screen.CONNECTING;
+      if (this.screen !== next || next === Screen.ELSEWHERE) this.go(next);
     } else if (st.state === "refused" && this.screen !== Screen.DONE) {
-      this.refusal = this.lastError?.message || st.reason || `the server closed the connection (code ${st.code})`;
+      this.refusal = { code: st.code, message: this.lastError?.message || st.reason || "" };
       this.go(Screen.REFUSED);
     } else if (st.state === "open") {
       this.status("");
@@ -280,8 +310,9 @@ export class Flow {
       if (mapping) {
         this.input.setCalibration(mapping);
         this.sendMeta(); // now with the calibrated mapping
-        this.toTrialOrDone();
+        this.go(Screen.INSTRUCTIONS);
       } else if (this.calibration.step !== this._calStep) {
+        this._calStep = this.calibration.step;
         this.render();
       }
     }
@@ -297,32 +328,90 @@ export class Flow {
     return this.screen === Screen.COUNTDOWN || this.screen === Screen.RUNNING;
   }
 
+  /** The plant input for this frame's stick ([right, up]): the study's mapping. */
+  inputFor(stick) {
+    return this.controls.toInput(stick);
+  }
+
+  // ---- what the screens need to know ------------------------------------------------------
+
+  isExpert() {
+    return this.hello?.role === "expert";
+  }
+
+  isPractice(trial) {
+    return trial?.condition === "practice";
+  }
+
+  practiceTotal() {
+    return this.isExpert() ? 0 : Number(this.task?.practice_trials ?? 0);
+  }
+
+  /** Scored trials of the protocol (the total without the practice block). */
+  scoredTotal() {
+    const total = this.hello?.progress?.total;
+    return Number.isFinite(total) ? total - this.practiceTotal() : null;
+  }
+
+  /** "Practice 2 of 3" or "Trial 4 of 30" (the server's `index` is 0-based over both). */
+  trialName(trial) {
+    const n = this.practiceTotal();
+    if (this.isPractice(trial)) return `Practice ${trial.index + 1} of ${n}`;
+    return `Trial ${trial.index - n + 1} of ${this.scoredTotal() ?? "?"}`;
+  }
+
+  blockChanged(trial) {
+    return this.previousCondition !== null && trial.condition !== this.previousCondition && !this.isExpert();
+  }
+
+  progressSentence() {
+    const p = this.hello.progress;
+    const n = this.practiceTotal();
+    if (n > 0 && p.done <= n) return `You have completed ${p.done} of ${n} practice trials. You continue with the next one.`;
+    const scored = p.done - n;
+    return `You have completed ${n > 0 ? "the practice and " : ""}${scored} of ${this.scoredTotal()} trials. You continue with the next one.`;
+  }
+
+  /** The final state on show (feedback): x and tilt at touchdown, height when time ran out. */
+  lastSeen() {
+    const x = this.lastState?.x;
+    return x ? { x: x[0], height: x[1], tilt: Math.abs(x[4]) } : {};
+  }
+
   // ---- DOM -------------------------------------------------------------------------------
 
   setAuthority(theta) {
-    const t = Number.isFinite(theta) ? Math.max(0, Math.min(1, theta)) : 1;
-    const color = authorityColor(t);
+    const condition = this.lastTrialAnnounced?.condition ?? this.trial?.condition;
     const node = this.$("authority");
-    node.dataset.theta = String(t);
-    node.dataset.color = color;
-    node.style.setProperty("--theta-color", color);
-    const you = Math.round(t * 100);
-    node.querySelector(".label").textContent =
-      you === 100 ? "Authority: you 100%" : `Authority: you ${you}% · automation ${100 - you}%`;
+    if (!condition) return;
+    const ind = indicator(condition, theta);
+    node.hidden = !ind.show;
+    node.dataset.theta = String(ind.theta);
+    node.dataset.condition = condition;
+    node.dataset.color = ind.color ?? "";
+    node.dataset.label = ind.label;
+    if (ind.color) node.style.setProperty("--theta-color", ind.color);
+    node.querySelector(".label").textContent = ind.label;
+  }
+
+  hideAuthority() {
+    this.$("authority").hidden = true;
   }
 
   setHud(msg) {
-    // trial.T is a number of steps of trial.dt seconds (docs/protocol.md).
-    const tr = this.trial;
-    if (tr && Number.isFinite(tr.T) && Number.isFinite(tr.dt)) this.trialSeconds = tr.T * tr.dt;
-    const t = Number(msg.t);
-    const left = Number.isFinite(this.trialSeconds) && Number.isFinite(t)
-      ? `Time left ${Math.max(0, this.trialSeconds - t).toFixed(1)} s`
-      : "";
-    // The server held zero input for this tick (none arrived in time, or the tab was hidden).
     const hud = this.$("hud");
-    hud.textContent = msg.stale ? `${left} · no input received` : left;
-    hud.dataset.stale = String(Boolean(msg.stale));
+    const parts = [];
+    if (this.isPractice(this.lastTrialAnnounced)) parts.push(PRACTICE_LABEL);
+    if (msg) {
+      const seconds = Number(this.task?.trial_seconds);
+      const t = Number(msg.t);
+      if (Number.isFinite(seconds) && Number.isFinite(t)) parts.push(`Time left ${Math.max(0, seconds - t).toFixed(1)} s`);
+      // The server held zero input for this tick (none arrived in time, or the tab was hidden).
+      if (msg.stale) parts.push("no input received");
+    }
+    hud.textContent = parts.join(" · ");
+    hud.dataset.stale = String(Boolean(msg?.stale));
+    hud.dataset.practice = String(this.isPractice(this.lastTrialAnnounced));
   }
 
   updateProgress() {
@@ -332,21 +421,20 @@ export class Flow {
       node.textContent = "Trial – of –";
       return;
     }
-    // On the feedback screen the bar still names the trial just flown.
-    const shown = this.screen === Screen.FEEDBACK && this.lastTrialEnd ? this.lastTrialIndex : this.trial?.index;
-    const current = Number.isFinite(shown) ? shown + 1 : Math.min(p.total, p.done + 1);
-    node.textContent = this.doneReceived || p.done >= p.total ? `All ${p.total} trials complete` : `Trial ${current} of ${p.total}`;
     node.dataset.done = String(p.done);
     node.dataset.total = String(p.total);
-  }
-
-  /** 1-based trial number; the server's `index` is 0-based (docs/protocol.md). */
-  trialNumber(trial) {
-    return trial.index + 1;
-  }
-
-  isExpert() {
-    return this.hello?.role === "expert";
+    if (this.doneReceived || p.done >= p.total) {
+      node.textContent = `All ${this.scoredTotal()} trials complete`;
+      return;
+    }
+    // On the feedback screen the bar still names the trial just flown.
+    const shown = this.screen === Screen.FEEDBACK ? this.lastTrialAnnounced : this.trial;
+    if (shown) {
+      node.textContent = this.trialName(shown);
+    } else {
+      const next = { index: p.done, condition: p.done < this.practiceTotal() ? "practice" : "" };
+      node.textContent = this.trialName(next);
+    }
   }
 
   render() {
@@ -357,129 +445,44 @@ export class Flow {
     const hint = this.$("panel-hint");
     panel.dataset.screen = this.screen;
     this.doc.body.dataset.screen = this.screen;
-    panel.hidden = this.screen === Screen.RUNNING;
+    panel.hidden = false;
     action.hidden = true;
     action.disabled = false;
     clearTimeout(this._guardTimer);
-    hint.textContent = "";
+    hint.replaceChildren();
     body.replaceChildren();
-    const pad = this.device === "gamepad";
-    const pressWord = pad ? "press any button" : "press Enter or Space";
-    const p = this.hello?.progress;
-
-    switch (this.screen) {
-      case Screen.CONNECTING:
-        title.textContent = this.hello ? "Reconnecting…" : "Connecting…";
-        body.append(para(this.hello
-          ? "The connection to the study server was lost. The page reconnects by itself and continues where you left off."
-          : "Connecting to the study server."));
-        break;
-      case Screen.WELCOME: {
-        const back = p && p.done > 0;
-        title.textContent = back ? "Welcome back" : "Welcome";
-        if (this.isExpert()) body.append(el("span", { class: "role-badge" }, "Expert demonstration"));
-        if (back) body.append(para(`You have completed ${p.done} of ${p.total} trials. You continue with the next one.`));
-        body.append(para("Land the quadrotor gently on the landing pad in the middle of the ground."));
-        body.append(el("ul", {},
-          el("li", {}, "Left stick left/right tilts and moves the quadrotor sideways."),
-          el("li", {}, "Left stick up climbs, down descends."),
-          el("li", {}, "No gamepad? Use the arrow keys or ", kbd("W"), kbd("A"), kbd("S"), kbd("D"), "."),
-          el("li", {}, this.isExpert()
-            ? "Expert demonstration: you fly every trial on your own, without assistance. Your flights are recorded as demonstrations."
-            : "An automation may share control with you. The indicator at the lower left shows how much authority you have."),
-        ));
-        action.textContent = "Continue";
+    title.textContent = "";
+    let hintNodes = [];
+    const out = {
+      title: (text) => { title.textContent = text; },
+      body: (...nodes) => body.append(...nodes),
+      action: (label, ...hintParts) => {
+        action.textContent = label;
         action.hidden = false;
-        hint.append("Press ", kbd("Enter"), " or ", kbd("Space"), " to continue.");
-        break;
-      }
-      case Screen.PRESS:
-        title.textContent = "Connect your controller";
-        body.append(para("Press any button on your gamepad (or a key on the keyboard)."));
-        hint.textContent = "A gamepad only appears to the browser after you press one of its buttons.";
-        break;
-      case Screen.CALIBRATE: {
-        const step = this.calibration.step;
-        this._calStep = step;
-        title.textContent = "Check your gamepad";
-        body.append(para(`Your gamepad (${this.input.padInfo?.id || "unknown"}) does not report the standard layout.`));
-        const ask = {
-          right: "Push the LEFT stick fully to the RIGHT and hold it.",
-          center: "Release the stick.",
-          up: "Now push the LEFT stick fully UP and hold it.",
-          release: "Release the stick.",
-        }[step] || "";
-        body.append(el("p", { class: "big-instruction" }, el("strong", {}, ask)));
-        break;
-      }
-      case Screen.READY:
-        if (this.doneReceived) break;
-        if (!this.trial) {
-          title.textContent = "Please wait";
-          body.append(para("Waiting for the next trial from the server…"));
-        } else {
-          title.textContent = `Trial ${this.trialNumber(this.trial)} of ${this.trial.total ?? p?.total ?? "?"}`;
-          if (this.isExpert()) body.append(el("span", { class: "role-badge" }, "Expert demonstration"));
-          body.append(para("Get ready to land on the pad."));
-          action.textContent = "Start";
-          action.hidden = false;
-          hint.append(pad ? "Press any button on your gamepad, or " : "Press ", kbd("Enter"), " / ", kbd("Space"), " to start.");
-        }
-        break;
-      case Screen.COUNTDOWN:
-        panel.hidden = true; // the countdown number is drawn over the field
-        break;
-      case Screen.FEEDBACK: {
-        const r = this.lastTrialEnd || {};
-        title.textContent = "Trial finished";
-        const [cls, text] = !this.showOutcome ? ["result-hidden", "Well done"]
-          : r.landed ? ["result-landed", "Landed on the pad"]
-          : r.crashed ? ["result-crashed", "Crashed"]
-          : r.touched_down ? ["result-other", "Touched down off the pad"]
-          : ["result-other", "Time is up"];
-        body.append(el("p", { class: `big-result ${cls}`, "data-result": cls.slice(7) }, el("strong", {}, text)));
-        if (this.showJRatio && Number.isFinite(r.j_ratio)) {
-          body.append(el("p", { "data-j-ratio": String(r.j_ratio) }, `Cost ratio to the expert (J ratio): ${r.j_ratio.toFixed(2)} (lower is better)`));
-        }
-        if (this.feedbackFor !== this.lastTrialEnd) {
-          // First render of this feedback: hold "continue" for a moment (see FEEDBACK_GUARD_MS).
-          this.feedbackFor = this.lastTrialEnd;
-          this.guardUntil = performance.now() + FEEDBACK_GUARD_MS;
-        }
-        const wait = this.guardUntil - performance.now();
-        if (wait > 0) {
-          action.disabled = true;
-          this._guardTimer = setTimeout(() => this.render(), wait + 5);
-        }
-        if (this.doneReceived) {
-          action.textContent = "Finish";
-          action.hidden = false;
-          hint.append("Press ", kbd("Enter"), pad ? " or any gamepad button" : "", " to finish.");
-        } else if (this.trial) {
-          action.textContent = `Start trial ${this.trialNumber(this.trial)}`;
-          action.hidden = false;
-          hint.append(pad ? "Press any gamepad button, or " : "Press ", kbd("Enter"), " / ", kbd("Space"), " for the next trial.");
-        } else {
-          body.append(para("Waiting for the server…"));
-        }
-        break;
-      }
-      case Screen.DONE:
-        title.textContent = "Thank you!";
-        body.append(para(p ? `You completed all ${p.total} trials.` : "You completed the study."));
-        body.append(para("Your data has been saved. You can close this tab now."));
-        this.$("progress").textContent = p ? `All ${p.total} trials complete` : "Complete";
-        break;
-      case Screen.REFUSED:
-        title.textContent = "Cannot continue";
-        body.append(para(this.refusal || "The server refused the connection."));
-        body.append(para("If this page is open in another tab, close that tab and reload this one. Otherwise contact the experimenter."));
-        break;
-      default:
-        break;
-    }
+        hintNodes = hintParts;
+      },
+      note: (text) => { hint.textContent = text; },
+      hidePanel: () => { panel.hidden = true; },
+      guard: () => this._guard(action),
+    };
+    SCREENS[this.screen](this, out);
+    // The hint names a key only while the button (and so the key) works.
+    if (!action.hidden && !action.disabled) hint.append(...hintNodes);
     if (!action.hidden && !action.disabled && !panel.hidden && this.doc.activeElement !== action) {
       action.focus({ preventScroll: true });
+    }
+  }
+
+  /** Hold the feedback's button for FEEDBACK_GUARD_MS after it first shows, then render again. */
+  _guard(action) {
+    if (this.feedbackFor !== this.lastTrialEnd) {
+      this.feedbackFor = this.lastTrialEnd;
+      this.guardUntil = performance.now() + FEEDBACK_GUARD_MS;
+    }
+    const wait = this.guardUntil - performance.now();
+    if (wait > 0 && !action.hidden) {
+      action.disabled = true;
+      this._guardTimer = setTimeout(() => this.render(), wait + 5);
     }
   }
 }

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -50,10 +53,13 @@ def test_attitude_tilts_thrust_toward_minus_x_for_positive_psi():
 
 
 def test_theta_colours_match_the_indicator():
-    assert theta_rgb(1.0) == (40, 90, 230)  # blue
-    assert theta_rgb(0.5) == (240, 200, 20)  # yellow
-    assert theta_rgb(0.0) == (220, 40, 40)  # red
-    assert theta_rgb(0.25) == (230, 120, 30)  # halfway red -> yellow
+    # The participant page's hybrid indicator colours, read from the shared table by hand.
+    table = json.loads((Path(__file__).parents[2] / "web" / "authority.json").read_text())
+    colour = {s["name"]: tuple(s["color"]) for s in table["conditions"]["hybrid"]["states"]}
+    assert theta_rgb(1.0) == colour["blue"] == (31, 111, 214)
+    assert theta_rgb(0.5) == colour["yellow"] == (242, 197, 0)
+    assert theta_rgb(0.0) == colour["red"] == (214, 39, 40)
+    assert theta_rgb(0.25) == (228, 118, 20)  # halfway red -> yellow
     assert theta_rgb(None) == theta_rgb(float("nan")) == (160, 160, 160)
 
 

@@ -14,20 +14,9 @@ import pytest
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
-# Independent reference for the indicator colour: red (0) -> yellow (0.5) -> blue (1).
-STOPS = [(0.0, (214, 39, 40)), (0.5, (242, 197, 0)), (1.0, (31, 111, 214))]
-
-
-def expected_color(theta: float) -> str:
-    t = min(1.0, max(0.0, theta))
-    (t0, c0), (t1, c1) = (STOPS[0], STOPS[1]) if t <= 0.5 else (STOPS[1], STOPS[2])
-    f = (t - t0) / (t1 - t0)
-    r, g, b = (round(a + (b_ - a) * f + 1e-9) for a, b_ in zip(c0, c1))
-    return f"rgb({r}, {g}, {b})"
-
-
 def open_and_pass_press_step(probe, url: str, device: str) -> None:
-    """Welcome -> (Enter) -> 'press any button' -> pad button or key -> ready screen."""
+    """Welcome -> (Enter) -> 'press any button' -> pad button or key -> instructions ->
+    (Enter) -> the first trial's card."""
     page = probe.page
     page.goto(url)
     probe.wait_screen("welcome")
@@ -38,6 +27,8 @@ def open_and_pass_press_step(probe, url: str, device: str) -> None:
         probe.press_pad_button(0)
     else:
         page.keyboard.press("k")
+    probe.wait_screen("instructions")
+    page.keyboard.press("Enter")
     probe.wait_screen("ready")
 
 
@@ -74,10 +65,11 @@ def test_gamepad_trial_stick_right_and_up_is_stored(live_server, probe):
     assert [t["k"] for t in ticks] == list(range(len(ticks))), "stored ticks have gaps"
     ux = [t["u_h"][0] for t in ticks]
     uy = [t["u_h"][1] for t in ticks]
-    # Input streams from the countdown on, so every tick carries the stick.
-    assert all(v > 0 for v in ux) and all(v > 0 for v in uy), (ux[:5], uy[:5])
+    # Input streams from the countdown on, so every tick carries the stick; stick right is
+    # u_x < 0, the torque that moves the craft right (docs/protocol.md, Input mapping).
+    assert all(v < 0 for v in ux) and all(v > 0 for v in uy), (ux[:5], uy[:5])
     # (0.9, 0.9) has radius 1.27 > 1: the radial deadzone clips it to the unit circle.
-    assert ux[-1] == pytest.approx(math.sqrt(0.5), abs=1e-6)
+    assert ux[-1] == pytest.approx(-math.sqrt(0.5), abs=1e-6)
     assert uy[-1] == pytest.approx(math.sqrt(0.5), abs=1e-6)
     assert not any(t["stale"] for t in ticks)
 
@@ -95,87 +87,12 @@ def test_gamepad_trial_stick_right_and_up_is_stored(live_server, probe):
     assert "Chrome" in meta["user_agent"]
 
     # One-trial protocol: the feedback offers "Finish", then the thank-you screen.
-    assert page.get_attribute(".big-result", "data-result") in {"landed", "crashed", "other"}
-    # A press right at the end does not skip the feedback (guard), one after it continues.
-    page.keyboard.press("Enter")
-    assert probe.screen() == "feedback"
+    assert page.get_attribute(".big-result", "data-result") in {"landed", "hard", "beside", "crashed", "time"}
+    # (The guard against a stray press at touchdown: tests/web/test_screens.py.)
     continue_after_feedback(probe)
     probe.wait_screen("done")
     assert "Thank you" in page.inner_text("#panel")
     assert page.inner_text("#progress") == "All 1 trials complete"
-
-
-def test_authority_indicator_follows_theta(live_server, probe, artifacts):
-    srv = live_server
-    study = srv.new_study("web-authority", conditions=["hybrid"], trials_per_block=1, T=120, countdown=0.3)
-    part = srv.enroll(study["id"])
-    open_and_pass_press_step(probe, part["url"], "gamepad")
-    page = probe.page
-    # The page's colour function at the paper's three modes.
-    stops = page.evaluate("""async () => {
-        const m = await import('/static/renderer.js');
-        return [0, 0.25, 0.5, 0.75, 1].map((t) => m.authorityColor(t));
-    }""")
-    assert stops == [expected_color(t) for t in (0, 0.25, 0.5, 0.75, 1)]
-
-    # Record every change of the indicator together with the state message that caused it
-    # (a MutationObserver callback runs right after the message handler that set it).
-    page.evaluate("""() => {
-        window.__changes = [];
-        const node = document.getElementById('authority');
-        new MutationObserver(() => window.__changes.push({
-            theta: window.hsc.flow.lastState && window.hsc.flow.lastState.theta,
-            k: window.hsc.flow.lastState && window.hsc.flow.lastState.k,
-            data: node.dataset.theta, color: node.dataset.color,
-        })).observe(node, {attributes: true, attributeFilter: ['data-theta', 'data-color']});
-    }""")
-    probe.pad(axes=[1.0, 0.0, 0.0, 0.0])  # a poor novice: full torque, no thrust
-    probe.press_pad_button(0)
-    probe.wait_screen("running", timeout=10)
-    samples = []
-    for i in range(20):
-        page.wait_for_timeout(150)
-        if i == 3:
-            probe.pad(axes=[-0.3, 0.4, 0.0, 0.0])
-        s = page.evaluate("""() => {
-            const node = document.getElementById('authority');
-            const last = window.hsc.flow.lastState;
-            return {theta: last && last.theta, data: node.dataset.theta, color: node.dataset.color,
-                    swatch: getComputedStyle(node.querySelector('.swatch')).backgroundColor,
-                    label: node.querySelector('.label').textContent, screen: document.body.dataset.screen};
-        }""")
-        if s["screen"] != "running":
-            break
-        samples.append(s)
-        if i == 8:
-            page.screenshot(path=str(artifacts / "authority_hybrid.png"))
-    assert len(samples) >= 5
-    for s in samples:
-        theta = min(1.0, max(0.0, s["theta"]))
-        assert float(s["data"]) == pytest.approx(theta, abs=1e-12)
-        assert s["color"] == expected_color(theta)
-        assert s["swatch"] == s["color"]
-        assert re.search(rf"you {round(theta * 100)}%", s["label"]), s["label"]
-    run_until_feedback(probe)
-    # The stored θ of the last tick is what the indicator showed last.
-    trial = completed_trial(srv, study["id"], part["id"], 0)
-    ticks = srv.ticks(trial["id"])
-    last = page.get_attribute("#authority", "data-theta")
-    assert float(last) == pytest.approx(min(1.0, max(0.0, ticks[-1]["theta"])), abs=1e-12)
-    thetas = sorted({round(t["theta"], 3) for t in ticks})
-    # Every θ change in the stored ticks showed up in the indicator, in order, in its colour.
-    changes = page.evaluate("window.__changes")
-    for c in changes:
-        theta = min(1.0, max(0.0, c["theta"]))
-        assert float(c["data"]) == pytest.approx(theta, abs=1e-12) and c["color"] == expected_color(theta), c
-    shown = [float(c["data"]) for c in changes]
-    shown = [v for i, v in enumerate(shown) if i == 0 or v != shown[i - 1]]
-    stored = [min(1.0, max(0.0, t["theta"])) for t in ticks]
-    stored = [v for i, v in enumerate(stored) if i == 0 or v != stored[i - 1]]
-    if shown and stored and shown[0] != stored[0]:
-        stored = [shown[0]] + stored  # the indicator starts at θ = 1 before the first tick
-    assert shown[-len(stored):] == stored or shown == stored[-len(shown):], (shown, stored)
-    print(f"hybrid trial: {len(ticks)} ticks, theta values {thetas[:10]}{'...' if len(thetas) > 10 else ''}")
 
 
 def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
@@ -197,16 +114,18 @@ def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
     ticks = srv.ticks(trial["id"])
     ux = [t["u_h"][0] for t in ticks]
     uy = [t["u_h"][1] for t in ticks]
-    assert ux[-1] == pytest.approx(1.0) and uy[-1] == pytest.approx(1.0)
-    # Smooth ramp: intermediate values on the way up, never decreasing while held.
-    assert any(0.05 < v < 0.95 for v in ux), ux[:15]
-    assert all(b >= a - 1e-9 for a, b in zip(ux, ux[1:])), ux[:15]
-    ramp = [round(v, 2) for v in ux if 0 < v < 1]
+    # Right arrow is u_x = -1 (moves the craft right), W climbs.
+    assert ux[-1] == pytest.approx(-1.0) and uy[-1] == pytest.approx(1.0)
+    # The ramp never reverses while held (its shape: tests/web/test_controls.py).
+    assert all(b <= a + 1e-9 for a, b in zip(ux, ux[1:])), ux[:15]
+    ramp = [round(v, 2) for v in ux if -1 < v < 0]
     print(f"keyboard ramp of u_x over {len(ramp)} ticks: {ramp}")
     assert "Trial 1 of 2" == page.inner_text("#progress")  # feedback still names trial 1
 
     # Trial 2: start it, reload mid-trial.
     continue_after_feedback(probe)
+    probe.wait_screen("ready")  # the next trial's card
+    page.keyboard.press("Enter")
     probe.wait_screen("running", timeout=10)
     page.wait_for_timeout(400)
     page.reload()
@@ -221,6 +140,8 @@ def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
     page.keyboard.press("Enter")
     probe.wait_screen("press")
     page.keyboard.press("k")
+    probe.wait_screen("instructions")
+    page.keyboard.press("Enter")
     probe.wait_screen("ready")
     assert page.inner_text("#panel-title") == "Trial 2 of 2"
     page.keyboard.press("Enter")
@@ -229,7 +150,7 @@ def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
     page.keyboard.up("ArrowLeft")
     done = completed_trial(srv, study["id"], part["id"], 1)
     assert done["attempt"] == interrupted["attempt"] + 1
-    assert srv.ticks(done["id"])[-1]["u_h"][0] == pytest.approx(-1.0)
+    assert srv.ticks(done["id"])[-1]["u_h"][0] == pytest.approx(1.0)  # Left arrow: u_x = +1
     continue_after_feedback(probe)
     probe.wait_screen("done")
     # No error frames except the transient refusal while the reloaded page's old socket closed.
@@ -260,11 +181,11 @@ def test_nonstandard_pad_is_calibrated(live_server, probe):
     page.evaluate("window.__pad.axes[4] = -0.9")
     page.wait_for_function(f"{step} === 'release'")
     page.evaluate("window.__pad.axes[4] = 0")
-    probe.wait_screen("ready")
+    probe.wait_screen("instructions")
     page.evaluate("window.__pad.axes[3] = 0.8; window.__pad.axes[4] = -0.8;")
-    page.wait_for_timeout(100)
-    u = page.evaluate("window.hsc.input.u")
-    assert u[0] > 0.5 and u[1] > 0.5, u
+    page.wait_for_function("window.hsc.input.stick[0] > 0.5")
+    stick = page.evaluate("window.hsc.input.stick")
+    assert stick[0] > 0.5 and stick[1] > 0.5, stick  # right and up
     # The calibration is remembered for this pad id.
     saved = page.evaluate("JSON.parse(localStorage.getItem('hsc.calibration.v1'))")
     assert list(saved.values()) == [{"xAxis": 3, "xSign": 1, "yAxis": 4, "ySign": -1}]
@@ -280,10 +201,12 @@ def test_unknown_message_type_is_reported_and_expert_wording(live_server, probe)
     assert "Expert demonstration" in page.inner_text("#panel")
     assert "without assistance" in page.inner_text("#panel")
     assert page.get_attribute("link[rel=icon]", "href") == "/static/favicon.svg"
-    # An expert's trial runs unassisted: the indicator stays at full human authority.
+    # An expert's trial runs unassisted: no authority indicator.
     page.keyboard.press("Enter")
     probe.wait_screen("press")
     page.keyboard.press("k")
+    probe.wait_screen("instructions")
+    page.keyboard.press("Enter")
     probe.wait_screen("ready")
     assert "Expert demonstration" in page.inner_text("#panel")
     assert probe.messages("trial")[-1]["trial"]["condition"] == "manual"
@@ -292,7 +215,7 @@ def test_unknown_message_type_is_reported_and_expert_wording(live_server, probe)
     run_until_feedback(probe)
     page.keyboard.up("ArrowUp")
     assert {m["theta"] for m in probe.messages("state")} == {1.0}
-    assert page.get_attribute("#authority", "data-color") == expected_color(1.0)
+    assert page.locator("#authority").is_hidden()
     assert srv.api.get("/static/favicon.svg").status_code == 200
 
     thrown = page.evaluate("""async () => {
@@ -417,7 +340,9 @@ def test_unknown_token_is_refused_with_the_servers_reason(live_server, probe):
     page = probe.page
     page.goto(f"{live_server.base}/p/not-a-real-token")
     probe.wait_screen("refused", timeout=10)
-    assert "no participant has this token" in page.inner_text("#panel")
+    assert page.inner_text("#panel-title") == "This link does not work"
+    assert "no participant has it" in page.inner_text("#panel")
+    assert "contact the experimenter" in page.inner_text("#panel")
     assert page.get_attribute("#connection", "data-state") == "refused"
     page.wait_for_timeout(1500)
     assert page.evaluate("window.hsc.transport.ws") is None, "no reconnect after a refusal"
@@ -430,9 +355,10 @@ def test_keyboard_pilot_can_land(live_server, probe):
     """The keyboard ramp is controllable: a crude pilot pressing arrow keys lands on the pad.
 
     The pilot lives in the page (real KeyboardEvents into the page's input manager, so the
-    ramp, the per-frame send and the server's 30 Hz loop are all in the path): each frame
-    it holds the arrow keys whose direction matches clip(K x) where that exceeds 0.3, with
-    K the expert LQR gain and x the newest state message. Fixed study seed: fixed x0.
+    ramp, the mapping, the per-frame send and the server's 30 Hz loop are all in the path):
+    each frame it holds the arrow keys that give the sign of u = clip(K x) where |u| exceeds
+    0.3, with K the expert LQR gain and x the newest state message: Left for u_x > 0.3 (the
+    page sends u_x = -stick x), Up for u_y > 0.3. Fixed study seed: fixed x0.
     """
     import numpy as np
 
@@ -444,12 +370,13 @@ def test_keyboard_pilot_can_land(live_server, probe):
     seed = 7  # seeds 1-7 all landed in 154-161 steps when this test was written
     study_seeded = srv.api.post("/api/studies", json={"name": f"web-keyboard-pilot-{seed}", "seed": seed,
                                                       "protocol": {"conditions": ["manual"], "trials_per_block": 1,
-                                                                   "T": 300, "countdown": 0.0}}).json()
+                                                                   "T": 300, "countdown": 0.0,
+                                                                   "practice_trials": 0}}).json()
     part = srv.enroll(study_seeded["id"])
     page = probe.page
     open_and_pass_press_step(probe, part["url"], "keyboard")
     page.evaluate("""(K) => {
-        const keys = [['ArrowLeft', 'ArrowRight'], ['ArrowDown', 'ArrowUp']];
+        const keys = [['ArrowRight', 'ArrowLeft'], ['ArrowDown', 'ArrowUp']];  // [key for u < -0.3, for u > 0.3]
         const held = new Set();
         const set = (code, on) => {
             if (on === held.has(code)) return;

@@ -1,0 +1,194 @@
+// What each participant screen says: title, text, button and hint (docs/participant.md).
+//
+// One function per screen; each gets the flow (read-only: its hello, trial, task, device) and
+// a `panel` to fill. The flow decides *which* screen; this module decides the words. A hint
+// names a key only when the button is enabled, so the key it names always works.
+
+import { conditionEntry } from "./authority.js";
+import { keyNames } from "./demo.js";
+import { landingRule, outcome, scoreLine } from "./feedback.js";
+
+export function el(tag, attrs = {}, ...children) {
+  const node = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, v);
+  for (const c of children) node.append(c);
+  return node;
+}
+
+const para = (...children) => el("p", {}, ...children);
+const kbd = (text) => el("kbd", {}, text);
+const badge = (text, kind) => el("span", { class: `role-badge badge-${kind}` }, text);
+export const PRACTICE_LABEL = "Practice — not scored";
+
+function continueHint(f, what) {
+  return f.device === "gamepad"
+    ? ["Press any button on your gamepad, or ", kbd("Enter"), " / ", kbd("Space"), ` ${what}.`]
+    : ["Press ", kbd("Enter"), " or ", kbd("Space"), ` ${what}.`];
+}
+
+/** "A gamepad is easier" for keyboard users (it gives finer control than keys). */
+function keyboardNote(f) {
+  if (f.device !== "keyboard") return [];
+  const text = f.input.padInfo
+    ? "A gamepad is connected: it is easier to fly with than the keys. Press one of its buttons to use it."
+    : "Tip: a gamepad is easier to fly with than the keys. If you have one, connect it and press one of its buttons.";
+  return [el("p", { class: "keyboard-note" }, text)];
+}
+
+export const SCREENS = {
+  connecting(f, out) {
+    out.title(f.hello ? "Reconnecting…" : "Connecting…");
+    out.body(para(f.hello
+      ? "The connection to the study server was lost. The page reconnects by itself and continues where you left off."
+      : "Connecting to the study server."));
+  },
+
+  elsewhere(f, out) {
+    out.title("Open in another tab");
+    out.body(
+      para("This study link is already open in another tab or window (or the page you just reloaded is still closing)."),
+      para("Close the other tab or window. This page connects by itself as soon as the link is free", f.retryText || "", "."),
+    );
+  },
+
+  welcome(f, out) {
+    const p = f.hello?.progress;
+    const back = p && p.done > 0;
+    out.title(back ? "Welcome back" : "Welcome");
+    if (f.isExpert()) out.body(badge("Expert demonstration", "expert"));
+    if (back) out.body(para(f.progressSentence()));
+    out.body(
+      para("Your task: land the quadrotor gently on the landing pad in the middle of the ground."),
+      para("You can use a gamepad (easier) or the arrow keys. The next screens show how it flies."),
+      para(f.isExpert()
+        ? "Expert demonstration: you fly every trial on your own, without assistance. Your flights are recorded as demonstrations."
+        : "In some trials a computer assistant shares the control with you; the screen before each trial says how."),
+    );
+    out.action("Continue", ...continueHint(f, "to continue"));
+  },
+
+  press(f, out) {
+    out.title("Connect your controller");
+    out.body(para("Press any button on your gamepad, or any key on the keyboard if you have no gamepad."));
+    out.note("A gamepad only appears to the browser after you press one of its buttons.");
+  },
+
+  calibrate(f, out) {
+    const step = f.calibration.step;
+    out.title("Check your gamepad");
+    out.body(para(`Your gamepad (${f.input.padInfo?.id || "unknown"}) does not report the standard layout.`));
+    const ask = {
+      right: "Push the LEFT stick fully to the RIGHT and hold it.",
+      center: "Release the stick.",
+      up: "Now push the LEFT stick fully UP and hold it.",
+      release: "Release the stick.",
+    }[step] || "";
+    out.body(el("p", { class: "big-instruction" }, el("strong", {}, ask)));
+  },
+
+  instructions(f, out) {
+    const t = f.task;
+    const rule = landingRule(t);
+    const k = keyNames(f.device, f.controls);
+    out.title("How to fly");
+    out.body(el("ul", { class: "instructions" },
+      el("li", {}, `${cap(k.leanRight)} leans the quadrotor right; leaning makes it drift right, faster and faster.`,
+        k.pad ? "" : " (W A S D work too.)"),
+      el("li", {}, `It keeps turning after you let go: tap ${k.leanLeft} to stop the turning. Short taps work best.`),
+      el("li", {}, "To stop drifting, lean the other way for a moment, then level out."),
+      el("li", {}, `With nothing pressed it hovers. Hold ${k.down} to descend: it keeps falling until you press ${k.up}.`),
+      el("li", {}, `Land on the striped pad (${rule.padWidth} wide) slower than ${rule.fast} (best under ${rule.soft}) `,
+        `and within ${rule.tilt} of level, or it crashes.`),
+      el("li", {}, `A trial lasts ${t.trial_seconds.toFixed(1)} s.`, f.practiceTotal() > 0
+        ? ` The first ${f.practiceTotal()} are practice: not scored, so try things out.`
+        : ""),
+    ));
+    out.body(...keyboardNote(f));
+    out.action("Continue", ...continueHint(f, "to continue"));
+  },
+
+  ready(f, out) {
+    if (f.doneReceived) return;
+    if (!f.trial) {
+      out.title("Please wait");
+      out.body(para("Waiting for the next trial from the server…"));
+      return;
+    }
+    const tr = f.trial;
+    out.title(f.trialName(tr));
+    if (f.isExpert()) out.body(badge("Expert demonstration", "expert"));
+    if (f.isPractice(tr)) out.body(badge(PRACTICE_LABEL, "practice"));
+    if (f.blockChanged(tr)) out.body(el("p", { class: "new-block" }, el("strong", {}, "A new block begins.")));
+    out.body(para(f.isExpert() ? "You fly on your own, without assistance." : conditionEntry(tr.condition).summary));
+    out.body(para("Land gently on the pad."), ...keyboardNote(f));
+    out.action("Start", ...continueHint(f, "to start"));
+  },
+
+  countdown(f, out) {
+    out.hidePanel(); // the countdown number is drawn over the field
+  },
+
+  running(f, out) {
+    out.hidePanel();
+  },
+
+  feedback(f, out) {
+    const end = f.lastTrialEnd || {};
+    const flown = f.lastTrialAnnounced;
+    out.title(flown ? `${f.trialName(flown)} finished` : "Trial finished");
+    if (flown && f.isPractice(flown)) out.body(badge(PRACTICE_LABEL, "practice"));
+    if (f.showOutcome) {
+      const o = outcome(end, f.task, f.lastSeen());
+      out.body(el("p", { class: `big-result result-${o.kind}`, "data-result": o.kind }, el("strong", {}, o.headline)),
+        el("p", { class: "result-detail" }, o.detail));
+    } else {
+      out.body(el("p", { class: "big-result result-hidden", "data-result": "hidden" }, el("strong", {}, "Trial complete")));
+    }
+    const score = f.showJRatio ? scoreLine(end) : null;
+    if (score) out.body(el("p", { "data-j-ratio": String(end.j_ratio) }, score.text), el("p", { class: "hint" }, score.explain));
+    if (f.doneReceived) out.action("Finish", ...continueHint(f, "to finish"));
+    else if (f.trial) out.action("Continue", ...continueHint(f, "for the next trial"));
+    else out.body(para("Waiting for the server…"));
+    out.guard(); // no stray press skips this screen (FEEDBACK_GUARD_MS)
+  },
+
+  done(f, out) {
+    const n = f.scoredTotal();
+    if (f.finishedBefore) {
+      out.title("Already completed");
+      out.body(para(`You have already completed ${n ? `all ${n} trials of ` : ""}this study. Your data are saved.`),
+        para("There is nothing more to do: you can close this tab."));
+    } else {
+      out.title("Thank you!");
+      out.body(para(n ? `You completed all ${n} trials.` : "You completed the study."),
+        para("Your data have been saved. You can close this tab now."));
+    }
+  },
+
+  refused(f, out) {
+    const r = REFUSALS[f.refusal?.code] || REFUSALS.other;
+    out.title(r.title);
+    out.body(...r.text(f.refusal || {}).map((t) => para(t)));
+  },
+};
+
+const cap = (s) => s.charAt(0).toUpperCase() + s.slice(1);
+
+/** Each refusal names the true reason and what to do (close codes: docs/protocol.md). */
+const REFUSALS = {
+  4404: {
+    title: "This link does not work",
+    text: () => ["The study server does not know this link: no participant has it.",
+      "Check that you opened the whole link you were given (copy it again from your invitation). If it still does not work, contact the experimenter."],
+  },
+  4403: {
+    title: "Participation ended",
+    text: () => ["The experimenter has withdrawn this participation, so this link no longer runs trials. Your data so far are kept.",
+      "If you think this is a mistake, contact the experimenter."],
+  },
+  other: {
+    title: "Cannot continue",
+    text: (r) => [`The study server closed the connection: ${r.message || `code ${r.code}`}.`,
+      "Reload this page to try again. If the same message comes back, contact the experimenter."],
+  },
+};
