@@ -72,7 +72,8 @@ def _theta_rgb_q(q: int) -> tuple[int, int, int]:
     for (t0, c0), (t1, c1) in zip(stops, stops[1:]):
         if t <= t1:
             a = (t - t0) / (t1 - t0)
-            return tuple(int(round(v0 + a * (v1 - v0))) for v0, v1 in zip(c0, c1))
+            # half up, as the page's Math.round (Python's round() goes half to even)
+            return tuple(int(np.floor(v0 + a * (v1 - v0) + 0.5)) for v0, v1 in zip(c0, c1))
     return stops[-1][1]
 
 

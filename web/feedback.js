@@ -41,12 +41,14 @@ export function outcome(end, task, last = {}) {
   if (end.crashed) {
     const fast = speed > task.max_landing_speed;
     const tilted = Number.isFinite(last.tilt) && last.tilt > task.max_landing_tilt;
-    const why = [fast ? `too fast (${u.ms(speed)})` : null, tilted ? `too tilted (${u.deg(last.tilt)})` : null]
+    const tiltWords = last.tilt > Math.PI ? "too tilted (it had turned over)" : `too tilted (${u.deg(last.tilt)})`;
+    const why = [fast ? `too fast (${u.ms(speed)})` : null, tilted ? tiltWords : null]
       .filter(Boolean).join(" and ") || "too fast or too tilted";
+    const how = Number.isFinite(last.tilt) && last.tilt <= Math.PI ? `, tilted ${u.deg(last.tilt)}` : "";
     return {
       kind: "crashed",
       headline: `Crashed: ${why}`,
-      detail: `A landing must be slower than ${rule.fast} and within ${rule.tilt} of level.`,
+      detail: `Touchdown at ${u.ms(speed)}${how}. A landing must be slower than ${rule.fast} and within ${rule.tilt} of level.`,
     };
   }
   if (end.landed) {

@@ -85,7 +85,9 @@ export class Renderer {
   draw(now) {
     const dt = this.lastFrame === null ? 0 : Math.min(MAX_FRAME_DT, Math.max(0, (now - this.lastFrame) / 1000));
     this.lastFrame = now;
-    this.rotor += dt * (20 + 15 * this.thrust);
+    // The rotors stop once the quadrotor is on the ground (the trial's final frame).
+    const onGround = this.demo ? this.demo.frame(now).x[1] <= 0 : this.cur !== null && this.cur.x[1] <= 0;
+    if (!onGround) this.rotor += dt * (20 + 15 * this.thrust);
 
     this.resize();
     const { ctx, canvas } = this;

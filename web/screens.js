@@ -60,10 +60,12 @@ export const SCREENS = {
     out.body(
       para("Your task: land the quadrotor gently on the landing pad in the middle of the ground."),
       para("You can use a gamepad (easier) or the arrow keys. The next screens show how it flies."),
-      para(f.isExpert()
-        ? "Expert demonstration: you fly every trial on your own, without assistance. Your flights are recorded as demonstrations."
-        : "In some trials a computer assistant shares the control with you; the screen before each trial says how."),
     );
+    if (f.isExpert()) {
+      out.body(para("Expert demonstration: you fly every trial on your own, without assistance. Your flights are recorded as demonstrations."));
+    } else if ((f.hello?.order || []).some((c) => c !== "manual")) {
+      out.body(para("In some trials the computer takes part in the control; the screen before each trial says how."));
+    }
     out.action("Continue", ...continueHint(f, "to continue"));
   },
 
@@ -99,9 +101,9 @@ export const SCREENS = {
       el("li", {}, `With nothing pressed it hovers. Hold ${k.down} to descend: it keeps falling until you press ${k.up}.`),
       el("li", {}, `Land on the striped pad (${rule.padWidth} wide) slower than ${rule.fast} (best under ${rule.soft}) `,
         `and within ${rule.tilt} of level, or it crashes.`),
-      el("li", {}, `A trial lasts ${t.trial_seconds.toFixed(1)} s.`, f.practiceTotal() > 0
-        ? ` The first ${f.practiceTotal()} are practice: not scored, so try things out.`
-        : ""),
+      el("li", {}, `A trial lasts ${t.trial_seconds.toFixed(1)} s.`, {
+        0: "", 1: " The first is practice: not scored, so try things out.",
+      }[f.practiceTotal()] ?? ` The first ${f.practiceTotal()} are practice: not scored, so try things out.`),
     ));
     out.body(...keyboardNote(f));
     out.action("Continue", ...continueHint(f, "to continue"));

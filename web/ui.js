@@ -367,7 +367,7 @@ export class Flow {
   progressSentence() {
     const p = this.hello.progress;
     const n = this.practiceTotal();
-    if (n > 0 && p.done <= n) return `You have completed ${p.done} of ${n} practice trials. You continue with the next one.`;
+    if (n > 0 && p.done < n) return `You have completed ${p.done} of ${n} practice trials. You continue with the next one.`;
     const scored = p.done - n;
     return `You have completed ${n > 0 ? "the practice and " : ""}${scored} of ${this.scoredTotal()} trials. You continue with the next one.`;
   }

@@ -35,6 +35,8 @@ class LiveServer:
         from server.cli import uvicorn_config
         from server.settings import Settings
 
+        self.data_dir = data_dir
+        self.admin_token = ADMIN_TOKEN
         self.port = free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         # Few expert demos keep the first start (expert fit) short; studies made by the

@@ -11,40 +11,9 @@ import math
 import re
 
 import pytest
+from web_flow import completed_trial, continue_after_feedback, open_and_pass_press_step, run_until_feedback
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
-
-def open_and_pass_press_step(probe, url: str, device: str) -> None:
-    """Welcome -> (Enter) -> 'press any button' -> pad button or key -> instructions ->
-    (Enter) -> the first trial's card."""
-    page = probe.page
-    page.goto(url)
-    probe.wait_screen("welcome")
-    page.keyboard.press("Enter")
-    probe.wait_screen("press")
-    if device == "gamepad":
-        page.evaluate("window.__padConnect()")
-        probe.press_pad_button(0)
-    else:
-        page.keyboard.press("k")
-    probe.wait_screen("instructions")
-    page.keyboard.press("Enter")
-    probe.wait_screen("ready")
-
-
-def continue_after_feedback(probe) -> None:
-    """Enter on the feedback screen, once its short guard against stray presses is over."""
-    probe.page.wait_for_selector("#panel-action:not([disabled])", state="visible", timeout=5000)
-    probe.page.keyboard.press("Enter")
-
-
-def run_until_feedback(probe, timeout: float = 20.0) -> None:
-    probe.wait_screen("running", timeout=10)
-    probe.wait_screen("feedback", timeout=timeout)
-
-
-def completed_trial(srv, study_id: int, participant_id: int, index: int) -> dict:
-    return srv.wait_trial_status(study_id, participant_id, index, {"completed"})
 
 
 def test_gamepad_trial_stick_right_and_up_is_stored(live_server, probe):
