@@ -6,17 +6,25 @@
 // MDA trial shows its two modes as the paper defines them: the input is accepted, or it is
 // blocked and the shared input is zero - never "automation", which applies nothing there.
 
-const response = await fetch(new URL("./authority.json", import.meta.url));
-if (!response.ok) {
-  throw new Error(`the authority table /static/authority.json could not be loaded (HTTP ${response.status}); reload the page`);
+async function load() {
+  try {
+    const response = await fetch(new URL("./authority.json", import.meta.url));
+    if (!response.ok) throw new Error(`HTTP ${response.status}`);
+    return [Object.freeze(await response.json()), null];
+  } catch (err) {
+    return [null, `the authority table /static/authority.json could not be loaded (${err.message}); reload the page`];
+  }
 }
-export const TABLE = Object.freeze(await response.json());
+
+/** The table, or null with `loadError` saying why (the page shows it; an indicator call throws it). */
+export const [TABLE, loadError] = await load();
 
 const lerp = (a, b, t) => a + (b - a) * t;
 const rgb = (c) => `rgb(${c[0]}, ${c[1]}, ${c[2]})`;
 
 /** The table's entry for a condition; an unknown condition is an error naming the known ones. */
 export function conditionEntry(condition) {
+  if (!TABLE) throw new Error(loadError);
   const entry = TABLE.conditions[condition];
   if (!entry) {
     throw new Error(`no authority indicator is defined for condition "${condition}"; ` +

@@ -1,5 +1,6 @@
 // Wiring: input manager + renderer + flow + transport, one animation-frame loop.
 
+import { loadError } from "./authority.js";
 import { InputManager } from "./input.js";
 import { Renderer } from "./renderer.js";
 import { Transport, participantSocketUrl } from "./transport.js";
@@ -18,6 +19,8 @@ function start() {
     console.error(err);
     return;
   }
+
+  if (loadError) console.error(loadError); // and in the status line (Flow.status)
 
   let flow = null;
   const input = new InputManager(window, {

@@ -25,7 +25,7 @@ export class Renderer {
     this.cur = null;
     this.tickMs = 1000 / 30;
     this.trail = [];
-    this.padHalfWidth = 64;
+    this.padHalfWidth = 64; // px; the study's from hello.task
     this.lastFrame = null;
     this.rotor = 0; // propeller animation phase
     this.thrust = 0;
@@ -50,7 +50,6 @@ export class Renderer {
   setTrial(trial) {
     const x0 = Array.isArray(trial.x0) ? trial.x0.map(Number) : [0, 600, 0, 0, 0, 0];
     if (Number.isFinite(trial.dt) && trial.dt > 0) this.tickMs = trial.dt * 1000;
-    if (Number.isFinite(trial.pad_half_width)) this.padHalfWidth = trial.pad_half_width;
     this.prev = null;
     this.cur = { x: x0, at: performance.now() };
     this.trail = [];

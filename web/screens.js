@@ -8,7 +8,7 @@ import { conditionEntry } from "./authority.js";
 import { keyNames } from "./demo.js";
 import { landingRule, outcome, scoreLine } from "./feedback.js";
 
-export function el(tag, attrs = {}, ...children) {
+function el(tag, attrs = {}, ...children) {
   const node = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, v);
   for (const c of children) node.append(c);

@@ -11,7 +11,7 @@
 // and `trial`, where the participant is, and the page simply follows. What each screen says
 // is in screens.js; the authority indicator's colours and words in authority.js.
 
-import { indicator } from "./authority.js";
+import { indicator, loadError } from "./authority.js";
 import { inputMapping } from "./controls.js";
 import { Demo } from "./demo.js";
 import { StickCalibration } from "./input.js";
@@ -85,6 +85,7 @@ export class Flow {
     this.refusal = null;
 
     this.$ = (id) => doc.getElementById(id);
+    this.status("");
     this.$("panel-action").addEventListener("click", (e) => {
       // Keyboard activation is handled by the global Enter/Space handler (detail === 0).
       if (e.detail > 0) this.advance();
@@ -188,6 +189,7 @@ export class Flow {
     this.hello = msg;
     this.task = msg.task;
     this.controls = inputMapping({ invertX: Boolean(msg.task.invert_x) });
+    if (Number.isFinite(msg.task.pad_half_width)) this.renderer.padHalfWidth = msg.task.pad_half_width;
     this.trial = null;
     this.doneReceived = false;
     // Whether J_ratio / the outcome are shown after a trial are study settings (hello.study).
@@ -294,7 +296,8 @@ export class Flow {
   }
 
   status(text) {
-    this.$("status").textContent = text;
+    // A page that could not load its authority table says so until it is reloaded.
+    this.$("status").textContent = [loadError, text].filter(Boolean).join(" · ");
   }
 
   // ---- per-frame -------------------------------------------------------------------------

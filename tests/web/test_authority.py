@@ -13,8 +13,8 @@ import json
 import re
 
 import pytest
-from web_flow import (completed_trial, next_trial, open_and_pass_press_step, policy, record_indicator, shot,
-                      shown_for, start_autopilot)
+from web_flow import (completed_trial, module_page, next_trial, open_and_pass_press_step, policy, record_indicator,
+                      shot, shown_for, start_autopilot)
 
 from server.monitor_frames import theta_rgb
 from tests.support import ROOT
@@ -145,9 +145,7 @@ def dashboard_agrees(dash, participant_id: int) -> None:
 def test_monitor_colours_are_the_pages(live_server, probe):
     """The 3D monitor's theta colours (server.monitor_frames) equal the page's hybrid indicator."""
     page = probe.page
-    page.goto(live_server.base + "/p/no-such-token")  # any page of the app: the module is static
-    probe.wait_screen("refused", timeout=10)
-    probe.problems.clear()  # the refusal's warning is expected here
+    module_page(probe, live_server)
     thetas = [0, 0.1, 0.25, 0.5, 0.6, 0.75, 1]
     page_colours = page.evaluate("""async (ts) => {
         const m = await import('/static/authority.js');
@@ -155,3 +153,14 @@ def test_monitor_colours_are_the_pages(live_server, probe):
     }""", thetas)
     assert page_colours == ["rgb({}, {}, {})".format(*theta_rgb(t)) for t in thetas]
     assert page_colours == [expected("hybrid", t)[1] for t in thetas]
+
+
+def test_a_missing_table_is_reported_on_the_page(live_server, probe):
+    """The page cannot show an honest indicator without the table: it says so, and how to fix it."""
+    page = probe.page
+    page.route("**/static/authority.json", lambda route: route.fulfill(status=404, body="gone"))
+    page.goto(live_server.base + "/p/no-such-token")
+    page.wait_for_function("document.getElementById('status').textContent.includes('authority table')")
+    assert "could not be loaded (HTTP 404); reload the page" in page.inner_text("#status")
+    assert any("authority table" in p for p in probe.problems)
+    probe.problems.clear()  # the logged error (and the browser's 404 line) are the point here

@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 import pytest
-from web_flow import completed_trial, open_and_pass_press_step, run_until_feedback
+from web_flow import completed_trial, module_page, open_and_pass_press_step, run_until_feedback
 
 from core.pilots import KeyRamp, stick_to_u
 from core.plant import PlanarQuadrotor
@@ -97,12 +97,8 @@ def test_free_fall_of_the_torque_matches_the_plant_from_rest(live_server, probe)
 def test_page_ramp_and_mapping_equal_the_pilots_reproduction(live_server, probe):
     """web/input.js's InputManager fed key events at frame times, then web/controls.js, against
     core.pilots.KeyRamp + stick_to_u on the same timeline (the naive pilot's keyboard)."""
-    srv = live_server
-    study = srv.new_study("controls-ramp", conditions=["manual"], trials_per_block=1, T=30, countdown=0.0)
-    part = srv.enroll(study["id"])
     page = probe.page
-    page.goto(part["url"])
-    probe.wait_screen("welcome")
+    module_page(probe, live_server)
     frame = 1000 / 60
     # (frame index, key, down): right held 2 frames, released, left held 9, right while left held, ...
     events = [(3, "ArrowRight", True), (5, "ArrowRight", False), (8, "ArrowLeft", True), (12, "ArrowUp", True),

@@ -13,7 +13,8 @@ from __future__ import annotations
 import math
 
 import pytest
-from web_flow import completed_trial, expert_gain, open_and_pass_press_step, policy, shot, start_autopilot
+from web_flow import (completed_trial, expert_gain, module_page, open_and_pass_press_step, policy, shot,
+                      start_autopilot)
 
 from core.plant import PlantParams
 
@@ -123,9 +124,7 @@ def test_feedback_words_for_every_outcome(live_server, probe):
     """web/feedback.js on the plant's thresholds: each outcome's words, units and numbers
     (including the tilt shown for a crash, and the time limit)."""
     page = probe.page
-    page.goto(live_server.base + "/p/no-such-token")
-    probe.wait_screen("refused", timeout=10)
-    probe.problems.clear()
+    module_page(probe, live_server)
     task = {"px_per_m": PX_PER_M, "pad_half_width": P.pad_half_width, "soft_landing_speed": P.soft_landing_speed,
             "max_landing_speed": P.max_landing_speed, "max_landing_tilt": P.max_landing_tilt, "trial_seconds": 9.9}
     cases = [

@@ -47,6 +47,14 @@ def completed_trial(srv, study_id: int, participant_id: int, index: int) -> dict
     return srv.wait_trial_status(study_id, participant_id, index, {"completed"})
 
 
+def module_page(probe, srv) -> None:
+    """A page of the app to import the page's modules in (`await import('/static/...')`): the
+    unknown-link page, which connects nowhere; its expected refusal warning is cleared."""
+    probe.page.goto(f"{srv.base}/p/no-such-token")
+    probe.wait_screen("refused", timeout=10)
+    probe.problems[:] = [p for p in probe.problems if "unknown_participant" not in p]
+
+
 def next_trial(probe) -> None:
     """From a feedback screen to the next trial's card."""
     continue_after_feedback(probe)
