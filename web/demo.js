@@ -32,7 +32,8 @@ function captionsFor(k, task) {
   const fast = (task.max_landing_speed / task.px_per_m).toFixed(0);
   return [
     [0, "No key pressed: it hovers in place."],
-    [1.2, `Tap ${k.leanRight}: it starts to lean right and keeps turning. Tap ${k.leanLeft} to stop the turning. Leaning right, it speeds up to the right.`],
+    [1.2, `Tap ${k.leanRight}: it starts to lean right, and keeps turning.`],
+    [1.55, `Tap ${k.leanLeft} to stop the turning. Leaning right, it speeds up to the right.`],
     [2.4, `Tap ${k.leanLeft}, then ${k.leanRight}, to level out. Level, it keeps drifting.`],
     [3.35, "To stop, lean the other way for a moment, then level out."],
     [5.4, `Hold ${k.down} to descend. It keeps falling at the same speed.`],
