@@ -1,5 +1,6 @@
 // Wiring: input manager + renderer + flow + transport, one animation-frame loop.
 
+import { loadError } from "./authority.js";
 import { InputManager } from "./input.js";
 import { Renderer } from "./renderer.js";
 import { Transport, participantSocketUrl } from "./transport.js";
@@ -18,6 +19,8 @@ function start() {
     console.error(err);
     return;
   }
+
+  if (loadError) console.error(loadError); // and in the status line (Flow.status)
 
   let flow = null;
   const input = new InputManager(window, {
@@ -91,7 +94,8 @@ function start() {
     const polled = input.poll(now);
     flow.frame(now, polled);
     if (flow.wantsInput() && now - lastSend >= MIN_SEND_MS) {
-      if (transport.send({ type: "input", u: polled.u })) lastSend = now;
+      // The stick becomes (u_x, u_y) in one place: the study's mapping (controls.js).
+      if (transport.send({ type: "input", u: flow.inputFor(polled.stick) })) lastSend = now;
     }
     renderer.draw(now);
     requestAnimationFrame(loop);

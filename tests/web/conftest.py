@@ -35,6 +35,8 @@ class LiveServer:
         from server.cli import uvicorn_config
         from server.settings import Settings
 
+        self.data_dir = data_dir
+        self.admin_token = ADMIN_TOKEN
         self.port = free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         # Few expert demos keep the first start (expert fit) short; studies made by the
@@ -66,6 +68,7 @@ class LiveServer:
 
     # -- experimenter REST helpers -------------------------------------------------------------
     def new_study(self, name: str, **protocol) -> dict:
+        protocol.setdefault("practice_trials", 0)  # the tests bring their own short protocols
         r = self.api.post("/api/studies", json={"name": name, "protocol": protocol})
         assert r.status_code in (200, 201), r.text
         return r.json()
