@@ -180,7 +180,12 @@ class HybridParams:
     prior_weight : float
         Ridge weight toward the expert gain (``estimator="robust"``).
     lag : int
-        Reaction lag in steps (``estimator="robust"``).
+        Reaction lag in steps the estimator assumes (``estimator="robust"``): ``u_h(k)`` is
+        explained by ``x(k - lag)``. Default 0: the loss predicts a person who answers the
+        current state, so the estimate that predicts the closed loop best is the *effective*
+        gain on the current state, ``K x(k - d) ~ (K Phi^-d) x(k)``, which folds the person's
+        delay d into the gain. With lag > 0 the estimate is the gain on the delayed state but
+        the prediction has no delay: measured worse (tests/core/test_skill_delay.py).
     skip_saturated : bool
         Skip saturated human samples (``estimator="robust"``).
     min_dwell : float
@@ -198,7 +203,7 @@ class HybridParams:
     sigma: float = 0.9
     tau: float = 2.0
     prior_weight: float = 2.0
-    lag: int = 3
+    lag: int = 0
     skip_saturated: bool = True
     min_dwell: float = 0.5
     hysteresis: float = 0.05

@@ -50,7 +50,8 @@ def row(summaries):
 ARBITERS = {
     "manual": lambda: Manual(PLANT),
     "hybrid default": lambda: HybridSharedController(PLANT, EXPERT),
-    "hybrid quadratic": lambda: HybridSharedController(PLANT, EXPERT, loss="quadratic"),
+    # the previous default: loss (16) and an estimator lag of 3 steps
+    "hybrid quadratic": lambda: HybridSharedController(PLANT, EXPERT, loss="quadratic", lag=3),
     "hybrid paper": lambda: HybridSharedController(PLANT, EXPERT, preset="paper"),
 }
 

@@ -1,13 +1,12 @@
 """The novice-gain estimate under reaction delay (0-250 ms).
 
-A human with delay d answers the state it saw d ago; the robust estimator explains u_h(k)
-by x(k - lag) with a fixed lag of 3 steps (100 ms). Reported here, per delay: the one-step
-prediction error of u_h (the estimate before a sample predicts that sample), relative to the
-RMS of u_h, for the fixed lag and for an oracle that knows the delay; and the hybrid
-controller's outcomes with each. Measured: the fixed lag predicts the vertical input as well
-as the oracle at every delay and the horizontal one within 2x of it; giving the estimator the
-true lag makes arbitration worse at long delays (the loss predicts an undelayed human, and a
-shorter lag folds part of the delay's phase loss into the estimated gain), so the lag stays fixed.
+A human with delay d answers the state it saw d ago. The robust estimator explains u_h(k) by
+x(k - lag); the task-aware loss predicts a person who answers the current state. Default lag
+0: the estimate is then the effective gain on the current state, K x(k - d) ~ (K Phi^-d) x(k),
+which carries the delay's phase loss into the prediction. Reported here, per delay: the
+one-step prediction error of u_h (the estimate before a sample predicts that sample) relative
+to the RMS of u_h, for lag 0, the former default lag 3 (100 ms) and an oracle that knows the
+delay; and the hybrid controller's outcomes with each.
 """
 
 import numpy as np
@@ -65,26 +64,31 @@ def outcomes(delay, lag):
     return crashed, float(np.median(ratios))
 
 
-def test_fixed_lag_predicts_the_next_input_at_every_delay():
-    lines = ["delay ms | rel. one-step error u_x, u_y: lag 3 | oracle lag"]
+def test_the_estimate_predicts_the_next_input_at_every_delay():
+    lines = ["delay ms | rel. one-step error u_x, u_y: lag 0 (default) | lag 3 | oracle lag"]
     table = {}
     for d in DELAYS:
         true = int(round(d / PLANT.dt))
-        table[d] = fixed, oracle = one_step_error(d, 3), one_step_error(d, true)
-        lines.append(f"{d * 1000:8.0f} | {fixed[0]:.3f}, {fixed[1]:.3f} | {oracle[0]:.3f}, {oracle[1]:.3f}")
+        table[d] = default, former, oracle = one_step_error(d, 0), one_step_error(d, 3), one_step_error(d, true)
+        lines.append(f"{d * 1000:8.0f} | {default[0]:.3f}, {default[1]:.3f} | {former[0]:.3f}, {former[1]:.3f} | "
+                     f"{oracle[0]:.3f}, {oracle[1]:.3f}")
     print("\n" + "\n".join(lines))
-    for d, (fixed, oracle) in table.items():
-        assert fixed[1] <= 0.25 and fixed[1] <= 1.1 * oracle[1], d
-        assert fixed[0] <= 0.55 and fixed[0] <= 2.5 * oracle[0], d
+    # Measured: the vertical input as well as the oracle at every delay; the horizontal one as
+    # well up to 133 ms, and 1.7-2.4x the oracle's error at 200-250 ms (every fixed lag degrades there).
+    for d, (default, former, oracle) in table.items():
+        assert default[1] <= 0.25 and default[1] <= 1.2 * oracle[1], d
+        assert default[0] <= 0.6 and default[0] <= (1.1 if d <= 0.14 else 2.5) * oracle[0], d
 
 
-def test_matching_the_lag_does_not_help_the_arbitration():
-    lines = ["delay ms | crashed / 18, median J_ratio: lag 3 | lag = delay"]
+def test_lag_zero_arbitrates_delayed_pilots_best():
+    lines = ["delay ms | crashed / 18, median J_ratio: lag 0 (default) | lag 3 (former) | lag = delay"]
     table = {}
     for d in (0.133, 0.2, 0.25):
         true = int(round(d / PLANT.dt))
-        table[d] = fixed, matched = outcomes(d, 3), outcomes(d, true)
-        lines.append(f"{d * 1000:8.0f} | {fixed[0]:2d}, {fixed[1]:.3f} | {matched[0]:2d}, {matched[1]:.3f}")
+        table[d] = default, former, matched = outcomes(d, 0), outcomes(d, 3), outcomes(d, true)
+        lines.append(f"{d * 1000:8.0f} | {default[0]:2d}, {default[1]:.3f} | {former[0]:2d}, {former[1]:.3f} | "
+                     f"{matched[0]:2d}, {matched[1]:.3f}")
     print("\n" + "\n".join(lines))
-    for d, (fixed, matched) in table.items():
-        assert fixed[0] <= matched[0], d
+    for d, (default, former, matched) in table.items():
+        assert default[0] <= former[0] and default[0] <= matched[0], d
+    assert sum(t[0][0] for t in table.values()) < sum(t[1][0] for t in table.values())

@@ -44,5 +44,5 @@ def test_batched_trials_equal_trials_played_alone(tmp_path, kind):
             assert len(ticks) == run.k
             np.testing.assert_allclose([t["x_next"] for t in ticks], np.array(run.xs[1:]), rtol=1e-9, atol=1e-9)
             checked += 1
-    assert checked == res.trials == 5 * 6
+    assert checked == res.trials == 5 * (6 + protocol.practice_trials)
     store.close()
