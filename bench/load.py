@@ -249,7 +249,7 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
     return {"kind": kind, "k": k, "held": held, "p99_ms": None if p99 is None else p99 * 1e3,
             "between_p99_ms": 1e3 * between["p99"] if "p99" in between else None,
             "dropped": sum(s.get("gaps", 0) for s in sessions), "failed": sum(not s["ok"] for s in sessions),
-            "cpu": (c1 - c0) / (t1 - t0), "client_cpu": (k1 - k0) / (t1 - t0)}
+            "cpu": (c1 - c0) / (t1 - t0), "client_cpu": (k1 - k0) / (t1 - t0), "data": tmp}
 
 
 def run_platform(port: int, data: str, scheduler: str) -> None:

@@ -411,7 +411,8 @@ class ParticipantSession:
 
     def _flush_ticks(self) -> None:
         if self._ticks:
-            self.rt.writer.ticks(self.trial_row["id"], self._ticks_k0, len(self._ticks), b"".join(self._ticks))
+            self.rt.writer.ticks(self.trial_row["id"], self.p["id"], self._ticks_k0, len(self._ticks),
+                                 b"".join(self._ticks))
             self._ticks = []
 
     async def _finish(self) -> None:

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from core.plant import PlantParams
 
+from .store import TICK_BLOCK
+
 #: Version of the participant WebSocket protocol (docs/protocol.md).
 PROTOCOL_VERSION = 1
 ADMIN_TOKEN_ENV = "HSC_ADMIN_TOKEN"
@@ -45,7 +47,7 @@ class Settings:
     send_queue_states: int = 8  # state frames buffered per client before the oldest drop
     # Storage.
     flush_interval: float = 0.25  # s between the writer's commits
-    tick_block: int = 8  # ticks a session gathers into one stored block (8 = 0.26 s at 30 Hz)
+    tick_block: int = TICK_BLOCK  # ticks a session gathers into one stored block (5 = 0.17 s at 30 Hz)
     # HTTP.
     cors_origins: tuple[str, ...] = ()  # closed by default
     # viser 3D monitor (docs/monitor.md): its own port and thread; `hsc serve` turns it on.

@@ -3,6 +3,10 @@
 Ticks are stored in blocks: one row of ``tick_blocks`` holds consecutive ticks of one trial
 as a float64 array (columns ``TICK_COLUMNS`` without trial_id), so a 30 Hz session costs the
 database one row every few ticks; :meth:`Store.iter_ticks` gives them back one dict per tick.
+The blocks are a rowid table written in arrival order, so its pages fill up completely (a
+5-tick block is 960 bytes: four to a 4 KiB page), and a block is stored only under a trial
+that exists, belongs to the block's participant and is still created or running (a trigger).
+Databases of earlier layouts are migrated on open (``server.store_migrate``).
 Thread-safe: every thread gets its own connection. The tick path never calls this module
 directly; it goes through :class:`server.writer.TickWriter`, which batches writes in a thread.
 Rows come back as plain dicts (JSON columns decoded).
@@ -43,8 +47,9 @@ CREATE TABLE IF NOT EXISTS trials (
     UNIQUE (participant_id, idx, attempt));
 CREATE INDEX IF NOT EXISTS trials_by_study ON trials (study_id, participant_id, idx);
 CREATE TABLE IF NOT EXISTS tick_blocks (
-    trial_id INTEGER NOT NULL, k0 INTEGER NOT NULL, k1 INTEGER NOT NULL, n INTEGER NOT NULL,
-    data BLOB NOT NULL, PRIMARY KEY (trial_id, k0)) WITHOUT ROWID;
+    id INTEGER PRIMARY KEY, trial_id INTEGER NOT NULL, participant_id INTEGER NOT NULL,
+    k0 INTEGER NOT NULL, n INTEGER NOT NULL, data BLOB NOT NULL);
+CREATE UNIQUE INDEX IF NOT EXISTS tick_blocks_by_trial ON tick_blocks (trial_id, k0);
 CREATE TABLE IF NOT EXISTS events (
     id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL, trial_id INTEGER,
     t_wall REAL NOT NULL, kind TEXT NOT NULL, data TEXT);
@@ -53,6 +58,16 @@ CREATE TABLE IF NOT EXISTS expert_models (
     id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id), version INTEGER NOT NULL,
     model TEXT NOT NULL, created_at REAL NOT NULL, UNIQUE (study_id, version));
 """
+#: Created after the migrations (which copy the ticks of finished trials). A block whose trial
+#: does not exist, belongs to another participant, or has ended is not stored (RAISE(IGNORE):
+#: the statement goes on, and the writer counts the blocks refused).
+TRIGGERS = """
+CREATE TRIGGER IF NOT EXISTS tick_blocks_own_trial BEFORE INSERT ON tick_blocks
+WHEN NOT EXISTS (SELECT 1 FROM trials WHERE id = NEW.trial_id AND participant_id = NEW.participant_id
+                 AND status IN ('created', 'running'))
+BEGIN SELECT RAISE(IGNORE); END;
+"""
+SCHEMA_VERSION = 2  # PRAGMA user_version: 2 = rowid tick blocks with their participant
 
 TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", "x5",
                 "xn0", "xn1", "xn2", "xn3", "xn4", "xn5", "uh0", "uh1", "ua0", "ua1",
@@ -61,7 +76,11 @@ TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", 
 #: without trial_id, as float64 little-endian, row-major (``TICK_WIDTH`` values per tick).
 TICK_WIDTH = len(TICK_COLUMNS) - 1
 TICK_DTYPE = "<f8"  # on every machine
-INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, k0, k1, n, data) VALUES (?, ?, ?, ?, ?)"
+#: Ticks per stored block by default: a 5-tick block (960 bytes) takes a quarter of a 4 KiB
+#: page, so the pages of a table written in arrival order hold the data with ~7 % to spare
+#: (8-tick blocks, 1.5 KB, fit only two to a page: 33 %).
+TICK_BLOCK = 5
+INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, participant_id, k0, n, data) VALUES (?, ?, ?, ?, ?)"
 
 
 def tick_table(batch, t, lateness, stale) -> np.ndarray:
@@ -112,23 +131,9 @@ class Store:
         self._local = threading.local()
         self._all: list[sqlite3.Connection] = []
         self._lock = threading.Lock()
-        self.conn().executescript(SCHEMA)
-        self._migrate()
+        from .store_migrate import migrate  # the layouts of earlier releases live there
 
-    def _migrate(self) -> None:
-        """Changes since the first release, applied to databases created before them."""
-        c = self.conn()
-        cols = {r[1] for r in c.execute("PRAGMA table_info(participants)")}
-        for col, decl in (("withdrawn_at", "REAL"), ("withdrawn_reason", "TEXT")):
-            if col not in cols:
-                c.execute(f"ALTER TABLE participants ADD COLUMN {col} {decl}")
-        if c.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'ticks'").fetchone():
-            # One row per tick (first release) -> blocks of ticks: copied, then the old table dropped.
-            with self.tx(immediate=True) as tx:
-                cur = tx.execute(f"SELECT {', '.join(TICK_COLUMNS)} FROM ticks ORDER BY trial_id, k")
-                while rows := cur.fetchmany(10_000):
-                    self.insert_ticks(rows, conn=tx)
-                tx.execute("DROP TABLE ticks")
+        migrate(self, SCHEMA, TRIGGERS, SCHEMA_VERSION)
 
     # -- connections -------------------------------------------------------------------
     def conn(self) -> sqlite3.Connection:
@@ -382,7 +387,11 @@ class Store:
     # -- ticks and events ----------------------------------------------------------------
     def insert_ticks(self, rows: list[tuple], conn: sqlite3.Connection | None = None) -> None:
         """Store tick rows (tuples in ``TICK_COLUMNS`` order, a trial's ticks in k order):
-        each run of consecutive rows of one trial becomes one block."""
+        each run of consecutive rows of one trial becomes one block, under the trial's own
+        participant. Raises ValueError (nothing of the call stored when it runs in the
+        caller's transaction) if a trial does not exist or has already ended."""
+        c = conn or self.conn()
+        owners = self._owners(c, {r[0] for r in rows})
         blocks, start = [], 0
         for i in range(1, len(rows) + 1):
             if i == len(rows) or rows[i][0] != rows[start][0] or rows[i][1] != rows[i - 1][1] + 1:
@@ -390,18 +399,40 @@ class Store:
                 if any(len(r) != len(TICK_COLUMNS) for r in run):
                     raise ValueError(f"tick rows must have {len(TICK_COLUMNS)} values ({', '.join(TICK_COLUMNS)})")
                 data = np.array([r[1:] for r in run], dtype=TICK_DTYPE).tobytes()
-                blocks.append((run[0][0], run[0][1], len(run), data))
+                blocks.append((run[0][0], owners.get(run[0][0], 0), run[0][1], len(run), data))
                 start = i
-        self.insert_tick_bytes(blocks, conn=conn)
+        refused = self.insert_tick_bytes(blocks, conn=c)
+        if refused:
+            raise ValueError(f"{refused} block(s) of ticks refused: ticks are stored only under an existing trial "
+                             f"that is created or running (trials {sorted(owners)} of {sorted({r[0] for r in rows})} "
+                             "exist); create the trial and mark it running first")
 
-    def insert_tick_bytes(self, blocks: list[tuple[int, int, int, bytes]],
-                          conn: sqlite3.Connection | None = None) -> None:
-        """Store encoded blocks ``(trial_id, k0, n, data)``: ticks k0 .. k0 + n - 1 of the trial,
-        ``data`` as :func:`tick_table` rows (``8 * TICK_WIDTH`` bytes per tick)."""
-        for trial_id, k0, n, data in blocks:
+    @staticmethod
+    def _owners(c: sqlite3.Connection, trial_ids: set[int]) -> dict[int, int]:
+        """trial id -> participant id, for those of ``trial_ids`` that exist."""
+        ids = sorted(trial_ids)
+        out: dict[int, int] = {}
+        for i in range(0, len(ids), 500):
+            part = ids[i:i + 500]
+            out.update(c.execute(f"SELECT id, participant_id FROM trials WHERE id IN ({', '.join('?' * len(part))})",
+                                 part).fetchall())
+        return out
+
+    def insert_tick_bytes(self, blocks: list[tuple[int, int, int, int, bytes]],
+                          conn: sqlite3.Connection | None = None) -> int:
+        """Store encoded blocks ``(trial_id, participant_id, k0, n, data)``: ticks k0 .. k0 + n - 1
+        of the trial, ``data`` as :func:`tick_table` rows (``8 * TICK_WIDTH`` bytes per tick).
+
+        Returns how many blocks were refused (see ``TRIGGERS``: the trial does not exist, is not
+        the participant's, or has ended); the others are stored.
+        """
+        for _, _, _, n, data in blocks:
             if len(data) != 8 * TICK_WIDTH * n:
                 raise ValueError(f"a block of {n} ticks must hold {8 * TICK_WIDTH * n} bytes, found {len(data)}")
-        (conn or self.conn()).executemany(INSERT_BLOCK, [(tid, k0, k0 + n - 1, n, data) for tid, k0, n, data in blocks])
+        if not blocks:
+            return 0
+        cur = (conn or self.conn()).executemany(INSERT_BLOCK, blocks)
+        return len(blocks) - cur.rowcount
 
     def count_ticks(self, trial_id: int) -> int:
         return self.conn().execute("SELECT COALESCE(SUM(n), 0) FROM tick_blocks WHERE trial_id = ?",

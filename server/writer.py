@@ -32,6 +32,7 @@ class TickWriter:
         self._thread: threading.Thread | None = None
         self.rows_written = 0
         self.commits = 0
+        self.refused_blocks = 0  # tick blocks the store refused (no such trial, another's, ended)
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="hsc-writer", daemon=True)
@@ -45,9 +46,9 @@ class TickWriter:
             self._thread.join(timeout=10)
 
     # -- producers (event-loop thread) -------------------------------------------------------
-    def ticks(self, trial_id: int, k0: int, n: int, data: bytes) -> None:
-        """A block: ticks k0 .. k0 + n - 1 of one trial, as ``store.tick_table`` rows."""
-        self._q.put((_TICK, (trial_id, k0, n, data)))
+    def ticks(self, trial_id: int, participant_id: int, k0: int, n: int, data: bytes) -> None:
+        """A block: ticks k0 .. k0 + n - 1 of the participant's trial, as ``store.tick_table`` rows."""
+        self._q.put((_TICK, (trial_id, participant_id, k0, n, data)))
 
     def event(self, row: tuple) -> None:
         self._q.put((_EVENT, row))
@@ -136,8 +137,12 @@ class TickWriter:
 
     def _write(self, conn, ticks: list, events: list) -> None:
         if ticks:
-            self.store.insert_tick_bytes(ticks, conn=conn)
-            self.rows_written += sum(b[2] for b in ticks)
+            refused = self.store.insert_tick_bytes(ticks, conn=conn)
+            if refused:
+                self.refused_blocks += refused
+                log.error("%d tick block(s) refused: their trial does not exist, is another participant's, "
+                          "or has ended (trials %s)", refused, sorted({b[0] for b in ticks}))
+            self.rows_written += sum(b[3] for b in ticks)
         if events:
             self.store.insert_events(events, conn=conn)
 

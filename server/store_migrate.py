@@ -1,0 +1,108 @@
+"""Databases written by earlier releases, brought to the current schema when a store opens.
+
+Each step is idempotent and atomic (one transaction, or one statement), so a crash in the
+middle of a migration leaves a database the next open migrates again:
+
+1. ``participants`` without the withdrawal columns: columns added.
+2. ``ticks`` (first release, one row per tick) and ``tick_blocks`` without ``participant_id``
+   (blocks of 8 ticks in a WITHOUT ROWID table, whose 1.5 KB rows spilled to overflow pages:
+   ~3x the data in pages): copied into the current ``tick_blocks`` in blocks of
+   ``TICK_BLOCK`` ticks, each under its trial's participant; then the old table is dropped.
+
+The trigger that refuses blocks of ended trials is created after the copies (``TRIGGERS``),
+and ``PRAGMA user_version`` is set to the schema version.
+"""
+
+from __future__ import annotations
+
+import logging
+import sqlite3
+
+import numpy as np
+
+from .store import INSERT_BLOCK, TICK_BLOCK, TICK_COLUMNS, TICK_DTYPE, TICK_WIDTH
+
+log = logging.getLogger("hsc.store")
+LEGACY_BLOCKS = "tick_blocks_v1"
+
+
+def _has_table(c: sqlite3.Connection, name: str) -> bool:
+    return c.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?", (name,)).fetchone() is not None
+
+
+def _columns(c: sqlite3.Connection, table: str) -> set[str]:
+    return {r[1] for r in c.execute(f"PRAGMA table_info({table})")}
+
+
+def migrate(store, schema: str, triggers: str, version: int) -> None:
+    """Bring ``store``'s database to ``schema`` + ``triggers`` (see the module docstring)."""
+    c = store.conn()
+    if _has_table(c, "tick_blocks") and "participant_id" not in _columns(c, "tick_blocks"):
+        c.execute(f"ALTER TABLE tick_blocks RENAME TO {LEGACY_BLOCKS}")  # out of the new table's way
+    c.executescript(schema)
+    if _has_table(c, "ticks") or _has_table(c, LEGACY_BLOCKS):  # the copies hold ticks of ended trials
+        c.execute("DROP TRIGGER IF EXISTS tick_blocks_own_trial")
+    cols = _columns(c, "participants")
+    for col, decl in (("withdrawn_at", "REAL"), ("withdrawn_reason", "TEXT")):
+        if col not in cols:
+            c.execute(f"ALTER TABLE participants ADD COLUMN {col} {decl}")
+    if _has_table(c, "ticks"):
+        _copy(store, "ticks", _rows_of_tick_table)
+    if _has_table(c, LEGACY_BLOCKS):
+        _copy(store, LEGACY_BLOCKS, _rows_of_legacy_blocks)
+    c.executescript(triggers)
+    if c.execute("PRAGMA user_version").fetchone()[0] != version:
+        c.execute(f"PRAGMA user_version = {int(version)}")
+
+
+def _rows_of_tick_table(c: sqlite3.Connection):
+    """(trial_id, rows (n, TICK_WIDTH) float64) per trial, from the first release's ``ticks``."""
+    cur = c.execute(f"SELECT {', '.join(TICK_COLUMNS)} FROM ticks ORDER BY trial_id, k")
+    yield from _per_trial((r[0], np.array(r[1:], dtype="<f8")[None, :]) for r in cur)
+
+
+def _rows_of_legacy_blocks(c: sqlite3.Connection):
+    cur = c.execute(f"SELECT trial_id, data FROM {LEGACY_BLOCKS} ORDER BY trial_id, k0")
+    yield from _per_trial((tid, np.frombuffer(data, dtype=TICK_DTYPE).reshape(-1, TICK_WIDTH)) for tid, data in cur)
+
+
+def _per_trial(pieces):
+    tid, acc = None, []
+    for t, rows in pieces:
+        if t != tid and acc:
+            yield tid, np.concatenate(acc)
+            acc = []
+        tid = t
+        acc.append(rows)
+    if acc:
+        yield tid, np.concatenate(acc)
+
+
+def reblock(rows: np.ndarray, size: int = TICK_BLOCK) -> list[tuple[int, int, bytes]]:
+    """``(k0, n, data)`` blocks of at most ``size`` consecutive ticks of one trial's ``rows``
+    (k in column 0, ascending); a gap in k starts a new block, a repeated k keeps its first copy."""
+    k = rows[:, 0]
+    keep = np.concatenate(([True], k[1:] > np.maximum.accumulate(k)[:-1])) if len(k) else np.zeros(0, bool)
+    rows, k = rows[keep], k[keep]
+    out = []
+    starts = np.flatnonzero(np.concatenate(([True], np.diff(k) != 1))) if len(k) else []
+    bounds = list(starts) + [len(k)]
+    for a, b in zip(bounds, bounds[1:]):
+        for i in range(a, b, size):
+            j = min(i + size, b)
+            out.append((int(k[i]), int(j - i), np.ascontiguousarray(rows[i:j], dtype=TICK_DTYPE).tobytes()))
+    return out
+
+
+def _copy(store, table: str, source) -> None:
+    """Copy the ticks of ``table`` into ``tick_blocks`` and drop it, in one transaction."""
+    n_ticks = 0
+    with store.tx(immediate=True) as tx:
+        owners = dict(tx.execute("SELECT id, participant_id FROM trials").fetchall())
+        for tid, rows in source(tx):
+            blocks = [(tid, owners.get(tid, 0), k0, n, data) for k0, n, data in reblock(rows)]
+            tx.executemany(INSERT_BLOCK, blocks)
+            n_ticks += sum(b[3] for b in blocks)
+        tx.execute(f"DROP TABLE {table}")
+    log.info("migrated %d ticks from %s to blocks of %d (the file keeps the freed pages: VACUUM returns them)",
+             n_ticks, table, TICK_BLOCK)
