@@ -82,10 +82,13 @@ def build_router() -> APIRouter:
     r = APIRouter(prefix="/api")
     admin = [Depends(require_admin)]
 
-    @r.get("/health", summary="Liveness (no auth)")
+    @r.get("/health", summary="Liveness and the store's state, ok or degraded (no auth)")
     def health(request: Request) -> dict:
         rt = runtime(request)
-        return {"status": "ok", "protocol": PROTOCOL_VERSION, "sessions": len(rt.sessions)}
+        store = rt.health.describe()
+        return {"status": store["state"], "protocol": PROTOCOL_VERSION, "sessions": len(rt.sessions),
+                "store": store}
+
 
     @r.get("/studies", dependencies=admin)
     def list_studies(request: Request) -> list[dict]:
@@ -183,8 +186,10 @@ def build_router() -> APIRouter:
     def stats(request: Request) -> dict:
         rt = runtime(request)
         pacing = getattr(rt.clock, "pacing", None)
+        w = rt.writer
         return {"lateness": rt.lateness.take(), "sessions": len(rt.sessions),
-                "rows_written": rt.writer.rows_written, "commits": rt.writer.commits,
+                "rows_written": w.rows_written, "commits": w.commits, "failed_batches": w.failed_batches,
+                "retained": w.retained, "refused_blocks": w.refused_blocks, "dropped_ticks": w.dropped_ticks,
                 "gc": pacing.stats() if pacing is not None else None}
 
     add_study_routes(r, admin)

@@ -5,7 +5,10 @@ from __future__ import annotations
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import FastAPI
+import logging
+import sqlite3
+
+from fastapi import FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
@@ -50,6 +53,14 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
                   description="Experimenter API (Bearer token) and the participant WebSocket "
                               "`/ws/participant/{token}` (docs/protocol.md).")
     app.state.runtime = rt
+
+    @app.exception_handler(sqlite3.OperationalError)
+    async def store_failed(request: Request, exc: sqlite3.OperationalError) -> JSONResponse:
+        """A REST write the store could not take (disk full, I/O): 503, and the store is degraded."""
+        logging.getLogger("hsc").error("%s %s: the store failed: %s", request.method, request.url.path, exc)
+        rt.health.write_failed(exc)
+        return JSONResponse({"detail": f"the store could not save this ({exc}); see GET /api/health, free some "
+                                       "disk space and retry"}, status_code=503, headers={"Retry-After": "5"})
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
                            allow_methods=["GET", "POST"], allow_headers=["Authorization", "Content-Type"])

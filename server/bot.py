@@ -78,6 +78,15 @@ async def play(url: str, token: str, skill: float = 0.5, seed: int = 0, learning
     human = None
     current: TrialLog | None = None
     async with connect(ws_url(url, token), compression=None, max_size=2**20) as ws:
+
+        async def send(msg: dict) -> None:
+            """A send the server's close overtook is dropped: the messages it sent before its close
+            (the last trial_end and done) are still to be read."""
+            try:
+                await ws.send(json.dumps(msg))
+            except ConnectionClosed:
+                pass
+
         try:
             async for raw in ws:
                 now = time.monotonic()
@@ -95,8 +104,8 @@ async def play(url: str, token: str, skill: float = 0.5, seed: int = 0, learning
                     res.trials.append(current)
                     x0 = np.array(tr["x0"])
                     human.reset(x0)
-                    await ws.send(json.dumps({"type": "ready"}))
-                    await ws.send(json.dumps({"type": "input", "u": [float(v) for v in act(x0)]}))
+                    await send({"type": "ready"})
+                    await send({"type": "input", "u": [float(v) for v in act(x0)]})
                 elif kind == "state":
                     current.ks.append(msg["k"])
                     current.ts.append(msg["t"])
@@ -104,7 +113,7 @@ async def play(url: str, token: str, skill: float = 0.5, seed: int = 0, learning
                     if keep_states:
                         current.states.append(msg)
                     u = act(np.array(msg["x"]))
-                    await ws.send(json.dumps({"type": "input", "u": [float(u[0]), float(u[1])]}))
+                    await send({"type": "input", "u": [float(u[0]), float(u[1])]})
                 elif kind == "trial_end":
                     current.end = msg["trial"]
                     human.end_trial()

@@ -5,6 +5,7 @@ One :class:`Runtime` per app (held in ``app.state.runtime``); nothing module-glo
 
 from __future__ import annotations
 
+import asyncio
 import gc
 import hashlib
 import hmac
@@ -22,6 +23,7 @@ from studies import protocol as protocols
 
 from . import plan
 from .clock import LatenessStats, PerSessionClock, SharedClock
+from .health import MB, StoreHealth
 from .settings import Settings
 from .store import Store
 from .writer import TickWriter
@@ -74,7 +76,12 @@ class Runtime:
                         len(self.recovered), self.recovered)
         self.generated_token = self._init_admin_token()
         self.default_study_id = self._ensure_default_study()
-        self.writer = TickWriter(self.store, settings.flush_interval)
+        self.health = StoreHealth(settings.data_dir, int(settings.min_free_mb * MB))
+        if self.health.check_space() < self.health.min_free_bytes:
+            log.warning("no new trial will start: %s", "; ".join(self.health.reasons()))
+        self.writer = TickWriter(self.store, settings.flush_interval, self.health,
+                                 retain_bytes=int(settings.writer_retain_mb * MB))
+        self._watch: asyncio.Task | None = None
         dt = PlanarQuadrotor().dt
         self.clock = SharedClock(dt, settings.clock_slots) if settings.scheduler == "shared" else PerSessionClock(dt)
         self.lateness = LatenessStats()
@@ -164,7 +171,27 @@ class Runtime:
         # cyclic GC, whose full passes over them otherwise stall every session for ~100 ms.
         gc.collect()
         gc.freeze()
+        self.health.attach(asyncio.get_running_loop())
+        self._watch = asyncio.get_running_loop().create_task(self._watch_space())
         self.writer.start()
+
+    async def _watch_space(self) -> None:
+        """Free space in the data folder, every ``space_check_interval`` s (statvfs: a few µs)."""
+        was_low = self.health.low_space
+        while True:
+            await asyncio.sleep(self.settings.space_check_interval)
+            try:
+                self.health.check_space()
+            except OSError as exc:
+                log.error("could not measure the free space in %s: %s", self.settings.data_dir, exc)
+                continue
+            if self.health.low_space != was_low:
+                was_low = self.health.low_space
+                if was_low:
+                    log.warning("no new trial will start: %s", "; ".join(self.health.reasons()))
+                else:
+                    log.warning("free space is above the floor again (%.0f MB)", self.health.free_bytes / MB)
+
 
     def start_monitor(self) -> None:
         """Start the viser monitor on its own port and threads (blocks well under a second)."""
@@ -180,5 +207,7 @@ class Runtime:
         for session in list(self.sessions.values()):
             await session.shutdown()
         await self.clock.stop()
+        if self._watch is not None:
+            self._watch.cancel()
         self.writer.stop()
         self.store.close()

@@ -12,6 +12,13 @@ Three concurrent parts per connection, none awaiting another session:
 Stale rule: a tick uses the newest input if it arrived within ``stale_after`` seconds (counted
 from the later of its arrival and the trial start) and the tab is not hidden; otherwise it holds
 ``u_h = [0, 0]`` and the tick is stored with ``stale = 1``. Resume rule: see docs/protocol.md.
+
+Storage failures (docs/protocol.md, *When the server cannot save*): a trial's end is
+announced only after its commit. When a commit fails the participant gets one error
+(``saving_failed``) and the session retries with back-off; after ``save_retry_seconds`` it
+gives up, closes with 1011 and leaves the completion queued (durable) for when the store
+recovers. While the store is degraded no new trial is created or started: the participant
+gets ``storage_unavailable`` once, and the session goes on by itself when the store is ok.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from .runtime import Runtime, StudyRuntime
 from .settings import PROTOCOL_VERSION
 from .socket_protocol import SessionSocketProtocol
 from .states import CloseCode, SessionState, TrialStatus, check_session_transition
+from .writer import MAX_BACKOFF, StoreUnavailable
 
 log = logging.getLogger("hsc.session")
 ZERO = (0.0, 0.0)
@@ -165,6 +173,9 @@ class ParticipantSession:
         self.suppressed = 0
         self._last_limit_error = -math.inf
         self._finishing: asyncio.Task | None = None
+        self._announcing: asyncio.Task | None = None
+        self._ready_waiter: asyncio.Task | None = None
+        self._gone = asyncio.Event()  # set when the connection closes: every wait ends
 
     # -- state machine -------------------------------------------------------------------------
     def _to(self, new: SessionState) -> None:
@@ -202,13 +213,18 @@ class ParticipantSession:
         sender = asyncio.create_task(self._send_loop())
         self.rt.clock.add(self)
         try:
-            await self._next_or_done(trials)
+            # Announced while frames are received: the wait for a degraded store ends on a disconnect.
+            self._announcing = asyncio.get_running_loop().create_task(self._next_or_done(trials))
             await self._receive_loop()
         finally:
             await self._close(sender)
 
     async def _close(self, sender: asyncio.Task) -> None:
+        self._gone.set()
         self.rt.clock.discard(self)
+        for task in (self._announcing, self._ready_waiter):
+            if task is not None and not task.done():
+                task.cancel()
         if self.rt.monitor is not None:
             self.rt.monitor.end(self.p["id"])
         old = self.state
@@ -216,14 +232,16 @@ class ParticipantSession:
             self._to(SessionState.CLOSED)
         if old in (SessionState.COUNTDOWN, SessionState.RUNNING) and self.trial_row:
             # Ordered after every tick already queued: the interrupted trial keeps them all.
+            # Durable: written when the store takes writes again, if it does not now.
             self._flush_ticks()
-            try:
-                await self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"],
-                                          TrialStatus.INTERRUPTED, reason="disconnected")
-            except Exception:
-                log.exception("could not mark trial %s interrupted", self.trial_row["id"])
-        if self._finishing is not None:
-            await asyncio.gather(self._finishing, return_exceptions=True)
+            fut = self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"],
+                                      TrialStatus.INTERRUPTED, reason="disconnected", durable=True)
+            fut.add_done_callback(_log_failure)
+            if self.rt.health.ok:
+                await asyncio.wait({fut}, timeout=5.0)
+        for task in (self._announcing, self._ready_waiter, self._finishing):
+            if task is not None:
+                await asyncio.gather(task, return_exceptions=True)
         self._event("disconnect", {"state": old.value, "dropped_states": self.outbox.dropped_states,
                                    "suppressed_messages": self.suppressed})
         sender.cancel()
@@ -316,10 +334,20 @@ class ParticipantSession:
         attempts = [t for t in (trials or []) if t["idx"] == pt.index]
         reuse = attempts[-1] if attempts and attempts[-1]["status"] == TrialStatus.CREATED.value else None
         proto = self.study.protocol
-        if reuse is not None:
-            row = reuse
-        else:
-            row = await (created if created is not None else self._create_row(pt))
+        row = reuse
+        if row is None and created is not None:
+            try:
+                row = await created
+            except StoreUnavailable:
+                pass
+        try:
+            while row is None:  # no new trial while the store is degraded; retried until it is created
+                if not await self._until_ok():
+                    return
+                row = await self._commit(self._create_row(pt), lambda: self._create_row(pt), "storage_unavailable",
+                                         self.rt.health.message, limit=math.inf)
+        except StoreUnavailable:  # the connection closed while retrying
+            return
         if self.state is SessionState.CLOSED:
             return
         run, ref = self._prepare(pt)
@@ -347,9 +375,59 @@ class ParticipantSession:
             self._send_error("unexpected_ready", f"\"ready\" is only accepted after a \"trial\" message; "
                                                  f"the session is {self.state.value}")
             return
+        if not self.rt.health.ok:  # no trial starts while the store is degraded: it starts by itself later
+            if self._ready_waiter is None:
+                self._ready_waiter = asyncio.get_running_loop().create_task(self._ready_when_ok())
+            return
         self._to(SessionState.COUNTDOWN)
         self.countdown_left = int(round(self.study.protocol.countdown / self.study.plant.dt))
         self._event("ready")
+
+    async def _ready_when_ok(self) -> None:
+        try:
+            ok = await self._until_ok()
+        finally:
+            self._ready_waiter = None
+        if ok and self.state is SessionState.AWAITING_READY:
+            self._ready()
+
+    # -- storage failures --------------------------------------------------------------------------
+    async def _until_ok(self) -> bool:
+        """Wait until the store is ok (True) or the connection is gone (False); the participant is
+        told why (``storage_unavailable``) when it has to wait."""
+        health = self.rt.health
+        if health.ok:
+            return self.state is not SessionState.CLOSED
+        self._send_error("storage_unavailable", health.message())
+        waits = {asyncio.ensure_future(health.wait_ok()), asyncio.ensure_future(self._gone.wait())}
+        try:
+            await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for w in waits:
+                w.cancel()
+        return self.state is not SessionState.CLOSED and health.ok
+
+    async def _commit(self, fut: asyncio.Future, again, code: str, message, limit: float):
+        """The result of the writer call ``fut`` once it commits. After a failed batch the call is
+        queued again (``again()``) with back-off, 0.25 s doubling to 2 s; the participant is told
+        once (error ``code``, ``message()``). Raises StoreUnavailable after ``limit`` seconds,
+        or at once when the connection is gone."""
+        delay, told, give_up = 0.25, False, time.monotonic() + limit
+        while True:
+            try:
+                return await fut
+            except StoreUnavailable:
+                if self.state is SessionState.CLOSED or time.monotonic() + delay > give_up:
+                    raise
+                if not told:
+                    told = True
+                    self._send_error(code, message())
+            try:  # sleep, unless the connection goes
+                await asyncio.wait_for(self._gone.wait(), delay)
+            except TimeoutError:
+                pass
+            delay = min(2 * delay, MAX_BACKOFF)
+            fut = again()
 
     def tick_failed(self) -> None:
         """This session's step raised (a bug): stop ticking it and close with 1011.
@@ -374,7 +452,9 @@ class ParticipantSession:
                 return
             self._to(SessionState.RUNNING)
             self.t_start = deadline
-            fut = self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"], TrialStatus.RUNNING)
+            # Durable: if its batch fails it is kept and written before the trial's ticks and end.
+            fut = self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"], TrialStatus.RUNNING,
+                                      durable=True)
             fut.add_done_callback(_log_failure)
         elif self.state is not SessionState.RUNNING:
             return None
@@ -421,32 +501,51 @@ class ParticipantSession:
         The next trial's row is queued with the commit, so both are written in one writer
         transaction: one round trip between trials instead of two (the pause between trials
         was 0.1-0.2 s at p99 with 400 sessions, each round trip waiting on the writer).
-        If this commit fails, that row stays a never-started attempt, reused on reconnect.
+        If the commit fails, neither is written; the end is retried (see :meth:`_commit`) and
+        the next trial created once it is saved and the store is ok.
         """
         run, row, pt = self.run, self.trial_row, self.planned
         summary = run.summary(self.study.expert, self.reference)  # ~0.1 ms, on the loop (see _announce)
         metrics = summary.to_record()
         metrics["stale_ticks"] = self.stale_ticks
         metrics["expert_model"] = self.study.expert_label
-        completed = self.rt.writer.call(self.rt.store.transition_trial, row["id"], TrialStatus.COMPLETED,
-                                        reason="touchdown" if run.touchdown else "time", metrics=metrics)
+        reason = "touchdown" if run.touchdown else "time"
+
+        def complete(durable: bool = False) -> asyncio.Future:
+            return self.rt.writer.call(self.rt.store.transition_trial, row["id"], TrialStatus.COMPLETED,
+                                       reason=reason, metrics=metrics, durable=durable)
+
+        completed = complete()
         nxt = self._next_planned(finishing=pt.index)
-        created = self._create_row(nxt) if nxt is not None else None
+        created = self._create_row(nxt) if nxt is not None and self.rt.health.ok else None
         try:
-            await completed
-        except Exception:
+            await self._commit(completed, complete, "saving_failed", lambda: (
+                f"trial {pt.index + 1} is over but could not be saved yet "
+                f"({self.rt.health.write_error or 'the store failed'}); please wait: the server keeps trying, "
+                "and the trial counts as soon as it is saved"), limit=self.rt.settings.save_retry_seconds)
+        except StoreUnavailable:
+            # Given up (or the participant left): the end stays queued and is written when the store
+            # recovers; the participant is not told it ended, and resumes after it when reconnecting.
+            complete(durable=True).add_done_callback(_log_failure)
+            if self.state is not SessionState.CLOSED:
+                self.outbox.put(error("saving_failed", f"trial {pt.index + 1} could not be saved for "
+                                      f"{self.rt.settings.save_retry_seconds:g} s; it will be saved when the server "
+                                      "recovers. Please close this page and come back later with the same link"))
+                self.outbox.put(CLOSE_INTERNAL)
+            return
+        except Exception:  # a bug (e.g. an illegal transition): said, logged, closed; the trial is kept
             log.exception("could not store the end of trial %s", row["id"])
+            self.tick_failed()
+            return
+        finally:
             if created is not None:
                 created.add_done_callback(_log_failure)
-            return
         self.completed.add(pt.index)
         self.outbox.put(dumps({"type": "trial_end", "trial": {
             "id": row["id"], "index": pt.index, "total": len(self.plan), "condition": pt.condition,
             **metrics, "progress": {"done": len(self.completed), "total": len(self.plan)}}}))
         if self.state is SessionState.FINISHING:
             await (self._announce(nxt, None, created) if nxt is not None else self._next_or_done())
-        elif created is not None:
-            created.add_done_callback(_log_failure)
 
     def _close_when_sent(self) -> None:
         """Close with 1000 after everything queued so far has been sent (ordered via the outbox)."""
@@ -524,7 +623,8 @@ class ParticipantSession:
 
 
 def _log_failure(fut: asyncio.Future) -> None:
-    if not fut.cancelled() and fut.exception() is not None:
+    """For writes nobody awaits: a bug is logged (a failed batch is logged by the writer)."""
+    if not fut.cancelled() and fut.exception() is not None and not isinstance(fut.exception(), StoreUnavailable):
         log.error("trial transition failed: %s", fut.exception())
 
 

@@ -48,6 +48,11 @@ class Settings:
     # Storage.
     flush_interval: float = 0.25  # s between the writer's commits
     tick_block: int = TICK_BLOCK  # ticks a session gathers into one stored block (5 = 0.17 s at 30 Hz)
+    writer_retain_mb: float = 64.0  # ticks and events kept in memory while writes fail (then the oldest drop)
+    # Store health (docs/operations.md): no new trial while writes fail or free space is below the floor.
+    min_free_mb: float = 200.0  # free space in the data folder below which no new trial starts
+    space_check_interval: float = 5.0  # s between free-space checks
+    save_retry_seconds: float = 60.0  # how long a session retries saving a trial's end before it gives up
     # HTTP.
     cors_origins: tuple[str, ...] = ()  # closed by default
     # viser 3D monitor (docs/monitor.md): its own port and thread; `hsc serve` turns it on.
@@ -70,6 +75,11 @@ class Settings:
                 raise ValueError(f"{name} must be a positive integer, found {getattr(self, name)}")
         if self.countdown < 0 or self.stale_after <= 0 or self.rate_limit <= 0:
             raise ValueError("countdown must be >= 0, stale_after and rate_limit > 0")
+        for name in ("writer_retain_mb", "space_check_interval", "save_retry_seconds"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, found {getattr(self, name)}")
+        if self.min_free_mb < 0:
+            raise ValueError(f"min_free_mb must be >= 0 (0: no floor), found {self.min_free_mb}")
         if self.admin_token is not None and len(self.admin_token) < 16:
             raise ValueError(f"the experimenter token must have at least 16 characters, "
                              f"found {len(self.admin_token)}; unset {ADMIN_TOKEN_ENV} to generate one")

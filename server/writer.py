@@ -1,10 +1,23 @@
 """Batched, ordered writes off the tick path.
 
 Sessions append blocks of tick rows, event rows and small calls (trial transitions) to one
-queue; a thread drains it every ``interval`` seconds (or at once when flushed) and commits
-everything drained in one transaction, in order. A ``kill -9`` therefore loses at most
-``interval`` of queued ticks, plus the block a session is still filling.
+queue; a thread drains it every ``interval`` seconds (or at once when a call is queued) and
+commits everything drained in one transaction, in order. A ``kill -9`` therefore loses at
+most ``interval`` of queued ticks, plus the block a session is still filling.
 ``await writer.flush()`` returns once everything queued before it is committed.
+
+A batch is committed whole or not at all, and a caller learns its result only after the
+commit. When a batch fails (disk full, I/O error; SQLite has then often rolled the
+transaction back itself, so a ROLLBACK may fail with "no transaction is active"):
+
+- every call and fence in it fails with :class:`StoreUnavailable`: a result such as a new
+  trial's id is never handed out before it is committed;
+- its tick blocks and events (and *durable* calls, see :meth:`TickWriter.call`) are kept, in
+  order, and written first by the next batch that commits: nothing is lost while the store
+  recovers, up to ``retain_bytes`` (past that the oldest blocks are dropped, counted, logged);
+- the store's health is *degraded*. Until a write succeeds, each batch first tries a
+  one-row probe write, failing its calls at once when that fails, and the writer probes on
+  its own with back-off (0.25 s doubling to 2 s), so the health returns to ok by itself.
 """
 
 from __future__ import annotations
@@ -13,33 +26,50 @@ import asyncio
 import logging
 import os
 import queue
+import sqlite3
 import threading
+import time
 from collections.abc import Callable
 
-from .store import Store
+from .health import StoreHealth
+from .store import TICK_WIDTH, Store
 
 log = logging.getLogger("hsc.writer")
 
 _TICK, _EVENT, _CALL, _FENCE = range(4)
+MAX_BACKOFF = 2.0
+
+
+class StoreUnavailable(RuntimeError):
+    """A write batch failed (disk full, I/O error): nothing of it was committed."""
 
 
 class TickWriter:
-    def __init__(self, store: Store, interval: float = 0.25) -> None:
+    def __init__(self, store: Store, interval: float = 0.25, health: StoreHealth | None = None,
+                 retain_bytes: int = 64 * 2**20) -> None:
         self.store, self.interval = store, interval
+        self.health = health or StoreHealth(store.path.parent, 0)
+        self.retain_bytes = retain_bytes
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._wake = threading.Event()
         self._stop = False
         self._thread: threading.Thread | None = None
+        self._retained: list = []  # (kind, payload) of failed batches: data and durable calls
+        self._retained_size = 0
+        self._failures = 0  # consecutive failed batches (or probes)
+        self._last_exc: BaseException | None = None
         self.rows_written = 0
         self.commits = 0
+        self.failed_batches = 0
         self.refused_blocks = 0  # tick blocks the store refused (no such trial, another's, ended)
+        self.dropped_ticks = 0  # retained ticks dropped past retain_bytes
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="hsc-writer", daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
-        """Commit everything queued, then end the thread."""
+        """Commit everything queued (if the store takes it), then end the thread."""
         self._stop = True
         self._wake.set()
         if self._thread is not None:
@@ -48,16 +78,24 @@ class TickWriter:
     # -- producers (event-loop thread) -------------------------------------------------------
     def ticks(self, trial_id: int, participant_id: int, k0: int, n: int, data: bytes) -> None:
         """A block: ticks k0 .. k0 + n - 1 of the participant's trial, as ``store.tick_table`` rows."""
+        if len(data) != 8 * TICK_WIDTH * n:  # checked here: a bad block must never poison a retried batch
+            raise ValueError(f"a block of {n} ticks must hold {8 * TICK_WIDTH * n} bytes, found {len(data)}")
         self._q.put((_TICK, (trial_id, participant_id, k0, n, data)))
 
     def event(self, row: tuple) -> None:
         self._q.put((_EVENT, row))
 
-    def call(self, fn: Callable, *args, **kwargs) -> asyncio.Future:
-        """Run ``fn(*args, conn=..., **kwargs)`` in order in the writer's transaction; await it."""
+    def call(self, fn: Callable, *args, durable: bool = False, **kwargs) -> asyncio.Future:
+        """Run ``fn(*args, conn=..., **kwargs)`` in order in the writer's transaction; await it.
+
+        The future fails with :class:`StoreUnavailable` when the batch does not commit, or
+        with what ``fn`` raised (only that call is rolled back). ``durable=True``: a failed
+        batch does not fail the call; it is kept and run again, in order, until a batch with
+        it commits (for writes nobody waits for, such as marking a trial interrupted).
+        """
         loop = asyncio.get_running_loop()
         fut = loop.create_future()
-        self._q.put((_CALL, (fn, args, kwargs, loop, fut)))
+        self._q.put((_CALL, (fn, args, kwargs, durable, loop, fut)))
         self._wake.set()
         return fut
 
@@ -68,72 +106,102 @@ class TickWriter:
         self._wake.set()
         return fut
 
+    @property
+    def retained(self) -> int:
+        """Items of failed batches waiting to be written."""
+        return len(self._retained)
+
     # -- writer thread -------------------------------------------------------------------------
     def _run(self) -> None:
         _lower_priority()
         while True:
-            self._wake.wait(self.interval)
+            wait = self.interval if not self._failures else min(MAX_BACKOFF, self.interval * 2 ** (self._failures - 1))
+            self._wake.wait(wait)
             self._wake.clear()
             stopping = self._stop
             try:
                 self._drain()
-            except Exception:  # keep writing later batches; the failure is in the log
+            except Exception:  # a bug in the writer itself: keep going, the failure is in the log
                 log.exception("tick writer batch failed")
             if stopping:
+                if self._retained:
+                    log.error("stopping with %d item(s) not written (%d tick block(s)): the store kept failing",
+                              len(self._retained), sum(k == _TICK for k, _ in self._retained))
                 return
 
-    def _drain(self) -> None:
+    def _take(self) -> list:
         items = []
         while True:
             try:
                 items.append(self._q.get_nowait())
             except queue.Empty:
-                break
-        if not items:
+                return items
+
+    def _drain(self) -> None:
+        items = self._take()
+        if not items and not self._retained and not self._failures:
             return
         conn = self.store.conn()
-        done: list = []  # (loop, fut, result, exc) resolved after commit
+        if self._failures:
+            if not self._probe(conn):
+                self._fail(items, self._last_exc)
+                return
+            self._recovered()
+        batch, self._retained, self._retained_size = self._retained + items, [], 0
+        if not batch:
+            return
+        done: list = []  # (loop, fut, result, exc), resolved after the commit
+        try:
+            self._write_batch(conn, batch, done)
+        except Exception as exc:
+            _rollback(conn)
+            log.error("a write batch of %d item(s) failed, nothing of it committed: %s", len(batch), exc)
+            self._fail(batch, exc)
+            return
+        self.commits += 1
+        self._recovered()
+        for loop, fut, result, exc in done:
+            _deliver(loop, fut, result, exc)
+
+    def _recovered(self) -> None:
+        if self._failures:
+            log.warning("the store takes writes again (after %d failed attempt(s))", self._failures)
+        self._failures = 0
+        self.health.write_ok()
+
+    def _write_batch(self, conn, batch: list, done: list) -> None:
         ticks: list = []
         events: list = []
         conn.execute("BEGIN IMMEDIATE")
-        try:
-            for kind, payload in items:
-                if kind == _TICK:
-                    ticks.append(payload)
-                    continue
-                if kind == _EVENT:
-                    events.append(payload)
-                    continue
-                # Calls and fences see every tick queued before them.
-                self._write(conn, ticks, events)
-                ticks, events = [], []
-                if kind == _CALL:
-                    fn, args, kwargs, loop, fut = payload
-                    conn.execute("SAVEPOINT call")
-                    try:
-                        done.append((loop, fut, fn(*args, conn=conn, **kwargs), None))
-                        conn.execute("RELEASE call")
-                    except Exception as exc:  # roll back just this call, report it to the caller
-                        conn.execute("ROLLBACK TO call")
-                        conn.execute("RELEASE call")
-                        done.append((loop, fut, None, exc))
-                else:
-                    loop, fut = payload
-                    done.append((loop, fut, None, None))
+        for kind, payload in batch:
+            if kind == _TICK:
+                ticks.append(payload)
+                continue
+            if kind == _EVENT:
+                events.append(payload)
+                continue
+            # Calls and fences see every tick queued before them.
             self._write(conn, ticks, events)
-            conn.execute("COMMIT")
-            self.commits += 1
-        except Exception as exc:
-            conn.execute("ROLLBACK")
-            for i, (loop, fut, _, _) in enumerate(done):
-                done[i] = (loop, fut, None, exc)
-            for kind, payload in items:
-                if kind in (_CALL, _FENCE) and not any(payload[-1] is d[1] for d in done):
-                    done.append((payload[-2], payload[-1], None, exc))
-            raise
-        finally:
-            for loop, fut, result, exc in done:
-                loop.call_soon_threadsafe(_resolve, fut, result, exc)
+            ticks, events = [], []
+            if kind == _CALL:
+                fn, args, kwargs, _, loop, fut = payload
+                conn.execute("SAVEPOINT call")
+                try:
+                    result = fn(*args, conn=conn, **kwargs)
+                except Exception as exc:
+                    if not conn.in_transaction or _storage_error(exc):  # the batch cannot commit
+                        raise
+                    conn.execute("ROLLBACK TO call")  # just this call; it gets its own error
+                    conn.execute("RELEASE call")
+                    done.append((loop, fut, None, exc))
+                    continue
+                conn.execute("RELEASE call")
+                done.append((loop, fut, result, None))
+            else:
+                loop, fut = payload
+                done.append((loop, fut, None, None))
+        self._write(conn, ticks, events)
+        conn.execute("COMMIT")
 
     def _write(self, conn, ticks: list, events: list) -> None:
         if ticks:
@@ -145,6 +213,81 @@ class TickWriter:
             self.rows_written += sum(b[3] for b in ticks)
         if events:
             self.store.insert_events(events, conn=conn)
+
+    def _probe(self, conn) -> bool:
+        """One small write of its own: does the store take writes again?"""
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            conn.execute("INSERT OR REPLACE INTO config (key, value) VALUES ('writer_probe', ?)", (repr(time.time()),))
+            conn.execute("COMMIT")
+            return True
+        except Exception as exc:
+            _rollback(conn)
+            self._last_exc = exc
+            return False
+
+    def _fail(self, batch: list, exc: BaseException) -> None:
+        """A failed batch (or probe): its calls and fences fail, its data and durable calls are kept."""
+        self.failed_batches += bool(batch)
+        self._failures += 1
+        self._last_exc = exc
+        self.health.write_failed(exc)
+        err = StoreUnavailable(f"the store could not commit ({exc}); nothing of this write was saved")
+        for kind, payload in batch:
+            if kind == _TICK or kind == _EVENT or (kind == _CALL and payload[3]):
+                self._retained.append((kind, payload))
+                self._retained_size += _size(kind, payload)
+            elif kind == _CALL:
+                _deliver(payload[4], payload[5], None, err)
+            else:
+                _deliver(payload[0], payload[1], None, err)
+        self._bound_retained()
+
+    def _bound_retained(self) -> None:
+        if self._retained_size <= self.retain_bytes:
+            return
+        keep, dropped = [], 0
+        for kind, payload in self._retained:  # oldest first
+            if self._retained_size > self.retain_bytes and kind in (_TICK, _EVENT):
+                self._retained_size -= _size(kind, payload)
+                dropped += payload[3] if kind == _TICK else 0
+                continue
+            keep.append((kind, payload))
+        self._retained = keep
+        self.dropped_ticks += dropped
+        log.error("the store has been failing for a while: dropped the %d oldest unwritten tick(s) to keep "
+                  "at most %d MB in memory", dropped, self.retain_bytes // 2**20)
+
+
+def _size(kind: int, payload) -> int:
+    if kind == _TICK:
+        return len(payload[4])
+    if kind == _EVENT:
+        return 64 + len(payload[4] or "")
+    return 256
+
+
+def _storage_error(exc: BaseException) -> bool:
+    """SQLite could not write (full, I/O, locked, read-only...), as opposed to a call's own error
+    (an IllegalTransition, a NotFound, a constraint such as a duplicate attempt)."""
+    return isinstance(exc, sqlite3.Error) and not isinstance(exc, sqlite3.IntegrityError)
+
+
+def _rollback(conn) -> None:
+    """Roll back what is left of a failed transaction (often nothing: SQLite already did)."""
+    if not conn.in_transaction:
+        return
+    try:
+        conn.execute("ROLLBACK")
+    except Exception as exc:  # e.g. "cannot rollback - no transaction is active"
+        log.warning("rollback after a failed batch: %s", exc)
+
+
+def _deliver(loop: asyncio.AbstractEventLoop, fut: asyncio.Future, result, exc) -> None:
+    try:
+        loop.call_soon_threadsafe(_resolve, fut, result, exc)
+    except RuntimeError:  # the loop is closed: nobody waits any more
+        pass
 
 
 def _resolve(fut: asyncio.Future, result, exc) -> None:

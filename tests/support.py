@@ -70,3 +70,63 @@ def running_app(settings, runtime=None):
     finally:
         server.should_exit = True
         thread.join(timeout=15)
+
+
+class SmallDisk:
+    """A real, small tmpfs mounted on ``path`` (root only), to fill and free: what a full disk is.
+
+    ``SmallDisk.mount(path, mb)`` returns None where mounting is impossible (not root, no
+    CAP_SYS_ADMIN); the caller then injects SQLITE_FULL instead (see :func:`full_store`).
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.filler = self.path / "filler.bin"
+
+    @classmethod
+    def mount(cls, path: Path, mb: int) -> SmallDisk | None:
+        import subprocess
+
+        Path(path).mkdir(parents=True, exist_ok=True)
+        if os.geteuid() != 0:
+            return None
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={mb}m", "tmpfs", str(path)],
+                           capture_output=True, text=True)
+        return cls(path) if r.returncode == 0 else None
+
+    def free_bytes(self) -> int:
+        st = os.statvfs(self.path)
+        return st.f_bavail * st.f_frsize
+
+    def fill(self, leave: int = 0) -> None:
+        """Fill the disk to the last byte, then give back ``leave`` bytes."""
+        with open(self.filler, "ab", buffering=0) as f:
+            for chunk in (b"\0" * 2**20, b"\0" * 4096):
+                try:
+                    while True:
+                        f.write(chunk)
+                except OSError:
+                    pass
+        if leave:
+            size = self.filler.stat().st_size
+            os.truncate(self.filler, max(0, size - leave))
+
+    def free(self) -> None:
+        self.filler.unlink(missing_ok=True)
+
+    def umount(self) -> None:
+        import subprocess
+
+        self.free()
+        subprocess.run(["umount", "-l", str(self.path)], capture_output=True)
+
+
+def checkpoint_wal(db: Path) -> None:
+    """Empty the database's WAL file (a full disk then fails the next commit, which must grow it)."""
+    import sqlite3
+
+    c = sqlite3.connect(db, timeout=30)
+    try:
+        c.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchall()
+    finally:
+        c.close()

@@ -1,0 +1,157 @@
+"""The tick writer on a store whose disk is full: no call is told it was saved unless it was,
+no id is handed out before its commit, the data of failed batches is written once space returns.
+
+The disk is a real tmpfs filled to the last byte (root); where mounting is impossible, SQLite's
+own SQLITE_FULL is provoked on the writer's connection with ``PRAGMA max_page_count``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import sqlite3
+import time
+
+import numpy as np
+import pytest
+
+from server.health import StoreHealth
+from server.states import TrialStatus
+from server.store import Store
+from server.writer import StoreUnavailable, TickWriter
+from tests.support import SmallDisk, checkpoint_wal
+
+TICK_BYTES = 8 * 24
+
+
+class FullDisk:
+    """Fills (and frees) the store's disk: a real tmpfs, else an injected SQLITE_FULL."""
+
+    def __init__(self, tmp_path) -> None:
+        self.disk = SmallDisk.mount(tmp_path / "disk", 16)
+        self.folder = self.disk.path if self.disk else tmp_path / "disk"
+        self.conn = None  # the writer's connection, for the fallback
+
+    async def fill(self, store: Store, writer: TickWriter) -> None:
+        if self.disk is not None:
+            checkpoint_wal(store.path)  # the next commit must grow the WAL
+            self.disk.fill()
+        else:
+            self.conn = await writer.call(lambda conn: conn)
+            pages = self.conn.execute("PRAGMA page_count").fetchone()[0]
+            self.conn.execute(f"PRAGMA max_page_count = {pages}")
+
+    def free(self) -> None:
+        if self.disk is not None:
+            self.disk.free()
+        else:
+            self.conn.execute("PRAGMA max_page_count = 4294967294")
+
+    def close(self) -> None:
+        if self.disk is not None:
+            self.disk.umount()
+
+
+@pytest.fixture
+def full(tmp_path):
+    f = FullDisk(tmp_path)
+    yield f
+    f.close()
+
+
+def running_trials(store: Store, n: int) -> tuple[int, list[int]]:
+    study = store.create_study("s", {}, seed=1)
+    pid = store.enroll_participant(study["id"], "tok", lambda *a: (["manual"], 0))["id"]
+    ids = [store.create_trial(pid, i, 0, "manual", [0.0] * 6, i, 300, 0.033)["id"] for i in range(n)]
+    for t in ids:
+        store.transition_trial(t, TrialStatus.RUNNING)
+    return pid, ids
+
+
+def block(k0: int, n: int = 5) -> bytes:
+    rows = np.zeros((n, 24))
+    rows[:, 0] = np.arange(k0, k0 + n)
+    return rows.astype("<f8").tobytes()
+
+
+async def until(cond, timeout: float = 15.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline, "timed out"
+        await asyncio.sleep(0.05)
+
+
+def test_a_failed_commit_fails_every_call_and_keeps_the_ticks(full):
+    store = Store(full.folder / "hsc.sqlite3")
+    pid, (a, b) = running_trials(store, 2)
+    health = StoreHealth(full.folder, 0)
+    writer = TickWriter(store, interval=0.1, health=health)
+
+    async def scenario():
+        health.attach(asyncio.get_running_loop())
+        writer.start()
+        writer.ticks(a, pid, 0, 5, block(0))
+        await writer.flush()
+        await full.fill(store, writer)
+        # One batch: ticks of both trials, a trial insert (its id must not be handed out), a transition.
+        writer.ticks(a, pid, 5, 5, block(5))
+        writer.ticks(b, pid, 0, 5, block(0))
+        created = writer.call(store.create_trial, pid, 7, 0, "manual", [0.0] * 6, 7, 300, 0.033)
+        ended = writer.call(store.transition_trial, a, TrialStatus.COMPLETED, reason="time")
+        fence = writer.flush()
+        results = await asyncio.wait_for(asyncio.gather(created, ended, fence, return_exceptions=True), 10)
+        assert all(isinstance(r, StoreUnavailable) for r in results), results
+        assert health.state == "degraded" and "full" in health.write_error
+        # A durable call is kept; while the store fails, later calls fail at once (a probe first).
+        interrupted = writer.call(store.transition_trial, b, TrialStatus.INTERRUPTED, reason="x", durable=True)
+        t0 = time.monotonic()
+        with pytest.raises(StoreUnavailable):
+            await asyncio.wait_for(writer.call(store.get_trial, a), 10)
+        assert time.monotonic() - t0 < 5
+        assert not interrupted.done()
+        full.free()
+        await until(lambda: health.ok)
+        await asyncio.wait_for(interrupted, 10)
+        row = await writer.call(store.create_trial, pid, 8, 0, "manual", [0.0] * 6, 8, 300, 0.033)
+        return row
+
+    try:
+        row = asyncio.run(scenario())
+    finally:
+        writer.stop()
+    # What a fresh connection sees: every kept tick, in its own trial; the failed calls left nothing.
+    db = sqlite3.connect(store.path)
+    ticks = {t: sorted(k0 for (k0,) in db.execute("SELECT k0 FROM tick_blocks WHERE trial_id = ?", (t,)))
+             for t in (a, b)}
+    assert ticks == {a: [0, 5], b: [0]}
+    status = dict(db.execute("SELECT id, status FROM trials"))
+    assert status[a] == "running" and status[b] == "interrupted"
+    assert db.execute("SELECT COUNT(*) FROM trials WHERE idx = 7").fetchone()[0] == 0
+    assert status[row["id"]] == "created" and row["idx"] == 8
+    assert writer.failed_batches >= 1 and writer.retained == 0
+    store.close()
+
+
+def test_retained_ticks_are_bounded(full):
+    store = Store(full.folder / "hsc.sqlite3")
+    pid, (a,) = running_trials(store, 1)
+    writer = TickWriter(store, interval=0.1, retain_bytes=10 * 5 * TICK_BYTES)
+
+    async def scenario():
+        writer.start()
+        await full.fill(store, writer)
+        for i in range(30):
+            writer.ticks(a, pid, 5 * i, 5, block(5 * i))
+        with pytest.raises(StoreUnavailable):
+            await asyncio.wait_for(writer.flush(), 10)
+        full.free()
+        await until(lambda: writer.retained == 0 and writer.health.ok)
+        await writer.flush()
+
+    try:
+        asyncio.run(scenario())
+    finally:
+        writer.stop()
+    stored = [t["k"] for t in store.get_ticks(a)]
+    assert writer.dropped_ticks == 100 and len(stored) == 50
+    assert stored == list(range(100, 150))  # the oldest were dropped, the newest kept in order
+    store.close()
