@@ -1,4 +1,8 @@
-"""``hsc serve`` and ``hsc bot``."""
+"""``hsc serve``, ``hsc token --reset`` and ``hsc bot``.
+
+``serve`` and ``token`` lock the data folder (server.datalock) before anything else, the
+platform's imports included: a second server on a folder exits within a fraction of a second.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +10,12 @@ import argparse
 import asyncio
 import logging
 import sys
+from typing import TYPE_CHECKING
 
-from .settings import Settings
+from .datalock import DataFolderBusy, DataLock
+
+if TYPE_CHECKING:
+    from .settings import Settings
 
 
 def uvicorn_config(app, settings: Settings, **extra):
@@ -29,19 +37,28 @@ def uvicorn_config(app, settings: Settings, **extra):
 
 
 def serve(args: argparse.Namespace) -> int:
-    import uvicorn
+    lock = DataLock.acquire(args.data, f"hsc serve (port {args.port})")  # first: nothing touches the store before
+    try:
+        import uvicorn
 
-    from . import app as app_module
-    from .runtime import Runtime
+        from . import app as app_module
+        from .runtime import Runtime
+        from .settings import Settings
 
-    settings = Settings.build(host=args.host, port=args.port, data_dir=args.data, public_url=args.public_url,
-                              monitor=args.monitor)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    rt = Runtime(settings)
+        settings = Settings.build(host=args.host, port=args.port, data_dir=args.data, public_url=args.public_url,
+                                  monitor=args.monitor, min_free_mb=args.min_free_mb)
+        logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+        rt = Runtime(settings, lock)
+    except BaseException:
+        lock.release()
+        raise
     if rt.generated_token:
         print(f"experimenter token (shown once, stored hashed): {rt.generated_token}", flush=True)
     if rt.recovered:
         print(f"recovered after an unclean stop: trial(s) {rt.recovered} marked interrupted", flush=True)
+    if not rt.health.ok:
+        print(f"warning: {rt.health.message()}; free space or --min-free-mb (now {settings.min_free_mb:g})",
+              flush=True)
     p = rt.store.first_unstarted_participant(rt.default_study_id) or rt.enroll(rt.default_study_id)
     print(f"participant link: {rt.participant_url(p['token'])}", flush=True)
     print(f"serving on http://{settings.host}:{settings.port} (API docs at /docs), data in {settings.data_dir}",
@@ -49,6 +66,35 @@ def serve(args: argparse.Namespace) -> int:
     if settings.monitor:
         print("3D monitor: starts with the server; its URL is at GET /api/monitor (experimenter)", flush=True)
     uvicorn.Server(uvicorn_config(app_module.create_app(settings, rt), settings)).run()
+    return 0
+
+
+def token(args: argparse.Namespace) -> int:
+    """Replace the stored experimenter token (the server must be stopped: the folder is locked)."""
+    import os
+
+    from .runtime import ADMIN_HASH_KEY, hash_token, new_token
+    from .settings import ADMIN_TOKEN_ENV, Settings
+    from .store import Store
+
+    with DataLock.acquire(args.data, "hsc token --reset"):
+        db = Settings(data_dir=args.data).db_path
+        if not db.is_file():
+            raise ValueError(f"no platform data in {args.data!r} ({db} is missing): `hsc serve --data {args.data}` "
+                             "creates it, with a token")
+        given = os.environ.get(ADMIN_TOKEN_ENV)
+        if given is not None and len(given) < 16:
+            raise ValueError(f"{ADMIN_TOKEN_ENV} must have at least 16 characters, found {len(given)}")
+        new = given or new_token()
+        store = Store(db)
+        try:
+            store.set_config(ADMIN_HASH_KEY, hash_token(new))
+        finally:
+            store.close()
+    if given:
+        print(f"the experimenter token stored in {args.data} is now {ADMIN_TOKEN_ENV}'s", flush=True)
+    else:
+        print(f"new experimenter token (shown once, stored hashed): {new}", flush=True)
     return 0
 
 
@@ -72,7 +118,14 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--public-url", default=None, help="base URL in participant links (behind a proxy)")
     s.add_argument("--no-monitor", dest="monitor", action="store_false",
                    help="do not start the viser 3D monitor (on by default)")
+    s.add_argument("--min-free-mb", type=float, default=None,
+                   help="no new trial starts while the data folder has less free space (default 200)")
     s.set_defaults(func=serve)
+    t = sub.add_parser("token", help="replace the stored experimenter token (with the server stopped)")
+    t.add_argument("--reset", action="store_true", required=True,
+                   help="store a new token: HSC_ADMIN_TOKEN if set, else a generated one (printed once)")
+    t.add_argument("--data", default="data", help="data folder; default ./data")
+    t.set_defaults(func=token)
     b = sub.add_parser("bot", help="play a participant's protocol with a simulated human")
     b.add_argument("--url", required=True, help="http://host:port or ws://host:port")
     b.add_argument("--token", required=True, help="participant token")
@@ -87,6 +140,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return args.func(args)
+    except DataFolderBusy as exc:
+        print(f"hsc: error: {exc}", file=sys.stderr)
+        return 1
     except ValueError as exc:
         print(f"hsc: error: {exc}", file=sys.stderr)
         return 2

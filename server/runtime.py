@@ -23,8 +23,9 @@ from studies import protocol as protocols
 
 from . import plan
 from .clock import LatenessStats, PerSessionClock, SharedClock
+from .datalock import DataLock
 from .health import MB, StoreHealth
-from .settings import Settings
+from .settings import ADMIN_TOKEN_ENV, Settings
 from .store import Store
 from .writer import TickWriter
 
@@ -39,6 +40,10 @@ def hash_token(token: str) -> str:
 
 def new_token() -> str:
     return secrets.token_urlsafe(18)
+
+
+class TokenMismatch(ValueError):
+    """The configured experimenter token is not the one stored in the data folder."""
 
 
 @dataclass
@@ -67,15 +72,25 @@ def expert_label(store: Store, study_id: int, expert: ExpertModel) -> str:
 
 
 class Runtime:
-    def __init__(self, settings: Settings) -> None:
+    """Owns the data folder while it lives: its lock is taken before the store is touched
+    (``lock``: one already taken, e.g. by the CLI) and released by :meth:`stop`."""
+
+    def __init__(self, settings: Settings, lock: DataLock | None = None) -> None:
         self.settings = settings
-        self.store = Store(settings.db_path)
-        self.recovered = self.store.recover()
-        if self.recovered:
-            log.warning("marked %d trial(s) interrupted after an unclean stop: %s",
-                        len(self.recovered), self.recovered)
-        self.generated_token = self._init_admin_token()
-        self.default_study_id = self._ensure_default_study()
+        self.lock = lock or DataLock.acquire(settings.data_dir, "an hsc server")
+        try:
+            self.store = Store(settings.db_path)
+            self.recovered = self.store.recover()  # under the lock: no other server's trials are running
+            if self.recovered:
+                log.warning("marked %d trial(s) interrupted after an unclean stop: %s",
+                            len(self.recovered), self.recovered)
+            self.generated_token = self._init_admin_token()
+            self.default_study_id = self._ensure_default_study()
+        except BaseException:
+            if hasattr(self, "store"):
+                self.store.close()
+            self.lock.release()
+            raise
         self.health = StoreHealth(settings.data_dir, int(settings.min_free_mb * MB))
         if self.health.check_space() < self.health.min_free_bytes:
             log.warning("no new trial will start: %s", "; ".join(self.health.reasons()))
@@ -91,18 +106,24 @@ class Runtime:
 
     # -- auth ----------------------------------------------------------------------------------
     def _init_admin_token(self) -> str | None:
-        """Store the hash of the configured token, or generate one the first time.
+        """The first start stores the hash of the configured token, or of a generated one;
+        later starts only check that a configured token is the stored one (replacing it is
+        ``hsc token --reset``'s job, never a start's).
 
         Returns the token in clear only when it was just generated (to print once).
         """
-        if self.settings.admin_token:
-            self.store.set_config(ADMIN_HASH_KEY, hash_token(self.settings.admin_token))
-            return None
-        if self.store.get_config(ADMIN_HASH_KEY):
-            return None
-        token = new_token()
-        self.store.set_config(ADMIN_HASH_KEY, hash_token(token))
-        return token
+        stored = self.store.get_config(ADMIN_HASH_KEY)
+        given = self.settings.admin_token
+        if stored is None:
+            token = given or new_token()
+            self.store.set_config(ADMIN_HASH_KEY, hash_token(token))
+            return None if given else token
+        if given and not hmac.compare_digest(hash_token(given), stored):
+            folder = self.settings.data_dir
+            raise TokenMismatch(f"{ADMIN_TOKEN_ENV} is not the experimenter token stored in {str(folder)!r}; unset "
+                                f"it to keep the stored token, or replace the stored one with `hsc token --reset "
+                                f"--data {folder}` (while no server runs on that folder)")
+        return None
 
     def check_admin(self, token: str | None) -> bool:
         expected = self.store.get_config(ADMIN_HASH_KEY)
@@ -211,3 +232,4 @@ class Runtime:
             self._watch.cancel()
         self.writer.stop()
         self.store.close()
+        self.lock.release()

@@ -130,3 +130,28 @@ def checkpoint_wal(db: Path) -> None:
         c.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchall()
     finally:
         c.close()
+
+
+def serve_subprocess(data: Path, port: int, admin: str, *extra: str, env: dict | None = None,
+                     wait: bool = True, monitor: bool = False):
+    """``hsc serve`` as a real process (python -m server.cli), stdout and stderr piped together;
+    returned once /api/health answers (``wait``)."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--data", str(data),
+           *(() if monitor else ("--no-monitor",)), *extra]
+    proc = subprocess.Popen(cmd, env={**os.environ, "HSC_ADMIN_TOKEN": admin, **(env or {})}, cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if not wait:
+        return proc
+    for _ in range(600):
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200:
+                return proc
+        except httpx.HTTPError:
+            if proc.poll() is not None:
+                break
+            time.sleep(0.05)
+    proc.kill()
+    raise RuntimeError("hsc serve did not start: " + (proc.stdout.read() if proc.stdout else ""))

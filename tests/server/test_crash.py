@@ -7,8 +7,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
-import time
 
 import httpx
 import numpy as np
@@ -16,23 +14,13 @@ import pytest
 from websockets.asyncio.client import connect
 
 from server.bot import play
-from tests.support import free_port
+from tests.support import free_port, serve_subprocess
 
 ADMIN = "crash-test-admin-token-42"
 
 
 def serve(data, port) -> subprocess.Popen:
-    env = {**os.environ, "HSC_ADMIN_TOKEN": ADMIN}
-    proc = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--data", str(data)],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    for _ in range(300):
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200:
-                return proc
-        except httpx.HTTPError:
-            time.sleep(0.05)
-    proc.kill()
-    raise RuntimeError("hsc serve did not start: " + (proc.stdout.read() if proc.stdout else ""))
+    return serve_subprocess(data, port, ADMIN, monitor=True)  # as `hsc serve` starts by default
 
 
 @pytest.mark.slow
