@@ -34,7 +34,7 @@ class FailsAfter(Manual):
         return Manual.decide_many(arbiters, X, U_h)
 
 
-async def until_closed(url: str, token: str) -> tuple[list[dict], int | None]:
+async def until_closed(url: str, token: str, announced: asyncio.Event) -> tuple[list[dict], int | None]:
     msgs = []
     async with connect(f"{url}/ws/participant/{token}", compression=None) as ws:
         try:
@@ -42,6 +42,7 @@ async def until_closed(url: str, token: str) -> tuple[list[dict], int | None]:
                 m = json.loads(raw)
                 msgs.append(m)
                 if m["type"] == "trial":
+                    announced.set()  # its arbiter is made before the trial is announced
                     await ws.send('{"type": "ready"}')
                 elif m["type"] == "state":
                     await ws.send('{"type": "input", "u": [0, 0]}')
@@ -60,8 +61,9 @@ def test_a_failing_step_ends_only_its_session(live, monkeypatch):
     broken_flag = [True]
 
     async def both():
-        first = asyncio.create_task(until_closed(live.ws, broken["token"]))
-        await asyncio.sleep(0.05)  # the broken session's arbiter is made first
+        announced = asyncio.Event()
+        first = asyncio.create_task(until_closed(live.ws, broken["token"], announced))
+        await asyncio.wait_for(announced.wait(), 30)  # the broken session's arbiter is made first
         broken_flag[0] = False
         other = asyncio.create_task(play(live.ws, healthy["token"], policy=lambda x: np.zeros(2)))
         return await first, await other
