@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 
 from fastapi import APIRouter, Depends, HTTPException, Request
-from fastapi.responses import StreamingResponse
+from fastapi.responses import Response, StreamingResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -20,6 +20,7 @@ from .runtime import Runtime
 from .settings import PROTOCOL_VERSION
 from .states import IllegalTransition
 from .store import NotFound
+from .throttle import retry_header
 
 bearer = HTTPBearer(auto_error=False, description="the experimenter token printed by `hsc serve`")
 
@@ -33,7 +34,13 @@ def require_admin(request: Request, cred: HTTPAuthorizationCredentials | None = 
     if cred is None or cred.scheme.lower() != "bearer":
         raise HTTPException(401, "missing experimenter token: send 'Authorization: Bearer <token>'",
                             headers={"WWW-Authenticate": "Bearer"})
+    address = request.client.host if request.client else "?"
+    wait = rt.auth.retry_after(address)
+    if wait > 0:  # too many wrong tokens from this address: none is checked until it has waited
+        raise HTTPException(429, f"too many wrong experimenter tokens from {address}; retry in {wait:.0f} s",
+                            headers={"Retry-After": retry_header(wait)})
     if not rt.check_admin(cred.credentials):
+        rt.auth.failed(address)
         raise HTTPException(401, "wrong experimenter token (participant tokens do not open experimenter routes)",
                             headers={"WWW-Authenticate": "Bearer"})
     return rt
@@ -162,13 +169,13 @@ def build_router() -> APIRouter:
 
     @r.get("/participants/{participant_id}/events", dependencies=admin,
            summary="A participant's session events: connects, gamepad/browser meta, visibility, errors")
-    def events(participant_id: int, request: Request) -> list[dict]:
+    def events(participant_id: int, request: Request) -> Response:
         store = runtime(request).store
         try:
             store.get_participant(participant_id)
         except NotFound as exc:
             raise _not_found(exc) from None
-        return store.list_events(participant_id)
+        return Response(store.events_json(participant_id), media_type="application/json")
 
     @r.get("/sessions", dependencies=admin, summary="Live participant sessions")
     def sessions(request: Request) -> list[dict]:

@@ -20,9 +20,11 @@ if TYPE_CHECKING:
 
 def uvicorn_config(app, settings: Settings, **extra):
     """uvicorn settings the platform relies on: no per-message deflate, bounded frames, uvloop,
-    and uvicorn's sans-I/O WebSocket protocol with the session fast paths (server.socket_protocol)."""
+    uvicorn's sans-I/O WebSocket protocol with the session fast paths (server.socket_protocol),
+    and bounded request heads and bodies (server.http_limits)."""
     import uvicorn
 
+    from .http_limits import limited_httptools
     from .socket_protocol import SessionSocketProtocol
 
     try:
@@ -33,7 +35,8 @@ def uvicorn_config(app, settings: Settings, **extra):
         loop = "asyncio"
     return uvicorn.Config(app, host=settings.host, port=settings.port, ws_per_message_deflate=False,
                           ws_max_size=settings.max_message_bytes, loop=loop, ws=SessionSocketProtocol,
-                          log_level="warning", **extra)
+                          http=limited_httptools(settings.max_header_bytes, settings.max_body_bytes),
+                          h11_max_incomplete_event_size=settings.max_header_bytes, log_level="warning", **extra)
 
 
 def serve(args: argparse.Namespace) -> int:

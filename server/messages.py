@@ -2,6 +2,10 @@
 
 Parsing never lets a non-finite or out-of-range number through: every problem becomes a
 :class:`BadMessage` with a stable ``code`` and a message saying what was expected.
+
+Nothing here recurses over client data: orjson parses (natively, nesting capped at 1024),
+and the shape checks walk with an explicit stack. ``meta`` frames are at most
+``META_MAX_BYTES`` and ``META_MAX_DEPTH`` deep; ``visibility`` takes only its two fields.
 """
 
 from __future__ import annotations
@@ -13,6 +17,9 @@ from dataclasses import dataclass
 import orjson
 
 CLIENT_TYPES = ("input", "ready", "meta", "visibility")
+META_MAX_BYTES = 4096  # a whole meta frame, as sent
+META_MAX_DEPTH = 8  # nesting of objects and arrays, the frame itself counting as 1
+VISIBILITY_FIELDS = frozenset({"type", "hidden", "reason"})
 
 
 class BadMessage(ValueError):
@@ -29,30 +36,52 @@ class ClientMessage:
     data: dict | None = None  # meta
 
 
-def _reject_constant(name: str):
-    raise BadMessage("non_finite", f"{name} is not allowed: numbers must be finite JSON numbers")
-
-
 def _number(v, what: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise BadMessage("bad_message", f"{what} must be a number, found {type(v).__name__} {v!r}"[:200])
-    if isinstance(v, float) and not math.isfinite(v):
+    v = float(v)  # orjson gives finite floats only, and ints beyond 64 bits as floats
+    if not math.isfinite(v):
         raise BadMessage("non_finite", f"{what} must be finite, found {v!r}")
-    return float(v) if abs(v) <= 1e300 else math.copysign(math.inf, v)
+    return v
+
+
+def _json_error(text: str, exc: orjson.JSONDecodeError) -> BadMessage:
+    """What is wrong with a frame orjson refused, in the protocol's codes."""
+    at = text[exc.pos:exc.pos + 8]
+    if "infinity" in exc.msg.lower() or at.startswith(("NaN", "Infinity")):
+        return BadMessage("non_finite", f"a number is not finite ({exc.msg}, at character {exc.pos}): NaN, "
+                                        "Infinity and numbers beyond 1.8e308 are not allowed")
+    if "depth" in exc.msg.lower() or "recursion" in exc.msg.lower():
+        return BadMessage("too_deep", f"the frame is nested too deeply ({exc.msg}); "
+                                      f"meta may nest at most {META_MAX_DEPTH} levels")
+    return BadMessage("invalid_json", f"the frame is not valid JSON ({exc.msg} at character {exc.pos}); "
+                                      "send one JSON object per frame")
+
+
+def _depth(obj, limit: int) -> int:
+    """Nesting depth of the objects and arrays of a parsed JSON value (the outermost counts 1,
+    a scalar 0), walked with a stack; stops past ``limit`` (returns limit + 1)."""
+    if not isinstance(obj, (dict, list)):
+        return 0
+    deepest, stack = 1, [(obj, 1)]
+    while stack:
+        v, d = stack.pop()
+        for x in (v.values() if isinstance(v, dict) else v):
+            if isinstance(x, (dict, list)):
+                if d + 1 > deepest:
+                    deepest = d + 1
+                    if deepest > limit:
+                        return deepest
+                stack.append((x, d + 1))
+    return deepest
 
 
 def parse_client(text: str) -> ClientMessage:
     """One client frame to a :class:`ClientMessage`, or :class:`BadMessage`."""
     try:
-        obj = orjson.loads(text)  # fast path: strict JSON (no NaN/Infinity literals)
-    except orjson.JSONDecodeError:
-        try:  # the standard parser names what is wrong (NaN/Infinity: non_finite)
-            obj = json.loads(text, parse_constant=_reject_constant)
-        except BadMessage:
-            raise
-        except (ValueError, RecursionError) as exc:
-            raise BadMessage("invalid_json", f"the frame is not valid JSON ({exc}); "
-                                             "send one JSON object per frame") from None
+        obj = orjson.loads(text)  # strict JSON: no NaN/Infinity, no overflowing number, no lone surrogate
+    except orjson.JSONDecodeError as exc:
+        raise _json_error(text, exc) from None
     if not isinstance(obj, dict):
         raise BadMessage("bad_message", f"a message must be a JSON object with a \"type\", found {type(obj).__name__}")
     kind = obj.get("type")
@@ -74,6 +103,10 @@ def parse_client(text: str) -> ClientMessage:
     if kind == "ready":
         return ClientMessage("ready")
     if kind == "visibility":
+        extra = sorted(set(obj) - VISIBILITY_FIELDS)
+        if extra:
+            raise BadMessage("bad_message", f"visibility takes only \"hidden\" and \"reason\", found "
+                                            f"{', '.join(map(repr, extra))}"[:200])
         hidden = obj.get("hidden")
         if not isinstance(hidden, bool):
             raise BadMessage("bad_message", f"visibility.hidden must be true or false, found {hidden!r}"[:200])
@@ -83,12 +116,12 @@ def parse_client(text: str) -> ClientMessage:
                                             "(e.g. \"blur\", \"visibilitychange\") when given")
         return ClientMessage("visibility", hidden=hidden, data={"reason": reason} if reason else None)
     if kind == "meta":
-        data = {k: v for k, v in obj.items() if k != "type"}
-        try:
-            json.dumps(data, allow_nan=False)
-        except ValueError:
-            raise BadMessage("non_finite", "meta must not contain non-finite numbers") from None
-        return ClientMessage("meta", data=data)
+        if len(text) > META_MAX_BYTES:
+            raise BadMessage("too_large", f"a meta message may have at most {META_MAX_BYTES} characters, found "
+                                          f"{len(text)}; send the device description only")
+        if _depth(obj, META_MAX_DEPTH) > META_MAX_DEPTH:
+            raise BadMessage("too_deep", f"meta may nest objects and arrays at most {META_MAX_DEPTH} levels deep")
+        return ClientMessage("meta", data={k: v for k, v in obj.items() if k != "type"})
     raise BadMessage("unknown_type", f"unknown message type {kind!r}"[:120] + f"; expected one of {list(CLIENT_TYPES)}")
 
 

@@ -27,6 +27,7 @@ from .datalock import DataLock
 from .health import MB, StoreHealth
 from .settings import ADMIN_TOKEN_ENV, Settings
 from .store import Store
+from .throttle import AuthThrottle
 from .writer import TickWriter
 
 log = logging.getLogger("hsc")
@@ -96,6 +97,7 @@ class Runtime:
             log.warning("no new trial will start: %s", "; ".join(self.health.reasons()))
         self.writer = TickWriter(self.store, settings.flush_interval, self.health,
                                  retain_bytes=int(settings.writer_retain_mb * MB))
+        self.auth = AuthThrottle(settings.auth_failures_burst, settings.auth_failures_per_s)
         self._watch: asyncio.Task | None = None
         dt = PlanarQuadrotor().dt
         self.clock = SharedClock(dt, settings.clock_slots) if settings.scheduler == "shared" else PerSessionClock(dt)

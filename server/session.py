@@ -42,12 +42,16 @@ from .runtime import Runtime, StudyRuntime
 from .settings import PROTOCOL_VERSION
 from .socket_protocol import SessionSocketProtocol
 from .states import CloseCode, SessionState, TrialStatus, check_session_transition
+from .store import EVENT_ROW_BYTES
+from .throttle import TokenBucket
 from .writer import MAX_BACKOFF, StoreUnavailable
 
 log = logging.getLogger("hsc.session")
 ZERO = (0.0, 0.0)
 CLOSE_NORMAL = "\x00close"  # outbox sentinels (compared by identity)
 CLOSE_INTERNAL = "\x00close-internal"
+#: Events a client's messages cause; they count against the participant's storage quota.
+CLIENT_EVENTS = ("meta", "visibility", "error")
 
 
 class Outbox:
@@ -121,20 +125,6 @@ class _Resume:
             return
 
 
-class TokenBucket:
-    def __init__(self, rate: float, burst: int) -> None:
-        self.rate, self.burst = rate, float(burst)
-        self.tokens, self.at = float(burst), time.monotonic()
-
-    def allow(self, now: float) -> bool:
-        self.tokens = min(self.burst, self.tokens + (now - self.at) * self.rate)
-        self.at = now
-        if self.tokens >= 1.0:
-            self.tokens -= 1.0
-            return True
-        return False
-
-
 class ParticipantSession:
     def __init__(self, rt: Runtime, ws: WebSocket, participant: dict, receive, send) -> None:
         self.rt, self.ws, self.p = rt, ws, participant
@@ -176,6 +166,9 @@ class ParticipantSession:
         self._announcing: asyncio.Task | None = None
         self._ready_waiter: asyncio.Task | None = None
         self._gone = asyncio.Event()  # set when the connection closes: every wait ends
+        # Storage quota for the events a client's messages cause (set from the store in serve()).
+        self._event_budget = s.event_quota_bytes
+        self.events_dropped = 0
 
     # -- state machine -------------------------------------------------------------------------
     def _to(self, new: SessionState) -> None:
@@ -194,15 +187,27 @@ class ParticipantSession:
 
     def _event(self, kind: str, data: dict | None = None) -> None:
         tid = self.trial_row["id"] if self.trial_row else None
-        self.rt.writer.event((self.p["id"], tid, time.time(), kind, None if data is None else json.dumps(data)))
+        text = None if data is None else json.dumps(data, ensure_ascii=False, separators=(",", ":"))
+        if kind in CLIENT_EVENTS:
+            cost = EVENT_ROW_BYTES + (0 if text is None else len(text.encode()))
+            if cost > self._event_budget:
+                self.events_dropped += 1
+                if self.events_dropped == 1:  # said once; this error is not stored
+                    self.outbox.put(error("quota_exceeded", f"this participant's messages have filled their storage "
+                                          f"quota ({self.rt.settings.event_quota_bytes // 1024} KiB of events); "
+                                          "meta, visibility and error events are no longer stored"))
+                return
+            self._event_budget -= cost
+        self.rt.writer.event((self.p["id"], tid, time.time(), kind, text))
 
     # -- connection lifecycle ------------------------------------------------------------------
     async def serve(self) -> None:
         """Run the protocol until the client leaves or the protocol is done."""
         ws = self.ws
         self._event("connect", {"client": ws.client.host if ws.client else None,
-                                "user_agent": ws.headers.get("user-agent")})
-        trials = await asyncio.to_thread(self.rt.store.list_trials, participant_id=self.p["id"])
+                                "user_agent": (ws.headers.get("user-agent") or "")[:512] or None})
+        trials, used = await asyncio.to_thread(self._stored)
+        self._event_budget = self.rt.settings.event_quota_bytes - used
         self.completed = {t["idx"] for t in trials if t["status"] == TrialStatus.COMPLETED.value}
         self.outbox.put(dumps({"type": "hello", "protocol": PROTOCOL_VERSION, "participant": self.p["id"],
                                "role": self.p["role"], "study": {"id": self.study.id, "name": self.study.name,
@@ -218,6 +223,11 @@ class ParticipantSession:
             await self._receive_loop()
         finally:
             await self._close(sender)
+
+    def _stored(self) -> tuple[list[dict], int]:
+        """(worker thread) This participant's trials, and the bytes of events its messages stored."""
+        store = self.rt.store
+        return store.list_trials(participant_id=self.p["id"]), store.event_bytes(self.p["id"], CLIENT_EVENTS)
 
     async def _close(self, sender: asyncio.Task) -> None:
         self._gone.set()
@@ -243,7 +253,7 @@ class ParticipantSession:
             if task is not None:
                 await asyncio.gather(task, return_exceptions=True)
         self._event("disconnect", {"state": old.value, "dropped_states": self.outbox.dropped_states,
-                                   "suppressed_messages": self.suppressed})
+                                   "suppressed_messages": self.suppressed, "events_dropped": self.events_dropped})
         sender.cancel()
         await asyncio.gather(sender, return_exceptions=True)
         if self.rt.sessions.get(self.token) is self:

@@ -53,6 +53,12 @@ class Settings:
     min_free_mb: float = 200.0  # free space in the data folder below which no new trial starts
     space_check_interval: float = 5.0  # s between free-space checks
     save_retry_seconds: float = 60.0  # how long a session retries saving a trial's end before it gives up
+    # Bounded input.
+    event_quota_bytes: int = 256 * 1024  # stored events a participant's messages may cause (meta, visibility, errors)
+    max_header_bytes: int = 32 * 1024  # request line and headers of one HTTP request (more: 431)
+    max_body_bytes: int = 2**20  # body of one HTTP request (more: 413)
+    auth_failures_burst: int = 10  # wrong experimenter tokens accepted at once from one address,
+    auth_failures_per_s: float = 1.0  # then this many a second (else 429)
     # HTTP.
     cors_origins: tuple[str, ...] = ()  # closed by default
     # viser 3D monitor (docs/monitor.md): its own port and thread; `hsc serve` turns it on.
@@ -75,7 +81,8 @@ class Settings:
                 raise ValueError(f"{name} must be a positive integer, found {getattr(self, name)}")
         if self.countdown < 0 or self.stale_after <= 0 or self.rate_limit <= 0:
             raise ValueError("countdown must be >= 0, stale_after and rate_limit > 0")
-        for name in ("writer_retain_mb", "space_check_interval", "save_retry_seconds"):
+        for name in ("writer_retain_mb", "space_check_interval", "save_retry_seconds", "event_quota_bytes",
+                     "max_header_bytes", "max_body_bytes", "auth_failures_burst", "auth_failures_per_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, found {getattr(self, name)}")
         if self.min_free_mb < 0:

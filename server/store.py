@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
+import orjson
 
 from .states import IllegalTransition, TrialStatus, sources_of
 
@@ -100,6 +101,7 @@ def tick_table(batch, t, lateness, stale) -> np.ndarray:
     out[:, 23] = stale
     return out
 INSERT_EVENT = "INSERT INTO events (participant_id, trial_id, t_wall, kind, data) VALUES (?, ?, ?, ?, ?)"
+EVENT_ROW_BYTES = 48  # what an event row costs the database besides its data (ids, time, kind, b-tree)
 
 #: Function ``(protocol, enrollment_index, study_seed, counts) -> (condition_order, participant_seed)``;
 #: ``counts`` maps each block order (a tuple) to the number of active participants using it.
@@ -468,6 +470,24 @@ class Store:
         rows = self.conn().execute("SELECT * FROM events WHERE participant_id = ? ORDER BY id",
                                    (participant_id,)).fetchall()
         return [_decode(r, ("data",)) for r in rows]
+
+    def events_json(self, participant_id: int) -> bytes:
+        """The participant's events as a JSON array, each ``data`` copied as stored (no parse):
+        what the REST route sends, whatever a client once managed to store."""
+        rows = self.conn().execute("SELECT id, participant_id, trial_id, t_wall, kind, data FROM events "
+                                   "WHERE participant_id = ? ORDER BY id", (participant_id,)).fetchall()
+        parts = []
+        for eid, pid, tid, t, kind, data in rows:
+            head = orjson.dumps({"id": eid, "participant_id": pid, "trial_id": tid, "t_wall": t, "kind": kind})
+            parts.append(head[:-1] + b',"data":' + (data.encode() if data is not None else b"null") + b"}")
+        return b"[" + b",".join(parts) + b"]"
+
+    def event_bytes(self, participant_id: int, kinds: tuple[str, ...]) -> int:
+        """Stored size of the participant's events of ``kinds`` (their data plus ``EVENT_ROW_BYTES`` a row)."""
+        return self.conn().execute(
+            f"SELECT COALESCE(SUM(COALESCE(length(CAST(data AS BLOB)), 0) + {EVENT_ROW_BYTES}), 0) FROM events "
+            f"WHERE participant_id = ? AND kind IN ({', '.join('?' * len(kinds))})",
+            (participant_id, *kinds)).fetchone()[0]
 
 
 class _Tx:

@@ -41,6 +41,6 @@ class Live:
 def live(tmp_path_factory) -> Live:
     settings = Settings.build(environ={}, data_dir=tmp_path_factory.mktemp("data"), port=free_port(),
                               admin_token=ADMIN, trials_per_block=2, trial_steps=60, countdown=0.0,
-                              expert_demos=4)
+                              expert_demos=4, auth_failures_burst=100_000)  # the auth tests try many wrong tokens
     with running_app(settings) as rt:
         yield Live(f"http://127.0.0.1:{settings.port}", f"ws://127.0.0.1:{settings.port}", rt, ADMIN)
