@@ -40,7 +40,8 @@ from server.monitor import Monitor
 
 WS_CLIENT = r"""
 import sys, time, websockets.sync.client as c
-ws = c.connect(sys.argv[1], subprotocols=["viser-v" + sys.argv[2]], max_size=None, compression=None)
+ws = c.connect(sys.argv[1], subprotocols=["viser-v" + sys.argv[2]], max_size=None, compression=None,
+              additional_headers={"Cookie": sys.argv[4]})  # the monitor's session cookie (its door)
 n = b = 0
 t0 = time.monotonic()
 while time.monotonic() - t0 < float(sys.argv[3]):
@@ -129,7 +130,8 @@ def start_client(kind: str, monitor: Monitor, seconds: float):
         return None
     if kind == "ws":
         url = f"ws://127.0.0.1:{monitor.port}"
-        return subprocess.Popen([sys.executable, "-c", WS_CLIENT, url, viser.__version__, str(seconds + 5)],
+        cookie = f"{monitor.door.cookie_name}={monitor.door.session_token()}"
+        return subprocess.Popen([sys.executable, "-c", WS_CLIENT, url, viser.__version__, str(seconds + 5), cookie],
                                 stdout=subprocess.PIPE, text=True)
     from playwright.sync_api import sync_playwright  # chromium: a real renderer, in its own processes
 
@@ -138,7 +140,7 @@ def start_client(kind: str, monitor: Monitor, seconds: float):
                                  args=["--no-sandbox", "--enable-unsafe-swiftshader", "--disable-gpu",
                                        "--disable-background-networking", "--no-first-run"])
     page = browser.new_page()
-    page.goto(monitor.url)
+    page.goto(monitor.login_url())
     page.wait_for_selector("canvas", timeout=20_000)
     return (pw, browser)
 

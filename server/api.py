@@ -7,11 +7,12 @@ token never opens these routes (it is not the experimenter token).
 from __future__ import annotations
 
 import json
+import unicodedata
 
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response, StreamingResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from studies import protocol as protocols
 
@@ -56,6 +57,14 @@ class StudyIn(BaseModel):
     seed: int | None = Field(default=None, ge=0, lt=2**62)
     expert: dict | None = Field(default=None, description="ExpertModel.to_dict(); default: the shipped fit")
 
+    @field_validator("name")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        bad = sorted({f"U+{ord(c):04X}" for c in v if unicodedata.category(c) == "Cc"})
+        if bad:
+            raise ValueError(f"a study name cannot contain control characters (found {', '.join(bad)})")
+        return v
+
 
 class ParticipantIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -95,7 +104,6 @@ def build_router() -> APIRouter:
         store = rt.health.describe()
         return {"status": store["state"], "protocol": PROTOCOL_VERSION, "sessions": len(rt.sessions),
                 "store": store}
-
 
     @r.get("/studies", dependencies=admin)
     def list_studies(request: Request) -> list[dict]:

@@ -13,6 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from studies import expert_phase, results
 from studies import protocol as protocols
 
+from .http_headers import content_disposition
 from .store import NotFound
 
 MEDIA = {"csv": "text/csv; charset=utf-8", "json": "application/json"}
@@ -63,7 +64,7 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
         chunks = results.export(rt.store, study_id, format, ticks)
         fname = f"study{study_id}-{study['name']}-{'ticks' if ticks else 'trials'}.{format}"
         return StreamingResponse(chunks, media_type=MEDIA[format],
-                                 headers={"Content-Disposition": f'attachment; filename="{fname}"'})
+                                 headers={"Content-Disposition": content_disposition(fname)})
 
     @r.get("/studies/{study_id}/analysis", dependencies=admin,
            summary="one-way and repeated-measures ANOVA, pairwise tests, authority vs skill, order effect")

@@ -14,6 +14,7 @@ from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from .api import build_router
+from .http_headers import PAGE_HEADERS
 from .runtime import Runtime
 from .session import ParticipantSockets
 from .settings import Settings
@@ -74,7 +75,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         if not page.is_file():
             return JSONResponse({"detail": f"the participant page is not installed ({page} is missing); "
                                            "the server and its API work without it"}, status_code=503)
-        return FileResponse(page, media_type="text/html", headers={"Cache-Control": "no-store"})
+        return FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
 
     @app.get("/dashboard", include_in_schema=False)
     def dashboard_page():
@@ -82,7 +83,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         page = web / "dashboard.html"
         if not page.is_file():
             return JSONResponse({"detail": f"the dashboard is not installed ({page} is missing)"}, status_code=503)
-        return FileResponse(page, media_type="text/html", headers={"Cache-Control": "no-store"})
+        return FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
 
     app.mount("/static", _RevalidatedStaticFiles(directory=web, check_dir=False), name="static")
     return app

@@ -49,7 +49,8 @@ def serve(args: argparse.Namespace) -> int:
         from .settings import Settings
 
         settings = Settings.build(host=args.host, port=args.port, data_dir=args.data, public_url=args.public_url,
-                                  monitor=args.monitor, min_free_mb=args.min_free_mb)
+                                  monitor=args.monitor, allowed_origins=tuple(args.allow_origin or ()) or None,
+                                  min_free_mb=args.min_free_mb)
         logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
         rt = Runtime(settings, lock)
     except BaseException:
@@ -121,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--public-url", default=None, help="base URL in participant links (behind a proxy)")
     s.add_argument("--no-monitor", dest="monitor", action="store_false",
                    help="do not start the viser 3D monitor (on by default)")
+    s.add_argument("--allow-origin", action="append", metavar="ORIGIN",
+                   help="another page origin (scheme://host[:port]) that may open the participant WebSocket, "
+                        "besides the public URL's; repeatable")
     s.add_argument("--min-free-mb", type=float, default=None,
                    help="no new trial starts while the data folder has less free space (default 200)")
     s.set_defaults(func=serve)

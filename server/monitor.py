@@ -15,8 +15,12 @@ Integration (see docs/monitor.md)::
     monitor = Monitor(store).start()          # app lifespan, unless --no-monitor
     monitor.publish(key, label, x, theta, k)  # each session tick (x: the new state)
     monitor.end(key)                          # session closed / trial over
-    monitor.url                               # GET /api/monitor -> {"url": monitor.url}
+    monitor.login_url()                       # GET /api/monitor -> a signed, expiring link
     monitor.stop()                            # lifespan exit
+
+The viser port is behind :class:`server.monitor_door.MonitorDoor`: the page and its socket
+open only with a link from ``login_url()`` (then a session cookie), from the monitor's own
+origin and host.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from core.expert import ExpertModel
 from core.plant import PlanarQuadrotor
 from core.trial import expert_reference
 
+from .monitor_door import MonitorDoor, install
 from .monitor_frames import attitude_wxyz, condition_rgb, polyline_segments, replay_frames, theta_rgb, to_scene
 from .monitor_scene import add_field, add_quad, quad_mesh
 
@@ -77,17 +82,20 @@ class Monitor:
     label_hz : float
         Rate of the labels' and trails' updates (each label is one message per update; the
         quadrotors themselves are drawn at ``fps``).
+    link_ttl : float
+        Seconds a link from :meth:`login_url` stays valid.
     """
 
     def __init__(self, store=None, host: str = "127.0.0.1", port: int = 0, *,
                  public_host: str | None = None, fps: float = FPS, trail: int = TRAIL,
-                 label_hz: float = 5.0) -> None:
+                 label_hz: float = 5.0, link_ttl: float = 600.0) -> None:
         if fps <= 0 or fps > 120:
             raise ValueError(f"fps must be in (0, 120], found {fps}")
         if trail < 2:
             raise ValueError(f"trail must keep at least 2 positions, found {trail}")
         self.store, self.host, self.port_requested = store, host, port
         self.public_host = public_host or ("127.0.0.1" if host in ("0.0.0.0", "::", "") else host)
+        self.door = MonitorDoor(_door_hosts(host, self.public_host), link_ttl=link_ttl)
         self.dt, self.trail = 1.0 / fps, trail
         self.plant = PlanarQuadrotor()
         self._lock = threading.Lock()
@@ -114,6 +122,12 @@ class Monitor:
         if self.server is not None:
             raise RuntimeError("the monitor is already started")
         self.server = viser.ViserServer(host=self.host, port=self.port_requested, verbose=False)
+        try:
+            install(self.server, self.door)  # before anything is in the scene
+        except BaseException:
+            self.server.stop()
+            self.server = None
+            raise
         add_field(self.server, self.plant.params, title="hsc monitor: live sessions and replay")
         self._status = self.server.gui.add_markdown("**Live sessions:** 0")
         if self.store is not None:
@@ -142,7 +156,15 @@ class Monitor:
 
     @property
     def url(self) -> str:
-        return f"http://{self.public_host}:{self.port}/"
+        """The monitor's address (its page opens only through :meth:`login_url`)."""
+        return f"http://{self._host_in_url()}:{self.port}/"
+
+    def login_url(self) -> str:
+        """A signed link that opens the monitor in a browser, valid for ``link_ttl`` seconds."""
+        return f"http://{self._host_in_url()}:{self.port}/login?t={self.door.link_token()}"
+
+    def _host_in_url(self) -> str:
+        return f"[{self.public_host}]" if ":" in self.public_host else self.public_host
 
     # -- tick path (any thread, O(1), no viser) --------------------------------------------------
     def publish(self, session_key, label: str, x, theta: float | None, k: int) -> None:
@@ -170,8 +192,8 @@ class Monitor:
                 "render_cpu_fraction": self.render_cpu / wall if wall > 0 else 0.0}
 
     def describe(self) -> dict:
-        """Body of ``GET /api/monitor``."""
-        return {"url": self.url, "live": len(self._latest)}
+        """Body of ``GET /api/monitor``: a fresh link (the route needs the experimenter token)."""
+        return {"url": self.login_url(), "expires_in": self.door.link_ttl, "live": len(self._latest)}
 
     # -- render thread ----------------------------------------------------------------------------
     def _run(self) -> None:
@@ -288,6 +310,13 @@ class Monitor:
         return np.array(self._quads.batched_positions[keys.index(session_key)], float)
 
 
+def _door_hosts(host: str, public_host: str) -> set[str]:
+    hosts = {host, public_host} - {"0.0.0.0", "::", ""}
+    if hosts & {"127.0.0.1", "localhost", "::1"} or not hosts:
+        hosts |= {"127.0.0.1", "localhost", "::1"}
+    return hosts
+
+
 def _slug(key) -> str:
     return "".join(c if c.isalnum() else "_" for c in str(key))[:40]
 
@@ -332,6 +361,7 @@ def export_replay_html(store, trial_id: int, path, *, fps: float = 15.0, dark_mo
     xs_e, _ = expert_reference(plant, study_expert(store, trial["study_id"], plant), np.array(trial["x0"]), trial["T"])
     srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
+        install(srv, MonitorDoor({"127.0.0.1"}))  # a door nobody has a link to: the scene is private
         add_field(srv, plant.params, title=f"hsc replay: {trial_title(trial)}")
         draw_trajectory(srv, "/replay/path", frames)
         draw_expert(srv, "/replay/expert", xs_e)

@@ -103,6 +103,7 @@ class Runtime:
         self.clock = SharedClock(dt, settings.clock_slots) if settings.scheduler == "shared" else PerSessionClock(dt)
         self.lateness = LatenessStats()
         self.sessions: dict[str, object] = {}  # participant token -> live ParticipantSession
+        self.refused_origins: set[str] = set()  # page origins refused on the participant socket (logged once)
         self.monitor = None  # server.monitor.Monitor while running, when settings.monitor
         self._studies: dict[int, StudyRuntime] = {}
 
@@ -215,13 +216,13 @@ class Runtime:
                 else:
                     log.warning("free space is above the floor again (%.0f MB)", self.health.free_bytes / MB)
 
-
     def start_monitor(self) -> None:
         """Start the viser monitor on its own port and threads (blocks well under a second)."""
         from .monitor import Monitor  # viser is imported only when the monitor is on
 
         public = None if self.settings.monitor_host not in ("0.0.0.0", "::") else self.settings.host
-        self.monitor = Monitor(self.store, host=self.settings.monitor_host, public_host=public).start()
+        self.monitor = Monitor(self.store, host=self.settings.monitor_host, public_host=public,
+                               link_ttl=self.settings.monitor_link_ttl).start()
 
     async def stop(self) -> None:
         if self.monitor is not None:

@@ -647,6 +647,16 @@ async def refuse(ws: WebSocket, code: str, message: str, close_code: CloseCode) 
 
 async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None:
     rt: Runtime = ws.app.state.runtime
+    origin = ws.headers.get("origin")
+    if origin is not None and origin not in rt.settings.participant_origins:
+        # A page of another site (a browser always sends Origin; the bot and scripts send none):
+        # refused in the handshake (HTTP 403), before the token is even looked up.
+        if len(rt.refused_origins) < 100 and origin not in rt.refused_origins:  # said once per origin
+            rt.refused_origins.add(origin)
+            log.warning("refused a participant WebSocket from a page of %r (allowed origins: %s; add one with "
+                        "--allow-origin)", origin[:200], ", ".join(sorted(rt.settings.participant_origins)))
+        await ws.close(code=1008)
+        return
     participant = await asyncio.to_thread(rt.store.participant_by_token, token)
     if participant is None:
         await refuse(ws, "unknown_participant", "no participant has this token; check the link you were given",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from core.plant import PlantParams
 
@@ -61,13 +62,16 @@ class Settings:
     auth_failures_per_s: float = 1.0  # then this many a second (else 429)
     # HTTP.
     cors_origins: tuple[str, ...] = ()  # closed by default
+    allowed_origins: tuple[str, ...] = ()  # browser origins (besides the public URL's) for the participant socket
     # viser 3D monitor (docs/monitor.md): its own port and thread; `hsc serve` turns it on.
     monitor: bool = False
-    monitor_host: str = "127.0.0.1"  # viser has no authentication: keep it on loopback
+    monitor_host: str = "127.0.0.1"  # keep it on loopback; it also needs the experimenter's link
+    monitor_link_ttl: float = 600.0  # s a monitor link from GET /api/monitor stays valid
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data_dir", Path(self.data_dir))
         object.__setattr__(self, "cors_origins", tuple(self.cors_origins))
+        object.__setattr__(self, "allowed_origins", tuple(normalize_origin(o) for o in self.allowed_origins))
         if self.scheduler not in SCHEDULERS:
             raise ValueError(f"scheduler must be one of {SCHEDULERS}, found {self.scheduler!r}")
         # A kill -9 loses at most one block being filled plus one writer interval of ticks.
@@ -82,7 +86,8 @@ class Settings:
         if self.countdown < 0 or self.stale_after <= 0 or self.rate_limit <= 0:
             raise ValueError("countdown must be >= 0, stale_after and rate_limit > 0")
         for name in ("writer_retain_mb", "space_check_interval", "save_retry_seconds", "event_quota_bytes",
-                     "max_header_bytes", "max_body_bytes", "auth_failures_burst", "auth_failures_per_s"):
+                     "max_header_bytes", "max_body_bytes", "auth_failures_burst", "auth_failures_per_s",
+                     "monitor_link_ttl"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, found {getattr(self, name)}")
         if self.min_free_mb < 0:
@@ -114,3 +119,26 @@ class Settings:
     @property
     def db_path(self) -> Path:
         return self.data_dir / "hsc.sqlite3"
+
+    @property
+    def participant_origins(self) -> frozenset[str]:
+        """Browser origins that may open the participant WebSocket: the public URL's (for a
+        loopback address also its other loopback names), plus ``allowed_origins``."""
+        base = urlsplit(self.base_url)
+        port = f":{base.port}" if base.port else ""
+        hosts = LOOPBACK_NAMES if base.hostname in LOOPBACK_NAMES else (base.hostname,)
+        own = {normalize_origin(f"{base.scheme}://{'[::1]' if h == '::1' else h}{port}") for h in hosts}
+        return frozenset(own | set(self.allowed_origins))
+
+
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1")
+
+
+def normalize_origin(origin: str) -> str:
+    """An origin as browsers send it: ``scheme://host[:port]``, lower case, no default port."""
+    u = urlsplit(origin.strip())
+    if u.scheme not in ("http", "https") or not u.hostname or u.path not in ("", "/") or u.query or u.username:
+        raise ValueError(f"an origin is scheme://host[:port] (http or https, no path), found {origin!r}")
+    host = f"[{u.hostname}]" if ":" in u.hostname else u.hostname
+    default = {"http": 80, "https": 443}[u.scheme]
+    return f"{u.scheme}://{host}" + (f":{u.port}" if u.port and u.port != default else "")

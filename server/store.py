@@ -82,6 +82,7 @@ TICK_DTYPE = "<f8"  # on every machine
 #: (8-tick blocks, 1.5 KB, fit only two to a page: 33 %).
 TICK_BLOCK = 5
 INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, participant_id, k0, n, data) VALUES (?, ?, ?, ?, ?)"
+MAX_ID = 2**63 - 1  # SQLite's INTEGER range: larger ids cannot exist (and cannot be bound)
 
 
 def tick_table(batch, t, lateness, stale) -> np.ndarray:
@@ -112,6 +113,12 @@ BALANCED_ROLES = ("novice",)
 
 class NotFound(LookupError):
     pass
+
+
+def _check_id(kind: str, value: int) -> None:
+    """An id outside SQLite's integer range names nothing (and SQLite could not bind it)."""
+    if not -MAX_ID - 1 <= value <= MAX_ID:
+        raise NotFound(f"no {kind} with id {value}")
 
 
 def _decode(row: sqlite3.Row | None, json_cols: tuple[str, ...] = ()) -> dict | None:
@@ -189,6 +196,7 @@ class Store:
         return self.get_study(sid)
 
     def get_study(self, study_id: int) -> dict:
+        _check_id("study", study_id)
         row = self.conn().execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone()
         if row is None:
             raise NotFound(f"no study with id {study_id}")
@@ -203,11 +211,13 @@ class Store:
         return _decode(row, ("protocol", "expert"))
 
     def set_study_expert(self, study_id: int, expert: dict) -> None:
+        _check_id("study", study_id)
         with self.tx() as c:
             if c.execute("UPDATE studies SET expert = ? WHERE id = ?", (json.dumps(expert), study_id)).rowcount != 1:
                 raise NotFound(f"no study with id {study_id}")
 
     def set_study_protocol(self, study_id: int, protocol: dict) -> None:
+        _check_id("study", study_id)
         with self.tx() as c:
             if c.execute("UPDATE studies SET protocol = ? WHERE id = ?", (json.dumps(protocol), study_id)).rowcount != 1:
                 raise NotFound(f"no study with id {study_id}")
@@ -218,6 +228,7 @@ class Store:
         """Enroll with the next enrollment index of (study, role); the order is assigned by
         ``assign`` inside the same BEGIN IMMEDIATE transaction (with the counts of the active
         participants' orders), so concurrent enrollments never share an index or a count."""
+        _check_id("study", study_id)
         with self.tx(immediate=True) as c:
             study = _decode(c.execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone(), ("protocol",))
             if study is None:
@@ -258,6 +269,7 @@ class Store:
 
     def withdraw_participant(self, participant_id: int, reason: str | None = None) -> dict:
         """Mark a participant withdrawn (kept with all data; out of the balancing counts)."""
+        _check_id("participant", participant_id)
         with self.tx() as c:
             n = c.execute("UPDATE participants SET withdrawn_at = ?, withdrawn_reason = ? WHERE id = ?"
                           " AND withdrawn_at IS NULL", (time.time(), reason, participant_id)).rowcount
@@ -268,6 +280,7 @@ class Store:
     # -- expert models -------------------------------------------------------------------
     def add_expert_model(self, study_id: int, model: dict) -> dict:
         """Store a new version of the study's expert model and attach it to the study."""
+        _check_id("study", study_id)
         with self.tx(immediate=True) as c:
             if c.execute("SELECT 1 FROM studies WHERE id = ?", (study_id,)).fetchone() is None:
                 raise NotFound(f"no study with id {study_id}")
@@ -288,6 +301,7 @@ class Store:
         return [_decode(r, ("model",)) for r in rows]
 
     def get_participant(self, participant_id: int) -> dict:
+        _check_id("participant", participant_id)
         row = self.conn().execute("SELECT * FROM participants WHERE id = ?", (participant_id,)).fetchone()
         if row is None:
             raise NotFound(f"no participant with id {participant_id}")
@@ -334,6 +348,7 @@ class Store:
         return _decode(c.execute("SELECT * FROM trials WHERE id = ?", (tid,)).fetchone(), ("x0", "metrics"))
 
     def get_trial(self, trial_id: int) -> dict:
+        _check_id("trial", trial_id)
         row = self.conn().execute("SELECT * FROM trials WHERE id = ?", (trial_id,)).fetchone()
         if row is None:
             raise NotFound(f"no trial with id {trial_id}")

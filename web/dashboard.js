@@ -65,7 +65,11 @@ async function login(tok) {
   $("app").classList.remove("hidden");
   $("logout").classList.remove("hidden");
   await Promise.all([loadProtocols(), loadStudies(), loadMonitor()]);
-  pollTimer = setInterval(() => refreshLive().catch((e) => status(e.message, true)), 1000);
+  let polls = 0;
+  pollTimer = setInterval(() => {
+    refreshLive().catch((e) => status(e.message, true));
+    if (++polls % 60 === 0) loadMonitor(); // a monitor link expires after 10 minutes: keep a fresh one
+  }, 1000);
 }
 
 async function loadMonitor() {

@@ -17,7 +17,8 @@ from monitor_helpers import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, require_chromium
 
 def test_serves_the_viser_client_offline(monitor):
     assert monitor.url.startswith("http://127.0.0.1:")
-    r = httpx.get(monitor.url, timeout=10)
+    with httpx.Client(follow_redirects=True, timeout=10) as c:  # the link's cookie, then the page
+        r = c.get(monitor.login_url())
     assert r.status_code == 200
     assert "<html" in r.text.lower() and "viser" in r.text.lower()
 
@@ -100,7 +101,7 @@ def test_chromium_sees_the_live_scene(monitor, study_store):
         try:
             page = browser.new_page(viewport={"width": 1280, "height": 800})
             page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto(monitor.url)
+            page.goto(monitor.login_url())  # through the monitor's door, as from the dashboard
             page.wait_for_selector("canvas", timeout=20_000)
             for _ in range(100):
                 if monitor.server.get_clients():

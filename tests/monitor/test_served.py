@@ -32,7 +32,9 @@ def test_monitor_route_serves_viser_and_shows_a_bots_quad_moving(served):
     auth = {"Authorization": f"Bearer {ADMIN}"}
     assert httpx.get(url + "/api/monitor").status_code == 401
     info = httpx.get(url + "/api/monitor", headers=auth).json()
-    page = httpx.get(info["url"], timeout=10)
+    assert httpx.get(rt.monitor.url, timeout=10).status_code == 401  # not without the link
+    with httpx.Client(follow_redirects=True, timeout=10) as c:
+        page = c.get(info["url"])
     assert page.status_code == 200 and "<html" in page.text.lower()  # viser's client, from its wheel
 
     p = httpx.post(url + f"/api/studies/{rt.default_study_id}/participants", headers=auth, json={}).json()

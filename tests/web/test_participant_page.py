@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import re
+import time
 
 import pytest
 
@@ -16,6 +17,15 @@ pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 # Independent reference for the indicator colour: red (0) -> yellow (0.5) -> blue (1).
 STOPS = [(0.0, (214, 39, 40)), (0.5, (242, 197, 0)), (1.0, (31, 111, 214))]
+
+
+def wait_for(page, expression: str, timeout: float = 10.0) -> None:
+    """Poll ``expression`` until it is true. (Playwright's wait_for_function evaluates its string
+    in the page, which the page's Content-Security-Policy forbids: no 'unsafe-eval'.)"""
+    deadline = time.monotonic() + timeout
+    while not page.evaluate(expression):
+        assert time.monotonic() < deadline, f"{expression} never became true"
+        page.wait_for_timeout(20)
 
 
 def expected_color(theta: float) -> str:
@@ -253,12 +263,12 @@ def test_nonstandard_pad_is_calibrated(live_server, probe):
     assert "RIGHT" in page.inner_text("#panel")
     step = "window.hsc.flow.calibration.step"
     page.evaluate("window.__pad.axes[3] = 0.95")
-    page.wait_for_function(f"{step} === 'center'")
+    wait_for(page, f"{step} === 'center'")
     page.evaluate("window.__pad.axes[3] = 0")
-    page.wait_for_function(f"{step} === 'up'")
+    wait_for(page, f"{step} === 'up'")
     assert "UP" in page.inner_text("#panel")
     page.evaluate("window.__pad.axes[4] = -0.9")
-    page.wait_for_function(f"{step} === 'release'")
+    wait_for(page, f"{step} === 'release'")
     page.evaluate("window.__pad.axes[4] = 0")
     probe.wait_screen("ready")
     page.evaluate("window.__pad.axes[3] = 0.8; window.__pad.axes[4] = -0.8;")
