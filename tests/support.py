@@ -76,7 +76,8 @@ class SmallDisk:
     """A real, small tmpfs mounted on ``path`` (root only), to fill and free: what a full disk is.
 
     ``SmallDisk.mount(path, mb)`` returns None where mounting is impossible (not root, no
-    CAP_SYS_ADMIN); the caller then injects SQLITE_FULL instead (see :func:`full_store`).
+    CAP_SYS_ADMIN), or when ``HSC_TEST_NO_TMPFS`` is set (to run the fallbacks as root); the
+    caller then provokes SQLite's SQLITE_FULL another way.
     """
 
     def __init__(self, path: Path) -> None:
@@ -88,7 +89,7 @@ class SmallDisk:
         import subprocess
 
         Path(path).mkdir(parents=True, exist_ok=True)
-        if os.geteuid() != 0:
+        if os.geteuid() != 0 or os.environ.get("HSC_TEST_NO_TMPFS"):
             return None
         r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={mb}m", "tmpfs", str(path)],
                            capture_output=True, text=True)

@@ -7,7 +7,7 @@ and resumes within 5 s of space returning; ``/api/health`` says degraded while w
 ok after. A second test: free space under the floor stops new trials, not running ones.
 
 Where mounting is impossible (not root), SQLite's SQLITE_FULL is injected on the writer's
-connection instead (``PRAGMA max_page_count``); the free-space floor test then needs root.
+connection instead (``PRAGMA max_page_count``), and the floor is raised above the free space.
 """
 
 from __future__ import annotations
@@ -118,26 +118,30 @@ def test_disk_full_under_8_sessions(disk, tmp_path):
     assert check_ticks_are_their_trials(s.db_path, runs) > SESSIONS * 6 * 30
 
 
-def test_free_space_below_the_floor_stops_new_trials_only(disk):
-    if disk is None:
-        pytest.skip("needs a tmpfs to leave exactly a little free space: run as root")
-    s = settings_on(disk.path)
-    with running_app(s):
+def test_free_space_below_the_floor_stops_new_trials_only(disk, tmp_path):
+    s = settings_on(disk.path if disk else tmp_path / "data")
+    with running_app(s) as rt:
         url = f"http://127.0.0.1:{s.port}"
         _, people = study_and_people(url, "floor", 4, conditions=["manual", "mda"], trials_per_block=2, T=60)
         runs, players = play_all(url, people)
         wait_for(lambda: all(len(r.ended()) >= 1 for r in runs), 30, "every session ended a trial")
-        disk.fill(leave=2 * 2**20)  # 2 MB left, under the 4 MB floor: writes still work
+        if disk is not None:
+            disk.fill(leave=2 * 2**20)  # 2 MB left, under the 4 MB floor: writes still work
+        else:  # no tmpfs: the floor is raised above the free space instead (the check itself is the same)
+            floor, rt.health.min_free_bytes = rt.health.min_free_bytes, rt.health.check_space() + 2**30
         t_low = time.monotonic()
         wait_for(lambda: health(url)["status"] == "degraded", 5, "/api/health says degraded")
         reasons = health(url)["store"]["reasons"]
-        assert len(reasons) == 1 and "below the floor of 4.0 MB" in reasons[0], reasons
+        assert len(reasons) == 1 and "below the floor of" in reasons[0], reasons
         wait_for(lambda: all(any(m.get("code") == "storage_unavailable" for _, m in r.log) for r in runs), 10,
                  "every session was told no new trial starts")
         running_then = {tid for r in runs for tid in r.states_by_trial()}
         time.sleep(1.0)
         started_while_low = {tid for r in runs for tid in r.states_by_trial()} - running_then
-        disk.free()
+        if disk is not None:
+            disk.free()
+        else:
+            rt.health.min_free_bytes = floor
         t_free = time.monotonic()
         wait_for(lambda: health(url)["status"] == "ok", 5, "/api/health says ok again")
         players.join(timeout=120)

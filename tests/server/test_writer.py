@@ -92,8 +92,10 @@ def test_a_failed_commit_fails_every_call_and_keeps_the_ticks(full):
         writer.ticks(a, pid, 0, 5, block(0))
         await writer.flush()
         await full.fill(store, writer)
-        # One batch: ticks of both trials, a trial insert (its id must not be handed out), a transition.
-        writer.ticks(a, pid, 5, 5, block(5))
+        # One batch: ticks of both trials (more than the pages have room for: the database must grow),
+        # a trial insert (its id must not be handed out), a transition.
+        for k0 in range(5, 1000, 5):
+            writer.ticks(a, pid, k0, 5, block(k0))
         writer.ticks(b, pid, 0, 5, block(0))
         created = writer.call(store.create_trial, pid, 7, 0, "manual", [0.0] * 6, 7, 300, 0.033)
         ended = writer.call(store.transition_trial, a, TrialStatus.COMPLETED, reason="time")
@@ -122,7 +124,7 @@ def test_a_failed_commit_fails_every_call_and_keeps_the_ticks(full):
     db = sqlite3.connect(store.path)
     ticks = {t: sorted(k0 for (k0,) in db.execute("SELECT k0 FROM tick_blocks WHERE trial_id = ?", (t,)))
              for t in (a, b)}
-    assert ticks == {a: [0, 5], b: [0]}
+    assert ticks == {a: list(range(0, 1000, 5)), b: [0]}
     status = dict(db.execute("SELECT id, status FROM trials"))
     assert status[a] == "running" and status[b] == "interrupted"
     assert db.execute("SELECT COUNT(*) FROM trials WHERE idx = 7").fetchone()[0] == 0
