@@ -98,7 +98,10 @@ def test_disk_full_under_8_sessions(disk, tmp_path):
         players.join(timeout=120)
         assert not players.is_alive(), "a session hung"
 
-    print(f"degraded after {took:.2f} s, ok {back:.2f} s after space returned")
+    told = [(r.first_after(t_full, ("error",)) or float("inf")) - t_full for r in runs]
+    resumed = [(r.first_after(t_free, ("trial_end", "trial", "done")) or float("inf")) - t_free for r in runs]
+    print(f"degraded after {took:.2f} s, ok {back:.2f} s after space returned; error frames {min(told):.2f}-"
+          f"{max(told):.2f} s after the disk filled, resumed {min(resumed):.2f}-{max(resumed):.2f} s after it emptied")
     for i, r in enumerate(runs):
         assert r.result.done, f"session {i} did not finish its protocol: {r.result.errors}"
         errors = [(at, m) for at, m in r.log if m["type"] == "error"]
