@@ -7,11 +7,12 @@ token never opens these routes (it is not the experimenter token).
 from __future__ import annotations
 
 import json
+import unicodedata
 
 from fastapi import APIRouter, Depends, HTTPException, Request
-from fastapi.responses import StreamingResponse
+from fastapi.responses import Response, StreamingResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from studies import protocol as protocols
 
@@ -20,6 +21,7 @@ from .runtime import Runtime
 from .settings import PROTOCOL_VERSION
 from .states import IllegalTransition
 from .store import NotFound
+from .throttle import retry_header
 
 bearer = HTTPBearer(auto_error=False, description="the experimenter token printed by `hsc serve`")
 
@@ -33,7 +35,13 @@ def require_admin(request: Request, cred: HTTPAuthorizationCredentials | None = 
     if cred is None or cred.scheme.lower() != "bearer":
         raise HTTPException(401, "missing experimenter token: send 'Authorization: Bearer <token>'",
                             headers={"WWW-Authenticate": "Bearer"})
+    address = request.client.host if request.client else "?"
+    wait = rt.auth.retry_after(address)
+    if wait > 0:  # too many wrong tokens from this address: none is checked until it has waited
+        raise HTTPException(429, f"too many wrong experimenter tokens from {address}; retry in {wait:.0f} s",
+                            headers={"Retry-After": retry_header(wait)})
     if not rt.check_admin(cred.credentials):
+        rt.auth.failed(address)
         raise HTTPException(401, "wrong experimenter token (participant tokens do not open experimenter routes)",
                             headers={"WWW-Authenticate": "Bearer"})
     return rt
@@ -48,6 +56,14 @@ class StudyIn(BaseModel):
     overrides: dict | None = Field(default=None, description="protocol keys (docs/studies.md) to override")
     seed: int | None = Field(default=None, ge=0, lt=2**62)
     expert: dict | None = Field(default=None, description="ExpertModel.to_dict(); default: the shipped fit")
+
+    @field_validator("name")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        bad = sorted({f"U+{ord(c):04X}" for c in v if unicodedata.category(c) == "Cc"})
+        if bad:
+            raise ValueError(f"a study name cannot contain control characters (found {', '.join(bad)})")
+        return v
 
 
 class ParticipantIn(BaseModel):
@@ -82,10 +98,12 @@ def build_router() -> APIRouter:
     r = APIRouter(prefix="/api")
     admin = [Depends(require_admin)]
 
-    @r.get("/health", summary="Liveness (no auth)")
+    @r.get("/health", summary="Liveness and the store's state, ok or degraded (no auth)")
     def health(request: Request) -> dict:
         rt = runtime(request)
-        return {"status": "ok", "protocol": PROTOCOL_VERSION, "sessions": len(rt.sessions)}
+        store = rt.health.describe()
+        return {"status": store["state"], "protocol": PROTOCOL_VERSION, "sessions": len(rt.sessions),
+                "store": store}
 
     @r.get("/studies", dependencies=admin)
     def list_studies(request: Request) -> list[dict]:
@@ -159,13 +177,13 @@ def build_router() -> APIRouter:
 
     @r.get("/participants/{participant_id}/events", dependencies=admin,
            summary="A participant's session events: connects, gamepad/browser meta, visibility, errors")
-    def events(participant_id: int, request: Request) -> list[dict]:
+    def events(participant_id: int, request: Request) -> Response:
         store = runtime(request).store
         try:
             store.get_participant(participant_id)
         except NotFound as exc:
             raise _not_found(exc) from None
-        return store.list_events(participant_id)
+        return Response(store.events_json(participant_id), media_type="application/json")
 
     @r.get("/sessions", dependencies=admin, summary="Live participant sessions")
     def sessions(request: Request) -> list[dict]:
@@ -183,8 +201,10 @@ def build_router() -> APIRouter:
     def stats(request: Request) -> dict:
         rt = runtime(request)
         pacing = getattr(rt.clock, "pacing", None)
+        w = rt.writer
         return {"lateness": rt.lateness.take(), "sessions": len(rt.sessions),
-                "rows_written": rt.writer.rows_written, "commits": rt.writer.commits,
+                "rows_written": w.rows_written, "commits": w.commits, "failed_batches": w.failed_batches,
+                "retained": w.retained, "refused_blocks": w.refused_blocks, "dropped_ticks": w.dropped_ticks,
                 "gc": pacing.stats() if pacing is not None else None}
 
     add_study_routes(r, admin)

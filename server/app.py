@@ -5,12 +5,16 @@ from __future__ import annotations
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import FastAPI
+import logging
+import sqlite3
+
+from fastapi import FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from .api import build_router
+from .http_headers import PAGE_HEADERS
 from .runtime import Runtime
 from .session import ParticipantSockets
 from .settings import Settings
@@ -50,6 +54,14 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
                   description="Experimenter API (Bearer token) and the participant WebSocket "
                               "`/ws/participant/{token}` (docs/protocol.md).")
     app.state.runtime = rt
+
+    @app.exception_handler(sqlite3.OperationalError)
+    async def store_failed(request: Request, exc: sqlite3.OperationalError) -> JSONResponse:
+        """A REST write the store could not take (disk full, I/O): 503, and the store is degraded."""
+        logging.getLogger("hsc").error("%s %s: the store failed: %s", request.method, request.url.path, exc)
+        rt.health.write_failed(exc)
+        return JSONResponse({"detail": f"the store could not save this ({exc}); see GET /api/health, free some "
+                                       "disk space and retry"}, status_code=503, headers={"Retry-After": "5"})
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
                            allow_methods=["GET", "POST"], allow_headers=["Authorization", "Content-Type"])
@@ -63,7 +75,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         if not page.is_file():
             return JSONResponse({"detail": f"the participant page is not installed ({page} is missing); "
                                            "the server and its API work without it"}, status_code=503)
-        return FileResponse(page, media_type="text/html", headers={"Cache-Control": "no-store"})
+        return FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
 
     @app.get("/dashboard", include_in_schema=False)
     def dashboard_page():
@@ -71,7 +83,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         page = web / "dashboard.html"
         if not page.is_file():
             return JSONResponse({"detail": f"the dashboard is not installed ({page} is missing)"}, status_code=503)
-        return FileResponse(page, media_type="text/html", headers={"Cache-Control": "no-store"})
+        return FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
 
     app.mount("/static", _RevalidatedStaticFiles(directory=web, check_dir=False), name="static")
     return app

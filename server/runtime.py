@@ -5,6 +5,7 @@ One :class:`Runtime` per app (held in ``app.state.runtime``); nothing module-glo
 
 from __future__ import annotations
 
+import asyncio
 import gc
 import hashlib
 import hmac
@@ -23,8 +24,11 @@ from studies import protocol as protocols
 
 from . import plan
 from .clock import LatenessStats, PerSessionClock, SharedClock
-from .settings import Settings
+from .datalock import DataLock
+from .health import MB, StoreHealth
+from .settings import ADMIN_TOKEN_ENV, Settings
 from .store import Store
+from .throttle import AuthThrottle
 from .writer import TickWriter
 
 log = logging.getLogger("hsc")
@@ -38,6 +42,10 @@ def hash_token(token: str) -> str:
 
 def new_token() -> str:
     return secrets.token_urlsafe(18)
+
+
+class TokenMismatch(ValueError):
+    """The configured experimenter token is not the one stored in the data folder."""
 
 
 @dataclass
@@ -66,37 +74,60 @@ def expert_label(store: Store, study_id: int, expert: ExpertModel) -> str:
 
 
 class Runtime:
-    def __init__(self, settings: Settings) -> None:
+    """Owns the data folder while it lives: its lock is taken before the store is touched
+    (``lock``: one already taken, e.g. by the CLI) and released by :meth:`stop`."""
+
+    def __init__(self, settings: Settings, lock: DataLock | None = None) -> None:
         self.settings = settings
-        self.store = Store(settings.db_path)
-        self.recovered = self.store.recover()
-        if self.recovered:
-            log.warning("marked %d trial(s) interrupted after an unclean stop: %s",
-                        len(self.recovered), self.recovered)
-        self.generated_token = self._init_admin_token()
-        self.default_study_id = self._ensure_default_study()
-        self.writer = TickWriter(self.store, settings.flush_interval)
+        self.lock = lock or DataLock.acquire(settings.data_dir, "an hsc server")
+        try:
+            self.store = Store(settings.db_path)
+            self.recovered = self.store.recover()  # under the lock: no other server's trials are running
+            if self.recovered:
+                log.warning("marked %d trial(s) interrupted after an unclean stop: %s",
+                            len(self.recovered), self.recovered)
+            self.generated_token = self._init_admin_token()
+            self.default_study_id = self._ensure_default_study()
+        except BaseException:
+            if hasattr(self, "store"):
+                self.store.close()
+            self.lock.release()
+            raise
+        self.health = StoreHealth(settings.data_dir, int(settings.min_free_mb * MB))
+        if self.health.check_space() < self.health.min_free_bytes:
+            log.warning("no new trial will start: %s", "; ".join(self.health.reasons()))
+        self.writer = TickWriter(self.store, settings.flush_interval, self.health,
+                                 retain_bytes=int(settings.writer_retain_mb * MB))
+        self.auth = AuthThrottle(settings.auth_failures_burst, settings.auth_failures_per_s)
+        self._watch: asyncio.Task | None = None
         dt = PlanarQuadrotor().dt
         self.clock = SharedClock(dt, settings.clock_slots) if settings.scheduler == "shared" else PerSessionClock(dt)
         self.lateness = LatenessStats()
         self.sessions: dict[str, object] = {}  # participant token -> live ParticipantSession
+        self.refused_origins: set[str] = set()  # page origins refused on the participant socket (logged once)
         self.monitor = None  # server.monitor.Monitor while running, when settings.monitor
         self._studies: dict[int, StudyRuntime] = {}
 
     # -- auth ----------------------------------------------------------------------------------
     def _init_admin_token(self) -> str | None:
-        """Store the hash of the configured token, or generate one the first time.
+        """The first start stores the hash of the configured token, or of a generated one;
+        later starts only check that a configured token is the stored one (replacing it is
+        ``hsc token --reset``'s job, never a start's).
 
         Returns the token in clear only when it was just generated (to print once).
         """
-        if self.settings.admin_token:
-            self.store.set_config(ADMIN_HASH_KEY, hash_token(self.settings.admin_token))
-            return None
-        if self.store.get_config(ADMIN_HASH_KEY):
-            return None
-        token = new_token()
-        self.store.set_config(ADMIN_HASH_KEY, hash_token(token))
-        return token
+        stored = self.store.get_config(ADMIN_HASH_KEY)
+        given = self.settings.admin_token
+        if stored is None:
+            token = given or new_token()
+            self.store.set_config(ADMIN_HASH_KEY, hash_token(token))
+            return None if given else token
+        if given and not hmac.compare_digest(hash_token(given), stored):
+            folder = self.settings.data_dir
+            raise TokenMismatch(f"{ADMIN_TOKEN_ENV} is not the experimenter token stored in {str(folder)!r}; unset "
+                                f"it to keep the stored token, or replace the stored one with `hsc token --reset "
+                                f"--data {folder}` (while no server runs on that folder)")
+        return None
 
     def check_admin(self, token: str | None) -> bool:
         expected = self.store.get_config(ADMIN_HASH_KEY)
@@ -168,14 +199,34 @@ class Runtime:
         # cyclic GC, whose full passes over them otherwise stall every session for ~100 ms.
         gc.collect()
         gc.freeze()
+        self.health.attach(asyncio.get_running_loop())
+        self._watch = asyncio.get_running_loop().create_task(self._watch_space())
         self.writer.start()
+
+    async def _watch_space(self) -> None:
+        """Free space in the data folder, every ``space_check_interval`` s (statvfs: a few µs)."""
+        was_low = self.health.low_space
+        while True:
+            await asyncio.sleep(self.settings.space_check_interval)
+            try:
+                self.health.check_space()
+            except OSError as exc:
+                log.error("could not measure the free space in %s: %s", self.settings.data_dir, exc)
+                continue
+            if self.health.low_space != was_low:
+                was_low = self.health.low_space
+                if was_low:
+                    log.warning("no new trial will start: %s", "; ".join(self.health.reasons()))
+                else:
+                    log.warning("free space is above the floor again (%.0f MB)", self.health.free_bytes / MB)
 
     def start_monitor(self) -> None:
         """Start the viser monitor on its own port and threads (blocks well under a second)."""
         from .monitor import Monitor  # viser is imported only when the monitor is on
 
         public = None if self.settings.monitor_host not in ("0.0.0.0", "::") else self.settings.host
-        self.monitor = Monitor(self.store, host=self.settings.monitor_host, public_host=public).start()
+        self.monitor = Monitor(self.store, host=self.settings.monitor_host, public_host=public,
+                               link_ttl=self.settings.monitor_link_ttl).start()
 
     async def stop(self) -> None:
         if self.monitor is not None:
@@ -184,5 +235,8 @@ class Runtime:
         for session in list(self.sessions.values()):
             await session.shutdown()
         await self.clock.stop()
+        if self._watch is not None:
+            self._watch.cancel()
         self.writer.stop()
         self.store.close()
+        self.lock.release()

@@ -12,6 +12,13 @@ Three concurrent parts per connection, none awaiting another session:
 Stale rule: a tick uses the newest input if it arrived within ``stale_after`` seconds (counted
 from the later of its arrival and the trial start) and the tab is not hidden; otherwise it holds
 ``u_h = [0, 0]`` and the tick is stored with ``stale = 1``. Resume rule: see docs/protocol.md.
+
+Storage failures (docs/protocol.md, *When the server cannot save*): a trial's end is
+announced only after its commit. When a commit fails the participant gets one error
+(``saving_failed``) and the session retries with back-off; after ``save_retry_seconds`` it
+gives up, closes with 1011 and leaves the completion queued (durable) for when the store
+recovers. While the store is degraded no new trial is created or started: the participant
+gets ``storage_unavailable`` once, and the session goes on by itself when the store is ok.
 """
 
 from __future__ import annotations
@@ -35,11 +42,16 @@ from .runtime import Runtime, StudyRuntime
 from .settings import PROTOCOL_VERSION
 from .socket_protocol import SessionSocketProtocol
 from .states import CloseCode, SessionState, TrialStatus, check_session_transition
+from .store import EVENT_ROW_BYTES
+from .throttle import TokenBucket
+from .writer import MAX_BACKOFF, StoreUnavailable
 
 log = logging.getLogger("hsc.session")
 ZERO = (0.0, 0.0)
 CLOSE_NORMAL = "\x00close"  # outbox sentinels (compared by identity)
 CLOSE_INTERNAL = "\x00close-internal"
+#: Events a client's messages cause; they count against the participant's storage quota.
+CLIENT_EVENTS = ("meta", "visibility", "error")
 
 
 class Outbox:
@@ -113,20 +125,6 @@ class _Resume:
             return
 
 
-class TokenBucket:
-    def __init__(self, rate: float, burst: int) -> None:
-        self.rate, self.burst = rate, float(burst)
-        self.tokens, self.at = float(burst), time.monotonic()
-
-    def allow(self, now: float) -> bool:
-        self.tokens = min(self.burst, self.tokens + (now - self.at) * self.rate)
-        self.at = now
-        if self.tokens >= 1.0:
-            self.tokens -= 1.0
-            return True
-        return False
-
-
 class ParticipantSession:
     def __init__(self, rt: Runtime, ws: WebSocket, participant: dict, receive, send) -> None:
         self.rt, self.ws, self.p = rt, ws, participant
@@ -165,6 +163,12 @@ class ParticipantSession:
         self.suppressed = 0
         self._last_limit_error = -math.inf
         self._finishing: asyncio.Task | None = None
+        self._announcing: asyncio.Task | None = None
+        self._ready_waiter: asyncio.Task | None = None
+        self._gone = asyncio.Event()  # set when the connection closes: every wait ends
+        # Storage quota for the events a client's messages cause (set from the store in serve()).
+        self._event_budget = s.event_quota_bytes
+        self.events_dropped = 0
 
     # -- state machine -------------------------------------------------------------------------
     def _to(self, new: SessionState) -> None:
@@ -183,15 +187,27 @@ class ParticipantSession:
 
     def _event(self, kind: str, data: dict | None = None) -> None:
         tid = self.trial_row["id"] if self.trial_row else None
-        self.rt.writer.event((self.p["id"], tid, time.time(), kind, None if data is None else json.dumps(data)))
+        text = None if data is None else json.dumps(data, ensure_ascii=False, separators=(",", ":"))
+        if kind in CLIENT_EVENTS:
+            cost = EVENT_ROW_BYTES + (0 if text is None else len(text.encode()))
+            if cost > self._event_budget:
+                self.events_dropped += 1
+                if self.events_dropped == 1:  # said once; this error is not stored
+                    self.outbox.put(error("quota_exceeded", f"this participant's messages have filled their storage "
+                                          f"quota ({self.rt.settings.event_quota_bytes // 1024} KiB of events); "
+                                          "meta, visibility and error events are no longer stored"))
+                return
+            self._event_budget -= cost
+        self.rt.writer.event((self.p["id"], tid, time.time(), kind, text))
 
     # -- connection lifecycle ------------------------------------------------------------------
     async def serve(self) -> None:
         """Run the protocol until the client leaves or the protocol is done."""
         ws = self.ws
         self._event("connect", {"client": ws.client.host if ws.client else None,
-                                "user_agent": ws.headers.get("user-agent")})
-        trials = await asyncio.to_thread(self.rt.store.list_trials, participant_id=self.p["id"])
+                                "user_agent": (ws.headers.get("user-agent") or "")[:512] or None})
+        trials, used = await asyncio.to_thread(self._stored)
+        self._event_budget = self.rt.settings.event_quota_bytes - used
         self.completed = {t["idx"] for t in trials if t["status"] == TrialStatus.COMPLETED.value}
         self.outbox.put(dumps({"type": "hello", "protocol": PROTOCOL_VERSION, "participant": self.p["id"],
                                "role": self.p["role"], "study": {"id": self.study.id, "name": self.study.name,
@@ -203,13 +219,23 @@ class ParticipantSession:
         sender = asyncio.create_task(self._send_loop())
         self.rt.clock.add(self)
         try:
-            await self._next_or_done(trials)
+            # Announced while frames are received: the wait for a degraded store ends on a disconnect.
+            self._announcing = asyncio.get_running_loop().create_task(self._next_or_done(trials))
             await self._receive_loop()
         finally:
             await self._close(sender)
 
+    def _stored(self) -> tuple[list[dict], int]:
+        """(worker thread) This participant's trials, and the bytes of events its messages stored."""
+        store = self.rt.store
+        return store.list_trials(participant_id=self.p["id"]), store.event_bytes(self.p["id"], CLIENT_EVENTS)
+
     async def _close(self, sender: asyncio.Task) -> None:
+        self._gone.set()
         self.rt.clock.discard(self)
+        for task in (self._announcing, self._ready_waiter):
+            if task is not None and not task.done():
+                task.cancel()
         if self.rt.monitor is not None:
             self.rt.monitor.end(self.p["id"])
         old = self.state
@@ -217,16 +243,18 @@ class ParticipantSession:
             self._to(SessionState.CLOSED)
         if old in (SessionState.COUNTDOWN, SessionState.RUNNING) and self.trial_row:
             # Ordered after every tick already queued: the interrupted trial keeps them all.
+            # Durable: written when the store takes writes again, if it does not now.
             self._flush_ticks()
-            try:
-                await self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"],
-                                          TrialStatus.INTERRUPTED, reason="disconnected")
-            except Exception:
-                log.exception("could not mark trial %s interrupted", self.trial_row["id"])
-        if self._finishing is not None:
-            await asyncio.gather(self._finishing, return_exceptions=True)
+            fut = self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"],
+                                      TrialStatus.INTERRUPTED, reason="disconnected", durable=True)
+            fut.add_done_callback(_log_failure)
+            if self.rt.health.ok:
+                await asyncio.wait({fut}, timeout=5.0)
+        for task in (self._announcing, self._ready_waiter, self._finishing):
+            if task is not None:
+                await asyncio.gather(task, return_exceptions=True)
         self._event("disconnect", {"state": old.value, "dropped_states": self.outbox.dropped_states,
-                                   "suppressed_messages": self.suppressed})
+                                   "suppressed_messages": self.suppressed, "events_dropped": self.events_dropped})
         sender.cancel()
         await asyncio.gather(sender, return_exceptions=True)
         if self.rt.sessions.get(self.token) is self:
@@ -317,10 +345,20 @@ class ParticipantSession:
         attempts = [t for t in (trials or []) if t["idx"] == pt.index]
         reuse = attempts[-1] if attempts and attempts[-1]["status"] == TrialStatus.CREATED.value else None
         proto = self.study.protocol
-        if reuse is not None:
-            row = reuse
-        else:
-            row = await (created if created is not None else self._create_row(pt))
+        row = reuse
+        if row is None and created is not None:
+            try:
+                row = await created
+            except StoreUnavailable:
+                pass
+        try:
+            while row is None:  # no new trial while the store is degraded; retried until it is created
+                if not await self._until_ok():
+                    return
+                row = await self._commit(self._create_row(pt), lambda: self._create_row(pt), "storage_unavailable",
+                                         self.rt.health.message, limit=math.inf)
+        except StoreUnavailable:  # the connection closed while retrying
+            return
         if self.state is SessionState.CLOSED:
             return
         run, ref = self._prepare(pt)
@@ -348,9 +386,59 @@ class ParticipantSession:
             self._send_error("unexpected_ready", f"\"ready\" is only accepted after a \"trial\" message; "
                                                  f"the session is {self.state.value}")
             return
+        if not self.rt.health.ok:  # no trial starts while the store is degraded: it starts by itself later
+            if self._ready_waiter is None:
+                self._ready_waiter = asyncio.get_running_loop().create_task(self._ready_when_ok())
+            return
         self._to(SessionState.COUNTDOWN)
         self.countdown_left = int(round(self.study.protocol.countdown / self.study.plant.dt))
         self._event("ready")
+
+    async def _ready_when_ok(self) -> None:
+        try:
+            ok = await self._until_ok()
+        finally:
+            self._ready_waiter = None
+        if ok and self.state is SessionState.AWAITING_READY:
+            self._ready()
+
+    # -- storage failures --------------------------------------------------------------------------
+    async def _until_ok(self) -> bool:
+        """Wait until the store is ok (True) or the connection is gone (False); the participant is
+        told why (``storage_unavailable``) when it has to wait."""
+        health = self.rt.health
+        if health.ok:
+            return self.state is not SessionState.CLOSED
+        self._send_error("storage_unavailable", health.message())
+        waits = {asyncio.ensure_future(health.wait_ok()), asyncio.ensure_future(self._gone.wait())}
+        try:
+            await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for w in waits:
+                w.cancel()
+        return self.state is not SessionState.CLOSED and health.ok
+
+    async def _commit(self, fut: asyncio.Future, again, code: str, message, limit: float):
+        """The result of the writer call ``fut`` once it commits. After a failed batch the call is
+        queued again (``again()``) with back-off, 0.25 s doubling to 2 s; the participant is told
+        once (error ``code``, ``message()``). Raises StoreUnavailable after ``limit`` seconds,
+        or at once when the connection is gone."""
+        delay, told, give_up = 0.25, False, time.monotonic() + limit
+        while True:
+            try:
+                return await fut
+            except StoreUnavailable:
+                if self.state is SessionState.CLOSED or time.monotonic() + delay > give_up:
+                    raise
+                if not told:
+                    told = True
+                    self._send_error(code, message())
+            try:  # sleep, unless the connection goes
+                await asyncio.wait_for(self._gone.wait(), delay)
+            except TimeoutError:
+                pass
+            delay = min(2 * delay, MAX_BACKOFF)
+            fut = again()
 
     def tick_failed(self) -> None:
         """This session's step raised (a bug): stop ticking it and close with 1011.
@@ -375,7 +463,9 @@ class ParticipantSession:
                 return
             self._to(SessionState.RUNNING)
             self.t_start = deadline
-            fut = self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"], TrialStatus.RUNNING)
+            # Durable: if its batch fails it is kept and written before the trial's ticks and end.
+            fut = self.rt.writer.call(self.rt.store.transition_trial, self.trial_row["id"], TrialStatus.RUNNING,
+                                      durable=True)
             fut.add_done_callback(_log_failure)
         elif self.state is not SessionState.RUNNING:
             return None
@@ -412,7 +502,8 @@ class ParticipantSession:
 
     def _flush_ticks(self) -> None:
         if self._ticks:
-            self.rt.writer.ticks(self.trial_row["id"], self._ticks_k0, len(self._ticks), b"".join(self._ticks))
+            self.rt.writer.ticks(self.trial_row["id"], self.p["id"], self._ticks_k0, len(self._ticks),
+                                 b"".join(self._ticks))
             self._ticks = []
 
     async def _finish(self) -> None:
@@ -421,32 +512,51 @@ class ParticipantSession:
         The next trial's row is queued with the commit, so both are written in one writer
         transaction: one round trip between trials instead of two (the pause between trials
         was 0.1-0.2 s at p99 with 400 sessions, each round trip waiting on the writer).
-        If this commit fails, that row stays a never-started attempt, reused on reconnect.
+        If the commit fails, neither is written; the end is retried (see :meth:`_commit`) and
+        the next trial created once it is saved and the store is ok.
         """
         run, row, pt = self.run, self.trial_row, self.planned
         summary = run.summary(self.study.expert, self.reference)  # ~0.1 ms, on the loop (see _announce)
         metrics = summary.to_record()
         metrics["stale_ticks"] = self.stale_ticks
         metrics["expert_model"] = self.study.expert_label
-        completed = self.rt.writer.call(self.rt.store.transition_trial, row["id"], TrialStatus.COMPLETED,
-                                        reason="touchdown" if run.touchdown else "time", metrics=metrics)
+        reason = "touchdown" if run.touchdown else "time"
+
+        def complete(durable: bool = False) -> asyncio.Future:
+            return self.rt.writer.call(self.rt.store.transition_trial, row["id"], TrialStatus.COMPLETED,
+                                       reason=reason, metrics=metrics, durable=durable)
+
+        completed = complete()
         nxt = self._next_planned(finishing=pt.index)
-        created = self._create_row(nxt) if nxt is not None else None
+        created = self._create_row(nxt) if nxt is not None and self.rt.health.ok else None
         try:
-            await completed
-        except Exception:
+            await self._commit(completed, complete, "saving_failed", lambda: (
+                f"trial {pt.index + 1} is over but could not be saved yet "
+                f"({self.rt.health.write_error or 'the store failed'}); please wait: the server keeps trying, "
+                "and the trial counts as soon as it is saved"), limit=self.rt.settings.save_retry_seconds)
+        except StoreUnavailable:
+            # Given up (or the participant left): the end stays queued and is written when the store
+            # recovers; the participant is not told it ended, and resumes after it when reconnecting.
+            complete(durable=True).add_done_callback(_log_failure)
+            if self.state is not SessionState.CLOSED:
+                self.outbox.put(error("saving_failed", f"trial {pt.index + 1} could not be saved for "
+                                      f"{self.rt.settings.save_retry_seconds:g} s; it will be saved when the server "
+                                      "recovers. Please close this page and come back later with the same link"))
+                self.outbox.put(CLOSE_INTERNAL)
+            return
+        except Exception:  # a bug (e.g. an illegal transition): said, logged, closed; the trial is kept
             log.exception("could not store the end of trial %s", row["id"])
+            self.tick_failed()
+            return
+        finally:
             if created is not None:
                 created.add_done_callback(_log_failure)
-            return
         self.completed.add(pt.index)
         self.outbox.put(dumps({"type": "trial_end", "trial": {
             "id": row["id"], "index": pt.index, "total": len(self.plan), "condition": pt.condition,
             **metrics, "progress": {"done": len(self.completed), "total": len(self.plan)}}}))
         if self.state is SessionState.FINISHING:
             await (self._announce(nxt, None, created) if nxt is not None else self._next_or_done())
-        elif created is not None:
-            created.add_done_callback(_log_failure)
 
     def _close_when_sent(self) -> None:
         """Close with 1000 after everything queued so far has been sent (ordered via the outbox)."""
@@ -524,7 +634,8 @@ class ParticipantSession:
 
 
 def _log_failure(fut: asyncio.Future) -> None:
-    if not fut.cancelled() and fut.exception() is not None:
+    """For writes nobody awaits: a bug is logged (a failed batch is logged by the writer)."""
+    if not fut.cancelled() and fut.exception() is not None and not isinstance(fut.exception(), StoreUnavailable):
         log.error("trial transition failed: %s", fut.exception())
 
 
@@ -537,6 +648,16 @@ async def refuse(ws: WebSocket, code: str, message: str, close_code: CloseCode) 
 
 async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None:
     rt: Runtime = ws.app.state.runtime
+    origin = ws.headers.get("origin")
+    if origin is not None and origin not in rt.settings.participant_origins:
+        # A page of another site (a browser always sends Origin; the bot and scripts send none):
+        # refused in the handshake (HTTP 403), before the token is even looked up.
+        if len(rt.refused_origins) < 100 and origin not in rt.refused_origins:  # said once per origin
+            rt.refused_origins.add(origin)
+            log.warning("refused a participant WebSocket from a page of %r (allowed origins: %s; add one with "
+                        "--allow-origin)", origin[:200], ", ".join(sorted(rt.settings.participant_origins)))
+        await ws.close(code=1008)
+        return
     participant = await asyncio.to_thread(rt.store.participant_by_token, token)
     if participant is None:
         await refuse(ws, "unknown_participant", "no participant has this token; check the link you were given",

@@ -5,8 +5,11 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from core.plant import PlantParams
+
+from .store import TICK_BLOCK
 
 #: Version of the participant WebSocket protocol (docs/protocol.md).
 PROTOCOL_VERSION = 1
@@ -45,16 +48,30 @@ class Settings:
     send_queue_states: int = 8  # state frames buffered per client before the oldest drop
     # Storage.
     flush_interval: float = 0.25  # s between the writer's commits
-    tick_block: int = 8  # ticks a session gathers into one stored block (8 = 0.26 s at 30 Hz)
+    tick_block: int = TICK_BLOCK  # ticks a session gathers into one stored block (5 = 0.17 s at 30 Hz)
+    writer_retain_mb: float = 64.0  # ticks and events kept in memory while writes fail (then the oldest drop)
+    # Store health (docs/operations.md): no new trial while writes fail or free space is below the floor.
+    min_free_mb: float = 200.0  # free space in the data folder below which no new trial starts
+    space_check_interval: float = 5.0  # s between free-space checks
+    save_retry_seconds: float = 60.0  # how long a session retries saving a trial's end before it gives up
+    # Bounded input.
+    event_quota_bytes: int = 256 * 1024  # stored events a participant's messages may cause (meta, visibility, errors)
+    max_header_bytes: int = 32 * 1024  # request line and headers of one HTTP request (more: 431)
+    max_body_bytes: int = 2**20  # body of one HTTP request (more: 413)
+    auth_failures_burst: int = 10  # wrong experimenter tokens accepted at once from one address,
+    auth_failures_per_s: float = 1.0  # then this many a second (else 429)
     # HTTP.
     cors_origins: tuple[str, ...] = ()  # closed by default
+    allowed_origins: tuple[str, ...] = ()  # browser origins (besides the public URL's) for the participant socket
     # viser 3D monitor (docs/monitor.md): its own port and thread; `hsc serve` turns it on.
     monitor: bool = False
-    monitor_host: str = "127.0.0.1"  # viser has no authentication: keep it on loopback
+    monitor_host: str = "127.0.0.1"  # keep it on loopback; it also needs the experimenter's link
+    monitor_link_ttl: float = 600.0  # s a monitor link from GET /api/monitor stays valid
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data_dir", Path(self.data_dir))
         object.__setattr__(self, "cors_origins", tuple(self.cors_origins))
+        object.__setattr__(self, "allowed_origins", tuple(normalize_origin(o) for o in self.allowed_origins))
         if self.scheduler not in SCHEDULERS:
             raise ValueError(f"scheduler must be one of {SCHEDULERS}, found {self.scheduler!r}")
         # A kill -9 loses at most one block being filled plus one writer interval of ticks.
@@ -68,6 +85,13 @@ class Settings:
                 raise ValueError(f"{name} must be a positive integer, found {getattr(self, name)}")
         if self.countdown < 0 or self.stale_after <= 0 or self.rate_limit <= 0:
             raise ValueError("countdown must be >= 0, stale_after and rate_limit > 0")
+        for name in ("writer_retain_mb", "space_check_interval", "save_retry_seconds", "event_quota_bytes",
+                     "max_header_bytes", "max_body_bytes", "auth_failures_burst", "auth_failures_per_s",
+                     "monitor_link_ttl"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, found {getattr(self, name)}")
+        if self.min_free_mb < 0:
+            raise ValueError(f"min_free_mb must be >= 0 (0: no floor), found {self.min_free_mb}")
         if self.admin_token is not None and len(self.admin_token) < 16:
             raise ValueError(f"the experimenter token must have at least 16 characters, "
                              f"found {len(self.admin_token)}; unset {ADMIN_TOKEN_ENV} to generate one")
@@ -95,3 +119,26 @@ class Settings:
     @property
     def db_path(self) -> Path:
         return self.data_dir / "hsc.sqlite3"
+
+    @property
+    def participant_origins(self) -> frozenset[str]:
+        """Browser origins that may open the participant WebSocket: the public URL's (for a
+        loopback address also its other loopback names), plus ``allowed_origins``."""
+        base = urlsplit(self.base_url)
+        port = f":{base.port}" if base.port else ""
+        hosts = LOOPBACK_NAMES if base.hostname in LOOPBACK_NAMES else (base.hostname,)
+        own = {normalize_origin(f"{base.scheme}://{'[::1]' if h == '::1' else h}{port}") for h in hosts}
+        return frozenset(own | set(self.allowed_origins))
+
+
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1")
+
+
+def normalize_origin(origin: str) -> str:
+    """An origin as browsers send it: ``scheme://host[:port]``, lower case, no default port."""
+    u = urlsplit(origin.strip())
+    if u.scheme not in ("http", "https") or not u.hostname or u.path not in ("", "/") or u.query or u.username:
+        raise ValueError(f"an origin is scheme://host[:port] (http or https, no path), found {origin!r}")
+    host = f"[{u.hostname}]" if ":" in u.hostname else u.hostname
+    default = {"http": 80, "https": 443}[u.scheme]
+    return f"{u.scheme}://{host}" + (f":{u.port}" if u.port and u.port != default else "")

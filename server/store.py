@@ -3,6 +3,10 @@
 Ticks are stored in blocks: one row of ``tick_blocks`` holds consecutive ticks of one trial
 as a float64 array (columns ``TICK_COLUMNS`` without trial_id), so a 30 Hz session costs the
 database one row every few ticks; :meth:`Store.iter_ticks` gives them back one dict per tick.
+The blocks are a rowid table written in arrival order, so its pages fill up completely (a
+5-tick block is 960 bytes: four to a 4 KiB page), and a block is stored only under a trial
+that exists, belongs to the block's participant and is still created or running (a trigger).
+Databases of earlier layouts are migrated on open (``server.store_migrate``).
 Thread-safe: every thread gets its own connection. The tick path never calls this module
 directly; it goes through :class:`server.writer.TickWriter`, which batches writes in a thread.
 Rows come back as plain dicts (JSON columns decoded).
@@ -18,6 +22,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
+import orjson
 
 from .states import IllegalTransition, TrialStatus, sources_of
 
@@ -43,8 +48,9 @@ CREATE TABLE IF NOT EXISTS trials (
     UNIQUE (participant_id, idx, attempt));
 CREATE INDEX IF NOT EXISTS trials_by_study ON trials (study_id, participant_id, idx);
 CREATE TABLE IF NOT EXISTS tick_blocks (
-    trial_id INTEGER NOT NULL, k0 INTEGER NOT NULL, k1 INTEGER NOT NULL, n INTEGER NOT NULL,
-    data BLOB NOT NULL, PRIMARY KEY (trial_id, k0)) WITHOUT ROWID;
+    id INTEGER PRIMARY KEY, trial_id INTEGER NOT NULL, participant_id INTEGER NOT NULL,
+    k0 INTEGER NOT NULL, n INTEGER NOT NULL, data BLOB NOT NULL);
+CREATE UNIQUE INDEX IF NOT EXISTS tick_blocks_by_trial ON tick_blocks (trial_id, k0);
 CREATE TABLE IF NOT EXISTS events (
     id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL, trial_id INTEGER,
     t_wall REAL NOT NULL, kind TEXT NOT NULL, data TEXT);
@@ -53,6 +59,16 @@ CREATE TABLE IF NOT EXISTS expert_models (
     id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id), version INTEGER NOT NULL,
     model TEXT NOT NULL, created_at REAL NOT NULL, UNIQUE (study_id, version));
 """
+#: Created after the migrations (which copy the ticks of finished trials). A block whose trial
+#: does not exist, belongs to another participant, or has ended is not stored (RAISE(IGNORE):
+#: the statement goes on, and the writer counts the blocks refused).
+TRIGGERS = """
+CREATE TRIGGER IF NOT EXISTS tick_blocks_own_trial BEFORE INSERT ON tick_blocks
+WHEN NOT EXISTS (SELECT 1 FROM trials WHERE id = NEW.trial_id AND participant_id = NEW.participant_id
+                 AND status IN ('created', 'running'))
+BEGIN SELECT RAISE(IGNORE); END;
+"""
+SCHEMA_VERSION = 2  # PRAGMA user_version: 2 = rowid tick blocks with their participant
 
 TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", "x5",
                 "xn0", "xn1", "xn2", "xn3", "xn4", "xn5", "uh0", "uh1", "ua0", "ua1",
@@ -61,7 +77,12 @@ TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", 
 #: without trial_id, as float64 little-endian, row-major (``TICK_WIDTH`` values per tick).
 TICK_WIDTH = len(TICK_COLUMNS) - 1
 TICK_DTYPE = "<f8"  # on every machine
-INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, k0, k1, n, data) VALUES (?, ?, ?, ?, ?)"
+#: Ticks per stored block by default: a 5-tick block (960 bytes) takes a quarter of a 4 KiB
+#: page, so the pages of a table written in arrival order hold the data with ~7 % to spare
+#: (8-tick blocks, 1.5 KB, fit only two to a page: 33 %).
+TICK_BLOCK = 5
+INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, participant_id, k0, n, data) VALUES (?, ?, ?, ?, ?)"
+MAX_ID = 2**63 - 1  # SQLite's INTEGER range: larger ids cannot exist (and cannot be bound)
 
 
 def tick_table(batch, t, lateness, stale) -> np.ndarray:
@@ -81,6 +102,7 @@ def tick_table(batch, t, lateness, stale) -> np.ndarray:
     out[:, 23] = stale
     return out
 INSERT_EVENT = "INSERT INTO events (participant_id, trial_id, t_wall, kind, data) VALUES (?, ?, ?, ?, ?)"
+EVENT_ROW_BYTES = 48  # what an event row costs the database besides its data (ids, time, kind, b-tree)
 
 #: Function ``(protocol, enrollment_index, study_seed, counts) -> (condition_order, participant_seed)``;
 #: ``counts`` maps each block order (a tuple) to the number of active participants using it.
@@ -91,6 +113,12 @@ BALANCED_ROLES = ("novice",)
 
 class NotFound(LookupError):
     pass
+
+
+def _check_id(kind: str, value: int) -> None:
+    """An id outside SQLite's integer range names nothing (and SQLite could not bind it)."""
+    if not -MAX_ID - 1 <= value <= MAX_ID:
+        raise NotFound(f"no {kind} with id {value}")
 
 
 def _decode(row: sqlite3.Row | None, json_cols: tuple[str, ...] = ()) -> dict | None:
@@ -112,23 +140,9 @@ class Store:
         self._local = threading.local()
         self._all: list[sqlite3.Connection] = []
         self._lock = threading.Lock()
-        self.conn().executescript(SCHEMA)
-        self._migrate()
+        from .store_migrate import migrate  # the layouts of earlier releases live there
 
-    def _migrate(self) -> None:
-        """Changes since the first release, applied to databases created before them."""
-        c = self.conn()
-        cols = {r[1] for r in c.execute("PRAGMA table_info(participants)")}
-        for col, decl in (("withdrawn_at", "REAL"), ("withdrawn_reason", "TEXT")):
-            if col not in cols:
-                c.execute(f"ALTER TABLE participants ADD COLUMN {col} {decl}")
-        if c.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'ticks'").fetchone():
-            # One row per tick (first release) -> blocks of ticks: copied, then the old table dropped.
-            with self.tx(immediate=True) as tx:
-                cur = tx.execute(f"SELECT {', '.join(TICK_COLUMNS)} FROM ticks ORDER BY trial_id, k")
-                while rows := cur.fetchmany(10_000):
-                    self.insert_ticks(rows, conn=tx)
-                tx.execute("DROP TABLE ticks")
+        migrate(self, SCHEMA, TRIGGERS, SCHEMA_VERSION)
 
     # -- connections -------------------------------------------------------------------
     def conn(self) -> sqlite3.Connection:
@@ -182,6 +196,7 @@ class Store:
         return self.get_study(sid)
 
     def get_study(self, study_id: int) -> dict:
+        _check_id("study", study_id)
         row = self.conn().execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone()
         if row is None:
             raise NotFound(f"no study with id {study_id}")
@@ -196,11 +211,13 @@ class Store:
         return _decode(row, ("protocol", "expert"))
 
     def set_study_expert(self, study_id: int, expert: dict) -> None:
+        _check_id("study", study_id)
         with self.tx() as c:
             if c.execute("UPDATE studies SET expert = ? WHERE id = ?", (json.dumps(expert), study_id)).rowcount != 1:
                 raise NotFound(f"no study with id {study_id}")
 
     def set_study_protocol(self, study_id: int, protocol: dict) -> None:
+        _check_id("study", study_id)
         with self.tx() as c:
             if c.execute("UPDATE studies SET protocol = ? WHERE id = ?", (json.dumps(protocol), study_id)).rowcount != 1:
                 raise NotFound(f"no study with id {study_id}")
@@ -211,6 +228,7 @@ class Store:
         """Enroll with the next enrollment index of (study, role); the order is assigned by
         ``assign`` inside the same BEGIN IMMEDIATE transaction (with the counts of the active
         participants' orders), so concurrent enrollments never share an index or a count."""
+        _check_id("study", study_id)
         with self.tx(immediate=True) as c:
             study = _decode(c.execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone(), ("protocol",))
             if study is None:
@@ -251,6 +269,7 @@ class Store:
 
     def withdraw_participant(self, participant_id: int, reason: str | None = None) -> dict:
         """Mark a participant withdrawn (kept with all data; out of the balancing counts)."""
+        _check_id("participant", participant_id)
         with self.tx() as c:
             n = c.execute("UPDATE participants SET withdrawn_at = ?, withdrawn_reason = ? WHERE id = ?"
                           " AND withdrawn_at IS NULL", (time.time(), reason, participant_id)).rowcount
@@ -261,6 +280,7 @@ class Store:
     # -- expert models -------------------------------------------------------------------
     def add_expert_model(self, study_id: int, model: dict) -> dict:
         """Store a new version of the study's expert model and attach it to the study."""
+        _check_id("study", study_id)
         with self.tx(immediate=True) as c:
             if c.execute("SELECT 1 FROM studies WHERE id = ?", (study_id,)).fetchone() is None:
                 raise NotFound(f"no study with id {study_id}")
@@ -281,6 +301,7 @@ class Store:
         return [_decode(r, ("model",)) for r in rows]
 
     def get_participant(self, participant_id: int) -> dict:
+        _check_id("participant", participant_id)
         row = self.conn().execute("SELECT * FROM participants WHERE id = ?", (participant_id,)).fetchone()
         if row is None:
             raise NotFound(f"no participant with id {participant_id}")
@@ -327,6 +348,7 @@ class Store:
         return _decode(c.execute("SELECT * FROM trials WHERE id = ?", (tid,)).fetchone(), ("x0", "metrics"))
 
     def get_trial(self, trial_id: int) -> dict:
+        _check_id("trial", trial_id)
         row = self.conn().execute("SELECT * FROM trials WHERE id = ?", (trial_id,)).fetchone()
         if row is None:
             raise NotFound(f"no trial with id {trial_id}")
@@ -382,7 +404,11 @@ class Store:
     # -- ticks and events ----------------------------------------------------------------
     def insert_ticks(self, rows: list[tuple], conn: sqlite3.Connection | None = None) -> None:
         """Store tick rows (tuples in ``TICK_COLUMNS`` order, a trial's ticks in k order):
-        each run of consecutive rows of one trial becomes one block."""
+        each run of consecutive rows of one trial becomes one block, under the trial's own
+        participant. Raises ValueError (nothing of the call stored when it runs in the
+        caller's transaction) if a trial does not exist or has already ended."""
+        c = conn or self.conn()
+        owners = self._owners(c, {r[0] for r in rows})
         blocks, start = [], 0
         for i in range(1, len(rows) + 1):
             if i == len(rows) or rows[i][0] != rows[start][0] or rows[i][1] != rows[i - 1][1] + 1:
@@ -390,18 +416,40 @@ class Store:
                 if any(len(r) != len(TICK_COLUMNS) for r in run):
                     raise ValueError(f"tick rows must have {len(TICK_COLUMNS)} values ({', '.join(TICK_COLUMNS)})")
                 data = np.array([r[1:] for r in run], dtype=TICK_DTYPE).tobytes()
-                blocks.append((run[0][0], run[0][1], len(run), data))
+                blocks.append((run[0][0], owners.get(run[0][0], 0), run[0][1], len(run), data))
                 start = i
-        self.insert_tick_bytes(blocks, conn=conn)
+        refused = self.insert_tick_bytes(blocks, conn=c)
+        if refused:
+            raise ValueError(f"{refused} block(s) of ticks refused: ticks are stored only under an existing trial "
+                             f"that is created or running (trials {sorted(owners)} of {sorted({r[0] for r in rows})} "
+                             "exist); create the trial and mark it running first")
 
-    def insert_tick_bytes(self, blocks: list[tuple[int, int, int, bytes]],
-                          conn: sqlite3.Connection | None = None) -> None:
-        """Store encoded blocks ``(trial_id, k0, n, data)``: ticks k0 .. k0 + n - 1 of the trial,
-        ``data`` as :func:`tick_table` rows (``8 * TICK_WIDTH`` bytes per tick)."""
-        for trial_id, k0, n, data in blocks:
+    @staticmethod
+    def _owners(c: sqlite3.Connection, trial_ids: set[int]) -> dict[int, int]:
+        """trial id -> participant id, for those of ``trial_ids`` that exist."""
+        ids = sorted(trial_ids)
+        out: dict[int, int] = {}
+        for i in range(0, len(ids), 500):
+            part = ids[i:i + 500]
+            out.update(c.execute(f"SELECT id, participant_id FROM trials WHERE id IN ({', '.join('?' * len(part))})",
+                                 part).fetchall())
+        return out
+
+    def insert_tick_bytes(self, blocks: list[tuple[int, int, int, int, bytes]],
+                          conn: sqlite3.Connection | None = None) -> int:
+        """Store encoded blocks ``(trial_id, participant_id, k0, n, data)``: ticks k0 .. k0 + n - 1
+        of the trial, ``data`` as :func:`tick_table` rows (``8 * TICK_WIDTH`` bytes per tick).
+
+        Returns how many blocks were refused (see ``TRIGGERS``: the trial does not exist, is not
+        the participant's, or has ended); the others are stored.
+        """
+        for _, _, _, n, data in blocks:
             if len(data) != 8 * TICK_WIDTH * n:
                 raise ValueError(f"a block of {n} ticks must hold {8 * TICK_WIDTH * n} bytes, found {len(data)}")
-        (conn or self.conn()).executemany(INSERT_BLOCK, [(tid, k0, k0 + n - 1, n, data) for tid, k0, n, data in blocks])
+        if not blocks:
+            return 0
+        cur = (conn or self.conn()).executemany(INSERT_BLOCK, blocks)
+        return len(blocks) - cur.rowcount
 
     def count_ticks(self, trial_id: int) -> int:
         return self.conn().execute("SELECT COALESCE(SUM(n), 0) FROM tick_blocks WHERE trial_id = ?",
@@ -437,6 +485,24 @@ class Store:
         rows = self.conn().execute("SELECT * FROM events WHERE participant_id = ? ORDER BY id",
                                    (participant_id,)).fetchall()
         return [_decode(r, ("data",)) for r in rows]
+
+    def events_json(self, participant_id: int) -> bytes:
+        """The participant's events as a JSON array, each ``data`` copied as stored (no parse):
+        what the REST route sends, whatever a client once managed to store."""
+        rows = self.conn().execute("SELECT id, participant_id, trial_id, t_wall, kind, data FROM events "
+                                   "WHERE participant_id = ? ORDER BY id", (participant_id,)).fetchall()
+        parts = []
+        for eid, pid, tid, t, kind, data in rows:
+            head = orjson.dumps({"id": eid, "participant_id": pid, "trial_id": tid, "t_wall": t, "kind": kind})
+            parts.append(head[:-1] + b',"data":' + (data.encode() if data is not None else b"null") + b"}")
+        return b"[" + b",".join(parts) + b"]"
+
+    def event_bytes(self, participant_id: int, kinds: tuple[str, ...]) -> int:
+        """Stored size of the participant's events of ``kinds`` (their data plus ``EVENT_ROW_BYTES`` a row)."""
+        return self.conn().execute(
+            f"SELECT COALESCE(SUM(COALESCE(length(CAST(data AS BLOB)), 0) + {EVENT_ROW_BYTES}), 0) FROM events "
+            f"WHERE participant_id = ? AND kind IN ({', '.join('?' * len(kinds))})",
+            (participant_id, *kinds)).fetchone()[0]
 
 
 class _Tx:

@@ -9,11 +9,21 @@ from __future__ import annotations
 
 import math
 import re
+import time
 
 import pytest
 from web_flow import completed_trial, continue_after_feedback, open_and_pass_press_step, run_until_feedback
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
+
+
+def wait_for(page, expression: str, timeout: float = 10.0) -> None:
+    """Poll ``expression`` until it is true. (Playwright's wait_for_function evaluates its string
+    in the page, which the page's Content-Security-Policy forbids: no 'unsafe-eval'.)"""
+    deadline = time.monotonic() + timeout
+    while not page.evaluate(expression):
+        assert time.monotonic() < deadline, f"{expression} never became true"
+        page.wait_for_timeout(20)
 
 
 def test_gamepad_trial_stick_right_and_up_is_stored(live_server, probe):
@@ -143,12 +153,12 @@ def test_nonstandard_pad_is_calibrated(live_server, probe):
     assert "RIGHT" in page.inner_text("#panel")
     step = "window.hsc.flow.calibration.step"
     page.evaluate("window.__pad.axes[3] = 0.95")
-    page.wait_for_function(f"{step} === 'center'")
+    wait_for(page, f"{step} === 'center'")
     page.evaluate("window.__pad.axes[3] = 0")
-    page.wait_for_function(f"{step} === 'up'")
+    wait_for(page, f"{step} === 'up'")
     assert "UP" in page.inner_text("#panel")
     page.evaluate("window.__pad.axes[4] = -0.9")
-    page.wait_for_function(f"{step} === 'release'")
+    wait_for(page, f"{step} === 'release'")
     page.evaluate("window.__pad.axes[4] = 0")
     probe.wait_screen("instructions")
     page.evaluate("window.__pad.axes[3] = 0.8; window.__pad.axes[4] = -0.8;")
