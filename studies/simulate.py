@@ -119,6 +119,7 @@ class _PlannedRun:
     """One trial to simulate: who, which planned trial, the stored row, the human's skill then."""
 
     participant: int  # position in the study's enrollment
+    participant_id: int
     trial: plan.PlannedTrial
     trial_id: int
     skill: float
@@ -154,7 +155,7 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
             for j, pt in enumerate(plan.participant_plan(plant, protocol, p)):
                 row = store.create_trial(p["id"], pt.index, pt.block, pt.condition, list(pt.x0), pt.seed,
                                          protocol.trial_steps, plant.dt, conn=c)
-                planned.append(_PlannedRun(i, pt, row["id"], skill_after(s0, learning, j), profiles[i]))
+                planned.append(_PlannedRun(i, p["id"], pt, row["id"], skill_after(s0, learning, j), profiles[i]))
     n_ticks = 0
     step_s = 0.0
     last_trial = {w.participant: i for i, w in enumerate(planned)}
@@ -205,7 +206,9 @@ def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_t
         metrics.update(stale_ticks=0, simulated=True, skill=w.skill, human=w.profile.kind, expert_model=label)
         with store.tx() as c:
             store.transition_trial(w.trial_id, TrialStatus.RUNNING, conn=c)
-            store.insert_tick_bytes([(w.trial_id, 0, run.k, table[:run.k].tobytes())], conn=c)
+            refused = store.insert_tick_bytes([(w.trial_id, w.participant_id, 0, run.k, table[:run.k].tobytes())], conn=c)
+            if refused:
+                raise RuntimeError(f"the store refused the ticks of simulated trial {w.trial_id}")
             store.transition_trial(w.trial_id, TrialStatus.COMPLETED, reason="touchdown" if run.touchdown else "time",
                                    metrics=metrics, conn=c)
         total += run.k

@@ -14,7 +14,7 @@ import re
 
 import pytest
 from web_flow import (completed_trial, module_page, next_trial, open_and_pass_press_step, policy, record_indicator,
-                      shot, shown_for, start_autopilot)
+                      shot, shown_for, start_autopilot, wait_for)
 
 from server.monitor_frames import theta_rgb
 from tests.support import ROOT
@@ -68,16 +68,16 @@ def test_indicator_per_condition_matches_the_stored_theta(live_server, probe, br
         probe.press_pad_button(0)
         probe.wait_screen("running", timeout=10)
         if cond == "mda":
-            page.wait_for_function("window.__shown.length && window.__shown.at(-1).k > 30")
+            wait_for(page, "window.__shown.length && window.__shown.at(-1).k > 30")
             shot(page, "running_mda_blocked")
-            page.wait_for_function("window.__shown.at(-1).k > 110")
+            wait_for(page, "window.__shown.at(-1).k > 110")
             shot(page, "running_mda_accepted")
         elif cond == "hybrid":
-            page.wait_for_function("window.__shown.length && window.__shown.at(-1).k > 40")
+            wait_for(page, "window.__shown.length && window.__shown.at(-1).k > 40")
             shot(page, "running_hybrid")
             dashboard_agrees(dash, part["id"])
         else:
-            page.wait_for_function("window.__shown.length && window.__shown.at(-1).k > 20")
+            wait_for(page, "window.__shown.length && window.__shown.at(-1).k > 20")
             shot(page, "running_manual")
         probe.wait_screen("feedback", timeout=20)
         policy(page, kind="stick", stick=[0.0, 0.0])
@@ -128,7 +128,7 @@ def dashboard_agrees(dash, participant_id: int) -> None:
     """The dashboard's live row shows the participant's indicator for the theta it lists."""
     row = dash.locator(f"#sessions tbody tr[data-participant='{participant_id}']")
     row.wait_for(timeout=10000)
-    dash.wait_for_function(f"""() => {{
+    wait_for(dash, f"""() => {{
         const td = document.querySelector("#sessions tr[data-participant='{participant_id}'] td:nth-child(6)");
         return td && td.dataset.label;
     }}""")
@@ -160,7 +160,7 @@ def test_a_missing_table_is_reported_on_the_page(live_server, probe):
     page = probe.page
     page.route("**/static/authority.json", lambda route: route.fulfill(status=404, body="gone"))
     page.goto(live_server.base + "/p/no-such-token")
-    page.wait_for_function("document.getElementById('status').textContent.includes('authority table')")
+    wait_for(page, "document.getElementById('status').textContent.includes('authority table')")
     assert "could not be loaded (HTTP 404); reload the page" in page.inner_text("#status")
     assert any("authority table" in p for p in probe.problems)
     probe.problems.clear()  # the logged error (and the browser's 404 line) are the point here

@@ -14,7 +14,7 @@ import math
 
 import pytest
 from web_flow import (completed_trial, expert_gain, module_page, open_and_pass_press_step, policy, shot,
-                      start_autopilot)
+                      start_autopilot, wait_for)
 
 from core.plant import PlantParams
 
@@ -76,7 +76,7 @@ def test_touchdown_stays_on_screen_and_feedback_says_what_happened(live_server, 
         assert m["touched_down"] and last[1] == 0.0, (kind, m)
         # The next trial is announced during the feedback, but the canvas keeps this one.
         if i < len(FLIGHTS) - 1:
-            page.wait_for_function("(id) => window.hsc.flow.trial && window.hsc.flow.trial.id !== id", arg=trial["id"])
+            wait_for(page, "(id) => window.hsc.flow.trial && window.hsc.flow.trial.id !== id", arg=trial["id"])
         page.wait_for_timeout(150)  # a few frames after the last state (interpolation settles)
         drawn = page.evaluate("() => ({id: window.hsc.renderer.trialId, x: window.hsc.renderer.stateAt(performance.now())})")
         assert drawn["id"] == trial["id"]

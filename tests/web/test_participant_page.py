@@ -12,18 +12,11 @@ import re
 import time
 
 import pytest
-from web_flow import completed_trial, continue_after_feedback, open_and_pass_press_step, run_until_feedback
+from web_flow import completed_trial, continue_after_feedback, open_and_pass_press_step, run_until_feedback, wait_for
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 
-def wait_for(page, expression: str, timeout: float = 10.0) -> None:
-    """Poll ``expression`` until it is true. (Playwright's wait_for_function evaluates its string
-    in the page, which the page's Content-Security-Policy forbids: no 'unsafe-eval'.)"""
-    deadline = time.monotonic() + timeout
-    while not page.evaluate(expression):
-        assert time.monotonic() < deadline, f"{expression} never became true"
-        page.wait_for_timeout(20)
 
 
 def test_gamepad_trial_stick_right_and_up_is_stored(live_server, probe):
@@ -162,7 +155,7 @@ def test_nonstandard_pad_is_calibrated(live_server, probe):
     page.evaluate("window.__pad.axes[4] = 0")
     probe.wait_screen("instructions")
     page.evaluate("window.__pad.axes[3] = 0.8; window.__pad.axes[4] = -0.8;")
-    page.wait_for_function("window.hsc.input.stick[0] > 0.5")
+    wait_for(page, "window.hsc.input.stick[0] > 0.5")
     stick = page.evaluate("window.hsc.input.stick")
     assert stick[0] > 0.5 and stick[1] > 0.5, stick  # right and up
     # The calibration is remembered for this pad id.

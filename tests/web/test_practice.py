@@ -13,7 +13,7 @@ import io
 import json
 
 import pytest
-from web_flow import completed_trial, open_and_pass_press_step, shot
+from web_flow import completed_trial, open_and_pass_press_step, shot, wait_for
 
 from core.plant import PlantParams
 from server.cli import main
@@ -53,9 +53,9 @@ def test_practice_block_first_labelled_exported_and_left_out(live_server, probe,
             shot(page, "card_practice")
         page.keyboard.press("Enter")
         if i == 0:
-            page.wait_for_function("window.hsc.renderer.banner !== null")
+            wait_for(page, "window.hsc.renderer.banner !== null")
             shot(page, "countdown")
-        page.wait_for_function("document.getElementById('hud').textContent.includes('Time left')", timeout=10000)
+        wait_for(page, "document.getElementById('hud').textContent.includes('Time left')", timeout=10)
         hud = page.inner_text("#hud")
         assert ("Practice — not scored" in hud) == is_practice, hud
         if i == 0:

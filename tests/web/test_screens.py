@@ -10,7 +10,7 @@ import re
 import threading
 
 import pytest
-from web_flow import SCREENSHOTS, continue_after_feedback, open_and_pass_press_step, shot
+from web_flow import SCREENSHOTS, continue_after_feedback, open_and_pass_press_step, shot, wait_for
 
 from server.bot import play
 from tests.support import ROOT
@@ -63,7 +63,7 @@ def test_buttons_work_exactly_when_the_hint_names_a_key(live_server, probe):
         page.keyboard.press("Enter")
         probe.wait_screen("feedback", timeout=15)
         if i == 0:
-            stray = page.wait_for_function("window.__afterStray").json_value()
+            stray = wait_for(page, "window.__afterStray")
             assert stray == {"screen": "feedback", "disabled": True, "hint": ""}, stray
             shot(page, "feedback_guard")
         continue_after_feedback(probe)
@@ -169,7 +169,7 @@ def test_other_screens(live_server, probe, browser):
     for step, axes in (("center", "window.__pad.axes[0] = 0.95"), ("up", "window.__pad.axes[0] = 0"),
                        ("release", "window.__pad.axes[1] = -0.9")):
         pad.evaluate(axes)
-        pad.wait_for_function(f"window.hsc.flow.calibration.step === '{step}'")
+        wait_for(pad, f"window.hsc.flow.calibration.step === '{step}'")
     pad.evaluate("window.__pad.axes[1] = 0")
     pad.wait_for_selector("body[data-screen=instructions]", state="attached")
     text = pad.inner_text("#panel")

@@ -7,11 +7,26 @@ module without a package).
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from core.expert import ExpertModel
 from core.plant import PlanarQuadrotor
 from tests.support import ARTIFACTS
+
+
+def wait_for(page, expression: str, arg=None, timeout: float = 10.0):
+    """Poll ``expression`` (or a function of ``arg``) in the page until it is truthy; return it.
+
+    Playwright's ``wait_for_function`` evaluates its string with ``eval`` inside the page, which
+    the page's Content-Security-Policy forbids (no 'unsafe-eval'); ``page.evaluate`` is not.
+    """
+    deadline = time.monotonic() + timeout
+    while not (value := page.evaluate(expression) if arg is None else page.evaluate(expression, arg)):
+        assert time.monotonic() < deadline, f"{expression} never became true"
+        page.wait_for_timeout(20)
+    return value
 
 
 def open_and_pass_press_step(probe, url: str, device: str) -> None:
