@@ -212,7 +212,8 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
         tokens = [f"echo-{i}" for i in range(k)]
         if kind == "platform":
             study = httpx.post(url + "/api/studies", headers=auth, timeout=30, json={
-                "name": "bench", "protocol": {"trials_per_block": 100, "T": int(os.environ.get("HSC_BENCH_T", 300)),
+                "name": "bench", "protocol": {"trials_per_block": 100, "practice_trials": 0,
+                                              "T": int(os.environ.get("HSC_BENCH_T", 300)),
                                               "countdown": 0}}).json()
             with httpx.Client(base_url=url, headers=auth, timeout=30) as c:
                 tokens = [c.post(f"/api/studies/{study['id']}/participants").json()["token"] for _ in range(k)]
