@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from server.store import Store  # noqa: E402
+from records.store import Store  # noqa: E402
 from studies.protocol import load  # noqa: E402
 from studies.simulate import simulate_study  # noqa: E402
 

@@ -19,8 +19,8 @@ from studies import protocol as protocols
 from .api_studies import add_study_routes
 from .runtime import Runtime
 from .settings import PROTOCOL_VERSION
-from .states import IllegalTransition
-from .store import NotFound
+from records.status import IllegalTransition
+from records.store import NotFound
 from .throttle import retry_header
 
 bearer = HTTPBearer(auto_error=False, description="the experimenter token printed by `hsc serve`")

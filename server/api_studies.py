@@ -14,7 +14,7 @@ from studies import expert_phase, results
 from studies import protocol as protocols
 
 from .http_headers import content_disposition
-from .store import NotFound
+from records.store import NotFound
 
 MEDIA = {"csv": "text/csv; charset=utf-8", "json": "application/json"}
 IMAGE = {"png": "image/png", "svg": "image/svg+xml"}

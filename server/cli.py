@@ -79,7 +79,7 @@ def token(args: argparse.Namespace) -> int:
 
     from .runtime import ADMIN_HASH_KEY, hash_token, new_token
     from .settings import ADMIN_TOKEN_ENV, Settings
-    from .store import Store
+    from records.store import Store
 
     with DataLock.acquire(args.data, "hsc token --reset"):
         db = Settings(data_dir=args.data).db_path

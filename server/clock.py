@@ -22,7 +22,7 @@ from typing import Protocol
 from core.batch import step_many
 
 from .gc_pacing import CollectorPacing
-from .store import tick_table
+from records.store import tick_table
 
 log = logging.getLogger("hsc.clock")
 

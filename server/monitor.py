@@ -67,7 +67,7 @@ class Monitor:
 
     Parameters
     ----------
-    store : server.store.Store or None
+    store : records.store.Store or None
         Source of the replay GUI; None disables replay (live view only).
     host : str
         Interface the viser server binds.

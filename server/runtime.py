@@ -27,7 +27,7 @@ from .clock import LatenessStats, PerSessionClock, SharedClock
 from .datalock import DataLock
 from .health import MB, StoreHealth
 from .settings import ADMIN_TOKEN_ENV, Settings
-from .store import Store
+from records.store import Store
 from .throttle import AuthThrottle
 from .writer import TickWriter
 

@@ -41,8 +41,8 @@ from .messages import BadMessage, dumps, dumps_state, error, parse_client
 from .runtime import Runtime, StudyRuntime
 from .settings import PROTOCOL_VERSION
 from .socket_protocol import SessionSocketProtocol
-from .states import CloseCode, SessionState, TrialStatus, check_session_transition
-from .store import EVENT_ROW_BYTES
+from records.status import CloseCode, SessionState, TrialStatus, check_session_transition
+from records.store import EVENT_ROW_BYTES
 from .throttle import TokenBucket
 from .writer import MAX_BACKOFF, StoreUnavailable
 

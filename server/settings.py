@@ -9,7 +9,7 @@ from urllib.parse import urlsplit
 
 from core.plant import PlantParams
 
-from .store import TICK_BLOCK
+from records.store import TICK_BLOCK
 
 #: Version of the participant WebSocket protocol (docs/protocol.md).
 PROTOCOL_VERSION = 1

@@ -32,7 +32,7 @@ import time
 from collections.abc import Callable
 
 from .health import StoreHealth
-from .store import TICK_WIDTH, Store
+from records.store import TICK_WIDTH, Store
 
 log = logging.getLogger("hsc.writer")
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 
 def _store(data: str, must_exist: bool = True):
-    from server.store import Store
+    from records.store import Store
 
     path = Path(data) / "hsc.sqlite3"  # = Settings.db_path
     if must_exist and not path.is_file():

@@ -12,7 +12,7 @@ import numpy as np
 
 from core.expert import FIT_METHODS, ExpertModel
 from core.plant import PlanarQuadrotor
-from server.store import Store
+from records.store import Store
 
 
 def demonstrations(store: Store, study_id: int) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[int]]:

@@ -1,6 +1,6 @@
 """Counterbalancing and trial sequences: pure functions of (protocol, enrollment index, seed, counts).
 
-The database write is elsewhere (``server.store.Store.enroll_participant`` calls
+The database write is elsewhere (``records.store.Store.enroll_participant`` calls
 :func:`assign_order` inside its ``BEGIN IMMEDIATE`` transaction with the counts of the
 orders of the study's *active* participants). Reference: docs/studies.md.
 

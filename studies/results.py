@@ -18,7 +18,7 @@ from collections.abc import Iterator
 import numpy as np
 import pandas as pd
 
-from server.store import Store
+from records.store import Store
 
 from . import analysis, figures
 from .ordering import PRACTICE

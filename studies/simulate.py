@@ -34,8 +34,8 @@ from core.plant import PlanarQuadrotor
 from core.trial import TrialRun, expert_references
 from server import plan
 from server.runtime import expert_label
-from server.states import TrialStatus
-from server.store import TICK_DTYPE, TICK_WIDTH, Store, tick_table
+from records.status import TrialStatus
+from records.store import TICK_DTYPE, TICK_WIDTH, Store, tick_table
 
 from .ordering import derive_seed
 from .protocol import Protocol

@@ -16,8 +16,8 @@ from core.plant import PlanarQuadrotor
 from core.trial import TrialRun
 from server import plan
 from server.monitor import Monitor
-from server.states import TrialStatus
-from server.store import Store
+from records.status import TrialStatus
+from records.store import Store
 
 from monitor_helpers import SEED
 

@@ -8,7 +8,7 @@ from server.cli import main
 from server.datalock import DataFolderBusy, DataLock
 from server.runtime import ADMIN_HASH_KEY, Runtime, TokenMismatch, hash_token
 from server.settings import Settings
-from server.store import Store
+from records.store import Store
 
 TOKEN, OTHER = "first-token-0123456789", "second-token-0123456789"
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from server.session import Outbox
-from server.store import Store
+from records.store import Store
 from server.writer import TickWriter
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from server.health import StoreHealth
-from server.states import TrialStatus
-from server.store import Store
+from records.status import TrialStatus
+from records.store import Store
 from server.writer import StoreUnavailable, TickWriter
 from tests.support import SmallDisk, checkpoint_wal
 

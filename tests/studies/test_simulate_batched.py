@@ -9,7 +9,7 @@ from core.humans import SimulatedNovice, skill_after
 from core.plant import PlanarQuadrotor
 from core.trial import run_trial
 from server import plan
-from server.store import Store
+from records.store import Store
 from studies.ordering import derive_seed
 from studies.protocol import load
 from studies.simulate import HUMAN_STREAM, population, simulate_study, skills

@@ -6,7 +6,7 @@ database one row every few ticks; :meth:`Store.iter_ticks` gives them back one d
 The blocks are a rowid table written in arrival order, so its pages fill up completely (a
 5-tick block is 960 bytes: four to a 4 KiB page), and a block is stored only under a trial
 that exists, belongs to the block's participant and is still created or running (a trigger).
-Databases of earlier layouts are migrated on open (``server.store_migrate``).
+Databases of earlier layouts are migrated on open (``records.schema``).
 Thread-safe: every thread gets its own connection. The tick path never calls this module
 directly; it goes through :class:`server.writer.TickWriter`, which batches writes in a thread.
 Rows come back as plain dicts (JSON columns decoded).
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import orjson
 
-from .states import IllegalTransition, TrialStatus, sources_of
+from .status import IllegalTransition, TrialStatus, sources_of
 
 
 SCHEMA = """
@@ -140,7 +140,7 @@ class Store:
         self._local = threading.local()
         self._all: list[sqlite3.Connection] = []
         self._lock = threading.Lock()
-        from .store_migrate import migrate  # the layouts of earlier releases live there
+        from .schema import migrate  # the layouts of earlier releases live there
 
         migrate(self, SCHEMA, TRIGGERS, SCHEMA_VERSION)
 

@@ -8,8 +8,8 @@ import sqlite3
 import numpy as np
 import pytest
 
-from server.states import TrialStatus
-from server.store import TICK_BLOCK, TICK_COLUMNS, Store
+from records.status import TrialStatus
+from records.store import TICK_BLOCK, TICK_COLUMNS, Store
 
 OLD_TICKS_TABLE = """
 CREATE TABLE ticks (
@@ -90,7 +90,7 @@ def test_a_batched_ticks_table_reads_back_as_its_rows(tmp_path):
     from core.expert import ExpertModel
     from core.plant import PlanarQuadrotor
     from core.trial import TrialRun
-    from server.store import tick_table
+    from records.store import tick_table
 
     store = Store(tmp_path / "db.sqlite3")
     a, b = make_trials(store, 2)
