@@ -1,13 +1,15 @@
-"""Databases written by earlier releases, brought to the current schema when a store opens.
+"""The database's tables, and the databases of earlier releases brought to them when a store opens.
 
-Each step is idempotent and atomic (one transaction, or one statement), so a crash in the
+:data:`SCHEMA` and :data:`TRIGGERS` are the current layout (``PRAGMA user_version`` =
+:data:`SCHEMA_VERSION`); :func:`migrate` creates them and converts older layouts. Each
+step is idempotent and atomic (one transaction, or one statement), so a crash in the
 middle of a migration leaves a database the next open migrates again:
 
 1. ``participants`` without the withdrawal columns: columns added.
 2. ``ticks`` (first release, one row per tick) and ``tick_blocks`` without ``participant_id``
    (blocks of 8 ticks in a WITHOUT ROWID table, whose 1.5 KB rows spilled to overflow pages:
    ~3x the data in pages): copied into the current ``tick_blocks`` in blocks of
-   ``TICK_BLOCK`` ticks, each under its trial's participant; then the old table is dropped.
+   ``records.ticks.BLOCK`` ticks, each under its trial's participant; then the old table is dropped.
 
 The trigger that refuses blocks of ended trials is created after the copies (``TRIGGERS``),
 and ``PRAGMA user_version`` is set to the schema version.
@@ -20,9 +22,54 @@ import sqlite3
 
 import numpy as np
 
-from .store import INSERT_BLOCK, TICK_BLOCK, TICK_COLUMNS, TICK_DTYPE, TICK_WIDTH
+from . import ticks
+from .status import TrialStatus
 
 log = logging.getLogger("hsc.store")
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS config (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS studies (
+    id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE, protocol TEXT NOT NULL,
+    expert TEXT, seed INTEGER NOT NULL, is_default INTEGER NOT NULL DEFAULT 0,
+    created_at REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS participants (
+    id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id),
+    token TEXT NOT NULL UNIQUE, role TEXT NOT NULL, enrollment_index INTEGER NOT NULL,
+    condition_order TEXT NOT NULL, seed INTEGER NOT NULL, created_at REAL NOT NULL,
+    withdrawn_at REAL, withdrawn_reason TEXT,
+    UNIQUE (study_id, role, enrollment_index));
+CREATE TABLE IF NOT EXISTS trials (
+    id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL REFERENCES participants(id),
+    study_id INTEGER NOT NULL REFERENCES studies(id), idx INTEGER NOT NULL, attempt INTEGER NOT NULL,
+    block INTEGER NOT NULL, condition TEXT NOT NULL, status TEXT NOT NULL, x0 TEXT NOT NULL,
+    seed INTEGER NOT NULL, T INTEGER NOT NULL, dt REAL NOT NULL, created_at REAL NOT NULL,
+    started_at REAL, ended_at REAL, end_reason TEXT, metrics TEXT,
+    UNIQUE (participant_id, idx, attempt));
+CREATE INDEX IF NOT EXISTS trials_by_study ON trials (study_id, participant_id, idx);
+CREATE TABLE IF NOT EXISTS tick_blocks (
+    id INTEGER PRIMARY KEY, trial_id INTEGER NOT NULL, participant_id INTEGER NOT NULL,
+    k0 INTEGER NOT NULL, n INTEGER NOT NULL, data BLOB NOT NULL);
+CREATE UNIQUE INDEX IF NOT EXISTS tick_blocks_by_trial ON tick_blocks (trial_id, k0);
+CREATE TABLE IF NOT EXISTS events (
+    id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL, trial_id INTEGER,
+    t_wall REAL NOT NULL, kind TEXT NOT NULL, data TEXT);
+CREATE INDEX IF NOT EXISTS events_by_participant ON events (participant_id, id);
+CREATE TABLE IF NOT EXISTS expert_models (
+    id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id), version INTEGER NOT NULL,
+    model TEXT NOT NULL, created_at REAL NOT NULL, UNIQUE (study_id, version));
+"""
+#: Created after the migrations (which copy the ticks of finished trials). A block whose trial
+#: does not exist, belongs to another participant, or has ended is not stored (RAISE(IGNORE):
+#: the statement goes on, and the writer counts the blocks refused).
+TRIGGERS = f"""
+CREATE TRIGGER IF NOT EXISTS tick_blocks_own_trial BEFORE INSERT ON tick_blocks
+WHEN NOT EXISTS (SELECT 1 FROM trials WHERE id = NEW.trial_id AND participant_id = NEW.participant_id
+                 AND status IN ('{TrialStatus.CREATED.value}', '{TrialStatus.RUNNING.value}'))
+BEGIN SELECT RAISE(IGNORE); END;
+"""
+SCHEMA_VERSION = 2  # PRAGMA user_version: 2 = rowid tick blocks with their participant
+INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, participant_id, k0, n, data) VALUES (?, ?, ?, ?, ?)"
 LEGACY_BLOCKS = "tick_blocks_v1"
 
 
@@ -34,12 +81,12 @@ def _columns(c: sqlite3.Connection, table: str) -> set[str]:
     return {r[1] for r in c.execute(f"PRAGMA table_info({table})")}
 
 
-def migrate(store, schema: str, triggers: str, version: int) -> None:
-    """Bring ``store``'s database to ``schema`` + ``triggers`` (see the module docstring)."""
+def migrate(store) -> None:
+    """Bring ``store``'s database to :data:`SCHEMA` + :data:`TRIGGERS` (see the module docstring)."""
     c = store.conn()
     if _has_table(c, "tick_blocks") and "participant_id" not in _columns(c, "tick_blocks"):
         c.execute(f"ALTER TABLE tick_blocks RENAME TO {LEGACY_BLOCKS}")  # out of the new table's way
-    c.executescript(schema)
+    c.executescript(SCHEMA)
     if _has_table(c, "ticks") or _has_table(c, LEGACY_BLOCKS):  # the copies hold ticks of ended trials
         c.execute("DROP TRIGGER IF EXISTS tick_blocks_own_trial")
     cols = _columns(c, "participants")
@@ -50,20 +97,20 @@ def migrate(store, schema: str, triggers: str, version: int) -> None:
         _copy(store, "ticks", _rows_of_tick_table)
     if _has_table(c, LEGACY_BLOCKS):
         _copy(store, LEGACY_BLOCKS, _rows_of_legacy_blocks)
-    c.executescript(triggers)
-    if c.execute("PRAGMA user_version").fetchone()[0] != version:
-        c.execute(f"PRAGMA user_version = {int(version)}")
+    c.executescript(TRIGGERS)
+    if c.execute("PRAGMA user_version").fetchone()[0] != SCHEMA_VERSION:
+        c.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
 
 
 def _rows_of_tick_table(c: sqlite3.Connection):
-    """(trial_id, rows (n, TICK_WIDTH) float64) per trial, from the first release's ``ticks``."""
-    cur = c.execute(f"SELECT {', '.join(TICK_COLUMNS)} FROM ticks ORDER BY trial_id, k")
-    yield from _per_trial((r[0], np.array(r[1:], dtype="<f8")[None, :]) for r in cur)
+    """(trial_id, rows (n, ticks.WIDTH) float64) per trial, from the first release's ``ticks``."""
+    cur = c.execute(f"SELECT {', '.join(ticks.COLUMNS)} FROM ticks ORDER BY trial_id, k")
+    yield from _per_trial((r[0], np.array(r[1:], dtype=ticks.DTYPE)[None, :]) for r in cur)
 
 
 def _rows_of_legacy_blocks(c: sqlite3.Connection):
     cur = c.execute(f"SELECT trial_id, data FROM {LEGACY_BLOCKS} ORDER BY trial_id, k0")
-    yield from _per_trial((tid, np.frombuffer(data, dtype=TICK_DTYPE).reshape(-1, TICK_WIDTH)) for tid, data in cur)
+    yield from _per_trial((tid, ticks.decode(data)) for tid, data in cur)
 
 
 def _per_trial(pieces):
@@ -78,7 +125,7 @@ def _per_trial(pieces):
         yield tid, np.concatenate(acc)
 
 
-def reblock(rows: np.ndarray, size: int = TICK_BLOCK) -> list[tuple[int, int, bytes]]:
+def reblock(rows: np.ndarray, size: int = ticks.BLOCK) -> list[tuple[int, int, bytes]]:
     """``(k0, n, data)`` blocks of at most ``size`` consecutive ticks of one trial's ``rows``
     (k in column 0, ascending); a gap in k starts a new block, a repeated k keeps its first copy."""
     k = rows[:, 0]
@@ -90,7 +137,7 @@ def reblock(rows: np.ndarray, size: int = TICK_BLOCK) -> list[tuple[int, int, by
     for a, b in zip(bounds, bounds[1:]):
         for i in range(a, b, size):
             j = min(i + size, b)
-            out.append((int(k[i]), int(j - i), np.ascontiguousarray(rows[i:j], dtype=TICK_DTYPE).tobytes()))
+            out.append((int(k[i]), int(j - i), np.ascontiguousarray(rows[i:j], dtype=ticks.DTYPE).tobytes()))
     return out
 
 
@@ -105,4 +152,4 @@ def _copy(store, table: str, source) -> None:
             n_ticks += sum(b[3] for b in blocks)
         tx.execute(f"DROP TABLE {table}")
     log.info("migrated %d ticks from %s to blocks of %d (the file keeps the freed pages: VACUUM returns them)",
-             n_ticks, table, TICK_BLOCK)
+             n_ticks, table, ticks.BLOCK)

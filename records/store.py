@@ -1,15 +1,16 @@
-"""SQLite (WAL) store: studies, participants, trials, ticks, session events, config.
+"""SQLite (WAL) store: studies, participants, trials, ticks, session events, config - queries only.
 
 Ticks are stored in blocks: one row of ``tick_blocks`` holds consecutive ticks of one trial
-as a float64 array (columns ``TICK_COLUMNS`` without trial_id), so a 30 Hz session costs the
-database one row every few ticks; :meth:`Store.iter_ticks` gives them back one dict per tick.
-The blocks are a rowid table written in arrival order, so its pages fill up completely (a
-5-tick block is 960 bytes: four to a 4 KiB page), and a block is stored only under a trial
-that exists, belongs to the block's participant and is still created or running (a trigger).
-Databases of earlier layouts are migrated on open (``records.schema``).
+in the layout of :mod:`records.ticks`, so a 30 Hz session costs the database one row every
+few ticks; :meth:`Store.iter_ticks` gives them back one dict per tick. The blocks are a rowid
+table written in arrival order, so its pages fill up completely (a 5-tick block is 960 bytes:
+four to a 4 KiB page), and a block is stored only under a trial that exists, belongs to the
+block's participant and is still created or running (a trigger, :mod:`records.schema`, which
+also migrates the databases of earlier layouts on open).
 Thread-safe: every thread gets its own connection. The tick path never calls this module
-directly; it goes through :class:`server.writer.TickWriter`, which batches writes in a thread.
-Rows come back as plain dicts (JSON columns decoded).
+directly; it goes through the server's batched writer (``server.writer.TickWriter``).
+Rows come back as plain dicts (JSON columns decoded). What a study does with them (who counts
+for the balancing, which trial runs next) is the studies' business, not the store's.
 """
 
 from __future__ import annotations
@@ -18,120 +19,28 @@ import json
 import sqlite3
 import threading
 import time
-from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import numpy as np
-import orjson
-
-from .status import IllegalTransition, TrialStatus, sources_of
-
-
-SCHEMA = """
-CREATE TABLE IF NOT EXISTS config (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS studies (
-    id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE, protocol TEXT NOT NULL,
-    expert TEXT, seed INTEGER NOT NULL, is_default INTEGER NOT NULL DEFAULT 0,
-    created_at REAL NOT NULL);
-CREATE TABLE IF NOT EXISTS participants (
-    id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id),
-    token TEXT NOT NULL UNIQUE, role TEXT NOT NULL, enrollment_index INTEGER NOT NULL,
-    condition_order TEXT NOT NULL, seed INTEGER NOT NULL, created_at REAL NOT NULL,
-    withdrawn_at REAL, withdrawn_reason TEXT,
-    UNIQUE (study_id, role, enrollment_index));
-CREATE TABLE IF NOT EXISTS trials (
-    id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL REFERENCES participants(id),
-    study_id INTEGER NOT NULL REFERENCES studies(id), idx INTEGER NOT NULL, attempt INTEGER NOT NULL,
-    block INTEGER NOT NULL, condition TEXT NOT NULL, status TEXT NOT NULL, x0 TEXT NOT NULL,
-    seed INTEGER NOT NULL, T INTEGER NOT NULL, dt REAL NOT NULL, created_at REAL NOT NULL,
-    started_at REAL, ended_at REAL, end_reason TEXT, metrics TEXT,
-    UNIQUE (participant_id, idx, attempt));
-CREATE INDEX IF NOT EXISTS trials_by_study ON trials (study_id, participant_id, idx);
-CREATE TABLE IF NOT EXISTS tick_blocks (
-    id INTEGER PRIMARY KEY, trial_id INTEGER NOT NULL, participant_id INTEGER NOT NULL,
-    k0 INTEGER NOT NULL, n INTEGER NOT NULL, data BLOB NOT NULL);
-CREATE UNIQUE INDEX IF NOT EXISTS tick_blocks_by_trial ON tick_blocks (trial_id, k0);
-CREATE TABLE IF NOT EXISTS events (
-    id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL, trial_id INTEGER,
-    t_wall REAL NOT NULL, kind TEXT NOT NULL, data TEXT);
-CREATE INDEX IF NOT EXISTS events_by_participant ON events (participant_id, id);
-CREATE TABLE IF NOT EXISTS expert_models (
-    id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id), version INTEGER NOT NULL,
-    model TEXT NOT NULL, created_at REAL NOT NULL, UNIQUE (study_id, version));
-"""
-#: Created after the migrations (which copy the ticks of finished trials). A block whose trial
-#: does not exist, belongs to another participant, or has ended is not stored (RAISE(IGNORE):
-#: the statement goes on, and the writer counts the blocks refused).
-TRIGGERS = """
-CREATE TRIGGER IF NOT EXISTS tick_blocks_own_trial BEFORE INSERT ON tick_blocks
-WHEN NOT EXISTS (SELECT 1 FROM trials WHERE id = NEW.trial_id AND participant_id = NEW.participant_id
-                 AND status IN ('created', 'running'))
-BEGIN SELECT RAISE(IGNORE); END;
-"""
-SCHEMA_VERSION = 2  # PRAGMA user_version: 2 = rowid tick blocks with their participant
-
-TICK_COLUMNS = ("trial_id", "k", "t", "lateness", "x0", "x1", "x2", "x3", "x4", "x5",
-                "xn0", "xn1", "xn2", "xn3", "xn4", "xn5", "uh0", "uh1", "ua0", "ua1",
-                "u0", "u1", "theta", "mode", "stale")
-#: A tick row is ``TICK_COLUMNS``; a block stores the rows of consecutive ticks of one trial
-#: without trial_id, as float64 little-endian, row-major (``TICK_WIDTH`` values per tick).
-TICK_WIDTH = len(TICK_COLUMNS) - 1
-TICK_DTYPE = "<f8"  # on every machine
-#: Ticks per stored block by default: a 5-tick block (960 bytes) takes a quarter of a 4 KiB
-#: page, so the pages of a table written in arrival order hold the data with ~7 % to spare
-#: (8-tick blocks, 1.5 KB, fit only two to a page: 33 %).
-TICK_BLOCK = 5
-INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, participant_id, k0, n, data) VALUES (?, ?, ?, ?, ?)"
-MAX_ID = 2**63 - 1  # SQLite's INTEGER range: larger ids cannot exist (and cannot be bound)
+from .rows import NotFound, check_id, decode
+from .schema import migrate
+from .status import TrialStatus
+from .trials import TrialQueries
 
 
-def tick_table(batch, t, lateness, stale) -> np.ndarray:
-    """Stored rows of one batched tick (:class:`core.batch.BatchRecord`), shape (S, TICK_WIDTH),
-    little-endian float64 in ``TICK_COLUMNS`` order without trial_id; t, lateness, stale: (S,)."""
-    out = np.empty((len(batch), TICK_WIDTH), dtype=TICK_DTYPE)
-    out[:, 0] = batch.k
-    out[:, 1] = t
-    out[:, 2] = lateness
-    out[:, 3:9] = batch.x
-    out[:, 9:15] = batch.x_next
-    out[:, 15:17] = batch.u_h
-    out[:, 17:19] = batch.u_a
-    out[:, 19:21] = batch.u
-    out[:, 21] = batch.theta
-    out[:, 22] = batch.mode
-    out[:, 23] = stale
-    return out
-INSERT_EVENT = "INSERT INTO events (participant_id, trial_id, t_wall, kind, data) VALUES (?, ?, ?, ?, ?)"
-EVENT_ROW_BYTES = 48  # what an event row costs the database besides its data (ids, time, kind, b-tree)
+#: The database file in a data folder.
+DB_NAME = "hsc.sqlite3"
 
-#: Function ``(protocol, enrollment_index, study_seed, counts) -> (condition_order, participant_seed)``;
-#: ``counts`` maps each block order (a tuple) to the number of active participants using it.
-OrderAssigner = Callable[[dict, int, int, dict], tuple[list[str], int]]
-#: Roles whose participants are counterbalanced (pilots and experts are kept out).
-BALANCED_ROLES = ("novice",)
+#: The event a session stores when a participant connects (a participant who never did has
+#: never started).
+CONNECT_EVENT = "connect"
 
 
-class NotFound(LookupError):
-    pass
+def db_path(folder: Path | str) -> Path:
+    """The database file of a data folder."""
+    return Path(folder) / DB_NAME
 
 
-def _check_id(kind: str, value: int) -> None:
-    """An id outside SQLite's integer range names nothing (and SQLite could not bind it)."""
-    if not -MAX_ID - 1 <= value <= MAX_ID:
-        raise NotFound(f"no {kind} with id {value}")
-
-
-def _decode(row: sqlite3.Row | None, json_cols: tuple[str, ...] = ()) -> dict | None:
-    if row is None:
-        return None
-    d = dict(row)
-    for c in json_cols:
-        if d.get(c) is not None:
-            d[c] = json.loads(d[c])
-    return d
-
-
-class Store:
+class Store(TrialQueries):
     """The platform database at ``path`` (created with its schema if missing)."""
 
     def __init__(self, path: Path) -> None:
@@ -140,9 +49,7 @@ class Store:
         self._local = threading.local()
         self._all: list[sqlite3.Connection] = []
         self._lock = threading.Lock()
-        from .schema import migrate  # the layouts of earlier releases live there
-
-        migrate(self, SCHEMA, TRIGGERS, SCHEMA_VERSION)
+        migrate(self)
 
     # -- connections -------------------------------------------------------------------
     def conn(self) -> sqlite3.Connection:
@@ -196,80 +103,56 @@ class Store:
         return self.get_study(sid)
 
     def get_study(self, study_id: int) -> dict:
-        _check_id("study", study_id)
+        check_id("study", study_id)
         row = self.conn().execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone()
         if row is None:
             raise NotFound(f"no study with id {study_id}")
-        return _decode(row, ("protocol", "expert"))
+        return decode(row, ("protocol", "expert"))
 
     def list_studies(self) -> list[dict]:
         rows = self.conn().execute("SELECT * FROM studies ORDER BY id").fetchall()
-        return [_decode(r, ("protocol", "expert")) for r in rows]
+        return [decode(r, ("protocol", "expert")) for r in rows]
 
     def default_study(self) -> dict | None:
         row = self.conn().execute("SELECT * FROM studies WHERE is_default = 1 ORDER BY id LIMIT 1").fetchone()
-        return _decode(row, ("protocol", "expert"))
-
-    def set_study_expert(self, study_id: int, expert: dict) -> None:
-        _check_id("study", study_id)
-        with self.tx() as c:
-            if c.execute("UPDATE studies SET expert = ? WHERE id = ?", (json.dumps(expert), study_id)).rowcount != 1:
-                raise NotFound(f"no study with id {study_id}")
-
-    def set_study_protocol(self, study_id: int, protocol: dict) -> None:
-        _check_id("study", study_id)
-        with self.tx() as c:
-            if c.execute("UPDATE studies SET protocol = ? WHERE id = ?", (json.dumps(protocol), study_id)).rowcount != 1:
-                raise NotFound(f"no study with id {study_id}")
+        return decode(row, ("protocol", "expert"))
 
     # -- participants --------------------------------------------------------------------
-    def enroll_participant(self, study_id: int, token: str, assign: OrderAssigner,
-                           role: str = "novice", now: float | None = None) -> dict:
-        """Enroll with the next enrollment index of (study, role); the order is assigned by
-        ``assign`` inside the same BEGIN IMMEDIATE transaction (with the counts of the active
-        participants' orders), so concurrent enrollments never share an index or a count."""
-        _check_id("study", study_id)
-        with self.tx(immediate=True) as c:
-            study = _decode(c.execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone(), ("protocol",))
-            if study is None:
-                raise NotFound(f"no study with id {study_id}")
-            index = c.execute("SELECT COUNT(*) FROM participants WHERE study_id = ? AND role = ?",
-                              (study_id, role)).fetchone()[0]
-            abandon_after = float(study["protocol"].get("abandon_after", 3600.0))
-            counts = self.active_order_counts(study_id, abandon_after, now, conn=c)
-            order, seed = assign(study["protocol"], index, study["seed"], counts)
-            cur = c.execute(
-                "INSERT INTO participants (study_id, token, role, enrollment_index, condition_order, seed, created_at)"
-                " VALUES (?,?,?,?,?,?,?)",
-                (study_id, token, role, index, json.dumps(list(order)), int(seed), time.time()))
-            pid = cur.lastrowid
-        return self.get_participant(pid)
+    def latest_study_with(self, status: TrialStatus) -> int | None:
+        """The most recently created study that has a trial of ``status`` (None: no such study)."""
+        row = self.conn().execute(
+            "SELECT s.id FROM studies s WHERE EXISTS (SELECT 1 FROM trials t WHERE t.study_id = s.id"
+            " AND t.status = ?) ORDER BY s.id DESC LIMIT 1", (status.value,)).fetchone()
+        return None if row is None else int(row[0])
 
-    def active_order_counts(self, study_id: int, abandon_after: float, now: float | None = None,
-                            conn: sqlite3.Connection | None = None) -> dict[tuple[str, ...], int]:
-        """Block orders of the study's active (counterbalanced-role) participants.
+    def count_participants(self, study_id: int, role: str) -> int:
+        """Participants of (study, role) so far: the next one's enrollment index."""
+        return self.conn().execute("SELECT COUNT(*) FROM participants WHERE study_id = ? AND role = ?",
+                                   (study_id, role)).fetchone()[0]
 
-        Active = completed or in progress: not withdrawn, and not abandoned, where abandoned
-        means enrolled more than ``abandon_after`` s ago and never connected (no trial and no
-        connect event). Pilots and experts are never counted.
-        """
-        c = conn or self.conn()
-        cutoff = (time.time() if now is None else now) - abandon_after
-        rows = c.execute(
-            f"SELECT condition_order FROM participants p WHERE study_id = ? AND role IN "
-            f"({', '.join('?' * len(BALANCED_ROLES))}) AND withdrawn_at IS NULL AND NOT ("
-            "created_at < ? AND NOT EXISTS (SELECT 1 FROM trials t WHERE t.participant_id = p.id)"
-            " AND NOT EXISTS (SELECT 1 FROM events e WHERE e.participant_id = p.id AND e.kind = 'connect'))",
-            (study_id, *BALANCED_ROLES, cutoff)).fetchall()
-        counts: dict[tuple[str, ...], int] = {}
-        for (order,) in rows:
-            key = tuple(json.loads(order))
-            counts[key] = counts.get(key, 0) + 1
-        return counts
+    def add_participant(self, study_id: int, token: str, role: str, enrollment_index: int,
+                        condition_order: list[str], seed: int) -> int:
+        """Insert a participant (on this thread's connection: inside the caller's transaction,
+        if one is open); returns its id."""
+        return self.conn().execute(
+            "INSERT INTO participants (study_id, token, role, enrollment_index, condition_order, seed, created_at)"
+            " VALUES (?,?,?,?,?,?,?)",
+            (study_id, token, role, enrollment_index, json.dumps(list(condition_order)), int(seed),
+             time.time())).lastrowid
+
+    def participant_starts(self, study_id: int) -> list[dict]:
+        """Every participant of the study with what a balancing rule looks at: ``role``,
+        ``condition_order``, ``created_at``, ``withdrawn_at`` and ``started`` (a trial row or a
+        connect event exists)."""
+        rows = self.conn().execute(
+            "SELECT role, condition_order, created_at, withdrawn_at, (EXISTS (SELECT 1 FROM trials t WHERE "
+            "t.participant_id = p.id) OR EXISTS (SELECT 1 FROM events e WHERE e.participant_id = p.id AND e.kind = ?))"
+            " AS started FROM participants p WHERE study_id = ? ORDER BY id", (CONNECT_EVENT, study_id)).fetchall()
+        return [{**decode(r, ("condition_order",)), "started": bool(r["started"])} for r in rows]
 
     def withdraw_participant(self, participant_id: int, reason: str | None = None) -> dict:
         """Mark a participant withdrawn (kept with all data; out of the balancing counts)."""
-        _check_id("participant", participant_id)
+        check_id("participant", participant_id)
         with self.tx() as c:
             n = c.execute("UPDATE participants SET withdrawn_at = ?, withdrawn_reason = ? WHERE id = ?"
                           " AND withdrawn_at IS NULL", (time.time(), reason, participant_id)).rowcount
@@ -280,7 +163,7 @@ class Store:
     # -- expert models -------------------------------------------------------------------
     def add_expert_model(self, study_id: int, model: dict) -> dict:
         """Store a new version of the study's expert model and attach it to the study."""
-        _check_id("study", study_id)
+        check_id("study", study_id)
         with self.tx(immediate=True) as c:
             if c.execute("SELECT 1 FROM studies WHERE id = ?", (study_id,)).fetchone() is None:
                 raise NotFound(f"no study with id {study_id}")
@@ -292,217 +175,36 @@ class Store:
             c.execute("UPDATE studies SET expert = ? WHERE id = ?", (json.dumps(model), study_id))
             mid = cur.lastrowid
         row = self.conn().execute("SELECT * FROM expert_models WHERE id = ?", (mid,)).fetchone()
-        return _decode(row, ("model",))
+        return decode(row, ("model",))
 
     def list_expert_models(self, study_id: int) -> list[dict]:
         self.get_study(study_id)
         rows = self.conn().execute("SELECT * FROM expert_models WHERE study_id = ? ORDER BY version",
                                    (study_id,)).fetchall()
-        return [_decode(r, ("model",)) for r in rows]
+        return [decode(r, ("model",)) for r in rows]
 
     def get_participant(self, participant_id: int) -> dict:
-        _check_id("participant", participant_id)
+        check_id("participant", participant_id)
         row = self.conn().execute("SELECT * FROM participants WHERE id = ?", (participant_id,)).fetchone()
         if row is None:
             raise NotFound(f"no participant with id {participant_id}")
-        return _decode(row, ("condition_order",))
+        return decode(row, ("condition_order",))
 
     def participant_by_token(self, token: str) -> dict | None:
         row = self.conn().execute("SELECT * FROM participants WHERE token = ?", (token,)).fetchone()
-        return _decode(row, ("condition_order",))
+        return decode(row, ("condition_order",))
 
     def list_participants(self, study_id: int) -> list[dict]:
         self.get_study(study_id)
         rows = self.conn().execute("SELECT * FROM participants WHERE study_id = ? ORDER BY id", (study_id,)).fetchall()
-        return [_decode(r, ("condition_order",)) for r in rows]
+        return [decode(r, ("condition_order",)) for r in rows]
 
     def first_unstarted_participant(self, study_id: int, role: str = "novice") -> dict | None:
         row = self.conn().execute(
             "SELECT * FROM participants p WHERE study_id = ? AND role = ? AND NOT EXISTS "
             "(SELECT 1 FROM trials t WHERE t.participant_id = p.id) ORDER BY id LIMIT 1",
             (study_id, role)).fetchone()
-        return _decode(row, ("condition_order",))
-
-    # -- trials --------------------------------------------------------------------------
-    def create_trial(self, participant_id: int, idx: int, block: int, condition: str,
-                     x0: list[float], seed: int, T: int, dt: float,
-                     conn: sqlite3.Connection | None = None) -> dict:
-        """A new attempt (status created) of trial ``idx``; attempts count from 1.
-
-        ``conn``: run inside that connection's open transaction (the tick writer's)."""
-        if conn is None:
-            with self.tx(immediate=True) as c:
-                return self.create_trial(participant_id, idx, block, condition, x0, seed, T, dt, conn=c)
-        c = conn
-        p = c.execute("SELECT study_id FROM participants WHERE id = ?", (participant_id,)).fetchone()
-        if p is None:
-            raise NotFound(f"no participant with id {participant_id}")
-        attempt = 1 + c.execute("SELECT COUNT(*) FROM trials WHERE participant_id = ? AND idx = ?",
-                                (participant_id, idx)).fetchone()[0]
-        cur = c.execute(
-            "INSERT INTO trials (participant_id, study_id, idx, attempt, block, condition, status, x0,"
-            " seed, T, dt, created_at) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
-            (participant_id, p[0], idx, attempt, block, condition, TrialStatus.CREATED.value,
-             json.dumps([float(v) for v in x0]), int(seed), int(T), float(dt), time.time()))
-        tid = cur.lastrowid
-        return _decode(c.execute("SELECT * FROM trials WHERE id = ?", (tid,)).fetchone(), ("x0", "metrics"))
-
-    def get_trial(self, trial_id: int) -> dict:
-        _check_id("trial", trial_id)
-        row = self.conn().execute("SELECT * FROM trials WHERE id = ?", (trial_id,)).fetchone()
-        if row is None:
-            raise NotFound(f"no trial with id {trial_id}")
-        return _decode(row, ("x0", "metrics"))
-
-    def list_trials(self, study_id: int | None = None, participant_id: int | None = None) -> list[dict]:
-        q, args = "SELECT * FROM trials WHERE 1=1", []
-        if study_id is not None:
-            self.get_study(study_id)
-            q += " AND study_id = ?"
-            args.append(study_id)
-        if participant_id is not None:
-            q += " AND participant_id = ?"
-            args.append(participant_id)
-        rows = self.conn().execute(q + " ORDER BY participant_id, idx, attempt", args).fetchall()
-        return [_decode(r, ("x0", "metrics")) for r in rows]
-
-    def transition_trial(self, trial_id: int, status: TrialStatus, *, reason: str | None = None,
-                         metrics: dict | None = None, conn: sqlite3.Connection | None = None) -> None:
-        """Move a trial to ``status`` if the table allows it from its current status."""
-        c = conn or self.conn()
-        now = time.time()
-        sets, args = ["status = ?"], [status.value]
-        if status is TrialStatus.RUNNING:
-            sets.append("started_at = ?")
-            args.append(now)
-        else:
-            sets += ["ended_at = ?", "end_reason = ?"]
-            args += [now, reason]
-        if metrics is not None:
-            sets.append("metrics = ?")
-            args.append(json.dumps(metrics))
-        src = sources_of(status)
-        sql = f"UPDATE trials SET {', '.join(sets)} WHERE id = ? AND status IN ({', '.join('?' * len(src))})"
-        if conn is None:
-            with self.tx() as cc:
-                n = cc.execute(sql, (*args, trial_id, *src)).rowcount
-        else:
-            n = c.execute(sql, (*args, trial_id, *src)).rowcount
-        if n != 1:
-            row = c.execute("SELECT status FROM trials WHERE id = ?", (trial_id,)).fetchone()
-            found = "no such trial" if row is None else f"status {row[0]}"
-            raise IllegalTransition(f"trial {trial_id} cannot become {status.value}: {found}")
-
-    def recover(self) -> list[int]:
-        """After an unclean stop: mark every running trial interrupted. Returns their ids."""
-        with self.tx(immediate=True) as c:
-            ids = [r[0] for r in c.execute("SELECT id FROM trials WHERE status = ?", (TrialStatus.RUNNING.value,))]
-            for tid in ids:
-                self.transition_trial(tid, TrialStatus.INTERRUPTED, reason="server restart", conn=c)
-        return ids
-
-    # -- ticks and events ----------------------------------------------------------------
-    def insert_ticks(self, rows: list[tuple], conn: sqlite3.Connection | None = None) -> None:
-        """Store tick rows (tuples in ``TICK_COLUMNS`` order, a trial's ticks in k order):
-        each run of consecutive rows of one trial becomes one block, under the trial's own
-        participant. Raises ValueError (nothing of the call stored when it runs in the
-        caller's transaction) if a trial does not exist or has already ended."""
-        c = conn or self.conn()
-        owners = self._owners(c, {r[0] for r in rows})
-        blocks, start = [], 0
-        for i in range(1, len(rows) + 1):
-            if i == len(rows) or rows[i][0] != rows[start][0] or rows[i][1] != rows[i - 1][1] + 1:
-                run = rows[start:i]
-                if any(len(r) != len(TICK_COLUMNS) for r in run):
-                    raise ValueError(f"tick rows must have {len(TICK_COLUMNS)} values ({', '.join(TICK_COLUMNS)})")
-                data = np.array([r[1:] for r in run], dtype=TICK_DTYPE).tobytes()
-                blocks.append((run[0][0], owners.get(run[0][0], 0), run[0][1], len(run), data))
-                start = i
-        refused = self.insert_tick_bytes(blocks, conn=c)
-        if refused:
-            raise ValueError(f"{refused} block(s) of ticks refused: ticks are stored only under an existing trial "
-                             f"that is created or running (trials {sorted(owners)} of {sorted({r[0] for r in rows})} "
-                             "exist); create the trial and mark it running first")
-
-    @staticmethod
-    def _owners(c: sqlite3.Connection, trial_ids: set[int]) -> dict[int, int]:
-        """trial id -> participant id, for those of ``trial_ids`` that exist."""
-        ids = sorted(trial_ids)
-        out: dict[int, int] = {}
-        for i in range(0, len(ids), 500):
-            part = ids[i:i + 500]
-            out.update(c.execute(f"SELECT id, participant_id FROM trials WHERE id IN ({', '.join('?' * len(part))})",
-                                 part).fetchall())
-        return out
-
-    def insert_tick_bytes(self, blocks: list[tuple[int, int, int, int, bytes]],
-                          conn: sqlite3.Connection | None = None) -> int:
-        """Store encoded blocks ``(trial_id, participant_id, k0, n, data)``: ticks k0 .. k0 + n - 1
-        of the trial, ``data`` as :func:`tick_table` rows (``8 * TICK_WIDTH`` bytes per tick).
-
-        Returns how many blocks were refused (see ``TRIGGERS``: the trial does not exist, is not
-        the participant's, or has ended); the others are stored.
-        """
-        for _, _, _, n, data in blocks:
-            if len(data) != 8 * TICK_WIDTH * n:
-                raise ValueError(f"a block of {n} ticks must hold {8 * TICK_WIDTH * n} bytes, found {len(data)}")
-        if not blocks:
-            return 0
-        cur = (conn or self.conn()).executemany(INSERT_BLOCK, blocks)
-        return len(blocks) - cur.rowcount
-
-    def count_ticks(self, trial_id: int) -> int:
-        return self.conn().execute("SELECT COALESCE(SUM(n), 0) FROM tick_blocks WHERE trial_id = ?",
-                                   (trial_id,)).fetchone()[0]
-
-    def iter_ticks(self, trial_id: int, batch: int = 100) -> Iterator[dict]:
-        """Ticks of a trial in k order, as dicts with list-valued x, x_next, u_h, u_a, u."""
-        self.get_trial(trial_id)
-        c = sqlite3.connect(self.path, timeout=30.0)  # own cursor: safe to stream across threads
-        try:
-            cur = c.execute("SELECT data FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (trial_id,))
-            last_k = -1
-            while blocks := cur.fetchmany(batch):
-                for (data,) in blocks:
-                    for r in np.frombuffer(data, dtype=TICK_DTYPE).reshape(-1, TICK_WIDTH).tolist():
-                        k = int(r[0])
-                        if k <= last_k:  # a re-stored tick: the first copy is kept
-                            continue
-                        last_k = k
-                        yield {"k": k, "t": r[1], "lateness": r[2], "x": r[3:9], "x_next": r[9:15],
-                               "u_h": r[15:17], "u_a": r[17:19], "u": r[19:21], "theta": r[21],
-                               "mode": int(r[22]), "stale": bool(r[23])}
-        finally:
-            c.close()
-
-    def get_ticks(self, trial_id: int) -> list[dict]:
-        return list(self.iter_ticks(trial_id))
-
-    def insert_events(self, rows: list[tuple], conn: sqlite3.Connection | None = None) -> None:
-        (conn or self.conn()).executemany(INSERT_EVENT, rows)
-
-    def list_events(self, participant_id: int) -> list[dict]:
-        rows = self.conn().execute("SELECT * FROM events WHERE participant_id = ? ORDER BY id",
-                                   (participant_id,)).fetchall()
-        return [_decode(r, ("data",)) for r in rows]
-
-    def events_json(self, participant_id: int) -> bytes:
-        """The participant's events as a JSON array, each ``data`` copied as stored (no parse):
-        what the REST route sends, whatever a client once managed to store."""
-        rows = self.conn().execute("SELECT id, participant_id, trial_id, t_wall, kind, data FROM events "
-                                   "WHERE participant_id = ? ORDER BY id", (participant_id,)).fetchall()
-        parts = []
-        for eid, pid, tid, t, kind, data in rows:
-            head = orjson.dumps({"id": eid, "participant_id": pid, "trial_id": tid, "t_wall": t, "kind": kind})
-            parts.append(head[:-1] + b',"data":' + (data.encode() if data is not None else b"null") + b"}")
-        return b"[" + b",".join(parts) + b"]"
-
-    def event_bytes(self, participant_id: int, kinds: tuple[str, ...]) -> int:
-        """Stored size of the participant's events of ``kinds`` (their data plus ``EVENT_ROW_BYTES`` a row)."""
-        return self.conn().execute(
-            f"SELECT COALESCE(SUM(COALESCE(length(CAST(data AS BLOB)), 0) + {EVENT_ROW_BYTES}), 0) FROM events "
-            f"WHERE participant_id = ? AND kind IN ({', '.join('?' * len(kinds))})",
-            (participant_id, *kinds)).fetchone()[0]
+        return decode(row, ("condition_order",))
 
 
 class _Tx:

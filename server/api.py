@@ -9,18 +9,20 @@ from __future__ import annotations
 import json
 import unicodedata
 
+import orjson
+
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response, StreamingResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from records.rows import NotFound
+from records.status import IllegalTransition
 from studies import protocol as protocols
 
 from .api_studies import add_study_routes
 from .runtime import Runtime
 from .settings import PROTOCOL_VERSION
-from records.status import IllegalTransition
-from records.store import NotFound
 from .throttle import retry_header
 
 bearer = HTTPBearer(auto_error=False, description="the experimenter token printed by `hsc serve`")
@@ -92,6 +94,16 @@ def _trial_out(t: dict) -> dict:
             "seed": t["seed"], "x0": t["x0"], "T": t["T"], "end_reason": t["end_reason"],
             "created_at": t["created_at"], "started_at": t["started_at"], "ended_at": t["ended_at"],
             "metrics": t.get("metrics")}
+
+
+def events_json(rows) -> bytes:
+    """Stored events as a JSON array, each ``data`` copied as stored (no parse): what the REST
+    route sends, whatever a client once managed to store."""
+    parts = []
+    for eid, pid, tid, t, kind, data in rows:
+        head = orjson.dumps({"id": eid, "participant_id": pid, "trial_id": tid, "t_wall": t, "kind": kind})
+        parts.append(head[:-1] + b',"data":' + (data.encode() if data is not None else b"null") + b"}")
+    return b"[" + b",".join(parts) + b"]"
 
 
 def build_router() -> APIRouter:
@@ -183,7 +195,7 @@ def build_router() -> APIRouter:
             store.get_participant(participant_id)
         except NotFound as exc:
             raise _not_found(exc) from None
-        return Response(store.events_json(participant_id), media_type="application/json")
+        return Response(events_json(store.event_rows(participant_id)), media_type="application/json")
 
     @r.get("/sessions", dependencies=admin, summary="Live participant sessions")
     def sessions(request: Request) -> list[dict]:

@@ -10,11 +10,11 @@ from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
+from records.rows import NotFound
 from studies import expert_phase, results
 from studies import protocol as protocols
 
 from .http_headers import content_disposition
-from records.store import NotFound
 
 MEDIA = {"csv": "text/csv; charset=utf-8", "json": "application/json"}
 IMAGE = {"png": "image/png", "svg": "image/svg+xml"}

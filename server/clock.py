@@ -20,9 +20,9 @@ import time
 from typing import Protocol
 
 from core.batch import step_many
+from records.ticks import encode_batch
 
 from .gc_pacing import CollectorPacing
-from records.store import tick_table
 
 log = logging.getLogger("hsc.clock")
 
@@ -38,7 +38,7 @@ class Tickable(Protocol):
 
     def end_tick(self, row, deadline: float) -> None: ...  # row: core.batch.TickRow; streams it
 
-    def store_tick(self, k: int, record: bytes) -> None: ...  # the tick's stored row (store.tick_table)
+    def store_tick(self, k: int, record: bytes) -> None: ...  # the tick's stored row (records.ticks)
 
     def tick_failed(self) -> None: ...  # its step raised: end the session, keep its data
 
@@ -126,7 +126,7 @@ def _emit(sessions: list, batch, deadline: float) -> None:
             s.end_tick(row, deadline)
         except Exception:
             log.exception("session tick failed")
-    stored = tick_table(batch, [s.tick_t for s in sessions], [s.tick_late for s in sessions],
+    stored = encode_batch(batch, [s.tick_t for s in sessions], [s.tick_late for s in sessions],
                         [s.tick_stale for s in sessions]).tobytes()
     width = len(stored) // len(sessions)
     for i, (s, row) in enumerate(zip(sessions, rows)):

@@ -20,14 +20,15 @@ import numpy as np
 from core.expert import ExpertModel
 from core.loss import compile_task_loss
 from core.plant import PlanarQuadrotor
+from records.store import Store
 from studies import protocol as protocols
+from studies.enrollment import enroll
 
 from . import plan
 from .clock import LatenessStats, PerSessionClock, SharedClock
 from .datalock import DataLock
 from .health import MB, StoreHealth
 from .settings import ADMIN_TOKEN_ENV, Settings
-from records.store import Store
 from .throttle import AuthThrottle
 from .writer import TickWriter
 
@@ -176,9 +177,7 @@ class Runtime:
         return self.store.create_study(name, protocol, seed=seed, expert=expert)
 
     def enroll(self, study_id: int, role: str = "novice") -> dict:
-        if role not in plan.ROLES:
-            raise ValueError(f"role must be one of {plan.ROLES}, found {role!r}")
-        return self.store.enroll_participant(study_id, new_token(), plan.assign_order, role=role)
+        return enroll(self.store, study_id, new_token(), role)
 
     def withdraw(self, participant_id: int, reason: str | None = None) -> dict:
         """Mark a participant withdrawn (abandoned): out of the balancing counts from now on."""

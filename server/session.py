@@ -35,14 +35,16 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from core.batch import TickRow
 from core.trial import TrialRun, expert_reference
+from records.status import TrialStatus
+from records.store import CONNECT_EVENT
+from records.trials import EVENT_ROW_BYTES
 
 from . import plan
 from .messages import BadMessage, dumps, dumps_state, error, parse_client
 from .runtime import Runtime, StudyRuntime
 from .settings import PROTOCOL_VERSION
 from .socket_protocol import SessionSocketProtocol
-from records.status import CloseCode, SessionState, TrialStatus, check_session_transition
-from records.store import EVENT_ROW_BYTES
+from .states import CloseCode, SessionState, check_session_transition
 from .throttle import TokenBucket
 from .writer import MAX_BACKOFF, StoreUnavailable
 
@@ -204,7 +206,7 @@ class ParticipantSession:
     async def serve(self) -> None:
         """Run the protocol until the client leaves or the protocol is done."""
         ws = self.ws
-        self._event("connect", {"client": ws.client.host if ws.client else None,
+        self._event(CONNECT_EVENT, {"client": ws.client.host if ws.client else None,
                                 "user_agent": (ws.headers.get("user-agent") or "")[:512] or None})
         trials, used = await asyncio.to_thread(self._stored)
         self._event_budget = self.rt.settings.event_quota_bytes - used

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from pathlib import Path
 from urllib.parse import urlsplit
 
 from core.plant import PlantParams
 
-from records.store import TICK_BLOCK
+from records import ticks
+from records.store import db_path
 
 #: Version of the participant WebSocket protocol (docs/protocol.md).
 PROTOCOL_VERSION = 1
@@ -48,7 +49,7 @@ class Settings:
     send_queue_states: int = 8  # state frames buffered per client before the oldest drop
     # Storage.
     flush_interval: float = 0.25  # s between the writer's commits
-    tick_block: int = TICK_BLOCK  # ticks a session gathers into one stored block (5 = 0.17 s at 30 Hz)
+    tick_block: int = ticks.BLOCK  # ticks a session gathers into one stored block (5 = 0.17 s at 30 Hz)
     writer_retain_mb: float = 64.0  # ticks and events kept in memory while writes fail (then the oldest drop)
     # Store health (docs/operations.md): no new trial while writes fail or free space is below the floor.
     min_free_mb: float = 200.0  # free space in the data folder below which no new trial starts
@@ -109,16 +110,13 @@ class Settings:
             values["admin_token"] = env[ADMIN_TOKEN_ENV]
         return cls(**values)
 
-    def with_(self, **changes) -> Settings:
-        return replace(self, **changes)
-
     @property
     def base_url(self) -> str:
         return (self.public_url or f"http://{self.host}:{self.port}").rstrip("/")
 
     @property
     def db_path(self) -> Path:
-        return self.data_dir / "hsc.sqlite3"
+        return db_path(self.data_dir)
 
     @property
     def participant_origins(self) -> frozenset[str]:

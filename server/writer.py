@@ -32,7 +32,8 @@ import time
 from collections.abc import Callable
 
 from .health import StoreHealth
-from records.store import TICK_WIDTH, Store
+from records import ticks
+from records.store import Store
 
 log = logging.getLogger("hsc.writer")
 
@@ -77,9 +78,8 @@ class TickWriter:
 
     # -- producers (event-loop thread) -------------------------------------------------------
     def ticks(self, trial_id: int, participant_id: int, k0: int, n: int, data: bytes) -> None:
-        """A block: ticks k0 .. k0 + n - 1 of the participant's trial, as ``store.tick_table`` rows."""
-        if len(data) != 8 * TICK_WIDTH * n:  # checked here: a bad block must never poison a retried batch
-            raise ValueError(f"a block of {n} ticks must hold {8 * TICK_WIDTH * n} bytes, found {len(data)}")
+        """A block: ticks k0 .. k0 + n - 1 of the participant's trial, in the layout of :mod:`records.ticks`."""
+        ticks.check_block(n, data)  # checked here: a bad block must never poison a retried batch
         self._q.put((_TICK, (trial_id, participant_id, k0, n, data)))
 
     def event(self, row: tuple) -> None:

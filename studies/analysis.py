@@ -23,6 +23,8 @@ import pandas as pd
 import pingouin as pg
 from scipy import stats
 
+from records.status import TrialStatus
+
 
 def _finite(x) -> float | None:
     x = float(x)
@@ -37,7 +39,7 @@ def completed(table: pd.DataFrame) -> pd.DataFrame:
         raise ValueError(f"the trial table lacks column(s) {sorted(missing)}")
     t = table
     if "status" in t.columns:
-        t = t[t["status"] == "completed"]
+        t = t[t["status"] == TrialStatus.COMPLETED.value]
     t = t[np.isfinite(pd.to_numeric(t["j_ratio"], errors="coerce"))]
     return t.assign(j_ratio=t["j_ratio"].astype(float))
 

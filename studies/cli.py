@@ -5,13 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 
 def _store(data: str, must_exist: bool = True):
-    from records.store import Store
+    from records.store import Store, db_path
 
-    path = Path(data) / "hsc.sqlite3"  # = Settings.db_path
+    path = db_path(data)
     if must_exist and not path.is_file():
         raise ValueError(f"no study data in {data!r} ({path} is missing); run `hsc simulate --data {data}` "
                          "or `hsc serve --data ...` first")
@@ -23,12 +22,12 @@ def _pick_study(store, study: int | None) -> int:
     if study is not None:
         store.get_study(study)
         return study
-    row = store.conn().execute(
-        "SELECT s.id FROM studies s WHERE EXISTS (SELECT 1 FROM trials t WHERE t.study_id = s.id"
-        " AND t.status = 'completed') ORDER BY s.id DESC LIMIT 1").fetchone()
-    if row is None:
+    from records.status import TrialStatus
+
+    latest = store.latest_study_with(TrialStatus.COMPLETED)
+    if latest is None:
         raise ValueError("no study with completed trials in this data folder; give --study ID")
-    return int(row[0])
+    return latest
 
 
 def simulate(args: argparse.Namespace) -> int:

@@ -12,6 +12,7 @@ import numpy as np
 
 from core.expert import FIT_METHODS, ExpertModel
 from core.plant import PlanarQuadrotor
+from records.status import TrialStatus
 from records.store import Store
 
 
@@ -20,7 +21,7 @@ def demonstrations(store: Store, study_id: int) -> tuple[list[tuple[np.ndarray, 
     experts = {p["id"] for p in store.list_participants(study_id) if p["role"] == "expert"}
     demos, ids = [], []
     for t in store.list_trials(study_id=study_id):
-        if t["participant_id"] not in experts or t["status"] != "completed":
+        if t["participant_id"] not in experts or t["status"] != TrialStatus.COMPLETED.value:
             continue
         ticks = store.get_ticks(t["id"])
         if len(ticks) < 2:

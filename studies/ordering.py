@@ -1,8 +1,8 @@
 """Counterbalancing and trial sequences: pure functions of (protocol, enrollment index, seed, counts).
 
-The database write is elsewhere (``records.store.Store.enroll_participant`` calls
-:func:`assign_order` inside its ``BEGIN IMMEDIATE`` transaction with the counts of the
-orders of the study's *active* participants). Reference: docs/studies.md.
+The database write is elsewhere (:func:`studies.enrollment.enroll` calls :func:`assign_order`
+inside one ``BEGIN IMMEDIATE`` transaction with the counts of the orders of the study's
+*active* participants, :func:`active_order_counts`). Reference: docs/studies.md.
 
 * ``blocked-random`` (the paper): the condition blocks in a seeded random order.
 * ``balanced``: all k! block orders; a new participant gets one of the least used orders
@@ -25,6 +25,8 @@ from .protocol import Protocol
 PRACTICE = "practice"  # condition name of practice trials (manual control, block -1)
 X0_SAME_STREAM = 0x5A4E  # seed stream of the shared x0 set (same_x0_across_conditions)
 X0_PRACTICE_STREAM = 0x5052  # seed stream of the practice trials' x0
+#: Roles whose participants are counterbalanced (pilots and experts are kept out).
+BALANCED_ROLES = ("novice",)
 
 
 def derive_seed(*parts: int) -> int:
@@ -61,6 +63,29 @@ def assign_order(protocol: Protocol, enrollment_index: int, study_seed: int,
         candidates = [o for o in orders if counts.get(o, 0) == low]
         return list(candidates[int(rng.integers(len(candidates)))]), seed
     return [conds[i] for i in rng.permutation(len(conds))], seed
+
+
+def is_active(participant: Mapping, cutoff: float) -> bool:
+    """Whether a participant counts for the balancing: a counterbalanced role, not withdrawn, and
+    not abandoned - abandoned means enrolled before ``cutoff`` (now minus the protocol's
+    ``abandon_after``) and never started (no trial, never connected).
+
+    ``participant``: ``role``, ``withdrawn_at``, ``created_at`` and ``started``
+    (``records.store.Store.participant_starts``).
+    """
+    abandoned = participant["created_at"] < cutoff and not participant["started"]
+    return participant["role"] in BALANCED_ROLES and participant["withdrawn_at"] is None and not abandoned
+
+
+def active_order_counts(participants, abandon_after: float, now: float) -> dict[tuple[str, ...], int]:
+    """Block orders of the active participants (:func:`is_active`): order -> how many use it."""
+    cutoff = now - abandon_after
+    counts: dict[tuple[str, ...], int] = {}
+    for p in participants:
+        if is_active(p, cutoff):
+            key = tuple(p["condition_order"])
+            counts[key] = counts.get(key, 0) + 1
+    return counts
 
 
 @dataclass(frozen=True)

@@ -18,12 +18,14 @@ from collections.abc import Iterator
 import numpy as np
 import pandas as pd
 
+from records import ticks
+from records.status import TrialStatus
 from records.store import Store
 
 from . import analysis, figures
 from .ordering import PRACTICE
 
-X0_NAMES = ("x", "y", "xdot", "ydot", "psi", "psidot")
+X0_NAMES = ticks.STATE_NAMES
 TRIAL_COLUMNS = (
     "trial_id", "study_id", "participant_id", "role", "enrollment_index", "withdrawn", "condition",
     "block", "trial_index", "attempt", "practice", *(f"x0_{n}" for n in X0_NAMES), "seed",
@@ -31,9 +33,8 @@ TRIAL_COLUMNS = (
     "touchdown_speed", "landing_error", "steps", "duration", "stale_ticks", "expert_model", "status",
     "end_reason",
     "started_at", "ended_at")
-TICK_COLUMNS = (
-    "trial_id", "participant_id", "condition", "k", "t", "lateness",
-    *(f"x_{n}" for n in X0_NAMES), "uh_x", "uh_y", "ua_x", "ua_y", "u_x", "u_y", "theta", "mode", "stale")
+#: The long-format tick export: the trial's ids and condition, then the tick (:mod:`records.ticks`).
+TICK_COLUMNS = ("trial_id", "participant_id", "condition", *ticks.EXPORT_COLUMNS)
 METRICS = ("j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
            "touchdown_speed", "landing_error", "steps", "stale_ticks", "expert_model")
 
@@ -102,8 +103,7 @@ def iter_trials_json(store: Store, study_id: int) -> Iterator[str]:
 def _tick_rows(store: Store, study_id: int) -> Iterator[tuple]:
     for t in store.list_trials(study_id=study_id):
         for k in store.iter_ticks(t["id"]):
-            yield (t["id"], t["participant_id"], t["condition"], k["k"], k["t"], k["lateness"], *k["x"],
-                   *k["u_h"], *k["u_a"], *k["u"], k["theta"], k["mode"], int(k["stale"]))
+            yield (t["id"], t["participant_id"], t["condition"], *ticks.export_values(k))
 
 
 def iter_ticks_csv(store: Store, study_id: int) -> Iterator[str]:
@@ -148,7 +148,7 @@ def analyze_study(store: Store, study_id: int) -> dict:
     out = {"study": {"id": study["id"], "name": study["name"],
                      "ordering": study["protocol"].get("ordering"),
                      "participants": int(table["participant_id"].nunique()),
-                     "completed_trials": int((table["status"] == "completed").sum())}}
+                     "completed_trials": int((table["status"] == TrialStatus.COMPLETED.value).sum())}}
     out.update(analysis.analyze(table))
     return out
 
@@ -157,7 +157,7 @@ def trajectories(store: Store, study_id: int) -> dict[str, list[np.ndarray]]:
     """(x, y) of every completed analysed trial per condition (Fig. 6 input)."""
     table = analysis_table(trial_table(store, study_id))
     out: dict[str, list[np.ndarray]] = {}
-    for _, r in table[table.status == "completed"].iterrows():
+    for _, r in table[table.status == TrialStatus.COMPLETED.value].iterrows():
         xy = [k["x"][:2] for k in store.iter_ticks(int(r.trial_id))]
         if xy:
             out.setdefault(r.condition, []).append(np.array(xy))

@@ -1,7 +1,7 @@
 """Offline simulated study: the whole protocol with simulated participants, far faster than real time.
 
 Same code path as a live session, minus the clock and the socket: enrollment through
-``Store.enroll_participant`` (same counterbalancing transaction), the trial plan from
+``studies.enrollment.enroll`` (the same counterbalancing transaction), the trial plan from
 ``server.plan.participant_plan``, arbiters from ``server.plan.make_arbiter``, each trial a
 ``core.trial.TrialRun``, and every trial of every participant stepped together through the
 server's batched path (``core.batch.step_many``: arbiters sharing a batch key decide in stacked
@@ -34,9 +34,11 @@ from core.plant import PlanarQuadrotor
 from core.trial import TrialRun, expert_references
 from server import plan
 from server.runtime import expert_label
+from records import ticks
 from records.status import TrialStatus
-from records.store import TICK_DTYPE, TICK_WIDTH, Store, tick_table
+from records.store import Store
 
+from .enrollment import enroll
 from .ordering import derive_seed
 from .protocol import Protocol
 
@@ -147,8 +149,7 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
     name = name or f"simulated-{protocol.name}-seed{seed}"
     study = store.create_study(name, protocol.to_dict(), seed=seed, expert=expert)
     label = expert_label(store, study["id"], model)
-    people = [store.enroll_participant(study["id"], f"sim-{secrets.token_urlsafe(12)}", plan.assign_order)
-              for _ in range(participants)]
+    people = [enroll(store, study["id"], f"sim-{secrets.token_urlsafe(12)}") for _ in range(participants)]
     planned: list[_PlannedRun] = []
     with store.tx() as c:
         for i, (p, s0) in enumerate(zip(people, initial_skills)):
@@ -190,19 +191,19 @@ def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_t
         [np.random.default_rng(derive_seed(seed, HUMAN_STREAM, w.participant, w.trial.index)) for w in wave],
         [w.profile.delay for w in wave], [w.profile.tremor_std for w in wave],
         [w.profile.tremor_corr for w in wave], x0s, T)
-    ticks = np.empty((len(wave), T, TICK_WIDTH), dtype=TICK_DTYPE)
+    rows = np.empty((len(wave), T, ticks.WIDTH), dtype=ticks.DTYPE)
     active, X = np.arange(len(wave)), x0s
     while active.size:
         live = [runs[s] for s in active]
         rec = step_many(live, humans.act(X, active))
-        ticks[active, rec.k] = tick_table(rec, rec.k * plant.dt, 0.0, 0.0)
+        rows[active, rec.k] = ticks.encode_batch(rec, rec.k * plant.dt, 0.0, 0.0)
         going = np.array([not r.done for r in live])
         active, X = active[going], rec.x_next[going]
     references = expert_references(plant, model, x0s, T)
     summaries = [run.summary(model, ref).to_record() for run, ref in zip(runs, references)]
     step_s = time.perf_counter() - t0
     total = 0
-    for j, (w, run, table, metrics) in enumerate(zip(wave, runs, ticks, summaries)):
+    for j, (w, run, table, metrics) in enumerate(zip(wave, runs, rows, summaries)):
         metrics.update(stale_ticks=0, simulated=True, skill=w.skill, human=w.profile.kind, expert_model=label)
         with store.tx() as c:
             store.transition_trial(w.trial_id, TrialStatus.RUNNING, conn=c)

@@ -18,6 +18,7 @@ from server import plan
 from server.monitor import Monitor
 from records.status import TrialStatus
 from records.store import Store
+from studies.enrollment import enroll
 
 from monitor_helpers import SEED
 
@@ -57,7 +58,7 @@ def study_store(tmp_path_factory):
     expert = ExpertModel.default(plant)
     protocol = plan.default_protocol(trials_per_block=1, T=300, countdown=0.0)
     study = store.create_study("monitor-test", protocol, seed=SEED, expert=expert.to_dict())
-    participant = store.enroll_participant(study["id"], "tok-monitor-1", plan.assign_order)
+    participant = enroll(store, study["id"], "tok-monitor-1")
     rng = np.random.default_rng(SEED)
     trials = [play_and_store(store, participant, i, c, plant, expert, protocol, rng)
               for i, c in enumerate(plan.CONDITIONS)]

@@ -1,5 +1,5 @@
 """Tick blocks in the SQLite store: round trip, pages used against the raw bytes (dbstat), a
-block stored only under its own running trial, the earlier layouts migrated on open."""
+block stored only under its own running trial."""
 
 from __future__ import annotations
 
@@ -9,38 +9,9 @@ import numpy as np
 import pytest
 
 from records.status import TrialStatus
-from records.store import TICK_BLOCK, TICK_COLUMNS, Store
-
-OLD_TICKS_TABLE = """
-CREATE TABLE ticks (
-    trial_id INTEGER NOT NULL, k INTEGER NOT NULL, t REAL NOT NULL, lateness REAL NOT NULL,
-    x0 REAL, x1 REAL, x2 REAL, x3 REAL, x4 REAL, x5 REAL,
-    xn0 REAL, xn1 REAL, xn2 REAL, xn3 REAL, xn4 REAL, xn5 REAL,
-    uh0 REAL, uh1 REAL, ua0 REAL, ua1 REAL, u0 REAL, u1 REAL,
-    theta REAL NOT NULL, mode INTEGER NOT NULL, stale INTEGER NOT NULL,
-    PRIMARY KEY (trial_id, k)) WITHOUT ROWID;
-"""
-
-
-def make_trials(store: Store, n: int) -> list[int]:
-    study = store.create_study("s", {}, seed=1)
-    pid = store.conn().execute(
-        "INSERT INTO participants (study_id, token, role, enrollment_index, condition_order, seed, created_at) "
-        "VALUES (?, 'tok', 'novice', 0, '[]', 0, 0)", (study["id"],)).lastrowid
-    return [store.create_trial(pid, i, 0, "manual", [0.0] * 6, i, 300, 0.033)["id"] for i in range(n)]
-
-
-def tick_rows(trial_id: int, ks, rng) -> list[tuple]:
-    return [(trial_id, k, k * 0.033, float(rng.uniform(0, 1e-3)), *rng.normal(0, 100, 12).tolist(),
-             *rng.uniform(-1, 1, 6).tolist(), float(rng.choice([0.0, 0.5, 1.0])), int(rng.integers(0, 3)),
-             int(rng.integers(0, 2))) for k in ks]
-
-
-def expected(row: tuple) -> dict:
-    return {"k": row[1], "t": row[2], "lateness": row[3], "x": list(row[4:10]), "x_next": list(row[10:16]),
-            "u_h": list(row[16:18]), "u_a": list(row[18:20]), "u": list(row[20:22]), "theta": row[22],
-            "mode": row[23], "stale": bool(row[24])}
-
+from records.store import Store
+from records.ticks import BLOCK as TICK_BLOCK
+from records_helpers import V1_BLOCKS_TABLE, encode, expected, make_trials, tick_rows
 
 def test_ticks_round_trip_through_blocks(tmp_path):
     store = Store(tmp_path / "db.sqlite3")
@@ -64,33 +35,14 @@ def test_a_row_of_the_wrong_width_is_refused(tmp_path):
         store.insert_ticks([(a, 0, 0.0, 0.0, 1.0)])
 
 
-def test_the_first_releases_tick_table_is_migrated(tmp_path):
-    path = tmp_path / "db.sqlite3"
-    store = Store(path)
-    a, b = make_trials(store, 2)
-    store.close()
-    rng = np.random.default_rng(1)
-    old = tick_rows(a, range(300), rng) + tick_rows(b, [0, 1, 2, 5, 6], rng)  # a gap is kept as a gap
-    db = sqlite3.connect(path)
-    db.executescript(OLD_TICKS_TABLE)
-    db.executemany(f"INSERT INTO ticks ({', '.join(TICK_COLUMNS)}) VALUES ({', '.join('?' * len(TICK_COLUMNS))})",
-                   old)
-    db.commit()
-    db.close()
-    store = Store(path)
-    assert store.get_ticks(a) == [expected(r) for r in old[:300]]
-    assert [t["k"] for t in store.get_ticks(b)] == [0, 1, 2, 5, 6]
-    assert store.conn().execute("SELECT name FROM sqlite_master WHERE name = 'ticks'").fetchone() is None
-
-
 def test_a_batched_ticks_table_reads_back_as_its_rows(tmp_path):
-    """What the clock stores (tick_table bytes) is what Store.iter_ticks gives back."""
+    """What the clock stores (encode_batch bytes) is what Store.iter_ticks gives back."""
     from core.arbiter import HybridSharedController, Manual
     from core.batch import step_many
     from core.expert import ExpertModel
     from core.plant import PlanarQuadrotor
     from core.trial import TrialRun
-    from records.store import tick_table
+    from records.ticks import encode_batch
 
     store = Store(tmp_path / "db.sqlite3")
     a, b = make_trials(store, 2)
@@ -104,7 +56,7 @@ def test_a_batched_ticks_table_reads_back_as_its_rows(tmp_path):
     for k in range(12):
         batch = step_many(runs, rng.uniform(-1, 1, (2, 2)))
         t, late, stale = [k * 0.033, k * 0.033 + 1e-4], [1e-3, 2e-3], [0, k % 2]
-        rows = tick_table(batch, t, late, stale).tobytes()
+        rows = encode_batch(batch, t, late, stale).tobytes()
         for i, tid in enumerate((a, b)):
             stored[tid].append(rows[i * len(rows) // 2:(i + 1) * len(rows) // 2])
             r = batch.record(i)
@@ -118,18 +70,7 @@ def test_a_batched_ticks_table_reads_back_as_its_rows(tmp_path):
         store.insert_tick_bytes([(a, pid, 12, 2, b"\0" * 8)])
 
 
-# The tick table of the releases before the compact layout (server/store.py at 5479c95):
-# blocks of 8 ticks (1.5 KB) in a WITHOUT ROWID table keyed by (trial_id, k0).
-V1_BLOCKS_TABLE = """
-CREATE TABLE tick_blocks (
-    trial_id INTEGER NOT NULL, k0 INTEGER NOT NULL, k1 INTEGER NOT NULL, n INTEGER NOT NULL,
-    data BLOB NOT NULL, PRIMARY KEY (trial_id, k0)) WITHOUT ROWID;
-"""
 RAW_TICK_BYTES = 8 * 24  # 24 float64 per tick (TICK_COLUMNS without trial_id), as documented
-
-
-def encode(rows: list[tuple]) -> bytes:
-    return np.array([r[1:] for r in rows], dtype="<f8").tobytes()
 
 
 def interleaved_blocks(trials: list[int], pid: int, ticks: int, block: int, rng) -> list[tuple]:
@@ -187,38 +128,3 @@ def test_a_block_is_stored_only_under_its_own_running_trial(tmp_path):
     assert [t["k"] for t in store.get_ticks(a)] == [0, 1, 2, 3, 4] and store.count_ticks(b) == 0
     with pytest.raises(ValueError, match="refused"):
         store.insert_ticks(tick_rows(a, range(5, 10), np.random.default_rng(5)))
-
-
-def test_a_database_of_the_8_tick_layout_opens_migrated(tmp_path):
-    path = tmp_path / "db.sqlite3"
-    store = Store(path)
-    a, b, c = make_trials(store, 3)
-    for t in (a, b):
-        store.transition_trial(t, TrialStatus.RUNNING)
-    store.transition_trial(a, TrialStatus.COMPLETED, reason="time")  # a finished trial's ticks are kept too
-    store.close()
-    rng = np.random.default_rng(6)
-    ra, rb = tick_rows(a, range(300), rng), tick_rows(b, [0, 1, 2, 3, 7, 8, 9], rng)  # b has a gap
-    db = sqlite3.connect(path)
-    db.executescript("DROP TRIGGER tick_blocks_own_trial; DROP TABLE tick_blocks; PRAGMA user_version = 0;"
-                     + V1_BLOCKS_TABLE)
-    for rows in ([ra[i:i + 8] for i in range(0, 300, 8)] + [rb[:4], rb[4:]]):
-        db.execute("INSERT INTO tick_blocks VALUES (?, ?, ?, ?, ?)",
-                   (rows[0][0], rows[0][1], rows[-1][1], len(rows), encode(rows)))
-    db.commit()
-    db.close()
-
-    store = Store(path)
-    assert store.get_ticks(a) == [expected(r) for r in ra]
-    assert store.get_ticks(b) == [expected(r) for r in rb] and store.count_ticks(c) == 0
-    db = sqlite3.connect(path)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == 2
-    assert db.execute("SELECT name FROM sqlite_master WHERE name = 'tick_blocks_v1'").fetchone() is None
-    sizes = [n for (n,) in db.execute("SELECT n FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (a,))]
-    assert sizes == [TICK_BLOCK] * (300 // TICK_BLOCK)
-    assert [tuple(r) for r in db.execute("SELECT k0, n FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (b,))] \
-        == [(0, 4), (7, 3)]
-    owners = set(db.execute("SELECT DISTINCT participant_id FROM tick_blocks"))
-    assert owners == {(store.get_trial(a)["participant_id"],)}
-    # the trigger is back: the migrated completed trial takes no more ticks
-    assert store.insert_tick_bytes([(a, store.get_trial(a)["participant_id"], 300, 1, encode(ra[:1]))]) == 1

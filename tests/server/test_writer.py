@@ -60,7 +60,7 @@ def full(tmp_path):
 
 def running_trials(store: Store, n: int) -> tuple[int, list[int]]:
     study = store.create_study("s", {}, seed=1)
-    pid = store.enroll_participant(study["id"], "tok", lambda *a: (["manual"], 0))["id"]
+    pid = store.add_participant(study["id"], "tok", "novice", 0, ["manual"], 0)
     ids = [store.create_trial(pid, i, 0, "manual", [0.0] * 6, i, 300, 0.033)["id"] for i in range(n)]
     for t in ids:
         store.transition_trial(t, TrialStatus.RUNNING)

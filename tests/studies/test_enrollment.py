@@ -77,3 +77,29 @@ def test_never_connected_is_abandoned_but_started_counts(live):
     later = enroll_many(live, sid, 11, threads=16)
     counts = Counter(tuple(p["order"]) for p in [first[0], *later])
     assert set(counts) == ORDERS and set(counts.values()) == {2}
+
+
+def test_enrollment_in_a_store_counts_the_active(tmp_path):
+    """studies.enrollment.enroll on a store: indices per role, the balanced orders, and the
+    abandoned (enrolled longer ago than abandon_after, never started) left out of the counts."""
+    import pytest
+
+    from records.store import Store
+    from server.plan import default_protocol
+    from studies.enrollment import enroll
+
+    store = Store(tmp_path / "db.sqlite3")
+    sid = store.create_study("balanced", default_protocol(ordering="balanced", abandon_after=60.0), seed=3)["id"]
+    first = [enroll(store, sid, f"a{i}") for i in range(6)]
+    assert [p["enrollment_index"] for p in first] == list(range(6))
+    assert {tuple(p["condition_order"]) for p in first} == ORDERS
+    assert enroll(store, sid, "pilot", role="pilot")["enrollment_index"] == 0
+    # An hour later: the first six never started (abandoned), except one who has a trial.
+    with store.tx():
+        store.conn().execute("UPDATE participants SET created_at = created_at - 3600")
+    store.create_trial(first[0]["id"], 0, 0, "manual", [0.0] * 6, 1, 300, 0.033)
+    later = [enroll(store, sid, f"b{i}") for i in range(5)]
+    assert [p["enrollment_index"] for p in later] == list(range(6, 11))
+    assert {tuple(p["condition_order"]) for p in [first[0], *later]} == ORDERS
+    with pytest.raises(ValueError, match="role must be one of"):
+        enroll(store, sid, "x", role="observer")

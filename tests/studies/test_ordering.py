@@ -67,3 +67,17 @@ def test_practice_block_length_leaves_the_scored_trials_x0_alone():
     assert [t.index for t in practice] == list(range(5)) and [t.block for t in practice] == [-1] * 5
     assert [t.x0 for t in practice[:3]] == [t.x0 for t in plans[3][:3]]
     assert not {t.x0 for t in practice} & {x0 for _, x0 in scored[0]}
+
+
+def test_the_active_rule_counts_started_or_recent_counterbalanced_participants():
+    def p(order, role="novice", created=100.0, withdrawn=None, started=False):
+        return {"condition_order": list(order), "role": role, "created_at": created, "withdrawn_at": withdrawn,
+                "started": started}
+
+    a, b = ("manual", "mda", "hybrid"), ("mda", "manual", "hybrid")
+    people = [p(a), p(a, created=10.0), p(a, created=10.0, started=True), p(b, withdrawn=50.0, started=True),
+              p(b, role="pilot", started=True), p(b, role="expert", started=True), p(b, created=150.0), p(b, created=99.0)]
+    # now 200, abandon_after 100: the cutoff is 100; created at 10 and never started = abandoned
+    assert ordering.active_order_counts(people, 100.0, 200.0) == {a: 2, b: 1}
+    assert [ordering.is_active(x, 100.0) for x in people] == [True, False, True, False, False, False, True, False]
+    assert ordering.active_order_counts(people, 1000.0, 200.0) == {a: 3, b: 2}  # nobody abandoned yet

@@ -45,7 +45,7 @@ def test_simulation_writes_the_live_schema(simulated):
     assert n_ticks == sum(steps)  # every tick of every trial stored
     assert all(sorted(o) == ["hybrid", "manual", "mda"] for o in orders)
     # the ticks obey the hybrid rule u = clip(theta u_h + (1 - theta) u_a) (independent of the arbiter code)
-    # Blocks as documented (server/store.py): float64 little-endian, one row of TICK_COLUMNS
+    # Blocks as documented (records/ticks.py): float64 little-endian, one row of the tick columns
     # without trial_id per tick; decoded here with numpy, independently of Store.iter_ticks.
     cols = ["k", "t", "lateness", *[f"x{i}" for i in range(6)], *[f"xn{i}" for i in range(6)],
             "uh0", "uh1", "ua0", "ua1", "u0", "u1", "theta", "mode", "stale"]

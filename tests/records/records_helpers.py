@@ -1,0 +1,53 @@
+"""What the store tests share: a store with trials, tick rows in the stored column order, the
+tables of earlier releases (to migrate from)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from records.store import Store
+
+OLD_TICKS_TABLE = """
+CREATE TABLE ticks (
+    trial_id INTEGER NOT NULL, k INTEGER NOT NULL, t REAL NOT NULL, lateness REAL NOT NULL,
+    x0 REAL, x1 REAL, x2 REAL, x3 REAL, x4 REAL, x5 REAL,
+    xn0 REAL, xn1 REAL, xn2 REAL, xn3 REAL, xn4 REAL, xn5 REAL,
+    uh0 REAL, uh1 REAL, ua0 REAL, ua1 REAL, u0 REAL, u1 REAL,
+    theta REAL NOT NULL, mode INTEGER NOT NULL, stale INTEGER NOT NULL,
+    PRIMARY KEY (trial_id, k)) WITHOUT ROWID;
+"""
+
+
+def make_trials(store: Store, n: int) -> list[int]:
+    study = store.create_study("s", {}, seed=1)
+    pid = store.conn().execute(
+        "INSERT INTO participants (study_id, token, role, enrollment_index, condition_order, seed, created_at) "
+        "VALUES (?, 'tok', 'novice', 0, '[]', 0, 0)", (study["id"],)).lastrowid
+    return [store.create_trial(pid, i, 0, "manual", [0.0] * 6, i, 300, 0.033)["id"] for i in range(n)]
+
+
+def tick_rows(trial_id: int, ks, rng) -> list[tuple]:
+    return [(trial_id, k, k * 0.033, float(rng.uniform(0, 1e-3)), *rng.normal(0, 100, 12).tolist(),
+             *rng.uniform(-1, 1, 6).tolist(), float(rng.choice([0.0, 0.5, 1.0])), int(rng.integers(0, 3)),
+             int(rng.integers(0, 2))) for k in ks]
+
+
+def expected(row: tuple) -> dict:
+    return {"k": row[1], "t": row[2], "lateness": row[3], "x": list(row[4:10]), "x_next": list(row[10:16]),
+            "u_h": list(row[16:18]), "u_a": list(row[18:20]), "u": list(row[20:22]), "theta": row[22],
+            "mode": row[23], "stale": bool(row[24])}
+
+
+# The tick table of the releases before the compact layout (server/store.py at 5479c95, now records/):
+# blocks of 8 ticks (1.5 KB) in a WITHOUT ROWID table keyed by (trial_id, k0).
+
+
+V1_BLOCKS_TABLE = """
+CREATE TABLE tick_blocks (
+    trial_id INTEGER NOT NULL, k0 INTEGER NOT NULL, k1 INTEGER NOT NULL, n INTEGER NOT NULL,
+    data BLOB NOT NULL, PRIMARY KEY (trial_id, k0)) WITHOUT ROWID;
+"""
+
+
+def encode(rows: list[tuple]) -> bytes:
+    return np.array([r[1:] for r in rows], dtype="<f8").tobytes()
