@@ -34,7 +34,7 @@ from core.expert import ExpertModel
 from core.humans import SimulatedNovice
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun
-from server import plan
+from studies import plan
 from server.clock import SharedClock
 from server.monitor import Monitor
 

@@ -35,9 +35,9 @@ from pathlib import Path
 import numpy as np
 import viser
 
-from core.expert import ExpertModel
 from core.plant import PlanarQuadrotor
 from core.trial import expert_reference
+from studies.study import study_expert
 
 from .monitor_door import MonitorDoor, install
 from .monitor_frames import attitude_wxyz, condition_rgb, polyline_segments, replay_frames, theta_rgb, to_scene
@@ -322,12 +322,6 @@ def _slug(key) -> str:
 
 
 # -- standalone HTML export -----------------------------------------------------------------------
-def study_expert(store, study_id: int, plant: PlanarQuadrotor) -> ExpertModel:
-    """The study's stored expert model, or the shipped default when the study has none."""
-    row = store.get_study(study_id)
-    return ExpertModel.from_dict(plant, row["expert"]) if row.get("expert") else ExpertModel.default(plant)
-
-
 def trial_title(trial: dict) -> str:
     return (f"participant {trial['participant_id']} \u00b7 trial {trial['idx']} (attempt {trial['attempt']})"
             f" \u00b7 {trial['condition']}")
@@ -358,7 +352,7 @@ def export_replay_html(store, trial_id: int, path, *, fps: float = 15.0, dark_mo
     trial = store.get_trial(trial_id)
     frames = replay_frames(store.get_ticks(trial_id), trial["dt"])
     plant = PlanarQuadrotor()
-    xs_e, _ = expert_reference(plant, study_expert(store, trial["study_id"], plant), np.array(trial["x0"]), trial["T"])
+    xs_e, _ = expert_reference(plant, study_expert(store.get_study(trial["study_id"]), plant), np.array(trial["x0"]), trial["T"])
     srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
         install(srv, MonitorDoor({"127.0.0.1"}))  # a door nobody has a link to: the scene is private
@@ -384,4 +378,4 @@ def export_replay_html(store, trial_id: int, path, *, fps: float = 15.0, dark_mo
     return out
 
 
-__all__ = ["Monitor", "export_replay_html", "study_expert", "condition_rgb"]
+__all__ = ["Monitor", "export_replay_html", "condition_rgb"]

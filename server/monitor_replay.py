@@ -18,7 +18,9 @@ import viser.uplot
 from core.plant import PlanarQuadrotor
 from core.trial import expert_reference
 
-from .monitor import draw_expert, draw_trajectory, study_expert, trial_title
+from studies.study import study_expert
+
+from .monitor import draw_expert, draw_trajectory, trial_title
 from .monitor_frames import ReplayFrames, condition_colour_name, condition_rgb, polyline_segments, replay_frames
 from .monitor_scene import add_quad
 
@@ -130,7 +132,7 @@ class ReplayPanel:
             srv = self.server
             self._nodes.append(draw_trajectory(srv, "/replay/path", frames))
             if self.show_expert.value:
-                xs_e, _ = expert_reference(self.plant, study_expert(self.store, trial["study_id"], self.plant),
+                xs_e, _ = expert_reference(self.plant, study_expert(self.store.get_study(trial["study_id"]), self.plant),
                                            np.array(trial["x0"]), trial["T"])
                 self._nodes.append(draw_expert(srv, "/replay/expert", xs_e))
             self._quad = add_quad(srv, "/replay/quad", text=f"replay: {trial_title(trial)}", opacity=0.9)

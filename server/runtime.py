@@ -9,22 +9,19 @@ import asyncio
 import gc
 import hashlib
 import hmac
-import json
 import logging
 import secrets
 import sys
-from dataclasses import dataclass
-
-import numpy as np
 
 from core.expert import ExpertModel
 from core.loss import compile_task_loss
 from core.plant import PlanarQuadrotor
 from records.store import Store
 from studies import protocol as protocols
+from studies import plan
 from studies.enrollment import enroll
+from studies.study import LoadedStudy, load_study
 
-from . import plan
 from .clock import LatenessStats, PerSessionClock, SharedClock
 from .datalock import DataLock
 from .health import MB, StoreHealth
@@ -47,31 +44,6 @@ def new_token() -> str:
 
 class TokenMismatch(ValueError):
     """The configured experimenter token is not the one stored in the data folder."""
-
-
-@dataclass
-class StudyRuntime:
-    """What a session needs of a study, loaded once: protocol, plant and expert model."""
-
-    id: int
-    name: str
-    protocol: protocols.Protocol
-    plant: PlanarQuadrotor
-    expert: ExpertModel
-    expert_label: str = ""  # which model: "v<version>:<digest>", stored with every trial
-
-
-def expert_label(store: Store, study_id: int, expert: ExpertModel) -> str:
-    """Provenance of a study's current expert model, stored in each trial's metrics.
-
-    ``v0`` is the model the study was created with (the shipped default fit unless given);
-    ``vN`` the N-th fitted version (``expert_models``). The digest is of the gain K, so two
-    trials with the same digest were assisted by the same automation.
-    """
-    versions = store.list_expert_models(study_id)
-    version = versions[-1]["version"] if versions else 0
-    digest = hashlib.sha256(json.dumps(np.round(expert.K, 12).tolist()).encode()).hexdigest()[:12]
-    return f"v{version}:{digest}"
 
 
 class Runtime:
@@ -107,7 +79,7 @@ class Runtime:
         self.sessions: dict[str, object] = {}  # participant token -> live ParticipantSession
         self.refused_origins: set[str] = set()  # page origins refused on the participant socket (logged once)
         self.monitor = None  # server.monitor.Monitor while running, when settings.monitor
-        self._studies: dict[int, StudyRuntime] = {}
+        self._studies: dict[int, LoadedStudy] = {}
 
     # -- auth ----------------------------------------------------------------------------------
     def _init_admin_token(self) -> str | None:
@@ -149,16 +121,11 @@ class Runtime:
         log.info("created the default study %s (id %d)", study["name"], study["id"])
         return study["id"]
 
-    def study(self, study_id: int) -> StudyRuntime:
+    def study(self, study_id: int) -> LoadedStudy:
         """The loaded study (cached; the protocol and expert are fixed once participants run)."""
         rt = self._studies.get(study_id)
         if rt is None:
-            row = self.store.get_study(study_id)
-            plant = PlanarQuadrotor()
-            expert = ExpertModel.from_dict(plant, row["expert"]) if row["expert"] else ExpertModel.default(plant)
-            rt = StudyRuntime(row["id"], row["name"], protocols.coerce(row["protocol"]), plant, expert,
-                              expert_label(self.store, row["id"], expert))
-            self._studies[study_id] = rt
+            rt = self._studies[study_id] = load_study(self.store, study_id)
         return rt
 
     def forget_study(self, study_id: int) -> None:

@@ -38,10 +38,11 @@ from core.trial import TrialRun, expert_reference
 from records.status import TrialStatus
 from records.store import CONNECT_EVENT
 from records.trials import EVENT_ROW_BYTES
+from studies import plan
+from studies.study import LoadedStudy
 
-from . import plan
 from .messages import BadMessage, dumps, dumps_state, error, parse_client
-from .runtime import Runtime, StudyRuntime
+from .runtime import Runtime
 from .settings import PROTOCOL_VERSION
 from .socket_protocol import SessionSocketProtocol
 from .states import CloseCode, SessionState, check_session_transition
@@ -141,7 +142,7 @@ class ParticipantSession:
         self._send_failed = False  # the connection refused a send: stop sending
         self.bucket = TokenBucket(s.rate_limit, s.rate_burst)
         self._limit = s.max_message_bytes
-        self.study: StudyRuntime = rt.study(participant["study_id"])
+        self.study: LoadedStudy = rt.study(participant["study_id"])
         self.plan = plan.participant_plan(self.study.plant, self.study.protocol, participant)
         self.completed: set[int] = set()
         # Current trial.

@@ -11,6 +11,7 @@ from core.plant import PlantParams
 
 from records import ticks
 from records.store import db_path
+from studies.plan import DEFAULT_EXPERT_DEMOS, DEFAULT_EXPERT_SEED
 
 #: Version of the participant WebSocket protocol (docs/protocol.md).
 PROTOCOL_VERSION = 1
@@ -37,8 +38,8 @@ class Settings:
     trials_per_block: int = 10
     trial_steps: int = 300
     countdown: float = 3.0
-    expert_demos: int = 10
-    expert_seed: int = 20240601
+    expert_demos: int = DEFAULT_EXPERT_DEMOS  # the default study's expert: the shipped fit
+    expert_seed: int = DEFAULT_EXPERT_SEED
     # Session loop.
     scheduler: str = "shared"  # one 30 Hz clock for all sessions, or one task per session
     clock_slots: int = 8  # shared clock: phase groups per tick, each stepped as one batch

@@ -52,9 +52,14 @@ class Condition:
     name: str
     params: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
 
-    def hybrid_params(self) -> HybridParams:
+    def hybrid_kwargs(self) -> dict:
+        """The hybrid controller's keyword arguments (``preset`` and its overrides)."""
         p = dict(self.params)
-        return HybridParams.preset(p.pop("preset", "default"), **p)
+        return {"preset": p.pop("preset", "default"), **p}
+
+    def hybrid_params(self) -> HybridParams:
+        kwargs = self.hybrid_kwargs()
+        return HybridParams.preset(kwargs.pop("preset"), **kwargs)
 
 
 @dataclass(frozen=True)

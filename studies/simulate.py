@@ -2,7 +2,7 @@
 
 Same code path as a live session, minus the clock and the socket: enrollment through
 ``studies.enrollment.enroll`` (the same counterbalancing transaction), the trial plan from
-``server.plan.participant_plan``, arbiters from ``server.plan.make_arbiter``, each trial a
+``studies.plan.participant_plan``, arbiters from ``studies.plan.make_arbiter``, each trial a
 ``core.trial.TrialRun``, and every trial of every participant stepped together through the
 server's batched path (``core.batch.step_many``: arbiters sharing a batch key decide in stacked
 arrays). That is possible offline because a simulated person's skill at their j-th trial is
@@ -32,19 +32,16 @@ from core.expert import ExpertModel
 from core.humans import NoviceProfile, SimulatedHumans, mixed_population, skill_after
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun, expert_references
-from server import plan
-from server.runtime import expert_label
 from records import ticks
 from records.status import TrialStatus
 from records.store import Store
 
+from . import plan
 from .enrollment import enroll
 from .ordering import derive_seed
 from .protocol import Protocol
+from .study import expert_label
 
-#: Demonstrations and seed of the shipped default expert model (= ``hsc serve``'s defaults).
-DEFAULT_EXPERT_DEMOS = 10
-DEFAULT_EXPERT_SEED = 20240601
 HUMAN_STREAM = 0x48554D  # seed stream of the simulated humans
 POPULATION_STREAM = 0x504F50  # seed stream of the population's profiles
 POPULATIONS = ("mixed", "scaled")
@@ -142,7 +139,7 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
     t_wall = time.perf_counter()
     plant = PlanarQuadrotor()
     if expert is None:
-        expert = plan.fit_default_expert(plant, DEFAULT_EXPERT_DEMOS, DEFAULT_EXPERT_SEED)
+        expert = plan.fit_default_expert(plant, plan.DEFAULT_EXPERT_DEMOS, plan.DEFAULT_EXPERT_SEED)
     model = ExpertModel.from_dict(plant, expert)
     K_true = ExpertModel.default(plant).K  # the simulated world's expert (the humans' target)
     profiles = population(participants, population_kind, seed)

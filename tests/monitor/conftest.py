@@ -14,7 +14,7 @@ from core.expert import ExpertModel
 from core.humans import SimulatedNovice
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun
-from server import plan
+from studies import plan
 from server.monitor import Monitor
 from records.status import TrialStatus
 from records.store import Store

@@ -10,7 +10,8 @@ import pytest
 
 from core.plant import PlanarQuadrotor
 from core.trial import expert_reference
-from server.monitor import export_replay_html, study_expert
+from server.monitor import export_replay_html
+from studies.study import study_expert
 
 from monitor_helpers import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, require_chromium
 
@@ -71,7 +72,7 @@ def test_replay_panel_loads_scrubs_and_plays(monitor, study_store):
 def test_expert_reference_comes_from_the_store(study_store):
     store, study, trials = study_store
     plant = PlanarQuadrotor()
-    e = study_expert(store, study["id"], plant)
+    e = study_expert(store.get_study(study["id"]), plant)
     np.testing.assert_allclose(e.w, study["expert"]["w"])
     xs_e, _ = expert_reference(plant, e, np.array(trials[0].trial["x0"]), 300)
     assert xs_e[0, 1] > 500 and xs_e[-1, 1] < xs_e[0, 1]

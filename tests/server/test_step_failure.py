@@ -10,7 +10,7 @@ from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosedError
 
 from core.arbiter import Manual
-from server import plan
+from studies import plan
 from server.bot import play
 
 

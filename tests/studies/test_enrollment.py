@@ -85,7 +85,7 @@ def test_enrollment_in_a_store_counts_the_active(tmp_path):
     import pytest
 
     from records.store import Store
-    from server.plan import default_protocol
+    from studies.plan import default_protocol
     from studies.enrollment import enroll
 
     store = Store(tmp_path / "db.sqlite3")

@@ -6,7 +6,7 @@ from itertools import permutations
 import numpy as np
 
 from core.plant import PlanarQuadrotor
-from server import plan
+from studies import plan
 from studies import ordering
 from studies.protocol import load
 

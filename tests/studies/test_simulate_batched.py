@@ -8,7 +8,7 @@ from core.expert import ExpertModel
 from core.humans import SimulatedNovice, skill_after
 from core.plant import PlanarQuadrotor
 from core.trial import run_trial
-from server import plan
+from studies import plan
 from records.store import Store
 from studies.ordering import derive_seed
 from studies.protocol import load

@@ -1,9 +1,9 @@
-"""server.plan: the shipped default expert model is the fit it claims to be."""
+"""studies.plan: the shipped default expert model is the fit it claims to be."""
 
 import numpy as np
 
 from core.plant import PlanarQuadrotor, PlantParams
-from server import plan
+from studies import plan
 
 
 def test_shipped_default_expert_equals_a_fresh_fit():
@@ -13,7 +13,7 @@ def test_shipped_default_expert_equals_a_fresh_fit():
     assert shipped["source"] == fresh["source"]
     np.testing.assert_allclose(shipped["w"], fresh["w"], rtol=1e-6, atol=1e-12,
                                err_msg="studies/default_expert.json is stale: regenerate it with "
-                                       "python -c 'from server.plan import write_shipped_expert as w; w()'")
+                                       "python -c 'from studies.plan import write_shipped_expert as w; w()'")
     np.testing.assert_allclose(shipped["K"], fresh["K"], rtol=1e-6, atol=1e-12)
 
 

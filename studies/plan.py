@@ -1,8 +1,9 @@
-"""Pure planning: protocols, condition orders, per-trial seeds and x0, arbiters, the expert.
+"""Pure planning: protocols, a participant's trials (condition, seed, x0), arbiters, the default expert.
 
-No I/O and no clock; the store and the session call these. The protocol is one
-representation, :class:`studies.protocol.Protocol` (stored as its ``to_dict()`` JSON);
-counterbalancing and trial sequences come from :mod:`studies.ordering`.
+No I/O and no clock (the shipped expert fit is read from its file); the server's sessions and
+the offline simulation call these. The protocol is one representation,
+:class:`studies.protocol.Protocol` (stored as its ``to_dict()`` JSON); counterbalancing and
+trial sequences come from :mod:`studies.ordering`.
 """
 
 from __future__ import annotations
@@ -18,12 +19,12 @@ from core.arbiter import HybridSharedController, Manual, MaxwellsDemon
 from core.expert import ExpertModel
 from core.humans import simulated_expert
 from core.plant import PlanarQuadrotor, PlantParams
-from studies import ordering
-from studies.protocol import CONDITIONS, Protocol, coerce, load
+from . import ordering
+from .protocol import CONDITIONS, Protocol, coerce, load
 
-ROLES = ("novice", "expert", "pilot")
-derive_seed = ordering.derive_seed
-PRACTICE = ordering.PRACTICE
+#: Demonstrations and seed of the shipped default expert model (``hsc serve``'s and ``hsc simulate``'s).
+DEFAULT_EXPERT_DEMOS = 10
+DEFAULT_EXPERT_SEED = 20240601
 
 
 def default_protocol(trials_per_block: int | None = None, T: int | None = None,
@@ -40,12 +41,6 @@ def validate_protocol(protocol: Mapping | None, base: str = "paper") -> dict:
     Raises :class:`studies.protocol.ProtocolError` (a ValueError) naming the bad key or value.
     """
     return load(base).with_overrides(protocol or {}).to_dict()
-
-
-def assign_order(protocol: Mapping | Protocol, enrollment_index: int, study_seed: int,
-                 counts: Mapping | None = None) -> tuple[list[str], int]:
-    """Condition order and participant seed (:func:`studies.ordering.assign_order`)."""
-    return ordering.assign_order(coerce(protocol), enrollment_index, study_seed, counts)
 
 
 def task_description(plant: PlanarQuadrotor, protocol: Mapping | Protocol) -> dict:
@@ -86,19 +81,14 @@ def participant_plan(plant: PlanarQuadrotor, protocol: Mapping | Protocol, parti
 
 def make_arbiter(condition: str, plant: PlanarQuadrotor, expert: ExpertModel, protocol: Mapping | Protocol):
     """The arbiter of ``condition`` with the protocol's parameters (practice: manual)."""
-    if condition in ("manual", PRACTICE):
+    if condition in ("manual", ordering.PRACTICE):
         return Manual(plant)
     proto = coerce(protocol)
     if condition == "mda":
         return MaxwellsDemon(plant, expert, rule=proto.condition("mda").params.get("rule", "half-plane"))
     if condition == "hybrid":
-        return HybridSharedController(plant, expert, **_hybrid_kwargs(proto))
+        return HybridSharedController(plant, expert, **proto.condition("hybrid").hybrid_kwargs())
     raise ValueError(f"unknown condition {condition!r}; choose one of {CONDITIONS}")
-
-
-def _hybrid_kwargs(proto: Protocol) -> dict:
-    p = dict(proto.condition("hybrid").params)
-    return {"preset": p.pop("preset", "default"), **p}
 
 
 def expert_demonstrations(plant: PlanarQuadrotor, n: int, seed: int, T: int = 300):
@@ -122,18 +112,18 @@ def expert_demonstrations(plant: PlanarQuadrotor, n: int, seed: int, T: int = 30
     return demos
 
 
-#: The default expert model fitted once (``fit_default_expert(PlanarQuadrotor(), 10, 20240601)``)
-#: and shipped, so that starting a server or a simulation does not refit it (~0.5 s);
-#: tests/server/test_plan.py refits it and fails if the file is stale.
-SHIPPED_EXPERT = Path(__file__).resolve().parent.parent / "studies" / "default_expert.json"
+#: The default expert model fitted once (``fit_default_expert(PlanarQuadrotor(), DEFAULT_EXPERT_DEMOS,
+#: DEFAULT_EXPERT_SEED)``) and shipped, so that starting a server or a simulation does not refit
+#: it (~0.5 s); tests/studies/test_plan.py refits it and fails if the file is stale.
+SHIPPED_EXPERT = Path(__file__).resolve().parent / "default_expert.json"
 
 
 def fit_default_expert(plant: PlanarQuadrotor, n: int, seed: int, use_shipped: bool = True) -> dict:
     """The shipped expert model as stored JSON (with how it was obtained).
 
-    Fitted from ``n`` seeded simulated-expert demonstrations; the fit of the default plant,
-    10 demonstrations and seed 20240601 is read from :data:`SHIPPED_EXPERT` unless
-    ``use_shipped`` is false.
+    Fitted from ``n`` seeded simulated-expert demonstrations; the fit of the default plant with
+    :data:`DEFAULT_EXPERT_DEMOS` and :data:`DEFAULT_EXPERT_SEED` is read from
+    :data:`SHIPPED_EXPERT` unless ``use_shipped`` is false.
     """
     source = {"kind": "simulated-expert", "demos": n, "seed": seed, "fit": "ExpertModel.fit"}
     if use_shipped and plant.params == PlantParams() and SHIPPED_EXPERT.is_file():
@@ -148,6 +138,6 @@ def fit_default_expert(plant: PlanarQuadrotor, n: int, seed: int, use_shipped: b
 
 def write_shipped_expert() -> Path:
     """Refit the default expert and write :data:`SHIPPED_EXPERT` (after a change to the fit)."""
-    d = fit_default_expert(PlanarQuadrotor(), 10, 20240601, use_shipped=False)
+    d = fit_default_expert(PlanarQuadrotor(), DEFAULT_EXPERT_DEMOS, DEFAULT_EXPERT_SEED, use_shipped=False)
     SHIPPED_EXPERT.write_text(json.dumps(d, indent=1) + "\n")
     return SHIPPED_EXPERT
