@@ -22,7 +22,7 @@ from studies import protocol as protocols
 
 from .api_studies import add_study_routes
 from .runtime import Runtime
-from .settings import PROTOCOL_VERSION
+from .session.messages import PROTOCOL_VERSION
 from .throttle import retry_header
 
 bearer = HTTPBearer(auto_error=False, description="the experimenter token printed by `hsc serve`")
@@ -199,7 +199,7 @@ def build_router() -> APIRouter:
 
     @r.get("/sessions", dependencies=admin, summary="Live participant sessions")
     def sessions(request: Request) -> list[dict]:
-        return [s.describe() for s in list(runtime(request).sessions.values())]
+        return [s.describe() for s in runtime(request).sessions]
 
     @r.get("/monitor", dependencies=admin, summary="URL of the viser 3D monitor (live sessions, replay)")
     def monitor(request: Request) -> dict:

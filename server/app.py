@@ -16,7 +16,7 @@ from fastapi.staticfiles import StaticFiles
 from .api import build_router
 from .http_headers import PAGE_HEADERS
 from .runtime import Runtime
-from .session import ParticipantSockets
+from .session.endpoint import ParticipantSockets
 from .settings import Settings
 
 

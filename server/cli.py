@@ -20,12 +20,12 @@ if TYPE_CHECKING:
 
 def uvicorn_config(app, settings: Settings, **extra):
     """uvicorn settings the platform relies on: no per-message deflate, bounded frames, uvloop,
-    uvicorn's sans-I/O WebSocket protocol with the session fast paths (server.socket_protocol),
+    uvicorn's sans-I/O WebSocket protocol with the session fast paths (server.session.socket_protocol),
     and bounded request heads and bodies (server.http_limits)."""
     import uvicorn
 
     from .http_limits import limited_httptools
-    from .socket_protocol import SessionSocketProtocol
+    from .session.socket_protocol import SessionSocketProtocol
 
     try:
         import uvloop  # noqa: F401

@@ -8,7 +8,8 @@ only enqueue, so a slow client never delays the batch. Sessions call :meth:`Shar
 as they handle each client frame, so a due group runs before the rest of a burst of frames.
 :class:`PerSessionClock`: one sleeping task per session (measured against in bench/load.py).
 Neither clock ever sleeps "dt after the work": a late tick is followed by an on-time one, and
-missed deadlines are caught up (stepped at once), never skipped.
+missed deadlines are caught up (stepped at once), never skipped. What a tick's rows become
+(stored ticks) is the ``record`` hook's business (the sessions': ``server.session.adapter.record_ticks``).
 """
 
 from __future__ import annotations
@@ -17,10 +18,10 @@ import asyncio
 import logging
 import math
 import time
+from collections.abc import Callable
 from typing import Protocol
 
-from core.batch import step_many
-from records.ticks import encode_batch
+from core.batch import BatchRecord, TickRow, step_many
 
 from .gc_pacing import CollectorPacing
 
@@ -28,19 +29,18 @@ log = logging.getLogger("hsc.clock")
 
 
 class Tickable(Protocol):
-    """A session as the clocks see it (server.session.ParticipantSession)."""
-
-    tick_t: float  # this tick's t (s since the trial's first tick), set by begin_tick
-    tick_late: float  # this tick's lateness (s), set by end_tick
-    tick_stale: int  # 1 if this tick held zero input (stale), set by begin_tick
+    """A session as the clocks see it (server.session.adapter.ParticipantSession)."""
 
     def begin_tick(self, deadline: float): ...  # -> (TrialRun, u_h) or None
 
-    def end_tick(self, row, deadline: float) -> None: ...  # row: core.batch.TickRow; streams it
-
-    def store_tick(self, k: int, record: bytes) -> None: ...  # the tick's stored row (records.ticks)
+    def end_tick(self, row: TickRow, deadline: float) -> None: ...  # streams the tick's row
 
     def tick_failed(self) -> None: ...  # its step raised: end the session, keep its data
+
+
+#: ``record(sessions, batch, rows)``: after the sessions of a batched tick have streamed their
+#: rows, what is kept of it (the sessions' stored ticks).
+Record = Callable[[list, BatchRecord, list[TickRow]], None]
 
 
 class LatenessStats:
@@ -84,7 +84,7 @@ class LatenessStats:
         return mx
 
 
-def _step_group(sessions: list, deadline: float) -> None:
+def _step_group(sessions: list, deadline: float, record: Record | None) -> None:
     """Tick a phase group together: inputs, one batched step of all runs, outputs, records.
 
     One :func:`core.batch.step_many` steps the whole group in stacked arrays. It changes
@@ -113,27 +113,21 @@ def _step_group(sessions: list, deadline: float) -> None:
                 log.exception("session step failed; ending that session")
                 s.tick_failed()
                 continue
-            _emit([s], one, deadline)
+            _emit([s], one, deadline, record)
         return
-    _emit([s for s, _ in begun], batch, deadline)
+    _emit([s for s, _ in begun], batch, deadline, record)
 
 
-def _emit(sessions: list, batch, deadline: float) -> None:
-    """Each session streams its row of ``batch``, then stores it (one stacked table for all)."""
+def _emit(sessions: list, batch: BatchRecord, deadline: float, record: Record | None) -> None:
+    """Each session streams its row of ``batch``; then the tick is recorded (for all at once)."""
     rows = batch.rows()
     for s, row in zip(sessions, rows):
         try:
             s.end_tick(row, deadline)
         except Exception:
             log.exception("session tick failed")
-    stored = encode_batch(batch, [s.tick_t for s in sessions], [s.tick_late for s in sessions],
-                        [s.tick_stale for s in sessions]).tobytes()
-    width = len(stored) // len(sessions)
-    for i, (s, row) in enumerate(zip(sessions, rows)):
-        try:
-            s.store_tick(row.k, stored[i * width:(i + 1) * width])
-        except Exception:
-            log.exception("session tick could not be stored")
+    if record is not None:
+        record(sessions, batch, rows)
 
 
 class SharedClock:
@@ -147,8 +141,8 @@ class SharedClock:
     length: with ``poll`` they wait at most one frame.
     """
 
-    def __init__(self, dt: float, slots: int = 8, gc_pacing: bool = True) -> None:
-        self.dt, self.slots = dt, slots
+    def __init__(self, dt: float, slots: int = 8, gc_pacing: bool = True, record: Record | None = None) -> None:
+        self.dt, self.slots, self.record = dt, slots, record
         self._groups: list[dict[Tickable, None]] = [{} for _ in range(slots)]
         self._task: asyncio.Task | None = None
         self.start = time.monotonic()
@@ -188,7 +182,7 @@ class SharedClock:
                     self._k, self._j = self._k + 1, 0
                 self._next = self.start + self._k * self.dt + self._j * (self.dt / self.slots)
                 if group:
-                    _step_group(list(group), deadline)
+                    _step_group(list(group), deadline, self.record)
         finally:
             self._stepping = False
 
@@ -222,8 +216,8 @@ class SharedClock:
 
 
 class PerSessionClock:
-    def __init__(self, dt: float) -> None:
-        self.dt = dt
+    def __init__(self, dt: float, record: Record | None = None) -> None:
+        self.dt, self.record = dt, record
         self._tasks: dict[Tickable, asyncio.Task] = {}
 
     def add(self, session: Tickable) -> None:
@@ -247,7 +241,7 @@ class PerSessionClock:
             delay = deadline - time.monotonic()
             if delay > 0:
                 await asyncio.sleep(delay)
-            _step_group([session], deadline)
+            _step_group([session], deadline, self.record)
             k += 1
 
     async def stop(self) -> None:

@@ -12,22 +12,29 @@ import hmac
 import logging
 import secrets
 import sys
+from typing import TYPE_CHECKING
 
 from core.expert import ExpertModel
 from core.loss import compile_task_loss
 from core.plant import PlanarQuadrotor
 from records.store import Store
-from studies import protocol as protocols
 from studies import plan
+from studies import protocol as protocols
 from studies.enrollment import enroll
 from studies.study import LoadedStudy, load_study
 
 from .clock import LatenessStats, PerSessionClock, SharedClock
 from .datalock import DataLock
 from .health import MB, StoreHealth
+from .session.adapter import record_ticks
+from .session.context import SessionContext
+from .session.registry import LiveSessions
 from .settings import ADMIN_TOKEN_ENV, Settings
 from .throttle import AuthThrottle
 from .writer import TickWriter
+
+if TYPE_CHECKING:
+    from .monitor import Monitor  # viser is imported only when the monitor is on (start_monitor)
 
 log = logging.getLogger("hsc")
 ADMIN_HASH_KEY = "admin_token_sha256"
@@ -74,11 +81,12 @@ class Runtime:
         self.auth = AuthThrottle(settings.auth_failures_burst, settings.auth_failures_per_s)
         self._watch: asyncio.Task | None = None
         dt = PlanarQuadrotor().dt
-        self.clock = SharedClock(dt, settings.clock_slots) if settings.scheduler == "shared" else PerSessionClock(dt)
+        self.clock = (SharedClock(dt, settings.clock_slots, record=record_ticks) if settings.scheduler == "shared"
+                      else PerSessionClock(dt, record=record_ticks))
         self.lateness = LatenessStats()
-        self.sessions: dict[str, object] = {}  # participant token -> live ParticipantSession
+        self.sessions = LiveSessions()  # participant token -> live session
         self.refused_origins: set[str] = set()  # page origins refused on the participant socket (logged once)
-        self.monitor = None  # server.monitor.Monitor while running, when settings.monitor
+        self.monitor: Monitor | None = None  # while running, when settings.monitor
         self._studies: dict[int, LoadedStudy] = {}
 
     # -- auth ----------------------------------------------------------------------------------
@@ -127,6 +135,11 @@ class Runtime:
         if rt is None:
             rt = self._studies[study_id] = load_study(self.store, study_id)
         return rt
+
+    def session_context(self) -> SessionContext:
+        """What a participant session may use of the platform (not this whole object)."""
+        return SessionContext(self.settings, self.store, self.writer, self.health, self.clock, self.lateness,
+                              self.sessions, self.study, self.monitor)
 
     def forget_study(self, study_id: int) -> None:
         """Drop the cached study (after its expert model changed): new sessions reload it."""
@@ -198,7 +211,7 @@ class Runtime:
         if self.monitor is not None:
             self.monitor.stop()
             self.monitor = None
-        for session in list(self.sessions.values()):
+        for session in self.sessions:
             await session.shutdown()
         await self.clock.stop()
         if self._watch is not None:

@@ -13,8 +13,6 @@ from records import ticks
 from records.store import db_path
 from studies.plan import DEFAULT_EXPERT_DEMOS, DEFAULT_EXPERT_SEED
 
-#: Version of the participant WebSocket protocol (docs/protocol.md).
-PROTOCOL_VERSION = 1
 ADMIN_TOKEN_ENV = "HSC_ADMIN_TOKEN"
 SCHEDULERS = ("shared", "per-session")
 TICK_SECONDS = PlantParams.dt  # one session tick

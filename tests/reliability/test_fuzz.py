@@ -22,7 +22,7 @@ import pytest
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
 
-from server.messages import META_MAX_BYTES, META_MAX_DEPTH
+from server.session.messages import META_MAX_BYTES, META_MAX_DEPTH
 from server.settings import Settings
 from tests.support import free_port, running_app
 

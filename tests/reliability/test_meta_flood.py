@@ -13,7 +13,7 @@ import httpx
 import pytest
 from websockets.asyncio.client import connect
 
-from server.messages import META_MAX_BYTES
+from server.session.messages import META_MAX_BYTES
 from server.settings import Settings
 from tests.support import checkpoint_wal, free_port, running_app
 

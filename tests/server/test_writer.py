@@ -8,15 +8,19 @@ own SQLITE_FULL is provoked on the writer's connection with ``PRAGMA max_page_co
 from __future__ import annotations
 
 import asyncio
+import os
 import sqlite3
+import sys
+import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from server.health import StoreHealth
 from records.status import TrialStatus
 from records.store import Store
+from server.health import StoreHealth
 from server.writer import StoreUnavailable, TickWriter
 from tests.support import SmallDisk, checkpoint_wal
 
@@ -157,3 +161,17 @@ def test_retained_ticks_are_bounded(full):
     assert writer.dropped_ticks == 100 and len(stored) == 50
     assert stored == list(range(100, 150))  # the oldest were dropped, the newest kept in order
     store.close()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux-only")
+def test_the_writer_thread_runs_at_the_lowest_priority(tmp_path):
+    mine = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    writer = TickWriter(Store(tmp_path / "db.sqlite3"))
+    writer.start()
+    try:
+        time.sleep(0.05)
+        stat = Path(f"/proc/self/task/{writer._thread.native_id}/stat").read_text().rsplit(")", 1)[1].split()
+        assert int(stat[16]) == 19, stat[16]  # field 19 of stat: nice
+    finally:
+        writer.stop()
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == mine, "only the writer's thread"

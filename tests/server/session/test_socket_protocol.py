@@ -1,4 +1,4 @@
-"""The session fast paths on uvicorn's protocol (server.socket_protocol), against the real
+"""The session fast paths on uvicorn's protocol (server.session.socket_protocol), against the real
 server: state frames are the bytes websockets would write and take the ASGI send whenever
 uvicorn's would wait; tapped input frames are handled in arrival order, with those that
 arrived before the tap."""
@@ -13,7 +13,7 @@ import pytest
 from websockets.asyncio.client import connect
 from websockets.frames import Frame, Opcode
 
-from server.socket_protocol import SessionSocketProtocol, frame_header
+from server.session.socket_protocol import SessionSocketProtocol, frame_header
 
 
 @pytest.mark.parametrize("n", [0, 1, 125, 126, 127, 300, 65535, 65536, 70000])
@@ -47,12 +47,12 @@ def test_states_go_direct_and_queue_behind_a_paused_uvicorn_transport(live):
                     ks.append(m["k"])
                     if m["k"] == 20:
                         session = live.rt.sessions[p["token"]]
-                        proto = session._socket
+                        proto = session.frames.socket
                         assert proto is not None, "the platform's uvicorn config: the fast paths are on"
                         proto.loop.call_soon_threadsafe(proto.pause_writing)
                         await asyncio.sleep(0.5)  # ~15 ticks while "paused"
-                        assert session._sending, "the paused send waits in the send task"
-                        assert len(session.outbox) == live.rt.settings.send_queue_states  # full: oldest dropped
+                        assert session.frames.sending, "the paused send waits in the send task"
+                        assert len(session.frames.outbox) == live.rt.settings.send_queue_states  # full: oldest dropped
                         proto.loop.call_soon_threadsafe(proto.resume_writing)
                 elif m["type"] == "trial_end":
                     break
@@ -62,9 +62,9 @@ def test_states_go_direct_and_queue_behind_a_paused_uvicorn_transport(live):
     ks, session = asyncio.run(scenario())
     assert time.monotonic() - t0 < 30
     assert ks == sorted(ks) and len(set(ks)) == len(ks), "in order, none twice"
-    assert session.outbox.dropped_states > 0
+    assert session.frames.outbox.dropped_states > 0
     missing = set(range(ks[0], ks[-1] + 1)) - set(ks)
-    assert len(missing) == session.outbox.dropped_states, "only the dropped states are missing"
+    assert len(missing) == session.frames.outbox.dropped_states, "only the dropped states are missing"
     assert min(missing) > 20
 
 
@@ -82,7 +82,7 @@ def test_input_frames_are_handled_in_order_across_the_tap(live):
             while len([a for a in answers if a.get("code") == "unknown_type"]) < 30:
                 answers.append(json.loads(await asyncio.wait_for(ws.recv(), 10)))
             session = live.rt.sessions[p["token"]]
-            assert session._socket.on_text is not None, "the tap is in place"
+            assert session.frames.socket.on_text is not None, "the tap is in place"
             for i in range(30, 40):
                 await ws.send(json.dumps({"type": f"bogus{i}"}))
             await ws.send(b"\x00binary")

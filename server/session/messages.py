@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import orjson
 
+#: Version of the participant WebSocket protocol (docs/protocol.md).
+PROTOCOL_VERSION = 1
 CLIENT_TYPES = ("input", "ready", "meta", "visibility")
 META_MAX_BYTES = 4096  # a whole meta frame, as sent
 META_MAX_DEPTH = 8  # nesting of objects and arrays, the frame itself counting as 1

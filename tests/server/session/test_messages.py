@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from server.messages import META_MAX_BYTES, META_MAX_DEPTH, BadMessage, parse_client
+from server.session.messages import META_MAX_BYTES, META_MAX_DEPTH, BadMessage, parse_client
 
 
 def code(text: str) -> str | None:

@@ -1,0 +1,360 @@
+"""One participant's live connection: the asyncio adapter around :class:`ParticipantProtocol`.
+
+Three concurrent parts per connection, none awaiting another session:
+
+* the receive loop hands each frame to the protocol (which only *stores* the newest input);
+* the clock ticks the session at each deadline with its phase group: :meth:`begin_tick`
+  (read input), one batched step of the group (arbiter, plant), :meth:`end_tick` (the state
+  frame), then :func:`record_ticks` (the tick's stored row, handed to the writer in blocks);
+* the send task (:class:`FrameSender`) drains the control frames.
+
+The protocol decides; this adapter carries its actions out (frames, writes, close) and owns
+time: the worker-thread read at the start, the writes' futures, retries and waits.
+
+Storage failures (docs/protocol.md, *When the server cannot save*): a trial's end is
+announced only after its commit. When a commit fails the participant gets one error
+(``saving_failed``) and the session retries with back-off; after ``save_retry_seconds`` it
+gives up, closes with 1011 and leaves the completion queued (durable) for when the store
+recovers. While the store is degraded no new trial is created or started: the participant
+gets ``storage_unavailable`` once, and the session goes on by itself when the store is ok.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+
+from records import ticks
+from studies import plan
+
+from ..writer import MAX_BACKOFF, StoreUnavailable
+from .context import SessionContext
+from .frames import FrameSender
+from .protocol import (CLIENT_EVENTS, Close, EventRow, ParticipantProtocol, ReadyWhenOk, Send, TickBlock, TrialEnd,
+                       Transition)
+from .states import CloseCode, SessionState
+
+log = logging.getLogger("hsc.session")
+
+
+class ParticipantSession:
+    def __init__(self, ctx: SessionContext, ws, participant: dict, receive, send) -> None:
+        self.ctx, self.ws, self.token = ctx, ws, participant["token"]
+        self._receive = receive  # the server's own ASGI callables (see endpoint.ParticipantSockets)
+        self.frames = FrameSender(send, ctx.settings.send_queue_states)
+        self.protocol = ParticipantProtocol(participant, ctx.study(participant["study_id"]), ctx.settings, ctx.health)
+        self._writer, self._clock, self._lateness, self._monitor = ctx.writer, ctx.clock, ctx.lateness, ctx.monitor
+        self._key = participant["id"]  # the session's key in the monitor
+        self._finishing: asyncio.Task | None = None
+        self._announcing: asyncio.Task | None = None
+        self._ready_waiter: asyncio.Task | None = None
+        self._gone = asyncio.Event()  # set when the connection closes: every wait ends
+
+    def describe(self) -> dict:
+        """Live view for GET /api/sessions."""
+        return {**self.protocol.describe(), "dropped_states": self.frames.outbox.dropped_states}
+
+    # -- the protocol's actions ------------------------------------------------------------------
+    def _act(self) -> None:
+        """Carry out the protocol's actions, in order."""
+        actions, self.protocol.actions = self.protocol.actions, []
+        for a in actions:
+            kind = type(a)
+            if kind is Send:
+                self.frames.put(a.text)
+            elif kind is TickBlock:
+                self._writer.ticks(*a)
+            elif kind is EventRow:
+                self._writer.event((a.participant_id, a.trial_id, time.time(), a.kind, a.data))
+            elif kind is Transition:
+                self._write(a).add_done_callback(_log_failure)
+            elif kind is Close:
+                if a.code is CloseCode.NORMAL:  # done: a reconnect must not see this session
+                    self.ctx.live.release(self.token, self)
+                self.frames.close(a.code)
+            elif kind is ReadyWhenOk:
+                if self._ready_waiter is None:
+                    self._ready_waiter = asyncio.get_running_loop().create_task(self._ready_when_ok())
+            else:
+                raise TypeError(f"unknown session action {a!r}")
+
+    def _write(self, t: Transition, durable: bool | None = None) -> asyncio.Future:
+        return self._writer.call(self.ctx.store.transition_trial, t.trial_id, t.status, reason=t.reason,
+                                 metrics=t.metrics, durable=t.durable if durable is None else durable)
+
+    def _create(self, pt: plan.PlannedTrial) -> asyncio.Future:
+        """Queue the insert of a new attempt of ``pt`` (through the writer: no second thread
+        contending for the database)."""
+        return self._writer.call(self.ctx.store.create_trial, *self.protocol.create_args(pt))
+
+    # -- connection lifecycle ------------------------------------------------------------------
+    async def serve(self) -> None:
+        """Run the protocol until the client leaves or the protocol is done."""
+        ws, p = self.ws, self.protocol
+        p.connected(ws.client.host if ws.client else None, ws.headers.get("user-agent"))
+        self._act()
+        trials, used = await asyncio.to_thread(self._stored)
+        p.loaded(trials, used)
+        self._act()
+        sender = asyncio.create_task(self.frames.run())
+        self._clock.add(self)
+        try:
+            # Announced while frames are received: the wait for a degraded store ends on a disconnect.
+            self._announcing = asyncio.get_running_loop().create_task(self._next_trial(trials))
+            await self._receive_loop()
+        finally:
+            await self._close(sender)
+
+    def _stored(self) -> tuple[list[dict], int]:
+        """(worker thread) This participant's trials, and the bytes of events its messages stored."""
+        store, pid = self.ctx.store, self.protocol.pid
+        return store.list_trials(participant_id=pid), store.event_bytes(pid, CLIENT_EVENTS)
+
+    async def _close(self, sender: asyncio.Task) -> None:
+        self._gone.set()
+        self._clock.discard(self)
+        for task in (self._announcing, self._ready_waiter):
+            if task is not None and not task.done():
+                task.cancel()
+        if self._monitor is not None:
+            self._monitor.end(self._key)
+        interrupted = self.protocol.closed()
+        self._act()  # the running trial's last ticks, before its interruption
+        if interrupted is not None:
+            # Durable: written when the store takes writes again, if it does not now.
+            fut = self._write(interrupted)
+            fut.add_done_callback(_log_failure)
+            if self.ctx.health.ok:
+                await asyncio.wait({fut}, timeout=5.0)
+        for task in (self._announcing, self._ready_waiter, self._finishing):
+            if task is not None:
+                await asyncio.gather(task, return_exceptions=True)
+        self.protocol.disconnected(self.frames.outbox.dropped_states)
+        self._act()
+        sender.cancel()
+        await asyncio.gather(sender, return_exceptions=True)
+        self.ctx.live.release(self.token, self)
+
+    async def shutdown(self) -> None:
+        """Server stopping: close the socket (the serve() finally block records the rest)."""
+        try:
+            await self.ws.close(CloseCode.GOING_AWAY)
+        except Exception:
+            pass
+
+    # -- trials ------------------------------------------------------------------------------------
+    async def _next_trial(self, trials: list[dict] | None = None, created: asyncio.Future | None = None,
+                          pt: plan.PlannedTrial | None = None) -> None:
+        """Announce the next trial (``pt``, else the first not completed) or say done.
+
+        Its attempt is a never-started one among ``trials`` (at hello), else ``created`` (its row,
+        queued with the last trial's commit, see :meth:`_finish`), else created here.
+        """
+        p = self.protocol
+        pt = pt or p.next_planned()
+        if pt is None:
+            p.done()
+            self._act()
+            return
+        row = p.reusable(pt, trials)
+        if row is None and created is not None:
+            try:
+                row = await created
+            except StoreUnavailable:
+                pass
+        try:
+            while row is None:  # no new trial while the store is degraded; retried until it is created
+                if not await self._until_ok():
+                    return
+                row = await self._commit(self._create(pt), lambda: self._create(pt), "storage_unavailable",
+                                         self.ctx.health.message, limit=math.inf)
+        except StoreUnavailable:  # the connection closed while retrying
+            return
+        if p.state is SessionState.CLOSED:
+            return
+        p.announce(pt, row)
+        self._act()
+
+    async def _ready_when_ok(self) -> None:
+        try:
+            ok = await self._until_ok()
+        finally:
+            self._ready_waiter = None
+        if ok and self.protocol.state is SessionState.AWAITING_READY:
+            self.protocol.ready()
+            self._act()
+
+    async def _finish(self) -> None:
+        """Trial over: metrics, commit (after all its ticks), trial_end, then the next trial.
+
+        The next trial's row is queued with the commit, so both are written in one writer
+        transaction: one round trip between trials instead of two (the pause between trials
+        was 0.1-0.2 s at p99 with 400 sessions, each round trip waiting on the writer).
+        If the commit fails, neither is written; the end is retried (see :meth:`_commit`) and
+        the next trial created once it is saved and the store is ok.
+        """
+        p = self.protocol
+        end: TrialEnd = p.trial_over()  # ~0.1 ms, on the loop (see ParticipantProtocol.announce)
+        completed = self._write(end.complete)
+        created = self._create(end.next) if end.next is not None and self.ctx.health.ok else None
+        try:
+            await self._commit(completed, lambda: self._write(end.complete), "saving_failed", p.saving_failed_message,
+                               limit=self.ctx.settings.save_retry_seconds)
+        except StoreUnavailable:
+            # Given up (or the participant left): the end stays queued and is written when the store
+            # recovers; the participant is not told it ended, and resumes after it when reconnecting.
+            self._write(end.complete, durable=True).add_done_callback(_log_failure)
+            p.not_saved()
+            self._act()
+            return
+        except Exception:  # a bug (e.g. an illegal transition): said, logged, closed; the trial is kept
+            log.exception("could not store the end of trial %s", end.complete.trial_id)
+            self.tick_failed()
+            return
+        finally:
+            if created is not None:
+                created.add_done_callback(_log_failure)
+        p.saved(end)
+        self._act()
+        if p.state is SessionState.FINISHING:
+            await self._next_trial(created=created, pt=end.next)
+
+    # -- storage failures --------------------------------------------------------------------------
+    async def _until_ok(self) -> bool:
+        """Wait until the store is ok (True) or the connection is gone (False); the participant is
+        told why (``storage_unavailable``) when it has to wait."""
+        health = self.ctx.health
+        if health.ok:
+            return self.protocol.state is not SessionState.CLOSED
+        self.protocol.tell("storage_unavailable", health.message())
+        self._act()
+        waits = {asyncio.ensure_future(health.wait_ok()), asyncio.ensure_future(self._gone.wait())}
+        try:
+            await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for w in waits:
+                w.cancel()
+        return self.protocol.state is not SessionState.CLOSED and health.ok
+
+    async def _commit(self, fut: asyncio.Future, again, code: str, message, limit: float):
+        """The result of the writer call ``fut`` once it commits. After a failed batch the call is
+        queued again (``again()``) with back-off, 0.25 s doubling to 2 s; the participant is told
+        once (error ``code``, ``message()``). Raises StoreUnavailable after ``limit`` seconds,
+        or at once when the connection is gone."""
+        delay, told, give_up = 0.25, False, time.monotonic() + limit
+        while True:
+            try:
+                return await fut
+            except StoreUnavailable:
+                if self.protocol.state is SessionState.CLOSED or time.monotonic() + delay > give_up:
+                    raise
+                if not told:
+                    told = True
+                    self.protocol.tell(code, message())
+                    self._act()
+            try:  # sleep, unless the connection goes
+                await asyncio.wait_for(self._gone.wait(), delay)
+            except TimeoutError:
+                pass
+            delay = min(2 * delay, MAX_BACKOFF)
+            fut = again()
+
+    # -- ticks (the clock: server.clock.Tickable) --------------------------------------------------
+    def begin_tick(self, deadline: float):
+        """The input half of a tick: ``(TrialRun, u_h)`` to step now, or None (no trial running).
+
+        The shared clock steps the runs of a whole phase group together
+        (:func:`core.batch.step_many`) and then calls :meth:`end_tick` with each row.
+        """
+        p = self.protocol
+        b = p.begin_tick(deadline, time.monotonic())
+        if p.actions:
+            self._act()
+        return b
+
+    def end_tick(self, row, deadline: float) -> None:
+        """The output half: stream the tick (the clock then stores it, :func:`record_ticks`)."""
+        late = time.monotonic() - deadline  # when the state is out, after the (batched) step
+        self._lateness.add(late)
+        p = self.protocol
+        payload = p.end_tick(row, late)
+        if (mon := self._monitor) is not None:  # O(1): stores the newest sample only
+            mon.publish(self._key, p.monitor_label, row.x_next, row.theta, row.k)
+        self.frames.state(payload)
+        if p.state is SessionState.FINISHING:
+            self._finishing = asyncio.get_running_loop().create_task(self._finish())
+
+    def store_tick(self, k: int, record: bytes) -> None:
+        p = self.protocol
+        p.store_tick(k, record)
+        if p.actions:
+            self._act()
+
+    def tick_failed(self) -> None:
+        """This session's step raised (a bug): stop ticking it and close with 1011.
+
+        The receive loop then sees the close, and the running trial is stored as interrupted
+        with every tick so far; reconnecting resumes the protocol as after any disconnect.
+        """
+        self._clock.discard(self)
+        self.protocol.failed()
+        self._act()
+
+    # -- receiving -----------------------------------------------------------------------------
+    async def _receive_loop(self) -> None:
+        """Until the client leaves: each text frame to :meth:`_on_text`.
+
+        Under the platform's uvicorn config the frames are tapped as they are parsed
+        (:meth:`~server.session.socket_protocol.SessionSocketProtocol.tap_text`) once nothing
+        waits in the ASGI queue; ``receive`` then only brings what uvicorn keeps for itself
+        (binary frames, the disconnect).
+        """
+        receive, sock, tapped = self._receive, self.frames.socket, False
+        while True:
+            if sock is not None and not tapped:
+                tapped = sock.tap_text(self._on_text_tapped)
+            msg = await receive()
+            if msg["type"] == "websocket.disconnect":
+                return
+            text = msg.get("text")
+            if text is None:
+                self.protocol.binary_frame(time.monotonic())
+                self._act()
+                continue
+            self._on_text(text)
+
+    def _on_text_tapped(self, text: str) -> None:
+        try:
+            self._on_text(text)
+        except Exception:  # inside the protocol's data_received: log, never raise
+            log.exception("participant %s: a message could not be handled", self.protocol.pid)
+
+    def _on_text(self, text: str) -> None:
+        self._clock.poll()  # due ticks first (see SharedClock.poll)
+        p = self.protocol
+        p.client_text(text, time.monotonic())
+        if p.actions:
+            self._act()
+
+
+def record_ticks(sessions: list[ParticipantSession], batch, rows) -> None:
+    """Each session's stored row of a batched tick: the group encoded at once (:mod:`records.ticks`),
+    a slice each (the clock's ``record`` hook)."""
+    protos = [s.protocol for s in sessions]
+    stored = ticks.encode_batch(batch, [p.tick_t for p in protos], [p.tick_late for p in protos],
+                                [p.tick_stale for p in protos]).tobytes()
+    width = ticks.BYTES
+    for i, (s, row) in enumerate(zip(sessions, rows)):
+        try:
+            s.store_tick(row.k, stored[i * width:(i + 1) * width])
+        except Exception:
+            log.exception("session tick could not be stored")
+
+
+def _log_failure(fut: asyncio.Future) -> None:
+    """For writes nobody awaits: a bug is logged (a failed batch is logged by the writer)."""
+    if not fut.cancelled() and fut.exception() is not None and not isinstance(fut.exception(), StoreUnavailable):
+        log.error("trial transition failed: %s", fut.exception())
+

@@ -1,0 +1,84 @@
+"""The participant WebSocket, ``/ws/participant/{token}``: the doors, then a session.
+
+:class:`ParticipantSockets` is ASGI middleware that takes the socket straight to
+:func:`participant_endpoint`, so the session exchanges its 30 Hz frames with the server's own
+``receive``/``send``, without the routing and exception-handling wrappers every frame would
+otherwise pass through (about 3 µs a frame). Every other request goes on to the app.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+from .adapter import ParticipantSession
+from .messages import error
+from .states import CloseCode
+
+log = logging.getLogger("hsc.session")
+
+
+async def refuse(ws: WebSocket, code: str, message: str, close_code: CloseCode) -> None:
+    """Accept only to say why, then close (a browser cannot read an HTTP rejection)."""
+    await ws.accept()
+    await ws.send_text(error(code, message))
+    await ws.close(close_code)
+
+
+async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None:
+    rt = ws.app.state.runtime
+    origin = ws.headers.get("origin")
+    if origin is not None and origin not in rt.settings.participant_origins:
+        # A page of another site (a browser always sends Origin; the bot and scripts send none):
+        # refused in the handshake (HTTP 403), before the token is even looked up.
+        if len(rt.refused_origins) < 100 and origin not in rt.refused_origins:  # said once per origin
+            rt.refused_origins.add(origin)
+            log.warning("refused a participant WebSocket from a page of %r (allowed origins: %s; add one with "
+                        "--allow-origin)", origin[:200], ", ".join(sorted(rt.settings.participant_origins)))
+        await ws.close(code=1008)
+        return
+    participant = await asyncio.to_thread(rt.store.participant_by_token, token)
+    if participant is None:
+        await refuse(ws, "unknown_participant", "no participant has this token; check the link you were given",
+                     CloseCode.UNKNOWN_PARTICIPANT)
+        return
+    if participant.get("withdrawn_at") is not None:
+        await refuse(ws, "withdrawn", "the experimenter has withdrawn this participation, so this link no longer "
+                     "runs trials; your data so far are kept. Contact the experimenter if this is a mistake",
+                     CloseCode.WITHDRAWN)
+        return
+    if token in rt.sessions:
+        await refuse(ws, "already_connected", "this participant is already connected in another tab or window; "
+                     "close it first, then reload", CloseCode.ALREADY_CONNECTED)
+        return
+    session = ParticipantSession(rt.session_context(), ws, participant, receive, send)
+    rt.sessions.claim(token, session)  # claimed before the first await below: no double claim
+    try:
+        await ws.accept()
+        await session.serve()
+    except WebSocketDisconnect:
+        pass
+    finally:
+        rt.sessions.release(token, session)
+
+
+class ParticipantSockets:
+    """ASGI middleware: ``/ws/participant/{token}`` goes straight to :func:`participant_endpoint`."""
+
+    PREFIX = "/ws/participant/"
+
+    def __init__(self, app) -> None:
+        self.app = app
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] == "websocket":
+            path, root = scope["path"], scope.get("root_path", "")
+            if root and path.startswith(root):
+                path = path[len(root):]
+            token = path[len(self.PREFIX):] if path.startswith(self.PREFIX) else ""
+            if token and "/" not in token:
+                await participant_endpoint(WebSocket(scope, receive, send), token, receive, send)
+                return
+        await self.app(scope, receive, send)
