@@ -1,9 +1,12 @@
-"""The database's tables, and the databases of earlier releases brought to them when a store opens.
+"""The database's tables, written once for both databases, and the conversion of SQLite
+databases of earlier releases.
 
-:data:`SCHEMA` and :data:`TRIGGERS` are the current layout (``PRAGMA user_version`` =
-:data:`SCHEMA_VERSION`); :func:`migrate` creates them and converts older layouts. Each
-step is idempotent and atomic (one transaction, or one statement), so a crash in the
-middle of a migration leaves a database the next open migrates again:
+:data:`SCHEMA` (column types as ``{id}``, ``{int}``, ``{real}``, ``{blob}``, see
+:class:`records.db.Dialect`) and the tick-ownership trigger (:data:`TRIGGERS` on SQLite,
+:data:`PG_TRIGGERS` on PostgreSQL) are schema version 2, the first entry of
+:data:`records.migrations.MIGRATIONS`, which runs them. On SQLite that version also converts
+the layouts of earlier releases; each step is idempotent and atomic (one transaction, or one
+statement), so a crash in the middle of it leaves a database the next open migrates again:
 
 1. ``participants`` without the withdrawal columns: columns added.
 2. ``ticks`` (first release, one row per tick) and ``tick_blocks`` without ``participant_id``
@@ -11,8 +14,7 @@ middle of a migration leaves a database the next open migrates again:
    ~3x the data in pages): copied into the current ``tick_blocks`` in blocks of
    ``records.ticks.BLOCK`` ticks, each under its trial's participant; then the old table is dropped.
 
-The trigger that refuses blocks of ended trials is created after the copies (``TRIGGERS``),
-and ``PRAGMA user_version`` is set to the schema version.
+The trigger that refuses blocks of ended trials is created after the copies (``TRIGGERS``).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import sqlite3
 import numpy as np
 
 from . import ticks
+from .db import SQLITE_DIALECT
 from .status import TrialStatus
 
 log = logging.getLogger("hsc.store")
@@ -30,34 +33,34 @@ log = logging.getLogger("hsc.store")
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS config (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS studies (
-    id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE, protocol TEXT NOT NULL,
-    expert TEXT, seed INTEGER NOT NULL, is_default INTEGER NOT NULL DEFAULT 0,
-    created_at REAL NOT NULL);
+    id {id}, name TEXT NOT NULL UNIQUE, protocol TEXT NOT NULL,
+    expert TEXT, seed {int} NOT NULL, is_default {int} NOT NULL DEFAULT 0,
+    created_at {real} NOT NULL);
 CREATE TABLE IF NOT EXISTS participants (
-    id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id),
-    token TEXT NOT NULL UNIQUE, role TEXT NOT NULL, enrollment_index INTEGER NOT NULL,
-    condition_order TEXT NOT NULL, seed INTEGER NOT NULL, created_at REAL NOT NULL,
-    withdrawn_at REAL, withdrawn_reason TEXT,
+    id {id}, study_id {int} NOT NULL REFERENCES studies(id),
+    token TEXT NOT NULL UNIQUE, role TEXT NOT NULL, enrollment_index {int} NOT NULL,
+    condition_order TEXT NOT NULL, seed {int} NOT NULL, created_at {real} NOT NULL,
+    withdrawn_at {real}, withdrawn_reason TEXT,
     UNIQUE (study_id, role, enrollment_index));
 CREATE TABLE IF NOT EXISTS trials (
-    id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL REFERENCES participants(id),
-    study_id INTEGER NOT NULL REFERENCES studies(id), idx INTEGER NOT NULL, attempt INTEGER NOT NULL,
-    block INTEGER NOT NULL, condition TEXT NOT NULL, status TEXT NOT NULL, x0 TEXT NOT NULL,
-    seed INTEGER NOT NULL, T INTEGER NOT NULL, dt REAL NOT NULL, created_at REAL NOT NULL,
-    started_at REAL, ended_at REAL, end_reason TEXT, metrics TEXT,
+    id {id}, participant_id {int} NOT NULL REFERENCES participants(id),
+    study_id {int} NOT NULL REFERENCES studies(id), idx {int} NOT NULL, attempt {int} NOT NULL,
+    block {int} NOT NULL, condition TEXT NOT NULL, status TEXT NOT NULL, x0 TEXT NOT NULL,
+    seed {int} NOT NULL, "T" {int} NOT NULL, dt {real} NOT NULL, created_at {real} NOT NULL,
+    started_at {real}, ended_at {real}, end_reason TEXT, metrics TEXT,
     UNIQUE (participant_id, idx, attempt));
 CREATE INDEX IF NOT EXISTS trials_by_study ON trials (study_id, participant_id, idx);
 CREATE TABLE IF NOT EXISTS tick_blocks (
-    id INTEGER PRIMARY KEY, trial_id INTEGER NOT NULL, participant_id INTEGER NOT NULL,
-    k0 INTEGER NOT NULL, n INTEGER NOT NULL, data BLOB NOT NULL);
+    id {id}, trial_id {int} NOT NULL, participant_id {int} NOT NULL,
+    k0 {int} NOT NULL, n {int} NOT NULL, data {blob} NOT NULL);
 CREATE UNIQUE INDEX IF NOT EXISTS tick_blocks_by_trial ON tick_blocks (trial_id, k0);
 CREATE TABLE IF NOT EXISTS events (
-    id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL, trial_id INTEGER,
-    t_wall REAL NOT NULL, kind TEXT NOT NULL, data TEXT);
+    id {id}, participant_id {int} NOT NULL, trial_id {int},
+    t_wall {real} NOT NULL, kind TEXT NOT NULL, data TEXT);
 CREATE INDEX IF NOT EXISTS events_by_participant ON events (participant_id, id);
 CREATE TABLE IF NOT EXISTS expert_models (
-    id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id), version INTEGER NOT NULL,
-    model TEXT NOT NULL, created_at REAL NOT NULL, UNIQUE (study_id, version));
+    id {id}, study_id {int} NOT NULL REFERENCES studies(id), version {int} NOT NULL,
+    model TEXT NOT NULL, created_at {real} NOT NULL, UNIQUE (study_id, version));
 """
 #: Created after the migrations (which copy the ticks of finished trials). A block whose trial
 #: does not exist, belongs to another participant, or has ended is not stored (RAISE(IGNORE):
@@ -68,7 +71,23 @@ WHEN NOT EXISTS (SELECT 1 FROM trials WHERE id = NEW.trial_id AND participant_id
                  AND status IN ('{TrialStatus.CREATED.value}', '{TrialStatus.RUNNING.value}'))
 BEGIN SELECT RAISE(IGNORE); END;
 """
-SCHEMA_VERSION = 2  # PRAGMA user_version: 2 = rowid tick blocks with their participant
+#: The same rule on PostgreSQL (a refused row is skipped, as RAISE(IGNORE) does; COPY counts
+#: only the rows stored). A block that repeats a stored (trial, k0) replaces it, as SQLite's
+#: INSERT OR REPLACE does: a retried write never fails on the unique index.
+PG_TRIGGERS = f"""
+CREATE OR REPLACE FUNCTION tick_blocks_own_trial() RETURNS trigger LANGUAGE plpgsql AS $$
+BEGIN
+    IF NOT EXISTS (SELECT 1 FROM trials WHERE id = NEW.trial_id AND participant_id = NEW.participant_id
+                   AND status IN ('{TrialStatus.CREATED.value}', '{TrialStatus.RUNNING.value}')) THEN
+        RETURN NULL;
+    END IF;
+    DELETE FROM tick_blocks WHERE trial_id = NEW.trial_id AND k0 = NEW.k0;
+    RETURN NEW;
+END $$;
+DROP TRIGGER IF EXISTS tick_blocks_own_trial ON tick_blocks;
+CREATE TRIGGER tick_blocks_own_trial BEFORE INSERT ON tick_blocks
+    FOR EACH ROW EXECUTE FUNCTION tick_blocks_own_trial();
+"""
 INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, participant_id, k0, n, data) VALUES (?, ?, ?, ?, ?)"
 LEGACY_BLOCKS = "tick_blocks_v1"
 
@@ -81,12 +100,12 @@ def _columns(c: sqlite3.Connection, table: str) -> set[str]:
     return {r[1] for r in c.execute(f"PRAGMA table_info({table})")}
 
 
-def migrate(store) -> None:
-    """Bring ``store``'s database to :data:`SCHEMA` + :data:`TRIGGERS` (see the module docstring)."""
+def sqlite_layout(store) -> None:
+    """Bring a SQLite database to :data:`SCHEMA` + :data:`TRIGGERS` (see the module docstring)."""
     c = store.conn()
     if _has_table(c, "tick_blocks") and "participant_id" not in _columns(c, "tick_blocks"):
         c.execute(f"ALTER TABLE tick_blocks RENAME TO {LEGACY_BLOCKS}")  # out of the new table's way
-    c.executescript(SCHEMA)
+    c.executescript(SQLITE_DIALECT.ddl(SCHEMA))
     if _has_table(c, "ticks") or _has_table(c, LEGACY_BLOCKS):  # the copies hold ticks of ended trials
         c.execute("DROP TRIGGER IF EXISTS tick_blocks_own_trial")
     cols = _columns(c, "participants")
@@ -98,8 +117,6 @@ def migrate(store) -> None:
     if _has_table(c, LEGACY_BLOCKS):
         _copy(store, LEGACY_BLOCKS, _rows_of_legacy_blocks)
     c.executescript(TRIGGERS)
-    if c.execute("PRAGMA user_version").fetchone()[0] != SCHEMA_VERSION:
-        c.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
 
 
 def _rows_of_tick_table(c: sqlite3.Connection):

@@ -1,4 +1,9 @@
-"""SQLite (WAL) store: studies, participants, trials, ticks, session events, config - queries only.
+"""The store: studies, participants, trials, ticks, session events, config - queries only.
+
+:class:`Store` is SQLite (WAL, one file); :class:`records.pgstore.PgStore` is the same store
+on PostgreSQL, which several server processes share (:func:`open_store` picks one by URL,
+:mod:`records.db`). The queries are written once for both; the schema is
+:mod:`records.migrations`'.
 
 Ticks are stored in blocks: one row of ``tick_blocks`` holds consecutive ticks of one trial
 in the layout of :mod:`records.ticks`, so a 30 Hz session costs the database one row every
@@ -15,20 +20,24 @@ for the balancing, which trial runs next) is the studies' business, not the stor
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sqlite3
 import threading
 import time
 from pathlib import Path
 
+from . import migrations
+from .db import POSTGRESQL, SQLITE_DIALECT, Target, parse_url
 from .rows import NotFound, check_id, decode
-from .schema import migrate
 from .status import TrialStatus
 from .trials import TrialQueries
 
 
 #: The database file in a data folder.
 DB_NAME = "hsc.sqlite3"
+
+UPSERT_CONFIG = "INSERT INTO config (key, value) VALUES (?, ?) ON CONFLICT (key) DO UPDATE SET value = excluded.value"
 
 #: The event a session stores when a participant connects (a participant who never did has
 #: never started).
@@ -40,16 +49,31 @@ def db_path(folder: Path | str) -> Path:
     return Path(folder) / DB_NAME
 
 
+def open_store(url: str | Path | Target) -> Store:
+    """The store a URL names (:func:`records.db.parse_url`): SQLite or PostgreSQL."""
+    target = url if isinstance(url, Target) else parse_url(url)
+    if target.kind == POSTGRESQL:
+        from .pgstore import PgStore
+
+        return PgStore(target.url)
+    return Store(target.path)
+
+
 class Store(TrialQueries):
     """The platform database at ``path`` (created with its schema if missing)."""
 
+    dialect = SQLITE_DIALECT
+    #: Several processes may share this store (PostgreSQL); a SQLite file has one server.
+    shared = False
+
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
+        self.target = Target("sqlite", path=self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._local = threading.local()
-        self._all: list[sqlite3.Connection] = []
+        self._all: list = []
         self._lock = threading.Lock()
-        migrate(self)
+        migrations.apply(self)
 
     # -- connections -------------------------------------------------------------------
     def conn(self) -> sqlite3.Connection:
@@ -67,15 +91,31 @@ class Store(TrialQueries):
         return c
 
     def tx(self, immediate: bool = True):
-        """Context manager: one transaction on this thread's connection."""
-        return _Tx(self.conn(), immediate)
+        """Context manager: one transaction on this thread's connection. ``immediate``: it is
+        serialised with every other immediate transaction of the store, in any process (a
+        read-then-write such as an enrollment's count and insert)."""
+        return _Tx(self.conn(), "BEGIN IMMEDIATE" if immediate else "BEGIN")
+
+    def begin_write(self, conn) -> None:
+        """Open the tick writer's batch transaction on ``conn`` (SQLite: the one writer's lock;
+        PostgreSQL: a plain transaction, which does not wait for other processes' batches)."""
+        conn.execute("BEGIN IMMEDIATE")
+
+    def exclusive(self):
+        """Context manager: this process alone changes the schema (SQLite: the file has one
+        server, and each step is a transaction of its own)."""
+        return contextlib.nullcontext()
+
+    def stream_conn(self):
+        """A connection of its own, for a reader that streams across threads (closed by it)."""
+        return sqlite3.connect(self.path, timeout=30.0)
 
     def close(self) -> None:
         with self._lock:
             for c in self._all:
                 try:
                     c.close()
-                except sqlite3.Error:
+                except Exception:
                     pass
             self._all.clear()
         self._local = threading.local()
@@ -87,7 +127,7 @@ class Store(TrialQueries):
 
     def set_config(self, key: str, value: str) -> None:
         with self.tx() as c:
-            c.execute("INSERT OR REPLACE INTO config (key, value) VALUES (?, ?)", (key, value))
+            c.execute(UPSERT_CONFIG, (key, value))
 
     # -- studies -------------------------------------------------------------------------
     def create_study(self, name: str, protocol: dict, seed: int, expert: dict | None = None,
@@ -95,11 +135,10 @@ class Store(TrialQueries):
         with self.tx(immediate=True) as c:
             if c.execute("SELECT 1 FROM studies WHERE name = ?", (name,)).fetchone():
                 raise ValueError(f"a study named {name!r} already exists; choose another name")
-            cur = c.execute(
-                "INSERT INTO studies (name, protocol, expert, seed, is_default, created_at) VALUES (?,?,?,?,?,?)",
-                (name, json.dumps(protocol), None if expert is None else json.dumps(expert),
-                 int(seed), int(is_default), time.time()))
-            sid = cur.lastrowid
+            sid = c.execute(
+                "INSERT INTO studies (name, protocol, expert, seed, is_default, created_at) VALUES (?,?,?,?,?,?)"
+                " RETURNING id", (name, json.dumps(protocol), None if expert is None else json.dumps(expert),
+                                  int(seed), int(is_default), time.time())).fetchone()[0]
         return self.get_study(sid)
 
     def get_study(self, study_id: int) -> dict:
@@ -136,9 +175,9 @@ class Store(TrialQueries):
         if one is open); returns its id."""
         return self.conn().execute(
             "INSERT INTO participants (study_id, token, role, enrollment_index, condition_order, seed, created_at)"
-            " VALUES (?,?,?,?,?,?,?)",
+            " VALUES (?,?,?,?,?,?,?) RETURNING id",
             (study_id, token, role, enrollment_index, json.dumps(list(condition_order)), int(seed),
-             time.time())).lastrowid
+             time.time())).fetchone()[0]
 
     def participant_starts(self, study_id: int) -> list[dict]:
         """Every participant of the study with what a balancing rule looks at: ``role``,
@@ -170,10 +209,9 @@ class Store(TrialQueries):
             version = 1 + c.execute("SELECT COALESCE(MAX(version), 0) FROM expert_models WHERE study_id = ?",
                                     (study_id,)).fetchone()[0]
             model = {**model, "version": version}
-            cur = c.execute("INSERT INTO expert_models (study_id, version, model, created_at) VALUES (?,?,?,?)",
-                            (study_id, version, json.dumps(model), time.time()))
+            mid = c.execute("INSERT INTO expert_models (study_id, version, model, created_at) VALUES (?,?,?,?)"
+                            " RETURNING id", (study_id, version, json.dumps(model), time.time())).fetchone()[0]
             c.execute("UPDATE studies SET expert = ? WHERE id = ?", (json.dumps(model), study_id))
-            mid = cur.lastrowid
         row = self.conn().execute("SELECT * FROM expert_models WHERE id = ?", (mid,)).fetchone()
         return decode(row, ("model",))
 
@@ -208,11 +246,12 @@ class Store(TrialQueries):
 
 
 class _Tx:
-    def __init__(self, conn: sqlite3.Connection, immediate: bool) -> None:
-        self.c, self.immediate = conn, immediate
+    def __init__(self, conn, *begin: str) -> None:
+        self.c, self.begin = conn, begin
 
-    def __enter__(self) -> sqlite3.Connection:
-        self.c.execute("BEGIN IMMEDIATE" if self.immediate else "BEGIN")
+    def __enter__(self):
+        for statement in self.begin:
+            self.c.execute(statement)
         return self.c
 
     def __exit__(self, exc_type, exc, tb) -> None:

@@ -23,7 +23,7 @@ EVENT_ROW_BYTES = 48  # what an event row costs the database besides its data (i
 class TrialQueries:
     """Trials (created, transitioned, recovered), their tick blocks, and session events."""
 
-    path: object  # the database file (the store's)
+    dialect: object  # the store's (records.db.Dialect)
 
     # -- trials --------------------------------------------------------------------------
     def create_trial(self, participant_id: int, idx: int, block: int, condition: str,
@@ -41,12 +41,11 @@ class TrialQueries:
             raise NotFound(f"no participant with id {participant_id}")
         attempt = 1 + c.execute("SELECT COUNT(*) FROM trials WHERE participant_id = ? AND idx = ?",
                                 (participant_id, idx)).fetchone()[0]
-        cur = c.execute(
+        tid = c.execute(
             "INSERT INTO trials (participant_id, study_id, idx, attempt, block, condition, status, x0,"
-            " seed, T, dt, created_at) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+            " seed, \"T\", dt, created_at) VALUES (?,?,?,?,?,?,?,?,?,?,?,?) RETURNING id",
             (participant_id, p[0], idx, attempt, block, condition, TrialStatus.CREATED.value,
-             json.dumps([float(v) for v in x0]), int(seed), int(T), float(dt), time.time()))
-        tid = cur.lastrowid
+             json.dumps([float(v) for v in x0]), int(seed), int(T), float(dt), time.time())).fetchone()[0]
         return decode(c.execute("SELECT * FROM trials WHERE id = ?", (tid,)).fetchone(), ("x0", "metrics"))
 
     def get_trial(self, trial_id: int) -> dict:
@@ -146,8 +145,11 @@ class TrialQueries:
             ticks.check_block(n, data)
         if not blocks:
             return 0
-        cur = (conn or self.conn()).executemany(INSERT_BLOCK, blocks)
-        return len(blocks) - cur.rowcount
+        return len(blocks) - self._store_blocks(conn or self.conn(), blocks)
+
+    def _store_blocks(self, conn, blocks: list[tuple]) -> int:
+        """Insert checked blocks; returns how many the database stored (PostgreSQL: COPY)."""
+        return conn.executemany(INSERT_BLOCK, blocks).rowcount
 
     def count_ticks(self, trial_id: int) -> int:
         return self.conn().execute("SELECT COALESCE(SUM(n), 0) FROM tick_blocks WHERE trial_id = ?",
@@ -156,7 +158,7 @@ class TrialQueries:
     def iter_ticks(self, trial_id: int, batch: int = 100) -> Iterator[dict]:
         """Ticks of a trial in k order, as dicts with list-valued x, x_next, u_h, u_a, u."""
         self.get_trial(trial_id)
-        c = sqlite3.connect(self.path, timeout=30.0)  # own cursor: safe to stream across threads
+        c = self.stream_conn()  # own cursor: safe to stream across threads
         try:
             cur = c.execute("SELECT data FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (trial_id,))
             last_k = -1
@@ -190,6 +192,7 @@ class TrialQueries:
     def event_bytes(self, participant_id: int, kinds: tuple[str, ...]) -> int:
         """Stored size of the participant's events of ``kinds`` (their data plus ``EVENT_ROW_BYTES`` a row)."""
         return self.conn().execute(
-            f"SELECT COALESCE(SUM(COALESCE(length(CAST(data AS BLOB)), 0) + {EVENT_ROW_BYTES}), 0) FROM events "
+            f"SELECT COALESCE(SUM(COALESCE({self.dialect.octet_length.format('data')}, 0) + {EVENT_ROW_BYTES}), 0) "
+            "FROM events "
             f"WHERE participant_id = ? AND kind IN ({', '.join('?' * len(kinds))})",
             (participant_id, *kinds)).fetchone()[0]

@@ -22,7 +22,7 @@ def make_trials(store: Store, n: int) -> list[int]:
     study = store.create_study("s", {}, seed=1)
     pid = store.conn().execute(
         "INSERT INTO participants (study_id, token, role, enrollment_index, condition_order, seed, created_at) "
-        "VALUES (?, 'tok', 'novice', 0, '[]', 0, 0)", (study["id"],)).lastrowid
+        "VALUES (?, 'tok', 'novice', 0, '[]', 0, 0) RETURNING id", (study["id"],)).fetchone()[0]
     return [store.create_trial(pid, i, 0, "manual", [0.0] * 6, i, 300, 0.033)["id"] for i in range(n)]
 
 

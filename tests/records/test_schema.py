@@ -13,6 +13,10 @@ from records.ticks import BLOCK as TICK_BLOCK
 from records.ticks import COLUMNS as TICK_COLUMNS
 from records_helpers import OLD_TICKS_TABLE, V1_BLOCKS_TABLE, encode, expected, make_trials, tick_rows
 
+#: The releases before the migrations table had none (the layouts are made from today's file).
+FIRST_RELEASE = "DROP TABLE schema_migrations; DROP TRIGGER IF EXISTS tick_blocks_own_trial; PRAGMA user_version = 0;"
+
+
 def test_the_first_releases_tick_table_is_migrated(tmp_path):
     path = tmp_path / "db.sqlite3"
     store = Store(path)
@@ -21,7 +25,7 @@ def test_the_first_releases_tick_table_is_migrated(tmp_path):
     rng = np.random.default_rng(1)
     old = tick_rows(a, range(300), rng) + tick_rows(b, [0, 1, 2, 5, 6], rng)  # a gap is kept as a gap
     db = sqlite3.connect(path)
-    db.executescript(OLD_TICKS_TABLE)
+    db.executescript(OLD_TICKS_TABLE + FIRST_RELEASE)
     db.executemany(f"INSERT INTO ticks ({', '.join(TICK_COLUMNS)}) VALUES ({', '.join('?' * len(TICK_COLUMNS))})",
                    old)
     db.commit()
@@ -44,6 +48,7 @@ def test_a_database_of_the_8_tick_layout_opens_migrated(tmp_path):
     ra, rb = tick_rows(a, range(300), rng), tick_rows(b, [0, 1, 2, 3, 7, 8, 9], rng)  # b has a gap
     db = sqlite3.connect(path)
     db.executescript("DROP TRIGGER tick_blocks_own_trial; DROP TABLE tick_blocks; PRAGMA user_version = 0;"
+                     + FIRST_RELEASE
                      + V1_BLOCKS_TABLE)
     for rows in ([ra[i:i + 8] for i in range(0, 300, 8)] + [rb[:4], rb[4:]]):
         db.execute("INSERT INTO tick_blocks VALUES (?, ?, ?, ?, ?)",

@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 
 from records.status import TRIAL_TRANSITIONS, IllegalTransition, TrialStatus, sources_of
-from records.store import Store
 from records_helpers import make_trials
 
 
@@ -16,8 +15,7 @@ def test_sources_are_the_table_read_backwards():
     assert TRIAL_TRANSITIONS[TrialStatus.COMPLETED] == TRIAL_TRANSITIONS[TrialStatus.ABORTED] == frozenset()
 
 
-def test_the_store_moves_a_trial_only_along_the_table(tmp_path):
-    store = Store(tmp_path / "db.sqlite3")
+def test_the_store_moves_a_trial_only_along_the_table(store):
     (a,) = make_trials(store, 1)
     with pytest.raises(IllegalTransition, match="cannot become completed: status created"):
         store.transition_trial(a, TrialStatus.COMPLETED, reason="time")
@@ -28,8 +26,7 @@ def test_the_store_moves_a_trial_only_along_the_table(tmp_path):
         store.transition_trial(a + 1, TrialStatus.RUNNING)
 
 
-def test_recover_marks_running_trials_interrupted(tmp_path):
-    store = Store(tmp_path / "db.sqlite3")
+def test_recover_marks_running_trials_interrupted(store):
     a, b = make_trials(store, 2)
     store.transition_trial(a, TrialStatus.RUNNING)
     assert store.recover() == [a]

@@ -9,11 +9,10 @@ import pytest
 
 from records.rows import MAX_ID, NotFound
 from records.status import TrialStatus
-from records.store import CONNECT_EVENT, DB_NAME, Store, db_path
+from records.store import CONNECT_EVENT, DB_NAME, db_path
 
 
-def test_participants_and_what_the_balancing_looks_at(tmp_path):
-    store = Store(tmp_path / "db.sqlite3")
+def test_participants_and_what_the_balancing_looks_at(store):
     sid = store.create_study("s", {}, seed=1)["id"]
     assert store.count_participants(sid, "novice") == 0
     ids = [store.add_participant(sid, f"t{i}", "novice", i, ["manual", "mda"], 10 + i) for i in range(4)]
@@ -31,8 +30,7 @@ def test_participants_and_what_the_balancing_looks_at(tmp_path):
     assert store.first_unstarted_participant(sid)["id"] == ids[0]
 
 
-def test_the_latest_study_with_completed_trials(tmp_path):
-    store = Store(tmp_path / "db.sqlite3")
+def test_the_latest_study_with_completed_trials(store):
     assert store.latest_study_with(TrialStatus.COMPLETED) is None
     first, second = (store.create_study(n, {}, seed=1)["id"] for n in ("a", "b"))
     pid = store.add_participant(first, "tok", "novice", 0, ["manual"], 0)
@@ -43,8 +41,7 @@ def test_the_latest_study_with_completed_trials(tmp_path):
     assert store.latest_study_with(TrialStatus.COMPLETED) == first != second
 
 
-def test_ids_outside_sqlites_range_name_nothing(tmp_path):
-    store = Store(tmp_path / "db.sqlite3")
+def test_ids_outside_sqlites_range_name_nothing(store):
     for get in (store.get_study, store.get_participant, store.get_trial):
         with pytest.raises(NotFound):
             get(MAX_ID + 1)

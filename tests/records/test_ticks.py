@@ -17,7 +17,6 @@ from core.plant import PlanarQuadrotor
 from core.trial import TrialRun
 from records import ticks
 from records.status import TrialStatus
-from records.store import Store
 from studies import results
 
 PLANT = PlanarQuadrotor()
@@ -70,8 +69,7 @@ def test_a_batch_encodes_and_decodes_field_by_field():
                 assert [by_column[c] for c in f.columns] == [float(v) for v in values], f.name
 
 
-def test_stored_and_exported_ticks_match_the_batch_by_name(tmp_path):
-    store = Store(tmp_path / "db.sqlite3")
+def test_stored_and_exported_ticks_match_the_batch_by_name(store):
     study = store.create_study("ticks", {}, seed=1)
     pid = store.add_participant(study["id"], "tok", "novice", 0, ["manual"], 0)
     tids = [store.create_trial(pid, i, 0, c, [0.0] * 6, i, 300, PLANT.dt)["id"]

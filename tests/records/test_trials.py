@@ -1,4 +1,4 @@
-"""Tick blocks in the SQLite store: round trip, pages used against the raw bytes (dbstat), a
+"""Tick blocks in the store (SQLite and PostgreSQL): round trip, pages used against the raw bytes (dbstat), a
 block stored only under its own running trial."""
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ import pytest
 
 from records.status import TrialStatus
 from records.store import Store
+from records.store import Store
 from records.ticks import BLOCK as TICK_BLOCK
 from records_helpers import V1_BLOCKS_TABLE, encode, expected, make_trials, tick_rows
 
-def test_ticks_round_trip_through_blocks(tmp_path):
-    store = Store(tmp_path / "db.sqlite3")
+def test_ticks_round_trip_through_blocks(store):
     a, b = make_trials(store, 2)
     rng = np.random.default_rng(0)
     ra, rb = tick_rows(a, range(50), rng), tick_rows(b, range(20), rng)
@@ -28,14 +28,13 @@ def test_ticks_round_trip_through_blocks(tmp_path):
     assert [tuple(r) for r in blocks] == [(a, 0, 8), (a, 8, 22), (a, 30, 20), (b, 0, 8), (b, 8, 12)]
 
 
-def test_a_row_of_the_wrong_width_is_refused(tmp_path):
-    store = Store(tmp_path / "db.sqlite3")
+def test_a_row_of_the_wrong_width_is_refused(store):
     (a,) = make_trials(store, 1)
     with pytest.raises(ValueError, match="25 values"):
         store.insert_ticks([(a, 0, 0.0, 0.0, 1.0)])
 
 
-def test_a_batched_ticks_table_reads_back_as_its_rows(tmp_path):
+def test_a_batched_ticks_table_reads_back_as_its_rows(store):
     """What the clock stores (encode_batch bytes) is what Store.iter_ticks gives back."""
     from core.arbiter import HybridSharedController, Manual
     from core.batch import step_many
@@ -44,7 +43,6 @@ def test_a_batched_ticks_table_reads_back_as_its_rows(tmp_path):
     from core.trial import TrialRun
     from records.ticks import encode_batch
 
-    store = Store(tmp_path / "db.sqlite3")
     a, b = make_trials(store, 2)
     plant = PlanarQuadrotor()
     expert = ExpertModel.default(plant)
@@ -111,13 +109,12 @@ def test_interleaved_blocks_take_at_most_1_3x_their_bytes_in_pages(tmp_path):
     assert pages_of(old, "tick_blocks") > 2 * raw  # what the measure saw before (issue 12: ~3x)
 
 
-def test_a_block_is_stored_only_under_its_own_running_trial(tmp_path):
-    store = Store(tmp_path / "db.sqlite3")
+def test_a_block_is_stored_only_under_its_own_running_trial(store):
     a, b = make_trials(store, 2)
     mine = store.get_trial(a)["participant_id"]
     other = store.conn().execute(
         "INSERT INTO participants (study_id, token, role, enrollment_index, condition_order, seed, created_at) "
-        "VALUES (?, 'tok2', 'novice', 1, '[]', 0, 0)", (store.get_trial(a)["study_id"],)).lastrowid
+        "VALUES (?, 'tok2', 'novice', 1, '[]', 0, 0) RETURNING id", (store.get_trial(a)["study_id"],)).fetchone()[0]
     rows = tick_rows(a, range(5), np.random.default_rng(4))
     store.transition_trial(a, TrialStatus.RUNNING)
     assert store.insert_tick_bytes([(a, other, 0, 5, encode(rows))]) == 1  # someone else's trial

@@ -1,0 +1,97 @@
+"""Schema versions: one list of migrations, run on SQLite and on PostgreSQL when a store opens.
+
+Each :class:`Migration` has a version (ascending), a name, and what it does: ``ddl``, SQL in
+the dialect-neutral form of :data:`records.schema.SCHEMA` (types ``{id}``, ``{int}``,
+``{real}``, ``{blob}``), run on both databases in one transaction with the row that records it
+in ``schema_migrations``; or, where the two databases need different steps, ``sqlite`` and
+``postgresql`` functions ``(store)`` that run their own transactions and are idempotent (a
+crash between one and the row that records it runs it again). A store opens only after every migration of this
+list has been applied; N processes opening one PostgreSQL store at once apply each migration
+once (they take an advisory lock first). SQLite's ``PRAGMA user_version`` follows the
+latest version, as in the releases before this table.
+
+**Adding a schema change** (a table, a column, an index): append a ``Migration`` with the next
+version and ``ddl`` such as ``ALTER TABLE participants ADD COLUMN consent_at {real}``; never
+edit an applied one. Test it on both databases (``tests/records/test_migrations.py``: the
+``store`` fixture runs every store test on both). Why not Alembic: the store is plain SQL on
+``sqlite3`` and ``psycopg`` (no SQLAlchemy engine to hand it), its one data migration (SQLite's
+earlier tick layouts) is numpy code either way, and this runner is a page long.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from . import schema
+from .db import POSTGRESQL
+
+VERSIONS_TABLE = """
+CREATE TABLE IF NOT EXISTS schema_migrations (
+    version {int} PRIMARY KEY, name TEXT NOT NULL, applied_at {real} NOT NULL);
+"""
+
+
+@dataclass(frozen=True)
+class Migration:
+    version: int
+    name: str
+    ddl: str = ""
+    sqlite: Callable | None = None  # (store) -> None, instead of ddl on SQLite
+    postgresql: Callable | None = None  # (store) -> None, instead of ddl on PostgreSQL
+
+
+def _pg_layout(store) -> None:
+    with store.tx(immediate=True) as tx:
+        tx.executescript(store.dialect.ddl(schema.SCHEMA) + schema.PG_TRIGGERS)
+
+
+#: Every schema version, oldest first. Versions 0 and 1 were SQLite's earlier layouts (no table):
+#: version 2 converts them.
+MIGRATIONS: tuple[Migration, ...] = (
+    Migration(2, "tick blocks with their participant, the ownership trigger",
+              sqlite=schema.sqlite_layout, postgresql=_pg_layout),
+)
+LATEST = MIGRATIONS[-1].version
+
+
+def _statements(sql: str):
+    """The statements of ``sql`` one by one (sqlite3's executescript would commit the open transaction)."""
+    buf = ""
+    for line in sql.splitlines(keepends=True):
+        buf += line
+        if sqlite3.complete_statement(buf):
+            yield buf
+            buf = ""
+    if buf.strip():
+        yield buf
+
+
+def apply(store, migrations: tuple[Migration, ...] = MIGRATIONS) -> list[int]:
+    """Apply those of ``migrations`` the store has not recorded; returns their versions."""
+    pg = store.dialect.name == POSTGRESQL
+    with store.exclusive():
+        c = store.conn()
+        c.executescript(store.dialect.ddl(VERSIONS_TABLE))
+        done = {r[0] for r in c.execute("SELECT version FROM schema_migrations").fetchall()}
+        applied = []
+        for m in sorted(migrations, key=lambda m: m.version):
+            if m.version in done:
+                continue
+            special = m.postgresql if pg else m.sqlite
+            if special is not None:
+                special(store)
+            with store.tx(immediate=True) as tx:
+                if special is None and pg:
+                    tx.executescript(store.dialect.ddl(m.ddl))
+                elif special is None:
+                    for statement in _statements(store.dialect.ddl(m.ddl)):
+                        tx.execute(statement)
+                tx.execute("INSERT INTO schema_migrations (version, name, applied_at) VALUES (?, ?, ?)",
+                           (m.version, m.name, time.time()))
+            applied.append(m.version)
+        if not pg and migrations and c.execute("PRAGMA user_version").fetchone()[0] != max(done | set(applied)):
+            c.execute(f"PRAGMA user_version = {max(done | set(applied))}")
+    return applied
