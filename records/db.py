@@ -133,7 +133,14 @@ class PgConnection:
         self.raw = psycopg.connect(url, autocommit=True, row_factory=_row_factory, application_name=application_name)
 
     def execute(self, sql: str, params=None):
-        return self.raw.execute(to_pyformat(sql) if params is not None else sql, params, prepare=None)
+        cur = self.raw.execute(to_pyformat(sql) if params is not None else sql, params)
+        if sql == "COMMIT" and cur.statusmessage != "COMMIT":
+            # The server ends a failed transaction's COMMIT with ROLLBACK, and no error: a batch
+            # must never be taken for written when it was not.
+            import psycopg
+
+            raise psycopg.OperationalError(f"COMMIT was not committed (the server answered {cur.statusmessage})")
+        return cur
 
     def executemany(self, sql: str, rows):
         cur = self.raw.cursor()

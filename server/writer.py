@@ -7,8 +7,12 @@ most ``interval`` of queued ticks, plus the block a session is still filling.
 ``await writer.flush()`` returns once everything queued before it is committed.
 
 A batch is committed whole or not at all, and a caller learns its result only after the
-commit. When a batch fails (disk full, I/O error; SQLite has then often rolled the
-transaction back itself, so a ROLLBACK may fail with "no transaction is active"):
+commit. The store opens the batch (``Store.begin_write``: SQLite's ``BEGIN IMMEDIATE``, a
+plain ``BEGIN`` on PostgreSQL, where several processes' writers commit side by side) and
+stores its tick blocks by its fastest safe path (``executemany`` on SQLite, binary ``COPY``
+on PostgreSQL). When a batch fails (disk full, I/O error, the PostgreSQL connection lost;
+SQLite has then often rolled the transaction back itself, so a ROLLBACK may fail with "no
+transaction is active"; a PostgreSQL COMMIT that the server turned into a rollback raises):
 
 - every call and fence in it fails with :class:`StoreUnavailable`: a result such as a new
   trial's id is never handed out before it is committed;
@@ -27,13 +31,15 @@ import logging
 import os
 import queue
 import sqlite3
+import sys
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from .health import StoreHealth
 from records import ticks
-from records.store import Store
+from records.store import UPSERT_CONFIG, Store
 
 log = logging.getLogger("hsc.writer")
 
@@ -49,7 +55,7 @@ class TickWriter:
     def __init__(self, store: Store, interval: float = 0.25, health: StoreHealth | None = None,
                  retain_bytes: int = 64 * 2**20) -> None:
         self.store, self.interval = store, interval
-        self.health = health or StoreHealth(store.path.parent, 0)
+        self.health = health or StoreHealth(store.path.parent if store.path else Path("."), 0)
         self.retain_bytes = retain_bytes
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._wake = threading.Event()
@@ -172,7 +178,7 @@ class TickWriter:
     def _write_batch(self, conn, batch: list, done: list) -> None:
         ticks: list = []
         events: list = []
-        conn.execute("BEGIN IMMEDIATE")
+        self.store.begin_write(conn)
         for kind, payload in batch:
             if kind == _TICK:
                 ticks.append(payload)
@@ -217,8 +223,8 @@ class TickWriter:
     def _probe(self, conn) -> bool:
         """One small write of its own: does the store take writes again?"""
         try:
-            conn.execute("BEGIN IMMEDIATE")
-            conn.execute("INSERT OR REPLACE INTO config (key, value) VALUES ('writer_probe', ?)", (repr(time.time()),))
+            self.store.begin_write(conn)
+            conn.execute(UPSERT_CONFIG, ("writer_probe", repr(time.time())))
             conn.execute("COMMIT")
             return True
         except Exception as exc:
@@ -268,9 +274,13 @@ def _size(kind: int, payload) -> int:
 
 
 def _storage_error(exc: BaseException) -> bool:
-    """SQLite could not write (full, I/O, locked, read-only...), as opposed to a call's own error
-    (an IllegalTransition, a NotFound, a constraint such as a duplicate attempt)."""
-    return isinstance(exc, sqlite3.Error) and not isinstance(exc, sqlite3.IntegrityError)
+    """The database could not write (full, I/O, locked, read-only, the connection lost...), as
+    opposed to a call's own error (an IllegalTransition, a NotFound, a constraint such as a
+    duplicate attempt)."""
+    if isinstance(exc, sqlite3.Error):
+        return not isinstance(exc, sqlite3.IntegrityError)
+    psycopg = sys.modules.get("psycopg")  # loaded only by a PostgreSQL store
+    return psycopg is not None and isinstance(exc, psycopg.Error) and not isinstance(exc, psycopg.IntegrityError)
 
 
 def _rollback(conn) -> None:

@@ -1,15 +1,16 @@
 """The tick writer on a store whose disk is full: no call is told it was saved unless it was,
 no id is handed out before its commit, the data of failed batches is written once space returns.
 
-The disk is a real tmpfs filled to the last byte (root); where mounting is impossible, SQLite's
-own SQLITE_FULL is provoked on the writer's connection with ``PRAGMA max_page_count``.
+SQLite: the disk is a real tmpfs filled to the last byte (root); where mounting is impossible,
+SQLite's own SQLITE_FULL is provoked on the writer's connection with ``PRAGMA max_page_count``.
+PostgreSQL: every COMMIT fails with the server's disk-full error (a deferred constraint trigger
+that raises at commit: the statements all succeed, the COMMIT itself does not).
 """
 
 from __future__ import annotations
 
 import asyncio
 import os
-import sqlite3
 import sys
 import threading
 import time
@@ -19,7 +20,7 @@ import numpy as np
 import pytest
 
 from records.status import TrialStatus
-from records.store import Store
+from records.store import Store, open_store
 from server.health import StoreHealth
 from server.writer import StoreUnavailable, TickWriter
 from tests.support import SmallDisk, checkpoint_wal
@@ -34,6 +35,9 @@ class FullDisk:
         self.disk = SmallDisk.mount(tmp_path / "disk", 16)
         self.folder = self.disk.path if self.disk else tmp_path / "disk"
         self.conn = None  # the writer's connection, for the fallback
+
+    def open(self) -> Store:
+        return Store(self.folder / "hsc.sqlite3")
 
     async def fill(self, store: Store, writer: TickWriter) -> None:
         if self.disk is not None:
@@ -55,9 +59,39 @@ class FullDisk:
             self.disk.umount()
 
 
-@pytest.fixture
-def full(tmp_path):
-    f = FullDisk(tmp_path)
+FAIL_COMMITS = """
+CREATE FUNCTION fail_commit() RETURNS trigger LANGUAGE plpgsql AS $$
+BEGIN RAISE EXCEPTION 'could not write: disk full (injected)' USING ERRCODE = 'disk_full'; END $$;
+""" + "".join(f"""CREATE CONSTRAINT TRIGGER fail_commit AFTER INSERT OR UPDATE ON {t} DEFERRABLE INITIALLY DEFERRED
+FOR EACH ROW EXECUTE FUNCTION fail_commit();
+""" for t in ("tick_blocks", "trials", "config"))
+
+
+class FailingCommits:
+    """A PostgreSQL store whose COMMITs fail (disk full) between fill() and free()."""
+
+    def __init__(self, url: str, tmp_path) -> None:
+        self.url, self.folder = url, tmp_path
+
+    def open(self) -> Store:
+        self.store = open_store(self.url)
+        return self.store
+
+    async def fill(self, store: Store, writer: TickWriter) -> None:
+        await asyncio.to_thread(lambda: store.connect().executescript(FAIL_COMMITS))
+
+    def free(self) -> None:
+        c = self.store.connect()
+        c.executescript("".join(f"DROP TRIGGER fail_commit ON {t};" for t in ("tick_blocks", "trials", "config")))
+        c.close()
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def full(request, tmp_path):
+    f = FullDisk(tmp_path) if request.param == "sqlite" else FailingCommits(request.getfixturevalue("pg_url"), tmp_path)
     yield f
     f.close()
 
@@ -85,7 +119,7 @@ async def until(cond, timeout: float = 15.0) -> None:
 
 
 def test_a_failed_commit_fails_every_call_and_keeps_the_ticks(full):
-    store = Store(full.folder / "hsc.sqlite3")
+    store = full.open()
     pid, (a, b) = running_trials(store, 2)
     health = StoreHealth(full.folder, 0)
     writer = TickWriter(store, interval=0.1, health=health)
@@ -125,7 +159,7 @@ def test_a_failed_commit_fails_every_call_and_keeps_the_ticks(full):
     finally:
         writer.stop()
     # What a fresh connection sees: every kept tick, in its own trial; the failed calls left nothing.
-    db = sqlite3.connect(store.path)
+    db = store.stream_conn()
     ticks = {t: sorted(k0 for (k0,) in db.execute("SELECT k0 FROM tick_blocks WHERE trial_id = ?", (t,)))
              for t in (a, b)}
     assert ticks == {a: list(range(0, 1000, 5)), b: [0]}
@@ -134,11 +168,12 @@ def test_a_failed_commit_fails_every_call_and_keeps_the_ticks(full):
     assert db.execute("SELECT COUNT(*) FROM trials WHERE idx = 7").fetchone()[0] == 0
     assert status[row["id"]] == "created" and row["idx"] == 8
     assert writer.failed_batches >= 1 and writer.retained == 0
+    db.close()
     store.close()
 
 
 def test_retained_ticks_are_bounded(full):
-    store = Store(full.folder / "hsc.sqlite3")
+    store = full.open()
     pid, (a,) = running_trials(store, 1)
     writer = TickWriter(store, interval=0.1, retain_bytes=10 * 5 * TICK_BYTES)
 
