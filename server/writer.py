@@ -1,7 +1,8 @@
 """Batched, ordered writes off the tick path.
 
 Sessions append blocks of tick rows, event rows and small calls (trial transitions) to one
-queue; a thread drains it every ``interval`` seconds (or at once when a call is queued) and
+queue; a thread drains it every ``interval`` seconds (deadlines ``interval`` apart, or at once
+when a call is queued) and
 commits everything drained in one transaction, in order. A ``kill -9`` therefore loses at
 most ``interval`` of queued ticks, plus the block a session is still filling.
 ``await writer.flush()`` returns once everything queued before it is committed.
@@ -120,10 +121,15 @@ class TickWriter:
     # -- writer thread -------------------------------------------------------------------------
     def _run(self) -> None:
         _lower_priority()
+        started = time.monotonic()
         while True:
+            # A batch starts ``interval`` after the last one started (a deadline, not a sleep
+            # after the work): a batch that takes t leaves interval - t to the next, so a queued
+            # tick waits at most ~2 x interval, and the store's whole throughput is used first.
             wait = self.interval if not self._failures else min(MAX_BACKOFF, self.interval * 2 ** (self._failures - 1))
-            self._wake.wait(wait)
+            self._wake.wait(max(0.0, started + wait - time.monotonic()))
             self._wake.clear()
+            started = time.monotonic()
             stopping = self._stop
             try:
                 self._drain()
