@@ -22,6 +22,7 @@ import contextlib
 import threading
 
 from .db import PG_DIALECT, PgConnection, Target, redact
+from .leases import PgLeases
 from .store import Store, _Tx
 
 #: Advisory lock keys (two-int form): hsc's class, then what is locked.
@@ -44,6 +45,7 @@ class PgStore(Store):
         self._local = threading.local()
         self._all: list = []
         self._lock = threading.Lock()
+        self.leases = PgLeases(self.connect)
         try:
             self.conn()
         except Exception as exc:

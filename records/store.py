@@ -29,6 +29,7 @@ from pathlib import Path
 
 from . import migrations
 from .db import POSTGRESQL, SQLITE_DIALECT, Target, parse_url
+from .leases import LocalLeases
 from .rows import NotFound, check_id, decode
 from .status import TrialStatus
 from .trials import TrialQueries
@@ -73,6 +74,7 @@ class Store(TrialQueries):
         self._local = threading.local()
         self._all: list = []
         self._lock = threading.Lock()
+        self.leases = LocalLeases()
         migrations.apply(self)
 
     # -- connections -------------------------------------------------------------------
@@ -111,6 +113,7 @@ class Store(TrialQueries):
         return sqlite3.connect(self.path, timeout=30.0)
 
     def close(self) -> None:
+        self.leases.close()
         with self._lock:
             for c in self._all:
                 try:

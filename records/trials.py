@@ -24,6 +24,7 @@ class TrialQueries:
     """Trials (created, transitioned, recovered), their tick blocks, and session events."""
 
     dialect: object  # the store's (records.db.Dialect)
+    leases: object  # the store's participant leases (records.leases)
 
     # -- trials --------------------------------------------------------------------------
     def create_trial(self, participant_id: int, idx: int, block: int, condition: str,
@@ -94,12 +95,41 @@ class TrialQueries:
             found = "no such trial" if row is None else f"status {row[0]}"
             raise IllegalTransition(f"trial {trial_id} cannot become {status.value}: {found}")
 
-    def recover(self) -> list[int]:
-        """After an unclean stop: mark every running trial interrupted. Returns their ids."""
-        with self.tx(immediate=True) as c:
-            ids = [r[0] for r in c.execute("SELECT id FROM trials WHERE status = ?", (TrialStatus.RUNNING.value,))]
-            for tid in ids:
-                self.transition_trial(tid, TrialStatus.INTERRUPTED, reason="server restart", conn=c)
+    def recover(self, participant_id: int | None = None, reason: str = "server restart") -> list[int]:
+        """Mark interrupted the running trials no live session owns; returns their ids.
+
+        Those are the trials whose participant's lease (:mod:`records.leases`) nobody holds: on
+        SQLite at a start, every running trial; on PostgreSQL, the trials of processes that
+        stopped or died, never another live worker's. Their leases are held meanwhile.
+        ``participant_id``: only that participant's, whose lease the caller holds (a session
+        that resumes them).
+        """
+        q, args = "SELECT id, participant_id FROM trials WHERE status = ?", [TrialStatus.RUNNING.value]
+        if participant_id is not None:
+            q += " AND participant_id = ?"
+            args.append(participant_id)
+        running = self.conn().execute(q + " ORDER BY id", args).fetchall()
+        if participant_id is not None:
+            taken: list[int] = []
+            owned = {participant_id}
+        else:
+            mine = self.leases.held()
+            taken = [p for p in sorted({r[1] for r in running}) if p not in mine and self.leases.take(p)]
+            owned = set(taken)
+        try:
+            ids = []
+            with self.tx(immediate=True) as c:
+                for tid, pid in running:
+                    if pid not in owned:
+                        continue
+                    try:
+                        self.transition_trial(tid, TrialStatus.INTERRUPTED, reason=reason, conn=c)
+                        ids.append(tid)
+                    except IllegalTransition:  # it ended meanwhile
+                        pass
+        finally:
+            for p in taken:
+                self.leases.release(p)
         return ids
 
     # -- ticks and events ----------------------------------------------------------------

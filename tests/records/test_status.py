@@ -31,3 +31,38 @@ def test_recover_marks_running_trials_interrupted(store):
     store.transition_trial(a, TrialStatus.RUNNING)
     assert store.recover() == [a]
     assert [store.get_trial(t)["status"] for t in (a, b)] == ["interrupted", "created"]
+
+
+def test_recover_leaves_the_trials_of_live_sessions_alone(store):
+    """A running trial whose participant's lease is held (a live session, here or in another
+    process) is not interrupted; the others are, and their leases are free again afterwards."""
+    sid = store.create_study("s", {}, seed=1)["id"]
+    live, gone = (store.add_participant(sid, f"t{i}", "novice", i, ["manual"], 0) for i in range(2))
+    a, b = (store.create_trial(p, 0, 0, "manual", [0.0] * 6, 1, 300, 0.033)["id"] for p in (live, gone))
+    for t in (a, b):
+        store.transition_trial(t, TrialStatus.RUNNING)
+    assert store.leases.take(live) and not store.leases.take(live)
+    assert store.recover() == [b]
+    assert [store.get_trial(t)["status"] for t in (a, b)] == ["running", "interrupted"]
+    assert store.leases.take(gone) and store.leases.held() == {live, gone}
+    assert store.recover(participant_id=live, reason="resumed") == [a]
+
+
+def test_a_lease_is_one_processs_until_it_dies(pg_url):
+    """PostgreSQL: another process (another store) cannot take a held lease; it can once the
+    holder's connection is gone (as when its process is killed), and the orphan trial is its to recover."""
+    from records.store import open_store
+
+    one, two = open_store(pg_url), open_store(pg_url)
+    sid = one.create_study("s", {}, seed=1)["id"]
+    pid = one.add_participant(sid, "tok", "novice", 0, ["manual"], 0)
+    tid = one.create_trial(pid, 0, 0, "manual", [0.0] * 6, 1, 300, 0.033)["id"]
+    one.transition_trial(tid, TrialStatus.RUNNING)
+    assert one.leases.take(pid)
+    assert not two.leases.take(pid) and two.recover() == []
+    one.leases._conn.raw.close()  # the process holding it is gone: so is its connection
+    assert two.leases.take(pid)
+    two.leases.release(pid)
+    assert two.recover() == [tid] and two.get_trial(tid)["status"] == "interrupted"
+    one.close()
+    two.close()

@@ -79,16 +79,14 @@ def test_never_connected_is_abandoned_but_started_counts(live):
     assert set(counts) == ORDERS and set(counts.values()) == {2}
 
 
-def test_enrollment_in_a_store_counts_the_active(tmp_path):
-    """studies.enrollment.enroll on a store: indices per role, the balanced orders, and the
-    abandoned (enrolled longer ago than abandon_after, never started) left out of the counts."""
+def test_enrollment_in_a_store_counts_the_active(store):
+    """studies.enrollment.enroll on a store (SQLite and PostgreSQL): indices per role, the balanced
+    orders, and the abandoned (enrolled longer ago than abandon_after, never started) left out of the counts."""
     import pytest
 
-    from records.store import Store
     from studies.plan import default_protocol
     from studies.enrollment import enroll
 
-    store = Store(tmp_path / "db.sqlite3")
     sid = store.create_study("balanced", default_protocol(ordering="balanced", abandon_after=60.0), seed=3)["id"]
     first = [enroll(store, sid, f"a{i}") for i in range(6)]
     assert [p["enrollment_index"] for p in first] == list(range(6))
@@ -103,3 +101,26 @@ def test_enrollment_in_a_store_counts_the_active(tmp_path):
     assert {tuple(p["condition_order"]) for p in [first[0], *later]} == ORDERS
     with pytest.raises(ValueError, match="role must be one of"):
         enroll(store, sid, "x", role="observer")
+
+
+def test_concurrent_enrollments_from_two_stores_stay_balanced(store_url):
+    """50 enrollments at once, from 10 threads over two stores (on PostgreSQL two stores are two
+    workers' connections; a SQLite file has one server, so there both are one process's): the
+    indices are 0..49 and the six orders' counts differ by at most 1."""
+    from records.store import open_store
+    from studies.enrollment import enroll
+    from studies.plan import default_protocol
+
+    stores = [open_store(store_url) for _ in range(2)]
+    sid = stores[0].create_study("balanced", default_protocol(ordering="balanced"), seed=3)["id"]
+
+    def one(i):
+        return enroll(stores[i % 2], sid, f"c{i}")
+
+    with ThreadPoolExecutor(10) as ex:
+        got = list(ex.map(one, range(50)))
+    assert sorted(p["enrollment_index"] for p in got) == list(range(50))
+    counts = Counter(tuple(p["condition_order"]) for p in got)
+    assert set(counts) == ORDERS and max(counts.values()) - min(counts.values()) <= 1, counts
+    for s in stores:
+        s.close()
