@@ -45,6 +45,11 @@ class LocalLeases:
         with self._lock:
             return set(self._held)
 
+    def unheld(self, participant_ids: set[int]) -> set[int]:
+        """Those of ``participant_ids`` whose lease no process holds (as far as can be seen
+        without taking them: the caller takes them to be sure)."""
+        return set(participant_ids) - self.held()
+
     def close(self) -> None:
         with self._lock:
             self._held.clear()
@@ -88,6 +93,18 @@ class PgLeases(LocalLeases):
             self._c().execute("SELECT pg_advisory_unlock(?)", (participant_id,))
         except Exception as exc:  # the connection is gone: the server has freed it already
             log.warning("could not release the lease of participant %d: %s", participant_id, exc)
+
+    def unheld(self, participant_ids: set[int]) -> set[int]:
+        """One query of the server's lock table (a recovery must not try every live session's lease)."""
+        if not participant_ids:
+            return set()
+        with self._lock:
+            rows = self._c().execute(
+                "SELECT p FROM unnest(?::bigint[]) AS p WHERE NOT EXISTS (SELECT 1 FROM pg_locks l WHERE "
+                "l.locktype = 'advisory' AND l.objsubid = 1 AND l.granted AND l.database = "
+                "(SELECT oid FROM pg_database WHERE datname = current_database()) AND "
+                "((l.classid::bigint << 32) | l.objid::bigint) = p)", (sorted(participant_ids),)).fetchall()
+        return {r[0] for r in rows} - self.held()
 
     def close(self) -> None:
         with self._lock:

@@ -113,8 +113,8 @@ class TrialQueries:
             taken: list[int] = []
             owned = {participant_id}
         else:
-            mine = self.leases.held()
-            taken = [p for p in sorted({r[1] for r in running}) if p not in mine and self.leases.take(p)]
+            free = self.leases.unheld({r[1] for r in running})
+            taken = [p for p in sorted(free) if self.leases.take(p)]
             owned = set(taken)
         try:
             ids = []

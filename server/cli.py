@@ -2,12 +2,14 @@
 
 ``serve`` and ``token`` lock the data folder (server.datalock) before anything else, the
 platform's imports included: a second server on a folder exits within a fraction of a second.
+A PostgreSQL store (``--database``) is not locked: its workers share it (server.workers).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import logging
 import sys
 from typing import TYPE_CHECKING
@@ -39,8 +41,29 @@ def uvicorn_config(app, settings: Settings, **extra):
                           h11_max_incomplete_event_size=settings.max_header_bytes, log_level="warning", **extra)
 
 
+def database_url(args: argparse.Namespace) -> str | None:
+    """``--database``, else ``HSC_DATABASE_URL``, else None (the data folder's SQLite file)."""
+    import os
+
+    from records.db import URL_ENV
+
+    return args.database or os.environ.get(URL_ENV) or None
+
+
+def shared_store(url: str | None) -> bool:
+    from records.db import parse_url
+
+    return url is not None and parse_url(url).shared
+
+
 def serve(args: argparse.Namespace) -> int:
-    lock = DataLock.acquire(args.data, f"hsc serve (port {args.port})")  # first: nothing touches the store before
+    url = database_url(args)
+    if args.workers > 1 and args.worker is None:
+        from .workers import serve_workers
+
+        return serve_workers(args, url)
+    # First: nothing touches a SQLite store before its folder is locked (a shared store has no lock).
+    lock = None if shared_store(url) else DataLock.acquire(args.data, f"hsc serve (port {args.port})")
     try:
         import uvicorn
 
@@ -50,12 +73,20 @@ def serve(args: argparse.Namespace) -> int:
 
         settings = Settings.build(host=args.host, port=args.port, data_dir=args.data, public_url=args.public_url,
                                   monitor=args.monitor, allowed_origins=tuple(args.allow_origin or ()) or None,
-                                  min_free_mb=args.min_free_mb)
+                                  min_free_mb=args.min_free_mb, database_url=url)
         logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
         rt = Runtime(settings, lock)
     except BaseException:
-        lock.release()
+        if lock is not None:
+            lock.release()
         raise
+    if args.worker is not None:  # a child of --workers (server.workers): the parent printed the rest
+        from .workers import reuse_port_socket
+
+        sock = reuse_port_socket(settings.host, settings.port)
+        print(f"worker {args.worker} serving on http://{settings.host}:{settings.port}", flush=True)
+        uvicorn.Server(uvicorn_config(app_module.create_app(settings, rt), settings)).run(sockets=[sock])
+        return 0
     if rt.generated_token:
         print(f"experimenter token (shown once, stored hashed): {rt.generated_token}", flush=True)
     if rt.recovered:
@@ -65,8 +96,8 @@ def serve(args: argparse.Namespace) -> int:
               flush=True)
     p = rt.store.first_unstarted_participant(rt.default_study_id) or rt.enroll(rt.default_study_id)
     print(f"participant link: {rt.participant_url(p['token'])}", flush=True)
-    print(f"serving on http://{settings.host}:{settings.port} (API docs at /docs), data in {settings.data_dir}",
-          flush=True)
+    where = settings.data_dir if not rt.store.shared else settings.store_target
+    print(f"serving on http://{settings.host}:{settings.port} (API docs at /docs), data in {where}", flush=True)
     if settings.monitor:
         print("3D monitor: starts with the server; its URL is at GET /api/monitor (experimenter)", flush=True)
     uvicorn.Server(uvicorn_config(app_module.create_app(settings, rt), settings)).run()
@@ -79,18 +110,19 @@ def token(args: argparse.Namespace) -> int:
 
     from .runtime import ADMIN_HASH_KEY, hash_token, new_token
     from .settings import ADMIN_TOKEN_ENV, Settings
-    from records.store import Store
+    from records.store import open_store
 
-    with DataLock.acquire(args.data, "hsc token --reset"):
-        db = Settings(data_dir=args.data).db_path
-        if not db.is_file():
-            raise ValueError(f"no platform data in {args.data!r} ({db} is missing): `hsc serve --data {args.data}` "
-                             "creates it, with a token")
+    url = database_url(args)
+    with contextlib.nullcontext() if shared_store(url) else DataLock.acquire(args.data, "hsc token --reset"):
+        target = Settings(data_dir=args.data, database_url=url).store_target
+        if not target.shared and not target.path.is_file():
+            raise ValueError(f"no platform data in {args.data!r} ({target.path} is missing): `hsc serve --data "
+                             f"{args.data}` creates it, with a token")
         given = os.environ.get(ADMIN_TOKEN_ENV)
         if given is not None and len(given) < 16:
             raise ValueError(f"{ADMIN_TOKEN_ENV} must have at least 16 characters, found {len(given)}")
         new = given or new_token()
-        store = Store(db)
+        store = open_store(target)
         try:
             store.set_config(ADMIN_HASH_KEY, hash_token(new))
         finally:
@@ -127,11 +159,19 @@ def main(argv: list[str] | None = None) -> int:
                         "besides the public URL's; repeatable")
     s.add_argument("--min-free-mb", type=float, default=None,
                    help="no new trial starts while the data folder has less free space (default 200)")
+    s.add_argument("--database", default=None, metavar="URL",
+                   help="the store: sqlite:///path or postgresql://user@host/dbname (also HSC_DATABASE_URL); "
+                        "default: the data folder's SQLite file")
+    s.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="server processes sharing the port, each with its own 30 Hz clock (N > 1 needs a "
+                        "PostgreSQL --database); default 1")
+    s.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)  # a child of --workers
     s.set_defaults(func=serve)
     t = sub.add_parser("token", help="replace the stored experimenter token (with the server stopped)")
     t.add_argument("--reset", action="store_true", required=True,
                    help="store a new token: HSC_ADMIN_TOKEN if set, else a generated one (printed once)")
     t.add_argument("--data", default="data", help="data folder; default ./data")
+    t.add_argument("--database", default=None, metavar="URL", help="the store, as for serve (also HSC_DATABASE_URL)")
     t.set_defaults(func=token)
     b = sub.add_parser("bot", help="play a participant's protocol with a simulated human")
     b.add_argument("--url", required=True, help="http://host:port or ws://host:port")
@@ -145,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
 
     add_study_commands(sub)
     args = ap.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # what `hsc serve --workers` gives its children
     try:
         return args.func(args)
     except DataFolderBusy as exc:

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 from core.expert import ExpertModel
 from core.loss import compile_task_loss
 from core.plant import PlanarQuadrotor
-from records.store import Store
+from records.store import open_store
 from studies import plan
 from studies import protocol as protocols
 from studies.enrollment import enroll
@@ -59,10 +59,12 @@ class Runtime:
 
     def __init__(self, settings: Settings, lock: DataLock | None = None) -> None:
         self.settings = settings
-        self.lock = lock or DataLock.acquire(settings.data_dir, "an hsc server")
+        target = settings.store_target
+        # A SQLite file has one server (the data folder's lock); a shared store has many workers.
+        self.lock = lock or (None if target.shared else DataLock.acquire(settings.data_dir, "an hsc server"))
         try:
-            self.store = Store(settings.db_path)
-            self.recovered = self.store.recover()  # under the lock: no other server's trials are running
+            self.store = open_store(target)
+            self.recovered = self.store.recover()  # the trials no live session of any process owns
             if self.recovered:
                 log.warning("marked %d trial(s) interrupted after an unclean stop: %s",
                             len(self.recovered), self.recovered)
@@ -71,10 +73,12 @@ class Runtime:
         except BaseException:
             if hasattr(self, "store"):
                 self.store.close()
-            self.lock.release()
+            if self.lock is not None:
+                self.lock.release()
             raise
-        self.health = StoreHealth(settings.data_dir, int(settings.min_free_mb * MB))
-        if self.health.check_space() < self.health.min_free_bytes:
+        # The free-space floor is the data folder's; a shared store's disk is its server's.
+        self.health = StoreHealth(settings.data_dir, 0 if target.shared else int(settings.min_free_mb * MB))
+        if not target.shared and self.health.check_space() < self.health.min_free_bytes:
             log.warning("no new trial will start: %s", "; ".join(self.health.reasons()))
         self.writer = TickWriter(self.store, settings.flush_interval, self.health,
                                  retain_bytes=int(settings.writer_retain_mb * MB))
@@ -104,10 +108,11 @@ class Runtime:
             self.store.set_config(ADMIN_HASH_KEY, hash_token(token))
             return None if given else token
         if given and not hmac.compare_digest(hash_token(given), stored):
-            folder = self.settings.data_dir
-            raise TokenMismatch(f"{ADMIN_TOKEN_ENV} is not the experimenter token stored in {str(folder)!r}; unset "
+            folder, target = self.settings.data_dir, self.settings.store_target
+            where, flag = (str(folder), f"--data {folder}") if not target.shared else (str(target), "--database URL")
+            raise TokenMismatch(f"{ADMIN_TOKEN_ENV} is not the experimenter token stored in {where!r}; unset "
                                 f"it to keep the stored token, or replace the stored one with `hsc token --reset "
-                                f"--data {folder}` (while no server runs on that folder)")
+                                f"{flag}` (while no server runs on that store)")
         return None
 
     def check_admin(self, token: str | None) -> bool:
@@ -179,7 +184,8 @@ class Runtime:
         gc.collect()
         gc.freeze()
         self.health.attach(asyncio.get_running_loop())
-        self._watch = asyncio.get_running_loop().create_task(self._watch_space())
+        loop = asyncio.get_running_loop()
+        self._watch = loop.create_task(self._recover_orphans() if self.store.shared else self._watch_space())
         self.writer.start()
 
     async def _watch_space(self) -> None:
@@ -198,6 +204,19 @@ class Runtime:
                     log.warning("no new trial will start: %s", "; ".join(self.health.reasons()))
                 else:
                     log.warning("free space is above the floor again (%.0f MB)", self.health.free_bytes / MB)
+
+    async def _recover_orphans(self, every: float = 5.0) -> None:
+        """Shared store: now and then, interrupt the running trials of workers that died (their
+        participants' leases are free; another worker's live sessions hold theirs)."""
+        while True:
+            await asyncio.sleep(every)
+            try:
+                ids = await asyncio.to_thread(self.store.recover, None, "worker stopped")
+            except Exception as exc:  # the store is failing: the writer's health says so
+                log.warning("could not look for a stopped worker's trials: %s", exc)
+                continue
+            if ids:
+                log.warning("marked %d trial(s) of a stopped worker interrupted: %s", len(ids), ids)
 
     def start_monitor(self) -> None:
         """Start the viser monitor on its own port and threads (blocks well under a second)."""
@@ -218,4 +237,5 @@ class Runtime:
             self._watch.cancel()
         self.writer.stop()
         self.store.close()
-        self.lock.release()
+        if self.lock is not None:
+            self.lock.release()

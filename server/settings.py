@@ -10,6 +10,7 @@ from urllib.parse import urlsplit
 from core.plant import PlantParams
 
 from records import ticks
+from records.db import URL_ENV, Target, parse_url
 from records.store import db_path
 from studies.plan import DEFAULT_EXPERT_DEMOS, DEFAULT_EXPERT_SEED
 
@@ -28,6 +29,11 @@ class Settings:
     """
 
     data_dir: Path = Path("data")
+    # The store: None is the data folder's SQLite file; else a URL (records.db: sqlite:///path or
+    # postgresql://...), also from HSC_DATABASE_URL. A PostgreSQL store is shared by every
+    # worker of every machine; the data folder then holds no data and is not locked.
+    database_url: str | None = None
+    workers: int = 1  # server processes on one port (hsc serve --workers); > 1 needs a shared store
     host: str = "127.0.0.1"
     port: int = 8000
     admin_token: str | None = None
@@ -72,6 +78,12 @@ class Settings:
         object.__setattr__(self, "data_dir", Path(self.data_dir))
         object.__setattr__(self, "cors_origins", tuple(self.cors_origins))
         object.__setattr__(self, "allowed_origins", tuple(normalize_origin(o) for o in self.allowed_origins))
+        target = self.store_target  # a malformed URL is an error now, not at the first query
+        if int(self.workers) < 1:
+            raise ValueError(f"workers must be a positive integer, found {self.workers}")
+        if self.workers > 1 and not target.shared:
+            raise ValueError(f"{self.workers} workers need a store they all share: a SQLite file has one server "
+                             f"(found {target}); give --database postgresql://user@host/dbname (docs/scaling.md)")
         if self.scheduler not in SCHEDULERS:
             raise ValueError(f"scheduler must be one of {SCHEDULERS}, found {self.scheduler!r}")
         # A kill -9 loses at most one block being filled plus one writer interval of ticks.
@@ -107,6 +119,8 @@ class Settings:
         values = {k: v for k, v in overrides.items() if v is not None}
         if "admin_token" not in values and env.get(ADMIN_TOKEN_ENV):
             values["admin_token"] = env[ADMIN_TOKEN_ENV]
+        if "database_url" not in values and env.get(URL_ENV):
+            values["database_url"] = env[URL_ENV]
         return cls(**values)
 
     @property
@@ -116,6 +130,11 @@ class Settings:
     @property
     def db_path(self) -> Path:
         return db_path(self.data_dir)
+
+    @property
+    def store_target(self) -> Target:
+        """The store these settings name: ``database_url``, else the data folder's SQLite file."""
+        return parse_url(self.database_url) if self.database_url else Target("sqlite", path=self.db_path)
 
     @property
     def participant_origins(self) -> frozenset[str]:

@@ -27,6 +27,12 @@ async def refuse(ws: WebSocket, code: str, message: str, close_code: CloseCode) 
     await ws.close(close_code)
 
 
+async def refuse_twice(ws: WebSocket) -> None:
+    """4409: the participant has a live session (in this process, or another worker's: its lease)."""
+    await refuse(ws, "already_connected", "this participant is already connected in another tab or window; "
+                 "close it first, then reload", CloseCode.ALREADY_CONNECTED)
+
+
 async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None:
     rt = ws.app.state.runtime
     origin = ws.headers.get("origin")
@@ -50,18 +56,26 @@ async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None
                      CloseCode.WITHDRAWN)
         return
     if token in rt.sessions:
-        await refuse(ws, "already_connected", "this participant is already connected in another tab or window; "
-                     "close it first, then reload", CloseCode.ALREADY_CONNECTED)
+        await refuse_twice(ws)
         return
     session = ParticipantSession(rt.session_context(), ws, participant, receive, send)
     rt.sessions.claim(token, session)  # claimed before the first await below: no double claim
+    pid, leases = participant["id"], rt.store.leases
+    if not await asyncio.to_thread(leases.take, pid):  # the store's lease: a session of another worker
+        rt.sessions.release(token, session)
+        await refuse_twice(ws)
+        return
     try:
+        if rt.store.shared:  # a trial still running is a dead worker's (its lease was free): interrupted
+            await asyncio.to_thread(rt.store.recover, pid, "worker stopped")
         await ws.accept()
         await session.serve()
     except WebSocketDisconnect:
         pass
     finally:
         rt.sessions.release(token, session)
+        # After the session's close (its trial's interruption committed): the lease is free.
+        await asyncio.to_thread(leases.release, pid)
 
 
 class ParticipantSockets:
