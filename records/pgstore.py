@@ -19,6 +19,7 @@ What differs from SQLite is here and only here:
 from __future__ import annotations
 
 import contextlib
+import os
 import threading
 
 from .db import PG_DIALECT, PgConnection, Target, redact
@@ -38,10 +39,11 @@ class PgStore(Store):
     dialect = PG_DIALECT
     shared = True
 
-    def __init__(self, url: str, application_name: str = "hsc") -> None:
+    def __init__(self, url: str, application_name: str | None = None) -> None:
         self.url, self.path = url, None
         self.target = Target("postgresql", url=url)
-        self.application_name = application_name
+        # Which process a connection (and a lease) is: pg_stat_activity.application_name.
+        self.application_name = application_name or f"hsc pid {os.getpid()}"
         self._local = threading.local()
         self._all: list = []
         self._lock = threading.Lock()
