@@ -13,8 +13,7 @@ import os
 import pytest
 
 from records.store import open_store
-
-BACKENDS = ("sqlite", "postgresql")
+from tests.support import BACKENDS
 
 
 @pytest.fixture(scope="session")

@@ -24,6 +24,16 @@ ROOT = Path(__file__).resolve().parent.parent
 ARTIFACTS = ROOT / "artifacts"
 
 
+#: The stores a server-level fixture runs on (tests/conftest.py: the PostgreSQL cluster).
+BACKENDS = ("sqlite", "postgresql")
+
+
+def database_url(request) -> str | None:
+    """For a fixture parametrised over :data:`BACKENDS`: None (the data folder's SQLite file),
+    or a fresh database in the session's throwaway PostgreSQL cluster."""
+    return None if request.param == "sqlite" else request.getfixturevalue("pg_cluster").database()
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

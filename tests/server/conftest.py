@@ -9,7 +9,7 @@ import pytest
 
 from server.runtime import Runtime
 from server.settings import Settings
-from tests.support import free_port, running_app
+from tests.support import BACKENDS, database_url, free_port, running_app
 
 ADMIN = "test-admin-token-0123456789"
 
@@ -38,9 +38,10 @@ class Live:
             return r.json()
 
 
-@pytest.fixture(scope="session")
-def live(tmp_path_factory) -> Live:
+@pytest.fixture(scope="session", params=BACKENDS)
+def live(request, tmp_path_factory) -> Live:
     settings = Settings.build(environ={}, data_dir=tmp_path_factory.mktemp("data"), port=free_port(),
+                              database_url=database_url(request),
                               admin_token=ADMIN, trials_per_block=2, trial_steps=60, countdown=0.0,
                               expert_demos=4, auth_failures_burst=100_000)  # the auth tests try many wrong tokens
     with running_app(settings) as rt:

@@ -99,4 +99,7 @@ def test_ids_out_of_range_are_404(live):
 def test_health_describes_the_store(live):
     h = httpx.get(live.url + "/api/health").json()
     assert h["status"] == "ok" and h["store"]["state"] == "ok" and h["store"]["reasons"] == []
-    assert h["store"]["free_mb"] > h["store"]["min_free_mb"] >= 0
+    if live.rt.store.shared:  # the data folder holds no data: the PostgreSQL server's disk is its own
+        assert h["store"]["free_mb"] is None and h["store"]["min_free_mb"] == 0
+    else:
+        assert h["store"]["free_mb"] > h["store"]["min_free_mb"] >= 0

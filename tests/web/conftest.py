@@ -15,7 +15,8 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.support import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, ROOT, free_port, require_chromium  # noqa: F401
+from tests.support import (ARTIFACTS, BACKENDS, CHROMIUM, CHROMIUM_ARGS, ROOT, database_url, free_port,  # noqa: F401
+                           require_chromium)
 
 FAKE_PAD_JS = Path(__file__).with_name("fakepad.js")
 ADMIN_TOKEN = "web-tests-admin-token-0123456789"
@@ -28,7 +29,7 @@ def _require_chromium() -> None:
 class LiveServer:
     """The real app served by uvicorn in a background thread."""
 
-    def __init__(self, data_dir: Path) -> None:
+    def __init__(self, data_dir: Path, database_url: str | None = None) -> None:
         import uvicorn
 
         from server.app import create_app
@@ -43,7 +44,7 @@ class LiveServer:
         # tests bring their own short protocols.
         settings = Settings.build(environ={}, data_dir=data_dir, host="127.0.0.1", port=self.port,
                                   admin_token=ADMIN_TOKEN, expert_demos=3, trials_per_block=1,
-                                  trial_steps=30, countdown=0.0)
+                                  trial_steps=30, countdown=0.0, database_url=database_url)
         self.app = create_app(settings)
         self.server = uvicorn.Server(uvicorn_config(self.app, settings))
         self.thread = threading.Thread(target=self.server.run, name="uvicorn-web-tests", daemon=True)
@@ -106,10 +107,10 @@ class LiveServer:
         raise AssertionError(f"trial {index} did not reach {statuses} within {timeout} s; last seen {found}")
 
 
-@pytest.fixture(scope="session")
-def live_server(tmp_path_factory):
+@pytest.fixture(scope="session", params=BACKENDS)
+def live_server(request, tmp_path_factory):
     _require_chromium()
-    srv = LiveServer(tmp_path_factory.mktemp("hsc-web-data")).start()
+    srv = LiveServer(tmp_path_factory.mktemp("hsc-web-data"), database_url(request)).start()
     yield srv
     srv.stop()
 
