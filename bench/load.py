@@ -13,6 +13,15 @@ A K *passes* when every session is held, none drops a tick and p99 lateness is a
 each server's ceiling is the largest K of the list it passes (the list should go past the bare
 loop's). The last lines compare the two ceilings (the target is at least 0.8).
 
+``--workers N [M ...]`` runs the platform as ``hsc serve --workers N`` (N > 1 needs a shared
+store: ``--database postgresql://…``, or ``--database postgresql`` for a throwaway durable
+cluster this bench starts; ``--database sqlite`` is the default, one file). One worker is
+pinned to CPU 0 and the client to CPU 1, as above; N workers are pinned to CPUs 0..N-1 and the
+client, the database and the rest share the machine (on 2 CPUs: the client shares the
+workers' CPUs; its CPU and the database's are printed, so what caps N workers is in the
+figures). The p99 lateness is the worst of the workers' (each worker's /api/stats is read on a
+connection the bench finds that worker's end of, in /proc).
+
 Knobs for experiments: ``--platform-only`` (A/B runs), ``HSC_CLOCK_SLOTS`` (phase groups of
 the shared clock, default 8), ``HSC_BENCH_T`` (trial length in ticks, default 300: longer
 trials mean fewer trial transitions in the window), ``BENCH_VERBOSE=1`` (server stats, the
@@ -166,6 +175,12 @@ def run_client(args) -> None:
 
 
 # -- orchestration -------------------------------------------------------------------------------
+def machine_cpu() -> float:
+    """CPU-seconds the machine has been busy, all CPUs (/proc/stat, minus idle and iowait)."""
+    f = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return (sum(f[:8]) - f[3] - f[4]) / os.sysconf("SC_CLK_TCK")
+
+
 def cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -191,7 +206,62 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -> dict:
+def worker_pids(parent: int, n: int, timeout: float = 120.0) -> list[int]:
+    """The pids of ``hsc serve --workers n``'s children (``parent``'s), once n are listening."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        kids = [int(p) for p in Path(f"/proc/{parent}/task/{parent}/children").read_text().split()]
+        if len(kids) == n:
+            return kids
+        time.sleep(0.1)
+    raise RuntimeError(f"{n} workers did not start")
+
+
+def owner_of(port: int, client_port: int, pids: list[int]) -> int | None:
+    """The pid among ``pids`` holding the server end of the connection from ``client_port`` (/proc)."""
+    inode = None
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        f = line.split()
+        if int(f[1].split(":")[1], 16) == port and int(f[2].split(":")[1], 16) == client_port:
+            inode = f[9]
+    for pid in pids:
+        try:
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                if os.readlink(f"/proc/{pid}/fd/{fd}") == f"socket:[{inode}]":
+                    return pid
+        except OSError:
+            continue
+    return None
+
+
+def stats_of_each(port: int, pids: list[int]) -> dict[int, dict]:
+    """GET /api/stats from every worker once (new connections until each has answered)."""
+    import socket
+
+    out: dict[int, dict] = {}
+    for _ in range(400):
+        if len(out) == len(pids):
+            return out
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+            owner = None
+            for _ in range(100):
+                owner = owner_of(port, s.getsockname()[1], pids)
+                if owner is not None:
+                    break
+                time.sleep(0.005)
+            if owner in out or owner is None:
+                continue
+            s.sendall(f"GET /api/stats HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer {ADMIN}\r\n"
+                      "Connection: close\r\n\r\n".encode())
+            data = b""
+            while chunk := s.recv(65536):
+                data += chunk
+        out[owner] = json.loads(data.partition(b"\r\n\r\n")[2])
+    raise RuntimeError("could not reach every worker's /api/stats")
+
+
+def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str, workers: int = 1,
+            database: str | None = None) -> dict:
     import httpx
 
     port = free_port()
@@ -199,16 +269,27 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
     auth = {"Authorization": f"Bearer {ADMIN}"}
     tmp = tempfile.mkdtemp(prefix="hsc-bench-")
     env = {**os.environ, "HSC_ADMIN_TOKEN": ADMIN, "HSC_SCHEDULER": scheduler}
-    if kind == "platform":
+    pin = {0}
+    if kind == "platform" and (workers > 1 or database):
+        cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--data", tmp, "--no-monitor",
+               "--workers", str(workers), *(("--database", database) if database else ())]
+        pin = set(range(min(workers, os.cpu_count() or 1)))
+    elif kind == "platform":
         cmd = [sys.executable, str(Path(__file__).resolve()), "--platform-server", str(port), "--data", tmp,
                "--scheduler", scheduler]
     else:
         cmd = [sys.executable, str(Path(__file__).resolve()), "--echo-server", str(port)]
     srv_log = open(Path(tmp) / "server.log", "w")  # noqa: SIM115 (closed with the run)
     srv = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=srv_log,
-                           preexec_fn=lambda: os.sched_setaffinity(0, {0}))
+                           preexec_fn=lambda: os.sched_setaffinity(0, pin))
+    pids = [srv.pid]
     try:
+        if workers > 1:
+            pids = worker_pids(srv.pid, workers)
+            for i, pid in enumerate(pids):
+                os.sched_setaffinity(pid, {i % (os.cpu_count() or 1)})
         wait_up(url)
+        time.sleep(1.0 if workers > 1 else 0.0)  # every worker listening
         tokens = [f"echo-{i}" for i in range(k)]
         if kind == "platform":
             study = httpx.post(url + "/api/studies", headers=auth, timeout=30, json={
@@ -224,11 +305,19 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
                                cwd=ROOT, stdout=subprocess.PIPE, text=True,
                                preexec_fn=lambda: os.sched_setaffinity(0, {1}))
         time.sleep(warmup)
-        httpx.get(url + "/api/stats", headers=auth)  # reset the lateness window
-        c0, k0, t0 = cpu_seconds(srv.pid), cpu_seconds(cli.pid), time.monotonic()
+        stats_of_each(port, pids) if workers > 1 else httpx.get(url + "/api/stats", headers=auth)  # reset
+        m0 = machine_cpu()
+        c0, k0, t0 = sum(map(cpu_seconds, pids)), cpu_seconds(cli.pid), time.monotonic()
         time.sleep(duration)
-        c1, k1, t1 = cpu_seconds(srv.pid), cpu_seconds(cli.pid), time.monotonic()
-        stats = httpx.get(url + "/api/stats", headers=auth).json()
+        c1, k1, t1 = sum(map(cpu_seconds, pids)), cpu_seconds(cli.pid), time.monotonic()
+        m1 = machine_cpu()
+        if workers > 1:
+            each = stats_of_each(port, pids)
+            p99s = [v["lateness"]["p99"] for v in each.values()]
+            stats = {"lateness": {"p99": None if None in p99s else max(p99s)},
+                     "per_worker": {pid: (v["sessions"], v["lateness"]["p99"]) for pid, v in each.items()}}
+        else:
+            stats = httpx.get(url + "/api/stats", headers=auth).json()
         out, _ = cli.communicate(timeout=120)
         client = json.loads(out.strip().splitlines()[-1])
         sessions, between = client["sessions"], client["between_trials"]
@@ -250,7 +339,9 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str) -
     return {"kind": kind, "k": k, "held": held, "p99_ms": None if p99 is None else p99 * 1e3,
             "between_p99_ms": 1e3 * between["p99"] if "p99" in between else None,
             "dropped": sum(s.get("gaps", 0) for s in sessions), "failed": sum(not s["ok"] for s in sessions),
-            "cpu": (c1 - c0) / (t1 - t0), "client_cpu": (k1 - k0) / (t1 - t0), "data": tmp}
+            "cpu": (c1 - c0) / (t1 - t0), "client_cpu": (k1 - k0) / (t1 - t0),
+            "rest_cpu": max(0.0, (m1 - m0) - (c1 - c0) - (k1 - k0)) / (t1 - t0),
+            "per_worker": stats.get("per_worker"), "data": tmp}
 
 
 def run_platform(port: int, data: str, scheduler: str) -> None:
@@ -275,6 +366,11 @@ def main() -> None:
     ap.add_argument("--warmup", type=float, default=10.0)
     ap.add_argument("--scheduler", choices=["shared", "per-session", "both"], default="shared")
     ap.add_argument("--platform-only", action="store_true", help="skip the bare loop (A/B runs of the platform)")
+    ap.add_argument("--workers", type=int, nargs="+", default=[1],
+                    help="server processes (hsc serve --workers N), each list entry measured; N > 1 needs --database")
+    ap.add_argument("--database", default=None,
+                    help="the platform's store: a URL, 'postgresql' (a throwaway durable cluster, a fresh database "
+                         "a run) or 'sqlite' (default: the run's data folder)")
     ap.add_argument("--echo-server", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--platform-server", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--data", help=argparse.SUPPRESS)
@@ -287,27 +383,61 @@ def main() -> None:
         return run_platform(args.platform_server, args.data, args.scheduler)
     if args.client:
         return run_client(args)
+    cluster = None
+    if args.database == "postgresql":
+        from tests.pgcluster import Cluster
+
+        cluster = Cluster.temporary(durable=True).start()
+    elif args.database == "sqlite":
+        args.database = None
+    if max(args.workers) > 1 and not (cluster or (args.database or "").startswith("postgres")):
+        ap.error("--workers N > 1 needs a shared store: --database postgresql or a postgresql:// URL")
+    try:
+        measure(args, cluster)
+    finally:
+        if cluster is not None:
+            cluster.stop()
+
+
+def measure(args, cluster) -> None:
     schedulers = ["shared", "per-session"] if args.scheduler == "both" else [args.scheduler]
-    print(f"{'server':<22}{'K':>5}{'held@30Hz':>11}{'p99 late ms':>13}{'dropped':>9}{'failed':>8}{'server CPU':>12}"
-          f"{'client CPU':>12}")
+    store = "PostgreSQL" if cluster or args.database else "SQLite"
+    print(f"store: {store}; {os.cpu_count()} CPUs")
+    print(f"{'server':<26}{'K':>5}{'held@30Hz':>11}{'p99 late ms':>13}{'dropped':>9}{'failed':>8}{'server CPU':>12}"
+          f"{'client CPU':>12}{'rest CPU':>10}")
     passed: dict[str, list[int]] = {}
+    names = []
     for k in args.sessions:
-        rows = [] if args.platform_only else [run_one("bare-echo", k, args.duration, args.warmup, "shared")]
-        rows += [run_one("platform", k, args.duration, args.warmup, s) for s in schedulers]
-        for r, s in zip(rows, ([] if args.platform_only else ["per-connection"]) + schedulers):
-            name = "bare echo loop" if r["kind"] == "bare-echo" else f"platform ({s})"
+        rows = [] if args.platform_only else [("bare echo loop", run_one("bare-echo", k, args.duration, args.warmup,
+                                                                          "shared"))]
+        for n in args.workers:
+            for s in schedulers:
+                db = cluster.database(f"load_{n}_{k}_{s.replace('-', '_')}_{time.time_ns()}") if cluster else \
+                    args.database
+                name = f"platform ({s})" + (f" x{n} workers" if n > 1 or db else "")
+                rows.append((name, run_one("platform", k, args.duration, args.warmup, s, workers=n, database=db)))
+        for name, r in rows:
+            if name not in names:
+                names.append(name)
             p99 = "-" if r["p99_ms"] is None else f"{r['p99_ms']:.2f}"
             ok = r["held"] == k and r["dropped"] == 0 and r["p99_ms"] is not None and r["p99_ms"] <= P99_TARGET_MS
             if ok:
                 passed.setdefault(name, []).append(k)
-            print(f"{name:<22}{k:>5}{r['held']:>11}{p99:>13}{r['dropped']:>9}{r['failed']:>8}{r['cpu']:>11.0%}"
-                  f"{r['client_cpu']:>12.0%}{'  pass' if ok else ''}", flush=True)
+            extra = f"  per worker (sessions, p99 s): {r['per_worker']}" if r.get("per_worker") and \
+                os.environ.get("BENCH_VERBOSE") else ""
+            print(f"{name:<26}{k:>5}{r['held']:>11}{p99:>13}{r['dropped']:>9}{r['failed']:>8}{r['cpu']:>11.0%}"
+                  f"{r['client_cpu']:>12.0%}{r.get('rest_cpu', 0):>10.0%}{'  pass' if ok else ''}{extra}", flush=True)
     print(f"ceilings (largest K passing: all held, no drops, p99 <= {P99_TARGET_MS:g} ms) over K = {args.sessions}:")
     bare = max(passed.get("bare echo loop", [0]))
-    for name in ["bare echo loop"] + [f"platform ({s})" for s in schedulers]:
+    one = None
+    for name in names:
         ceiling = max(passed.get(name, [0]))
         ratio = "" if name.startswith("bare") else f"  = {ceiling / bare:.2f} of the bare loop's" if bare else ""
-        print(f"  {name:<22}{ceiling:>5}{ratio}", flush=True)
+        if not name.startswith("bare") and one is None:
+            one = ceiling
+        elif not name.startswith("bare") and one:
+            ratio += f"  = {ceiling / one:.2f}x the first platform row's"
+        print(f"  {name:<26}{ceiling:>5}{ratio}", flush=True)
 
 
 if __name__ == "__main__":
