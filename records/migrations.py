@@ -53,6 +53,11 @@ def _pg_layout(store) -> None:
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(2, "tick blocks with their participant, the ownership trigger",
               sqlite=schema.sqlite_layout, postgresql=_pg_layout),
+    Migration(3, "the workers' live sessions (records.live)", ddl="""
+CREATE TABLE IF NOT EXISTS live_sessions (
+    participant_id {int} PRIMARY KEY, worker TEXT NOT NULL, data TEXT NOT NULL, seen_at {real} NOT NULL);
+CREATE INDEX IF NOT EXISTS live_sessions_by_worker ON live_sessions (worker);
+"""),
 )
 LATEST = MIGRATIONS[-1].version
 

@@ -30,6 +30,7 @@ from pathlib import Path
 from . import migrations
 from .db import POSTGRESQL, SQLITE_DIALECT, Target, parse_url
 from .leases import LocalLeases
+from .live import LiveQueries
 from .rows import NotFound, check_id, decode
 from .status import TrialStatus
 from .trials import TrialQueries
@@ -60,7 +61,7 @@ def open_store(url: str | Path | Target) -> Store:
     return Store(target.path)
 
 
-class Store(TrialQueries):
+class Store(TrialQueries, LiveQueries):
     """The platform database at ``path`` (created with its schema if missing)."""
 
     dialect = SQLITE_DIALECT

@@ -199,7 +199,7 @@ def build_router() -> APIRouter:
 
     @r.get("/sessions", dependencies=admin, summary="Live participant sessions")
     def sessions(request: Request) -> list[dict]:
-        return [s.describe() for s in runtime(request).sessions]
+        return runtime(request).live_sessions()  # every worker's, on a shared store
 
     @r.get("/monitor", dependencies=admin, summary="URL of the viser 3D monitor (live sessions, replay)")
     def monitor(request: Request) -> dict:

@@ -10,7 +10,9 @@ import gc
 import hashlib
 import hmac
 import logging
+import os
 import secrets
+import socket
 import sys
 from typing import TYPE_CHECKING
 
@@ -92,6 +94,7 @@ class Runtime:
         self.refused_origins: set[str] = set()  # page origins refused on the participant socket (logged once)
         self.monitor: Monitor | None = None  # while running, when settings.monitor
         self._studies: dict[int, LoadedStudy] = {}
+        self.worker = f"{socket.gethostname()}:{os.getpid()}"  # this process, among a shared store's workers
 
     # -- auth ----------------------------------------------------------------------------------
     def _init_admin_token(self) -> str | None:
@@ -185,7 +188,7 @@ class Runtime:
         gc.freeze()
         self.health.attach(asyncio.get_running_loop())
         loop = asyncio.get_running_loop()
-        self._watch = loop.create_task(self._recover_orphans() if self.store.shared else self._watch_space())
+        self._watch = loop.create_task(self._share() if self.store.shared else self._watch_space())
         self.writer.start()
 
     async def _watch_space(self) -> None:
@@ -205,18 +208,31 @@ class Runtime:
                 else:
                     log.warning("free space is above the floor again (%.0f MB)", self.health.free_bytes / MB)
 
-    async def _recover_orphans(self, every: float = 5.0) -> None:
-        """Shared store: now and then, interrupt the running trials of workers that died (their
-        participants' leases are free; another worker's live sessions hold theirs)."""
+    async def _share(self, publish_every: float = 1.0, recover_every: int = 5) -> None:
+        """Shared store: publish this worker's live sessions every second (records.live), and
+        every few seconds interrupt the running trials of workers that died (their participants'
+        leases are free; another worker's live sessions hold theirs)."""
+        n = 0
         while True:
-            await asyncio.sleep(every)
+            await asyncio.sleep(publish_every)
+            n += 1
             try:
-                ids = await asyncio.to_thread(self.store.recover, None, "worker stopped")
+                await asyncio.to_thread(self.store.publish_live, self.worker, [s.describe() for s in self.sessions])
+                if n % recover_every == 0:
+                    ids = await asyncio.to_thread(self.store.recover, None, "worker stopped")
+                    if ids:
+                        log.warning("marked %d trial(s) of a stopped worker interrupted: %s", len(ids), ids)
             except Exception as exc:  # the store is failing: the writer's health says so
-                log.warning("could not look for a stopped worker's trials: %s", exc)
-                continue
-            if ids:
-                log.warning("marked %d trial(s) of a stopped worker interrupted: %s", len(ids), ids)
+                log.warning("could not publish the live sessions or look for a stopped worker's trials: %s", exc)
+
+    def live_sessions(self) -> list[dict]:
+        """Every live session's view: this worker's, and on a shared store the other workers'
+        (published within the last seconds), each with its ``worker``."""
+        own = [{**s.describe(), "worker": self.worker} for s in self.sessions]
+        if not self.store.shared:
+            return own
+        mine = {v["participant_id"] for v in own}
+        return own + [v for v in self.store.live_elsewhere(self.worker) if v["participant_id"] not in mine]
 
     def start_monitor(self) -> None:
         """Start the viser monitor on its own port and threads (blocks well under a second)."""
@@ -236,6 +252,11 @@ class Runtime:
         if self._watch is not None:
             self._watch.cancel()
         self.writer.stop()
+        if self.store.shared:
+            try:
+                self.store.publish_live(self.worker, [])
+            except Exception:
+                pass
         self.store.close()
         if self.lock is not None:
             self.lock.release()

@@ -7,6 +7,7 @@ import sqlite3
 
 import numpy as np
 
+from records.migrations import LATEST
 from records.status import TrialStatus
 from records.store import Store
 from records.ticks import BLOCK as TICK_BLOCK
@@ -60,7 +61,7 @@ def test_a_database_of_the_8_tick_layout_opens_migrated(tmp_path):
     assert store.get_ticks(a) == [expected(r) for r in ra]
     assert store.get_ticks(b) == [expected(r) for r in rb] and store.count_ticks(c) == 0
     db = sqlite3.connect(path)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == 2
+    assert db.execute("PRAGMA user_version").fetchone()[0] == LATEST
     assert db.execute("SELECT name FROM sqlite_master WHERE name = 'tick_blocks_v1'").fetchone() is None
     sizes = [n for (n,) in db.execute("SELECT n FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (a,))]
     assert sizes == [TICK_BLOCK] * (300 // TICK_BLOCK)

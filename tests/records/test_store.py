@@ -51,3 +51,18 @@ def test_ids_outside_sqlites_range_name_nothing(store):
 
 def test_the_data_folder_holds_one_database_file(tmp_path):
     assert db_path(tmp_path) == tmp_path / DB_NAME and db_path(str(tmp_path)) == Path(tmp_path) / "hsc.sqlite3"
+
+
+def test_each_worker_sees_the_others_live_sessions(store):
+    """records/live.py: a worker's published views replace its earlier ones; another worker sees
+    them while fresh, and never its own."""
+    store.publish_live("a", [{"participant_id": 1, "k": 5}, {"participant_id": 2, "k": 7}], now=100.0)
+    store.publish_live("b", [{"participant_id": 3, "k": 1}], now=100.0)
+    assert store.live_elsewhere("b", now=101.0) == [{"participant_id": 1, "k": 5, "worker": "a"},
+                                                    {"participant_id": 2, "k": 7, "worker": "a"}]
+    store.publish_live("a", [{"participant_id": 2, "k": 9}], now=101.0)
+    assert store.live_elsewhere("b", now=101.5) == [{"participant_id": 2, "k": 9, "worker": "a"}]
+    assert store.live_elsewhere("a", now=101.5) == [{"participant_id": 3, "k": 1, "worker": "b"}]
+    assert store.live_elsewhere("b", now=110.0) == []  # a's worker stopped publishing: stale
+    store.publish_live("b", [{"participant_id": 2, "k": 0}], now=200.0)  # the participant moved to b
+    assert store.live_elsewhere("a", now=200.5) == [{"participant_id": 2, "k": 0, "worker": "b"}]

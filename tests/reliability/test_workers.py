@@ -4,6 +4,7 @@
   others refused with 4409 (the kernel spreads the connections over both workers); the
   winner's worker (read from /proc) is either over the rounds: a participant resumes on
   another worker.
+- the dashboard's live sessions (GET /api/sessions on either worker) list every worker's sessions;
 - kill -9 of one worker while 16 sessions run trials on both: the other worker's sessions stay
   at 30 Hz (no k gap, the rate measured by their clients); the killed worker's participants
   reconnect, land on the survivor, and resume; their trials lost at most 0.5 s of the ticks
@@ -178,6 +179,13 @@ def test_kill_9_of_a_worker(workers):
     where = {p["id"]: holders[p["id"]] for p in people}
     by_worker = Counter(where.values())
     assert len(by_worker) == 2, f"all 16 sessions on one worker: {by_worker}"
+    # The dashboard's live sessions, asked of either worker (new connections), list all 16.
+    ids = {p["id"] for p in people}
+    for _ in range(6):
+        with httpx.Client(base_url=workers.http, headers=AUTH, timeout=10) as c:
+            live = c.get("/api/sessions").json()
+        assert {v["participant_id"] for v in live} >= ids, f"{len(live)} live sessions listed"
+        assert {int(v["worker"].rsplit(":", 1)[1]) for v in live} == set(workers.pids)
     victim, survivor = workers.pids[0], workers.pids[1]
     killed_at = time.monotonic()
     os.kill(victim, signal.SIGKILL)
