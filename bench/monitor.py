@@ -36,7 +36,7 @@ from core.plant import PlanarQuadrotor
 from core.trial import TrialRun
 from studies import plan
 from server.clock import SharedClock
-from server.monitor import Monitor
+from server.monitor.live import Monitor
 
 WS_CLIENT = r"""
 import sys, time, websockets.sync.client as c

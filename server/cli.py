@@ -21,10 +21,10 @@ if TYPE_CHECKING:
 def uvicorn_config(app, settings: Settings, **extra):
     """uvicorn settings the platform relies on: no per-message deflate, bounded frames, uvloop,
     uvicorn's sans-I/O WebSocket protocol with the session fast paths (server.session.socket_protocol),
-    and bounded request heads and bodies (server.http_limits)."""
+    and bounded request heads and bodies (server.http.limits)."""
     import uvicorn
 
-    from .http_limits import limited_httptools
+    from .http.limits import limited_httptools
     from .session.socket_protocol import SessionSocketProtocol
 
     try:

@@ -34,7 +34,7 @@ from .throttle import AuthThrottle
 from .writer import TickWriter
 
 if TYPE_CHECKING:
-    from .monitor import Monitor  # viser is imported only when the monitor is on (start_monitor)
+    from .monitor.live import Monitor  # viser is imported only when the monitor is on (start_monitor)
 
 log = logging.getLogger("hsc")
 ADMIN_HASH_KEY = "admin_token_sha256"
@@ -201,7 +201,7 @@ class Runtime:
 
     def start_monitor(self) -> None:
         """Start the viser monitor on its own port and threads (blocks well under a second)."""
-        from .monitor import Monitor  # viser is imported only when the monitor is on
+        from .monitor.live import Monitor  # viser is imported only when the monitor is on
 
         public = None if self.settings.monitor_host not in ("0.0.0.0", "::") else self.settings.host
         self.monitor = Monitor(self.store, host=self.settings.monitor_host, public_host=public,

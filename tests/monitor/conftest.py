@@ -15,7 +15,7 @@ from core.humans import SimulatedNovice
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun
 from studies import plan
-from server.monitor import Monitor
+from server.monitor.live import Monitor
 from records.status import TrialStatus
 from records.store import Store
 from studies.enrollment import enroll

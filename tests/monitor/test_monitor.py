@@ -10,7 +10,7 @@ import pytest
 
 from core.plant import PlanarQuadrotor
 from core.trial import expert_reference
-from server.monitor import export_replay_html
+from server.monitor.export import export_replay_html
 from studies.study import study_expert
 
 from monitor_helpers import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, require_chromium

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.monitor_frames import attitude_wxyz, replay_frames, theta_rgb, to_scene
+from server.monitor.frames import attitude_wxyz, replay_frames, theta_rgb, to_scene
 
 
 def test_replay_frames_reproduce_the_recorded_states(study_store):

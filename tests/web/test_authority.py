@@ -16,7 +16,7 @@ import pytest
 from web_flow import (completed_trial, module_page, next_trial, open_and_pass_press_step, policy, record_indicator,
                       shot, shown_for, start_autopilot, wait_for)
 
-from server.monitor_frames import theta_rgb
+from server.monitor.frames import theta_rgb
 from tests.support import ROOT
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
@@ -143,7 +143,7 @@ def dashboard_agrees(dash, participant_id: int) -> None:
 
 
 def test_monitor_colours_are_the_pages(live_server, probe):
-    """The 3D monitor's theta colours (server.monitor_frames) equal the page's hybrid indicator."""
+    """The 3D monitor's theta colours (server.monitor.frames) equal the page's hybrid indicator."""
     page = probe.page
     module_page(probe, live_server)
     thetas = [0, 0.1, 0.25, 0.5, 0.6, 0.75, 1]

@@ -20,9 +20,9 @@ from core.trial import expert_reference
 
 from studies.study import study_expert
 
-from .monitor import draw_expert, draw_trajectory, trial_title
-from .monitor_frames import ReplayFrames, condition_colour_name, condition_rgb, polyline_segments, replay_frames
-from .monitor_scene import add_quad
+from .drawing import draw_expert, draw_trajectory, trial_title
+from .frames import ReplayFrames, condition_colour_name, condition_rgb, polyline_segments, replay_frames
+from .scene import add_quad
 
 log = logging.getLogger("hsc.monitor")
 

@@ -13,41 +13,16 @@ import orjson
 
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response, StreamingResponse
-from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from records.rows import NotFound
 from records.status import IllegalTransition
 from studies import protocol as protocols
 
-from .api_studies import add_study_routes
-from .runtime import Runtime
-from .session.messages import PROTOCOL_VERSION
-from .throttle import retry_header
-
-bearer = HTTPBearer(auto_error=False, description="the experimenter token printed by `hsc serve`")
-
-
-def runtime(request: Request) -> Runtime:
-    return request.app.state.runtime
-
-
-def require_admin(request: Request, cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> Runtime:
-    rt = runtime(request)
-    if cred is None or cred.scheme.lower() != "bearer":
-        raise HTTPException(401, "missing experimenter token: send 'Authorization: Bearer <token>'",
-                            headers={"WWW-Authenticate": "Bearer"})
-    address = request.client.host if request.client else "?"
-    wait = rt.auth.retry_after(address)
-    if wait > 0:  # too many wrong tokens from this address: none is checked until it has waited
-        raise HTTPException(429, f"too many wrong experimenter tokens from {address}; retry in {wait:.0f} s",
-                            headers={"Retry-After": retry_header(wait)})
-    if not rt.check_admin(cred.credentials):
-        rt.auth.failed(address)
-        raise HTTPException(401, "wrong experimenter token (participant tokens do not open experimenter routes)",
-                            headers={"WWW-Authenticate": "Bearer"})
-    return rt
-
+from ..runtime import Runtime
+from ..session.messages import PROTOCOL_VERSION
+from .common import not_found, require_admin, runtime
+from .studies import add_study_routes
 
 class StudyIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -71,10 +46,6 @@ class StudyIn(BaseModel):
 class ParticipantIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     role: str = Field(default="novice", description="novice, expert or pilot (pilot: kept out of counters)")
-
-
-def _not_found(exc: NotFound) -> HTTPException:
-    return HTTPException(404, str(exc))
 
 
 def _participant_out(rt: Runtime, p: dict, request: Request) -> dict:
@@ -141,7 +112,7 @@ def build_router() -> APIRouter:
         try:
             return runtime(request).store.get_study(study_id)
         except NotFound as exc:
-            raise _not_found(exc) from None
+            raise not_found(exc) from None
 
     @r.post("/studies/{study_id}/participants", dependencies=admin, status_code=201)
     def enroll(study_id: int, request: Request, body: ParticipantIn | None = None) -> dict:
@@ -149,7 +120,7 @@ def build_router() -> APIRouter:
         try:
             p = rt.enroll(study_id, (body or ParticipantIn()).role)
         except NotFound as exc:
-            raise _not_found(exc) from None
+            raise not_found(exc) from None
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
         return _participant_out(rt, p, request)
@@ -160,21 +131,21 @@ def build_router() -> APIRouter:
         try:
             return [_participant_out(rt, p, request) for p in rt.store.list_participants(study_id)]
         except NotFound as exc:
-            raise _not_found(exc) from None
+            raise not_found(exc) from None
 
     @r.get("/studies/{study_id}/trials", dependencies=admin)
     def trials(study_id: int, request: Request) -> list[dict]:
         try:
             return [_trial_out(t) for t in runtime(request).store.list_trials(study_id=study_id)]
         except NotFound as exc:
-            raise _not_found(exc) from None
+            raise not_found(exc) from None
 
     @r.get("/trials/{trial_id}", dependencies=admin)
     def trial(trial_id: int, request: Request) -> dict:
         try:
             return _trial_out(runtime(request).store.get_trial(trial_id))
         except NotFound as exc:
-            raise _not_found(exc) from None
+            raise not_found(exc) from None
 
     @r.get("/trials/{trial_id}/ticks", dependencies=admin,
            summary="Ticks of a trial, streamed as NDJSON (one JSON object per line, k order)")
@@ -183,7 +154,7 @@ def build_router() -> APIRouter:
         try:
             store.get_trial(trial_id)
         except NotFound as exc:
-            raise _not_found(exc) from None
+            raise not_found(exc) from None
         lines = (json.dumps(t) + "\n" for t in store.iter_ticks(trial_id))
         return StreamingResponse(lines, media_type="application/x-ndjson")
 
@@ -194,7 +165,7 @@ def build_router() -> APIRouter:
         try:
             store.get_participant(participant_id)
         except NotFound as exc:
-            raise _not_found(exc) from None
+            raise not_found(exc) from None
         return Response(events_json(store.event_rows(participant_id)), media_type="application/json")
 
     @r.get("/sessions", dependencies=admin, summary="Live participant sessions")

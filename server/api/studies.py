@@ -1,6 +1,6 @@
 """Study-manager routes (Bearer token): protocols, withdrawal, export, analysis, figures, expert fit.
 
-Registered on the same ``/api`` router by :func:`server.api.build_router` (so the auth test
+Registered on the same ``/api`` router by :func:`server.api.experimenter.build_router` (so the auth test
 that enumerates the OpenAPI schema covers them).
 """
 
@@ -14,7 +14,8 @@ from records.rows import NotFound
 from studies import expert_phase, results
 from studies import protocol as protocols
 
-from .http_headers import content_disposition
+from ..http.headers import content_disposition
+from .common import not_found, runtime, study_or_404
 
 MEDIA = {"csv": "text/csv; charset=utf-8", "json": "application/json"}
 IMAGE = {"png": "image/png", "svg": "image/svg+xml"}
@@ -30,17 +31,6 @@ class FitIn(BaseModel):
     method: str = Field(default="inverse-lqr", description="inverse-lqr (robust) or kkt (the paper)")
 
 
-def _rt(request: Request):
-    return request.app.state.runtime
-
-
-def _study_or_404(rt, study_id: int) -> dict:
-    try:
-        return rt.store.get_study(study_id)
-    except NotFound as exc:
-        raise HTTPException(404, str(exc)) from None
-
-
 def add_study_routes(r: APIRouter, admin: list) -> None:
     @r.get("/protocols", dependencies=admin, summary="Shipped protocol files (studies/*.toml)")
     def list_protocols() -> list[dict]:
@@ -50,17 +40,17 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
             summary="Mark a participant withdrawn: data kept, out of the balancing counts")
     def withdraw(participant_id: int, request: Request, body: WithdrawIn | None = None) -> dict:
         try:
-            p = _rt(request).withdraw(participant_id, (body or WithdrawIn()).reason)
+            p = runtime(request).withdraw(participant_id, (body or WithdrawIn()).reason)
         except NotFound as exc:
-            raise HTTPException(404, str(exc)) from None
+            raise not_found(exc) from None
         return {"id": p["id"], "withdrawn_at": p["withdrawn_at"], "withdrawn_reason": p["withdrawn_reason"]}
 
     @r.get("/studies/{study_id}/export", dependencies=admin,
            summary="The trial table (or per-tick samples with ticks=1), streamed as CSV or JSON")
     def export(study_id: int, request: Request, format: str = Query("csv", pattern="^(csv|json)$"),
                ticks: bool = False) -> StreamingResponse:
-        rt = _rt(request)
-        study = _study_or_404(rt, study_id)
+        rt = runtime(request)
+        study = study_or_404(rt, study_id)
         chunks = results.export(rt.store, study_id, format, ticks)
         fname = f"study{study_id}-{study['name']}-{'ticks' if ticks else 'trials'}.{format}"
         return StreamingResponse(chunks, media_type=MEDIA[format],
@@ -69,15 +59,15 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
     @r.get("/studies/{study_id}/analysis", dependencies=admin,
            summary="one-way and repeated-measures ANOVA, pairwise tests, authority vs skill, order effect")
     def analysis(study_id: int, request: Request) -> dict:
-        rt = _rt(request)
-        _study_or_404(rt, study_id)
+        rt = runtime(request)
+        study_or_404(rt, study_id)
         return results.analyze_study(rt.store, study_id)
 
     @r.get("/studies/{study_id}/figures/{name}.{fmt}", dependencies=admin,
            summary="The paper's Fig. 5 or Fig. 6 (name fig5|fig6, fmt png|svg)")
     def figure(study_id: int, name: str, fmt: str, request: Request) -> Response:
-        rt = _rt(request)
-        _study_or_404(rt, study_id)
+        rt = runtime(request)
+        study_or_404(rt, study_id)
         if fmt not in IMAGE or name not in ("fig5", "fig6"):
             raise HTTPException(404, f"unknown figure {name}.{fmt}; use fig5 or fig6 with png or svg")
         if not rt.store.list_trials(study_id=study_id):
@@ -87,8 +77,8 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
     @r.post("/studies/{study_id}/expert/fit", dependencies=admin, status_code=201,
             summary="Fit the expert model from the study's completed expert trials; attach it (new version)")
     def fit(study_id: int, request: Request, body: FitIn | None = None) -> dict:
-        rt = _rt(request)
-        _study_or_404(rt, study_id)
+        rt = runtime(request)
+        study_or_404(rt, study_id)
         try:
             row = expert_phase.fit_expert(rt.store, study_id, (body or FitIn()).method)
         except ValueError as exc:
@@ -99,6 +89,6 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
     @r.get("/studies/{study_id}/expert", dependencies=admin,
            summary="The study's current expert model and every fitted version")
     def expert(study_id: int, request: Request) -> dict:
-        rt = _rt(request)
-        study = _study_or_404(rt, study_id)
+        rt = runtime(request)
+        study = study_or_404(rt, study_id)
         return {"current": study["expert"], "versions": rt.store.list_expert_models(study_id)}

@@ -1,4 +1,4 @@
-"""Request heads and bodies above the limits are refused as they arrive (server.http_limits);
+"""Request heads and bodies above the limits are refused as they arrive (server.http.limits);
 wrong experimenter tokens are rate-limited per address."""
 
 from __future__ import annotations

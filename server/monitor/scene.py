@@ -1,6 +1,6 @@
 """Scene building blocks shared by the live monitor, the replay GUI and the HTML export.
 
-Thin wrappers over ``viser`` scene calls; geometry conventions in :mod:`server.monitor_frames`.
+Thin wrappers over ``viser`` scene calls; geometry conventions in :mod:`server.monitor.frames`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import viser
 
 from core.plant import PlantParams
 
-from . import authority
-from .monitor_frames import PX_PER_UNIT, attitude_wxyz, polyline_segments, theta_rgb, to_scene
+from .. import authority
+from .frames import PX_PER_UNIT, attitude_wxyz, polyline_segments, theta_rgb, to_scene
 
 BODY_DIMS = (0.6, 0.16, 0.08)  # scene units (60 x 8 px in the plane of motion)
 ROTOR_DIMS = (0.16, 0.16, 0.035)

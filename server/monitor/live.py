@@ -7,8 +7,8 @@ The session tick path calls only :meth:`Monitor.publish` (store the newest sampl
 under a lock, O(1), no viser call) and :meth:`Monitor.end`. The render thread wakes at 30 Hz
 on absolute deadlines, takes a snapshot of the newest samples and draws every live session
 in one ``server.atomic()`` block: a quadrotor at its attitude coloured by theta, a trail of
-its last positions, a label. Replay (``server.monitor_replay``) and the standalone HTML
-export (:func:`export_replay_html`) read the store.
+its last positions, a label. Replay (``server.monitor.replay``) and the standalone HTML
+export (:func:`server.monitor.export.export_replay_html`) read the store.
 
 Integration (see docs/monitor.md)::
 
@@ -18,7 +18,7 @@ Integration (see docs/monitor.md)::
     monitor.login_url()                       # GET /api/monitor -> a signed, expiring link
     monitor.stop()                            # lifespan exit
 
-The viser port is behind :class:`server.monitor_door.MonitorDoor`: the page and its socket
+The viser port is behind :class:`server.monitor.door.MonitorDoor`: the page and its socket
 open only with a link from ``login_url()`` (then a session cookie), from the monitor's own
 origin and host.
 """
@@ -30,18 +30,15 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import viser
 
 from core.plant import PlanarQuadrotor
-from core.trial import expert_reference
-from studies.study import study_expert
 
-from .monitor_door import MonitorDoor, install
-from .monitor_frames import attitude_wxyz, condition_rgb, polyline_segments, replay_frames, theta_rgb, to_scene
-from .monitor_scene import add_field, add_quad, quad_mesh
+from .door import MonitorDoor, install
+from .frames import attitude_wxyz, polyline_segments, theta_rgb, to_scene
+from .scene import add_field, quad_mesh
 
 log = logging.getLogger("hsc.monitor")
 
@@ -131,7 +128,7 @@ class Monitor:
         add_field(self.server, self.plant.params, title="hsc monitor: live sessions and replay")
         self._status = self.server.gui.add_markdown("**Live sessions:** 0")
         if self.store is not None:
-            from .monitor_replay import ReplayPanel
+            from .replay import ReplayPanel
             self.replay = ReplayPanel(self.server, self.store, self.plant)
         self._t_started = time.monotonic()
         self._thread = threading.Thread(target=self._run, name="hsc-monitor-render", daemon=True)
@@ -321,61 +318,4 @@ def _slug(key) -> str:
     return "".join(c if c.isalnum() else "_" for c in str(key))[:40]
 
 
-# -- standalone HTML export -----------------------------------------------------------------------
-def trial_title(trial: dict) -> str:
-    return (f"participant {trial['participant_id']} \u00b7 trial {trial['idx']} (attempt {trial['attempt']})"
-            f" \u00b7 {trial['condition']}")
-
-
-def draw_trajectory(server: viser.ViserServer, name: str, frames, thickness: float = 0.02):
-    """The trial's path as segments coloured by the authority of each tick."""
-    seg = polyline_segments(frames.positions)
-    cols = np.array([theta_rgb(t) for t in frames.theta[:-1]], np.uint8)
-    cols = np.repeat(cols[:, None, :], 2, axis=1) if len(cols) else np.zeros((0, 2, 3), np.uint8)
-    return server.scene.add_line_segments(name, seg, colors=cols, thickness=thickness)
-
-
-def draw_expert(server: viser.ViserServer, name: str, xs_e: np.ndarray):
-    return server.scene.add_line_segments(name, polyline_segments(to_scene(xs_e)), colors=(20, 20, 20),
-                                          thickness=0.012)
-
-
-def export_replay_html(store, trial_id: int, path, *, fps: float = 15.0, dark_mode: bool = False) -> Path:
-    """Write a standalone HTML replay of a stored trial (animated quadrotor, path, expert).
-
-    Uses a private, short-lived viser server and its scene serializer; the file embeds
-    viser's client and plays offline in any browser. ``fps``: animation frames per second of
-    trial time (frames are sub-sampled from the 30 Hz ticks). Returns the path written.
-    """
-    if fps <= 0:
-        raise ValueError(f"fps must be positive, found {fps}")
-    trial = store.get_trial(trial_id)
-    frames = replay_frames(store.get_ticks(trial_id), trial["dt"])
-    plant = PlanarQuadrotor()
-    xs_e, _ = expert_reference(plant, study_expert(store.get_study(trial["study_id"]), plant), np.array(trial["x0"]), trial["T"])
-    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    try:
-        install(srv, MonitorDoor({"127.0.0.1"}))  # a door nobody has a link to: the scene is private
-        add_field(srv, plant.params, title=f"hsc replay: {trial_title(trial)}")
-        draw_trajectory(srv, "/replay/path", frames)
-        draw_expert(srv, "/replay/expert", xs_e)
-        quad = add_quad(srv, "/replay/quad", text=None)
-        quad.pose(frames.x[0], frames.theta[0])
-        ser = srv.get_scene_serializer()
-        step = max(1, int(round(1.0 / (fps * trial["dt"]))))
-        idx = list(range(0, len(frames), step))
-        if idx[-1] != len(frames) - 1:
-            idx.append(len(frames) - 1)
-        for a, b in zip(idx, idx[1:] + [None]):
-            quad.pose(frames.x[a], frames.theta[a])
-            ser.insert_sleep((b - a) * trial["dt"] if b is not None else 1.0)
-        html = ser.as_html(dark_mode=dark_mode)
-    finally:
-        srv.stop()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(html, encoding="utf-8")
-    return out
-
-
-__all__ = ["Monitor", "export_replay_html", "condition_rgb"]
+__all__ = ["Monitor"]

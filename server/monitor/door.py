@@ -35,7 +35,7 @@ import websockets.asyncio.server as ws_server
 from websockets.datastructures import MultipleValuesError
 from websockets.http11 import Request, Response
 
-from .http_headers import FRAME_ONLY_HEADERS
+from ..http.headers import FRAME_ONLY_HEADERS
 
 SESSION_TTL = 12 * 3600.0
 

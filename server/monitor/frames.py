@@ -15,7 +15,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import authority
+from .. import authority
 
 PX_PER_UNIT = 100.0
 

@@ -1,0 +1,45 @@
+"""What every experimenter route shares: the runtime of a request, the token check, 404s."""
+
+from __future__ import annotations
+
+from fastapi import Depends, HTTPException, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from records.rows import NotFound
+
+from ..runtime import Runtime
+from ..throttle import retry_header
+
+bearer = HTTPBearer(auto_error=False, description="the experimenter token printed by `hsc serve`")
+
+
+def runtime(request: Request) -> Runtime:
+    return request.app.state.runtime
+
+
+def require_admin(request: Request, cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> Runtime:
+    rt = runtime(request)
+    if cred is None or cred.scheme.lower() != "bearer":
+        raise HTTPException(401, "missing experimenter token: send 'Authorization: Bearer <token>'",
+                            headers={"WWW-Authenticate": "Bearer"})
+    address = request.client.host if request.client else "?"
+    wait = rt.auth.retry_after(address)
+    if wait > 0:  # too many wrong tokens from this address: none is checked until it has waited
+        raise HTTPException(429, f"too many wrong experimenter tokens from {address}; retry in {wait:.0f} s",
+                            headers={"Retry-After": retry_header(wait)})
+    if not rt.check_admin(cred.credentials):
+        rt.auth.failed(address)
+        raise HTTPException(401, "wrong experimenter token (participant tokens do not open experimenter routes)",
+                            headers={"WWW-Authenticate": "Bearer"})
+    return rt
+
+
+def not_found(exc: NotFound) -> HTTPException:
+    return HTTPException(404, str(exc))
+
+
+def study_or_404(rt: Runtime, study_id: int) -> dict:
+    try:
+        return rt.store.get_study(study_id)
+    except NotFound as exc:
+        raise not_found(exc) from None

@@ -1,0 +1,1 @@
+"""HTTP edge: response headers (headers.py) and request size limits (limits.py)."""
