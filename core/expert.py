@@ -127,4 +127,9 @@ class ExpertModel:
 
     @classmethod
     def from_dict(cls, plant: PlanarQuadrotor, data: dict) -> "ExpertModel":
+        """The model of :meth:`to_dict`; only ``w`` is read (``K`` is recomputed by LQR)."""
+        if not isinstance(data, dict) or "w" not in data:
+            found = sorted(data) if isinstance(data, dict) else type(data).__name__
+            raise ValueError(f"an expert model needs 'w', its 8 objective weights (diag Q, then diag R), "
+                             f"as ExpertModel.to_dict() writes it; found {found}")
         return cls.from_weights(plant, np.asarray(data["w"], float), data.get("diagnostics"))

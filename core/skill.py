@@ -78,6 +78,28 @@ class DMDSkillEstimator:
         self.K = novice_gain(self.dmd.A, A, B)
 
 
+def informative(u_h: np.ndarray, predicted: np.ndarray, limit: float) -> np.ndarray:
+    """Which human-input samples the estimate may use (the censoring rule, of one or S samples).
+
+    A saturated sample (``|u_h| >= limit``) is censored: it only says "at least this much". It
+    is uninformative (and would bias the gain down) when the current estimate already asks for
+    the bound in the same direction; otherwise it shows the human demands more than the
+    estimate does, so it is kept.
+
+    Parameters
+    ----------
+    u_h, predicted : ndarray, shape (..., 2)
+        The human's input and the current estimate's prediction of it.
+    limit : float
+        The input bound.
+
+    Returns
+    -------
+    ndarray of bool, shape (..., 2)
+    """
+    return (np.abs(u_h) < limit) | (np.abs(predicted) < limit) | (predicted * u_h < 0)
+
+
 class RobustSkillEstimator:
     """Exponentially forgotten ridge regression of ``u_h`` on the lagged state.
 
@@ -185,10 +207,8 @@ class RobustSkillEstimator:
             Z = np.array([z for _, z in lagged])  # (m, 6)
             uh = U_h[rows]  # (m, 2)
             K_nd = np.array([estimators[s]._K_nd for s in rows])  # (m, 2, 6)
-            if e0.skip_saturated:  # censored samples, as in update()
-                lim = e0._u_limit
-                pred = (K_nd @ Z[:, :, None])[..., 0]
-                use = (np.abs(uh) < lim) | (np.abs(pred) < lim) | (pred * uh < 0)
+            if e0.skip_saturated:
+                use = informative(uh, (K_nd @ Z[:, :, None])[..., 0], e0._u_limit)
             else:
                 use = np.ones(uh.shape, dtype=bool)
             w = use.astype(float)
@@ -220,16 +240,7 @@ class RobustSkillEstimator:
             return
         z = self._history.popleft()
         uh = u_h.tolist()  # two axes: plain floats are cheaper than array ops here
-        if self.skip_saturated:
-            # A saturated sample is censored: it only says "at least this much". It is
-            # uninformative (and would bias the gain down) when the current estimate
-            # already asks for the bound in the same direction; otherwise it shows the
-            # human demands more than the estimate does, so it is kept.
-            lim = self._u_limit
-            pred = (self._K_nd @ z).tolist()
-            use = [abs(u) < lim or abs(p) < lim or p * u < 0 for u, p in zip(uh, pred)]
-        else:
-            use = [True] * len(uh)
+        use = informative(u_h, self._K_nd @ z, self._u_limit).tolist() if self.skip_saturated else [True] * len(uh)
         self._G *= self.rho
         self._b *= self.rho
         if any(use):

@@ -1,0 +1,56 @@
+"""What an arbiter decides each step: the shared input and the authority behind it (eq. 14)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Decision:
+    """Output of one arbiter step.
+
+    Attributes
+    ----------
+    u : ndarray, shape (2,)
+        Shared input applied to the plant, within bounds.
+    theta : float
+        Human control authority this step, in [0, 1].
+    u_a : ndarray, shape (2,)
+        Automation input ``clip(K_e x)`` (zeros for :class:`Manual`).
+    u_h : ndarray, shape (2,)
+        Human input as received (clipped to bounds).
+    mode : int
+        Index of the discrete mode (0 for single-mode arbiters).
+    losses : ndarray or None
+        Loss (16) of every mode in the order of the arbiter's ``modes`` (hybrid
+        controller, after warm-up), else None.
+    """
+
+    u: np.ndarray
+    theta: float
+    u_a: np.ndarray
+    u_h: np.ndarray
+    mode: int = 0
+    losses: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class BatchDecision:
+    """:class:`Decision` of S arbiters stacked: u, u_a, u_h (S, 2); theta (S,); mode (S,) int."""
+
+    u: np.ndarray
+    theta: np.ndarray
+    u_a: np.ndarray
+    u_h: np.ndarray
+    mode: np.ndarray
+
+
+def clip(u: np.ndarray, u_max: float) -> np.ndarray:
+    # np.minimum/np.maximum: same result as np.clip at a fraction of its call overhead.
+    return np.minimum(np.maximum(u, -u_max), u_max)
+
+
+def no_commit() -> None:
+    pass

@@ -1,0 +1,39 @@
+"""The study-manager routes of server/api/studies.py against a real server."""
+
+from __future__ import annotations
+
+from studies import protocol as protocols
+
+
+def test_protocols_are_the_shipped_files(live):
+    with live.api() as c:
+        names = [p["name"] for p in c.get("/api/protocols").json()]
+    assert names == [protocols.load(n).name for n in protocols.available()] and "paper" in names
+
+
+def test_withdraw(live):
+    study = live.study("withdrawing")
+    p = live.enroll(study["id"])
+    with live.api() as c:
+        r = c.post(f"/api/participants/{p['id']}/withdraw", json={"reason": "asked to stop"})
+        assert r.status_code == 200 and r.json()["withdrawn_reason"] == "asked to stop"
+        assert c.post("/api/participants/999999/withdraw", json={}).status_code == 404
+        assert c.post(f"/api/participants/{p['id']}/withdraw", json={"reason": "x" * 501}).status_code == 422
+
+
+def test_export_analysis_and_figures_of_an_empty_study(live):
+    study = live.study("empty")
+    sid = study["id"]
+    with live.api() as c:
+        r = c.get(f"/api/studies/{sid}/export?format=csv")
+        assert r.status_code == 200 and r.text.splitlines()[0].startswith("trial_id")
+        assert "attachment" in r.headers["content-disposition"]
+        assert c.get(f"/api/studies/{sid}/export?format=xml").status_code == 422
+        assert c.get(f"/api/studies/{sid}/export?format=json").json() == []
+        assert c.get(f"/api/studies/{sid}/figures/fig5.png").status_code == 409  # no trials: nothing to plot
+        assert c.get(f"/api/studies/{sid}/figures/fig9.png").status_code == 404
+        assert c.get("/api/studies/999999/analysis").status_code == 404
+        expert = c.get(f"/api/studies/{sid}/expert").json()
+        assert len(expert["current"]["w"]) == 8
+        r = c.post(f"/api/studies/{sid}/expert/fit", json={"method": "kkt"})
+        assert r.status_code == 422 and "expert" in r.text  # no expert trials to fit from
