@@ -13,7 +13,10 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
+from records.rows import NotFound
+
 from .api import build_router
+from .api.common import not_found
 from .http.headers import PAGE_HEADERS
 from .runtime import Runtime
 from .session.endpoint import ParticipantSockets
@@ -54,6 +57,8 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
                   description="Experimenter API (Bearer token) and the participant WebSocket "
                               "`/ws/participant/{token}` (docs/protocol.md).")
     app.state.runtime = rt
+
+    app.add_exception_handler(NotFound, not_found)  # any route asking for a row that does not exist
 
     @app.exception_handler(sqlite3.OperationalError)
     async def store_failed(request: Request, exc: sqlite3.OperationalError) -> JSONResponse:

@@ -1,8 +1,10 @@
-"""What every experimenter route shares: the runtime of a request, the token check, 404s."""
+"""What every experimenter route shares: the runtime of a request, the token check, 404s
+(the app registers :func:`not_found` for ``NotFound``, so routes just query the store)."""
 
 from __future__ import annotations
 
 from fastapi import Depends, HTTPException, Request
+from fastapi.responses import JSONResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from records.rows import NotFound
@@ -34,12 +36,7 @@ def require_admin(request: Request, cred: HTTPAuthorizationCredentials | None = 
     return rt
 
 
-def not_found(exc: NotFound) -> HTTPException:
-    return HTTPException(404, str(exc))
-
-
-def study_or_404(rt: Runtime, study_id: int) -> dict:
-    try:
-        return rt.store.get_study(study_id)
-    except NotFound as exc:
-        raise not_found(exc) from None
+async def not_found(request: Request, exc: NotFound) -> JSONResponse:
+    """A stored row that does not exist (``records.rows.NotFound``, raised by any store query a
+    route makes) answers 404 with the store's message, like an ``HTTPException(404)``."""
+    return JSONResponse({"detail": str(exc)}, status_code=404)

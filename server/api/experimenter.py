@@ -15,13 +15,12 @@ from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from records.rows import NotFound
 from records.status import IllegalTransition
 from studies import protocol as protocols
 
 from ..runtime import Runtime
 from ..session.messages import PROTOCOL_VERSION
-from .common import not_found, require_admin, runtime
+from .common import require_admin, runtime
 from .studies import add_study_routes
 
 class StudyIn(BaseModel):
@@ -109,18 +108,13 @@ def build_router() -> APIRouter:
 
     @r.get("/studies/{study_id}", dependencies=admin)
     def get_study(study_id: int, request: Request) -> dict:
-        try:
-            return runtime(request).store.get_study(study_id)
-        except NotFound as exc:
-            raise not_found(exc) from None
+        return runtime(request).store.get_study(study_id)
 
     @r.post("/studies/{study_id}/participants", dependencies=admin, status_code=201)
     def enroll(study_id: int, request: Request, body: ParticipantIn | None = None) -> dict:
         rt = runtime(request)
         try:
             p = rt.enroll(study_id, (body or ParticipantIn()).role)
-        except NotFound as exc:
-            raise not_found(exc) from None
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
         return _participant_out(rt, p, request)
@@ -128,33 +122,21 @@ def build_router() -> APIRouter:
     @r.get("/studies/{study_id}/participants", dependencies=admin)
     def participants(study_id: int, request: Request) -> list[dict]:
         rt = runtime(request)
-        try:
-            return [_participant_out(rt, p, request) for p in rt.store.list_participants(study_id)]
-        except NotFound as exc:
-            raise not_found(exc) from None
+        return [_participant_out(rt, p, request) for p in rt.store.list_participants(study_id)]
 
     @r.get("/studies/{study_id}/trials", dependencies=admin)
     def trials(study_id: int, request: Request) -> list[dict]:
-        try:
-            return [_trial_out(t) for t in runtime(request).store.list_trials(study_id=study_id)]
-        except NotFound as exc:
-            raise not_found(exc) from None
+        return [_trial_out(t) for t in runtime(request).store.list_trials(study_id=study_id)]
 
     @r.get("/trials/{trial_id}", dependencies=admin)
     def trial(trial_id: int, request: Request) -> dict:
-        try:
-            return _trial_out(runtime(request).store.get_trial(trial_id))
-        except NotFound as exc:
-            raise not_found(exc) from None
+        return _trial_out(runtime(request).store.get_trial(trial_id))
 
     @r.get("/trials/{trial_id}/ticks", dependencies=admin,
            summary="Ticks of a trial, streamed as NDJSON (one JSON object per line, k order)")
     def ticks(trial_id: int, request: Request) -> StreamingResponse:
         store = runtime(request).store
-        try:
-            store.get_trial(trial_id)
-        except NotFound as exc:
-            raise not_found(exc) from None
+        store.get_trial(trial_id)
         lines = (json.dumps(t) + "\n" for t in store.iter_ticks(trial_id))
         return StreamingResponse(lines, media_type="application/x-ndjson")
 
@@ -162,10 +144,7 @@ def build_router() -> APIRouter:
            summary="A participant's session events: connects, gamepad/browser meta, visibility, errors")
     def events(participant_id: int, request: Request) -> Response:
         store = runtime(request).store
-        try:
-            store.get_participant(participant_id)
-        except NotFound as exc:
-            raise not_found(exc) from None
+        store.get_participant(participant_id)
         return Response(events_json(store.event_rows(participant_id)), media_type="application/json")
 
     @r.get("/sessions", dependencies=admin, summary="Live participant sessions")

@@ -10,12 +10,11 @@ from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
-from records.rows import NotFound
 from studies import expert_phase, results
 from studies import protocol as protocols
 
 from ..http.headers import content_disposition
-from .common import not_found, runtime, study_or_404
+from .common import runtime
 
 MEDIA = {"csv": "text/csv; charset=utf-8", "json": "application/json"}
 IMAGE = {"png": "image/png", "svg": "image/svg+xml"}
@@ -39,10 +38,7 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
     @r.post("/participants/{participant_id}/withdraw", dependencies=admin,
             summary="Mark a participant withdrawn: data kept, out of the balancing counts")
     def withdraw(participant_id: int, request: Request, body: WithdrawIn | None = None) -> dict:
-        try:
-            p = runtime(request).withdraw(participant_id, (body or WithdrawIn()).reason)
-        except NotFound as exc:
-            raise not_found(exc) from None
+        p = runtime(request).withdraw(participant_id, (body or WithdrawIn()).reason)
         return {"id": p["id"], "withdrawn_at": p["withdrawn_at"], "withdrawn_reason": p["withdrawn_reason"]}
 
     @r.get("/studies/{study_id}/export", dependencies=admin,
@@ -50,7 +46,7 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
     def export(study_id: int, request: Request, format: str = Query("csv", pattern="^(csv|json)$"),
                ticks: bool = False) -> StreamingResponse:
         rt = runtime(request)
-        study = study_or_404(rt, study_id)
+        study = rt.store.get_study(study_id)
         chunks = results.export(rt.store, study_id, format, ticks)
         fname = f"study{study_id}-{study['name']}-{'ticks' if ticks else 'trials'}.{format}"
         return StreamingResponse(chunks, media_type=MEDIA[format],
@@ -60,14 +56,14 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
            summary="one-way and repeated-measures ANOVA, pairwise tests, authority vs skill, order effect")
     def analysis(study_id: int, request: Request) -> dict:
         rt = runtime(request)
-        study_or_404(rt, study_id)
+        rt.store.get_study(study_id)
         return results.analyze_study(rt.store, study_id)
 
     @r.get("/studies/{study_id}/figures/{name}.{fmt}", dependencies=admin,
            summary="The paper's Fig. 5 or Fig. 6 (name fig5|fig6, fmt png|svg)")
     def figure(study_id: int, name: str, fmt: str, request: Request) -> Response:
         rt = runtime(request)
-        study_or_404(rt, study_id)
+        rt.store.get_study(study_id)
         if fmt not in IMAGE or name not in ("fig5", "fig6"):
             raise HTTPException(404, f"unknown figure {name}.{fmt}; use fig5 or fig6 with png or svg")
         if not rt.store.list_trials(study_id=study_id):
@@ -78,7 +74,7 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
             summary="Fit the expert model from the study's completed expert trials; attach it (new version)")
     def fit(study_id: int, request: Request, body: FitIn | None = None) -> dict:
         rt = runtime(request)
-        study_or_404(rt, study_id)
+        rt.store.get_study(study_id)
         try:
             row = expert_phase.fit_expert(rt.store, study_id, (body or FitIn()).method)
         except ValueError as exc:
@@ -90,5 +86,5 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
            summary="The study's current expert model and every fitted version")
     def expert(study_id: int, request: Request) -> dict:
         rt = runtime(request)
-        study = study_or_404(rt, study_id)
+        study = rt.store.get_study(study_id)
         return {"current": study["expert"], "versions": rt.store.list_expert_models(study_id)}
