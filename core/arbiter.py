@@ -36,8 +36,8 @@ class Manual:
         pass
 
     def step(self, x: np.ndarray, u_h: np.ndarray) -> Decision:
-        u_h = self.plant.clip_input(u_h)
-        return Decision(u=u_h, theta=1.0, u_a=np.zeros(2), u_h=u_h)
+        """One decision: :meth:`decide_many` of this arbiter alone (one rule, one place)."""
+        return self.decide_many([self], np.asarray(x, float)[None], np.asarray(u_h, float)[None])[0].row(0)
 
     @cached_property
     def batch_key(self) -> tuple:
@@ -84,15 +84,8 @@ class MaxwellsDemon:
         pass
 
     def step(self, x: np.ndarray, u_h: np.ndarray) -> Decision:
-        u_h = self.plant.clip_input(u_h)
-        u_a = self.plant.clip_input(self.expert.K @ x)
-        if self.rule == "half-plane":
-            ok = float(u_h @ u_a) >= 0.0
-            return Decision(u=u_h if ok else np.zeros(2), theta=1.0 if ok else 0.0,
-                            u_a=u_a, u_h=u_h, mode=0 if ok else 1)
-        passed = np.sign(u_h) == np.sign(u_a)
-        return Decision(u=np.where(passed, u_h, 0.0), theta=float(passed.mean()),
-                        u_a=u_a, u_h=u_h, mode=int(2 - passed.sum()))
+        """One decision: :meth:`decide_many` of this arbiter alone (one rule, one place)."""
+        return self.decide_many([self], np.asarray(x, float)[None], np.asarray(u_h, float)[None])[0].row(0)
 
     @cached_property
     def batch_key(self) -> tuple:

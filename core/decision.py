@@ -46,6 +46,11 @@ class BatchDecision:
     u_h: np.ndarray
     mode: np.ndarray
 
+    def row(self, s: int) -> Decision:
+        """Arbiter s's :class:`Decision` (no losses)."""
+        return Decision(u=self.u[s], theta=float(self.theta[s]), u_a=self.u_a[s], u_h=self.u_h[s],
+                        mode=int(self.mode[s]))
+
 
 def clip(u: np.ndarray, u_max: float) -> np.ndarray:
     # np.minimum/np.maximum: same result as np.clip at a fraction of its call overhead.

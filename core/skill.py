@@ -88,16 +88,17 @@ def informative(u_h: np.ndarray, predicted: np.ndarray, limit: float) -> np.ndar
 
     Parameters
     ----------
-    u_h, predicted : ndarray, shape (..., 2)
-        The human's input and the current estimate's prediction of it.
+    u_h, predicted : float or ndarray, shape (..., 2)
+        The human's input and the current estimate's prediction of it (plain floats on the
+        one-sample path, where they are cheaper than arrays).
     limit : float
         The input bound.
 
     Returns
     -------
-    ndarray of bool, shape (..., 2)
+    bool or ndarray of bool, shape of ``u_h``
     """
-    return (np.abs(u_h) < limit) | (np.abs(predicted) < limit) | (predicted * u_h < 0)
+    return (abs(u_h) < limit) | (abs(predicted) < limit) | (predicted * u_h < 0)
 
 
 class RobustSkillEstimator:
@@ -240,7 +241,10 @@ class RobustSkillEstimator:
             return
         z = self._history.popleft()
         uh = u_h.tolist()  # two axes: plain floats are cheaper than array ops here
-        use = informative(u_h, self._K_nd @ z, self._u_limit).tolist() if self.skip_saturated else [True] * len(uh)
+        if self.skip_saturated:
+            use = [informative(u, p, self._u_limit) for u, p in zip(uh, (self._K_nd @ z).tolist())]
+        else:
+            use = [True] * len(uh)
         self._G *= self.rho
         self._b *= self.rho
         if any(use):
