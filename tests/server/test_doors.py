@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import re
+import time
 from urllib.parse import unquote
 
 import httpx
@@ -35,6 +36,11 @@ def test_the_participant_socket_refuses_a_foreign_origin(live):
     # The server's own pages, under any of its loopback names, and clients that are not pages.
     for origin in (live.url, live.url.replace("127.0.0.1", "localhost"), None):
         assert asyncio.run(hello(url, origin=origin))["type"] == "hello"
+        # The closed session lets go of its token once its close is recorded (a connect before
+        # that is refused as a second tab: tests/server/session/test_resume.py).
+        deadline = time.monotonic() + 5.0
+        while p["token"] in live.rt.sessions and time.monotonic() < deadline:
+            time.sleep(0.01)
 
 
 def test_a_configured_origin_is_let_in(tmp_path):
