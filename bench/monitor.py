@@ -34,9 +34,9 @@ from core.expert import ExpertModel
 from core.humans import SimulatedNovice
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun
-from server import plan
+from studies import plan
 from server.clock import SharedClock
-from server.monitor import Monitor
+from server.monitor.live import Monitor
 
 WS_CLIENT = r"""
 import sys, time, websockets.sync.client as c

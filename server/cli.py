@@ -20,12 +20,12 @@ if TYPE_CHECKING:
 
 def uvicorn_config(app, settings: Settings, **extra):
     """uvicorn settings the platform relies on: no per-message deflate, bounded frames, uvloop,
-    uvicorn's sans-I/O WebSocket protocol with the session fast paths (server.socket_protocol),
-    and bounded request heads and bodies (server.http_limits)."""
+    uvicorn's sans-I/O WebSocket protocol with the session fast paths (server.session.socket_protocol),
+    and bounded request heads and bodies (server.http.limits)."""
     import uvicorn
 
-    from .http_limits import limited_httptools
-    from .socket_protocol import SessionSocketProtocol
+    from .http.limits import limited_httptools
+    from .session.socket_protocol import SessionSocketProtocol
 
     try:
         import uvloop  # noqa: F401
@@ -79,7 +79,7 @@ def token(args: argparse.Namespace) -> int:
 
     from .runtime import ADMIN_HASH_KEY, hash_token, new_token
     from .settings import ADMIN_TOKEN_ENV, Settings
-    from .store import Store
+    from records.store import Store
 
     with DataLock.acquire(args.data, "hsc token --reset"):
         db = Settings(data_dir=args.data).db_path

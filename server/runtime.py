@@ -9,27 +9,32 @@ import asyncio
 import gc
 import hashlib
 import hmac
-import json
 import logging
 import secrets
 import sys
-from dataclasses import dataclass
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from core.expert import ExpertModel
 from core.loss import compile_task_loss
 from core.plant import PlanarQuadrotor
+from records.store import Store
+from studies import plan
 from studies import protocol as protocols
+from studies.enrollment import enroll
+from studies.study import LoadedStudy, load_study
 
-from . import plan
 from .clock import LatenessStats, PerSessionClock, SharedClock
 from .datalock import DataLock
 from .health import MB, StoreHealth
+from .session.adapter import record_ticks
+from .session.context import SessionContext
+from .session.registry import LiveSessions
 from .settings import ADMIN_TOKEN_ENV, Settings
-from .store import Store
 from .throttle import AuthThrottle
 from .writer import TickWriter
+
+if TYPE_CHECKING:
+    from .monitor.live import Monitor  # viser is imported only when the monitor is on (start_monitor)
 
 log = logging.getLogger("hsc")
 ADMIN_HASH_KEY = "admin_token_sha256"
@@ -46,31 +51,6 @@ def new_token() -> str:
 
 class TokenMismatch(ValueError):
     """The configured experimenter token is not the one stored in the data folder."""
-
-
-@dataclass
-class StudyRuntime:
-    """What a session needs of a study, loaded once: protocol, plant and expert model."""
-
-    id: int
-    name: str
-    protocol: protocols.Protocol
-    plant: PlanarQuadrotor
-    expert: ExpertModel
-    expert_label: str = ""  # which model: "v<version>:<digest>", stored with every trial
-
-
-def expert_label(store: Store, study_id: int, expert: ExpertModel) -> str:
-    """Provenance of a study's current expert model, stored in each trial's metrics.
-
-    ``v0`` is the model the study was created with (the shipped default fit unless given);
-    ``vN`` the N-th fitted version (``expert_models``). The digest is of the gain K, so two
-    trials with the same digest were assisted by the same automation.
-    """
-    versions = store.list_expert_models(study_id)
-    version = versions[-1]["version"] if versions else 0
-    digest = hashlib.sha256(json.dumps(np.round(expert.K, 12).tolist()).encode()).hexdigest()[:12]
-    return f"v{version}:{digest}"
 
 
 class Runtime:
@@ -101,12 +81,13 @@ class Runtime:
         self.auth = AuthThrottle(settings.auth_failures_burst, settings.auth_failures_per_s)
         self._watch: asyncio.Task | None = None
         dt = PlanarQuadrotor().dt
-        self.clock = SharedClock(dt, settings.clock_slots) if settings.scheduler == "shared" else PerSessionClock(dt)
+        self.clock = (SharedClock(dt, settings.clock_slots, record=record_ticks) if settings.scheduler == "shared"
+                      else PerSessionClock(dt, record=record_ticks))
         self.lateness = LatenessStats()
-        self.sessions: dict[str, object] = {}  # participant token -> live ParticipantSession
+        self.sessions = LiveSessions()  # participant token -> live session
         self.refused_origins: set[str] = set()  # page origins refused on the participant socket (logged once)
-        self.monitor = None  # server.monitor.Monitor while running, when settings.monitor
-        self._studies: dict[int, StudyRuntime] = {}
+        self.monitor: Monitor | None = None  # while running, when settings.monitor
+        self._studies: dict[int, LoadedStudy] = {}
 
     # -- auth ----------------------------------------------------------------------------------
     def _init_admin_token(self) -> str | None:
@@ -148,17 +129,17 @@ class Runtime:
         log.info("created the default study %s (id %d)", study["name"], study["id"])
         return study["id"]
 
-    def study(self, study_id: int) -> StudyRuntime:
+    def study(self, study_id: int) -> LoadedStudy:
         """The loaded study (cached; the protocol and expert are fixed once participants run)."""
         rt = self._studies.get(study_id)
         if rt is None:
-            row = self.store.get_study(study_id)
-            plant = PlanarQuadrotor()
-            expert = ExpertModel.from_dict(plant, row["expert"]) if row["expert"] else ExpertModel.default(plant)
-            rt = StudyRuntime(row["id"], row["name"], protocols.coerce(row["protocol"]), plant, expert,
-                              expert_label(self.store, row["id"], expert))
-            self._studies[study_id] = rt
+            rt = self._studies[study_id] = load_study(self.store, study_id)
         return rt
+
+    def session_context(self) -> SessionContext:
+        """What a participant session may use of the platform (not this whole object)."""
+        return SessionContext(self.settings, self.store, self.writer, self.health, self.clock, self.lateness,
+                              self.sessions, self.study, self.monitor)
 
     def forget_study(self, study_id: int) -> None:
         """Drop the cached study (after its expert model changed): new sessions reload it."""
@@ -176,9 +157,7 @@ class Runtime:
         return self.store.create_study(name, protocol, seed=seed, expert=expert)
 
     def enroll(self, study_id: int, role: str = "novice") -> dict:
-        if role not in plan.ROLES:
-            raise ValueError(f"role must be one of {plan.ROLES}, found {role!r}")
-        return self.store.enroll_participant(study_id, new_token(), plan.assign_order, role=role)
+        return enroll(self.store, study_id, new_token(), role)
 
     def withdraw(self, participant_id: int, reason: str | None = None) -> dict:
         """Mark a participant withdrawn (abandoned): out of the balancing counts from now on."""
@@ -222,7 +201,7 @@ class Runtime:
 
     def start_monitor(self) -> None:
         """Start the viser monitor on its own port and threads (blocks well under a second)."""
-        from .monitor import Monitor  # viser is imported only when the monitor is on
+        from .monitor.live import Monitor  # viser is imported only when the monitor is on
 
         public = None if self.settings.monitor_host not in ("0.0.0.0", "::") else self.settings.host
         self.monitor = Monitor(self.store, host=self.settings.monitor_host, public_host=public,
@@ -232,7 +211,7 @@ class Runtime:
         if self.monitor is not None:
             self.monitor.stop()
             self.monitor = None
-        for session in list(self.sessions.values()):
+        for session in self.sessions:
             await session.shutdown()
         await self.clock.stop()
         if self._watch is not None:

@@ -1,8 +1,8 @@
 """Offline simulated study: the whole protocol with simulated participants, far faster than real time.
 
 Same code path as a live session, minus the clock and the socket: enrollment through
-``Store.enroll_participant`` (same counterbalancing transaction), the trial plan from
-``server.plan.participant_plan``, arbiters from ``server.plan.make_arbiter``, each trial a
+``studies.enrollment.enroll`` (the same counterbalancing transaction), the trial plan from
+``studies.plan.participant_plan``, arbiters from ``studies.plan.make_arbiter``, each trial a
 ``core.trial.TrialRun``, and every trial of every participant stepped together through the
 server's batched path (``core.batch.step_many``: arbiters sharing a batch key decide in stacked
 arrays). That is possible offline because a simulated person's skill at their j-th trial is
@@ -32,17 +32,16 @@ from core.expert import ExpertModel
 from core.humans import NoviceProfile, SimulatedHumans, mixed_population, skill_after
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun, expert_references
-from server import plan
-from server.runtime import expert_label
-from server.states import TrialStatus
-from server.store import TICK_DTYPE, TICK_WIDTH, Store, tick_table
+from records import ticks
+from records.status import TrialStatus
+from records.store import Store
 
+from . import plan
+from .enrollment import enroll
 from .ordering import derive_seed
 from .protocol import Protocol
+from .study import expert_label
 
-#: Demonstrations and seed of the shipped default expert model (= ``hsc serve``'s defaults).
-DEFAULT_EXPERT_DEMOS = 10
-DEFAULT_EXPERT_SEED = 20240601
 HUMAN_STREAM = 0x48554D  # seed stream of the simulated humans
 POPULATION_STREAM = 0x504F50  # seed stream of the population's profiles
 POPULATIONS = ("mixed", "scaled")
@@ -140,15 +139,14 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
     t_wall = time.perf_counter()
     plant = PlanarQuadrotor()
     if expert is None:
-        expert = plan.fit_default_expert(plant, DEFAULT_EXPERT_DEMOS, DEFAULT_EXPERT_SEED)
+        expert = plan.fit_default_expert(plant, plan.DEFAULT_EXPERT_DEMOS, plan.DEFAULT_EXPERT_SEED)
     model = ExpertModel.from_dict(plant, expert)
     K_true = ExpertModel.default(plant).K  # the simulated world's expert (the humans' target)
     profiles = population(participants, population_kind, seed)
     name = name or f"simulated-{protocol.name}-seed{seed}"
     study = store.create_study(name, protocol.to_dict(), seed=seed, expert=expert)
     label = expert_label(store, study["id"], model)
-    people = [store.enroll_participant(study["id"], f"sim-{secrets.token_urlsafe(12)}", plan.assign_order)
-              for _ in range(participants)]
+    people = [enroll(store, study["id"], f"sim-{secrets.token_urlsafe(12)}") for _ in range(participants)]
     planned: list[_PlannedRun] = []
     with store.tx() as c:
         for i, (p, s0) in enumerate(zip(people, initial_skills)):
@@ -190,19 +188,19 @@ def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_t
         [np.random.default_rng(derive_seed(seed, HUMAN_STREAM, w.participant, w.trial.index)) for w in wave],
         [w.profile.delay for w in wave], [w.profile.tremor_std for w in wave],
         [w.profile.tremor_corr for w in wave], x0s, T)
-    ticks = np.empty((len(wave), T, TICK_WIDTH), dtype=TICK_DTYPE)
+    rows = np.empty((len(wave), T, ticks.WIDTH), dtype=ticks.DTYPE)
     active, X = np.arange(len(wave)), x0s
     while active.size:
         live = [runs[s] for s in active]
         rec = step_many(live, humans.act(X, active))
-        ticks[active, rec.k] = tick_table(rec, rec.k * plant.dt, 0.0, 0.0)
+        rows[active, rec.k] = ticks.encode_batch(rec, rec.k * plant.dt, 0.0, 0.0)
         going = np.array([not r.done for r in live])
         active, X = active[going], rec.x_next[going]
     references = expert_references(plant, model, x0s, T)
     summaries = [run.summary(model, ref).to_record() for run, ref in zip(runs, references)]
     step_s = time.perf_counter() - t0
     total = 0
-    for j, (w, run, table, metrics) in enumerate(zip(wave, runs, ticks, summaries)):
+    for j, (w, run, table, metrics) in enumerate(zip(wave, runs, rows, summaries)):
         metrics.update(stale_ticks=0, simulated=True, skill=w.skill, human=w.profile.kind, expert_model=label)
         with store.tx() as c:
             store.transition_trial(w.trial_id, TrialStatus.RUNNING, conn=c)

@@ -14,10 +14,11 @@ from core.expert import ExpertModel
 from core.humans import SimulatedNovice
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun
-from server import plan
-from server.monitor import Monitor
-from server.states import TrialStatus
-from server.store import Store
+from studies import plan
+from server.monitor.live import Monitor
+from records.status import TrialStatus
+from records.store import Store
+from studies.enrollment import enroll
 
 from monitor_helpers import SEED
 
@@ -57,7 +58,7 @@ def study_store(tmp_path_factory):
     expert = ExpertModel.default(plant)
     protocol = plan.default_protocol(trials_per_block=1, T=300, countdown=0.0)
     study = store.create_study("monitor-test", protocol, seed=SEED, expert=expert.to_dict())
-    participant = store.enroll_participant(study["id"], "tok-monitor-1", plan.assign_order)
+    participant = enroll(store, study["id"], "tok-monitor-1")
     rng = np.random.default_rng(SEED)
     trials = [play_and_store(store, participant, i, c, plant, expert, protocol, rng)
               for i, c in enumerate(plan.CONDITIONS)]

@@ -8,15 +8,19 @@ own SQLITE_FULL is provoked on the writer's connection with ``PRAGMA max_page_co
 from __future__ import annotations
 
 import asyncio
+import os
 import sqlite3
+import sys
+import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from records.status import TrialStatus
+from records.store import Store
 from server.health import StoreHealth
-from server.states import TrialStatus
-from server.store import Store
 from server.writer import StoreUnavailable, TickWriter
 from tests.support import SmallDisk, checkpoint_wal
 
@@ -60,7 +64,7 @@ def full(tmp_path):
 
 def running_trials(store: Store, n: int) -> tuple[int, list[int]]:
     study = store.create_study("s", {}, seed=1)
-    pid = store.enroll_participant(study["id"], "tok", lambda *a: (["manual"], 0))["id"]
+    pid = store.add_participant(study["id"], "tok", "novice", 0, ["manual"], 0)
     ids = [store.create_trial(pid, i, 0, "manual", [0.0] * 6, i, 300, 0.033)["id"] for i in range(n)]
     for t in ids:
         store.transition_trial(t, TrialStatus.RUNNING)
@@ -157,3 +161,17 @@ def test_retained_ticks_are_bounded(full):
     assert writer.dropped_ticks == 100 and len(stored) == 50
     assert stored == list(range(100, 150))  # the oldest were dropped, the newest kept in order
     store.close()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux-only")
+def test_the_writer_thread_runs_at_the_lowest_priority(tmp_path):
+    mine = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    writer = TickWriter(Store(tmp_path / "db.sqlite3"))
+    writer.start()
+    try:
+        time.sleep(0.05)
+        stat = Path(f"/proc/self/task/{writer._thread.native_id}/stat").read_text().rsplit(")", 1)[1].split()
+        assert int(stat[16]) == 19, stat[16]  # field 19 of stat: nice
+    finally:
+        writer.stop()
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == mine, "only the writer's thread"

@@ -1,0 +1,219 @@
+"""SQLite (WAL) store: studies, participants, trials, ticks, session events, config - queries only.
+
+Ticks are stored in blocks: one row of ``tick_blocks`` holds consecutive ticks of one trial
+in the layout of :mod:`records.ticks`, so a 30 Hz session costs the database one row every
+few ticks; :meth:`Store.iter_ticks` gives them back one dict per tick. The blocks are a rowid
+table written in arrival order, so its pages fill up completely (a 5-tick block is 960 bytes:
+four to a 4 KiB page), and a block is stored only under a trial that exists, belongs to the
+block's participant and is still created or running (a trigger, :mod:`records.schema`, which
+also migrates the databases of earlier layouts on open).
+Thread-safe: every thread gets its own connection. The tick path never calls this module
+directly; it goes through the server's batched writer (``server.writer.TickWriter``).
+Rows come back as plain dicts (JSON columns decoded). What a study does with them (who counts
+for the balancing, which trial runs next) is the studies' business, not the store's.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+from pathlib import Path
+
+from .rows import NotFound, check_id, decode
+from .schema import migrate
+from .status import TrialStatus
+from .trials import TrialQueries
+
+
+#: The database file in a data folder.
+DB_NAME = "hsc.sqlite3"
+
+#: The event a session stores when a participant connects (a participant who never did has
+#: never started).
+CONNECT_EVENT = "connect"
+
+
+def db_path(folder: Path | str) -> Path:
+    """The database file of a data folder."""
+    return Path(folder) / DB_NAME
+
+
+class Store(TrialQueries):
+    """The platform database at ``path`` (created with its schema if missing)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._local = threading.local()
+        self._all: list[sqlite3.Connection] = []
+        self._lock = threading.Lock()
+        migrate(self)
+
+    # -- connections -------------------------------------------------------------------
+    def conn(self) -> sqlite3.Connection:
+        """This thread's connection (WAL, synchronous=NORMAL: survives kill -9)."""
+        c = getattr(self._local, "conn", None)
+        if c is None:
+            c = sqlite3.connect(self.path, timeout=30.0, isolation_level=None, check_same_thread=False)
+            c.row_factory = sqlite3.Row
+            c.execute("PRAGMA journal_mode=WAL")
+            c.execute("PRAGMA synchronous=NORMAL")
+            c.execute("PRAGMA foreign_keys=ON")
+            self._local.conn = c
+            with self._lock:
+                self._all.append(c)
+        return c
+
+    def tx(self, immediate: bool = True):
+        """Context manager: one transaction on this thread's connection."""
+        return _Tx(self.conn(), immediate)
+
+    def close(self) -> None:
+        with self._lock:
+            for c in self._all:
+                try:
+                    c.close()
+                except sqlite3.Error:
+                    pass
+            self._all.clear()
+        self._local = threading.local()
+
+    # -- config --------------------------------------------------------------------------
+    def get_config(self, key: str) -> str | None:
+        row = self.conn().execute("SELECT value FROM config WHERE key = ?", (key,)).fetchone()
+        return None if row is None else row[0]
+
+    def set_config(self, key: str, value: str) -> None:
+        with self.tx() as c:
+            c.execute("INSERT OR REPLACE INTO config (key, value) VALUES (?, ?)", (key, value))
+
+    # -- studies -------------------------------------------------------------------------
+    def create_study(self, name: str, protocol: dict, seed: int, expert: dict | None = None,
+                     is_default: bool = False) -> dict:
+        with self.tx(immediate=True) as c:
+            if c.execute("SELECT 1 FROM studies WHERE name = ?", (name,)).fetchone():
+                raise ValueError(f"a study named {name!r} already exists; choose another name")
+            cur = c.execute(
+                "INSERT INTO studies (name, protocol, expert, seed, is_default, created_at) VALUES (?,?,?,?,?,?)",
+                (name, json.dumps(protocol), None if expert is None else json.dumps(expert),
+                 int(seed), int(is_default), time.time()))
+            sid = cur.lastrowid
+        return self.get_study(sid)
+
+    def get_study(self, study_id: int) -> dict:
+        check_id("study", study_id)
+        row = self.conn().execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone()
+        if row is None:
+            raise NotFound(f"no study with id {study_id}")
+        return decode(row, ("protocol", "expert"))
+
+    def list_studies(self) -> list[dict]:
+        rows = self.conn().execute("SELECT * FROM studies ORDER BY id").fetchall()
+        return [decode(r, ("protocol", "expert")) for r in rows]
+
+    def default_study(self) -> dict | None:
+        row = self.conn().execute("SELECT * FROM studies WHERE is_default = 1 ORDER BY id LIMIT 1").fetchone()
+        return decode(row, ("protocol", "expert"))
+
+    # -- participants --------------------------------------------------------------------
+    def latest_study_with(self, status: TrialStatus) -> int | None:
+        """The most recently created study that has a trial of ``status`` (None: no such study)."""
+        row = self.conn().execute(
+            "SELECT s.id FROM studies s WHERE EXISTS (SELECT 1 FROM trials t WHERE t.study_id = s.id"
+            " AND t.status = ?) ORDER BY s.id DESC LIMIT 1", (status.value,)).fetchone()
+        return None if row is None else int(row[0])
+
+    def count_participants(self, study_id: int, role: str) -> int:
+        """Participants of (study, role) so far: the next one's enrollment index."""
+        return self.conn().execute("SELECT COUNT(*) FROM participants WHERE study_id = ? AND role = ?",
+                                   (study_id, role)).fetchone()[0]
+
+    def add_participant(self, study_id: int, token: str, role: str, enrollment_index: int,
+                        condition_order: list[str], seed: int) -> int:
+        """Insert a participant (on this thread's connection: inside the caller's transaction,
+        if one is open); returns its id."""
+        return self.conn().execute(
+            "INSERT INTO participants (study_id, token, role, enrollment_index, condition_order, seed, created_at)"
+            " VALUES (?,?,?,?,?,?,?)",
+            (study_id, token, role, enrollment_index, json.dumps(list(condition_order)), int(seed),
+             time.time())).lastrowid
+
+    def participant_starts(self, study_id: int) -> list[dict]:
+        """Every participant of the study with what a balancing rule looks at: ``role``,
+        ``condition_order``, ``created_at``, ``withdrawn_at`` and ``started`` (a trial row or a
+        connect event exists)."""
+        rows = self.conn().execute(
+            "SELECT role, condition_order, created_at, withdrawn_at, (EXISTS (SELECT 1 FROM trials t WHERE "
+            "t.participant_id = p.id) OR EXISTS (SELECT 1 FROM events e WHERE e.participant_id = p.id AND e.kind = ?))"
+            " AS started FROM participants p WHERE study_id = ? ORDER BY id", (CONNECT_EVENT, study_id)).fetchall()
+        return [{**decode(r, ("condition_order",)), "started": bool(r["started"])} for r in rows]
+
+    def withdraw_participant(self, participant_id: int, reason: str | None = None) -> dict:
+        """Mark a participant withdrawn (kept with all data; out of the balancing counts)."""
+        check_id("participant", participant_id)
+        with self.tx() as c:
+            n = c.execute("UPDATE participants SET withdrawn_at = ?, withdrawn_reason = ? WHERE id = ?"
+                          " AND withdrawn_at IS NULL", (time.time(), reason, participant_id)).rowcount
+            if n != 1 and c.execute("SELECT 1 FROM participants WHERE id = ?", (participant_id,)).fetchone() is None:
+                raise NotFound(f"no participant with id {participant_id}")
+        return self.get_participant(participant_id)
+
+    # -- expert models -------------------------------------------------------------------
+    def add_expert_model(self, study_id: int, model: dict) -> dict:
+        """Store a new version of the study's expert model and attach it to the study."""
+        check_id("study", study_id)
+        with self.tx(immediate=True) as c:
+            if c.execute("SELECT 1 FROM studies WHERE id = ?", (study_id,)).fetchone() is None:
+                raise NotFound(f"no study with id {study_id}")
+            version = 1 + c.execute("SELECT COALESCE(MAX(version), 0) FROM expert_models WHERE study_id = ?",
+                                    (study_id,)).fetchone()[0]
+            model = {**model, "version": version}
+            cur = c.execute("INSERT INTO expert_models (study_id, version, model, created_at) VALUES (?,?,?,?)",
+                            (study_id, version, json.dumps(model), time.time()))
+            c.execute("UPDATE studies SET expert = ? WHERE id = ?", (json.dumps(model), study_id))
+            mid = cur.lastrowid
+        row = self.conn().execute("SELECT * FROM expert_models WHERE id = ?", (mid,)).fetchone()
+        return decode(row, ("model",))
+
+    def list_expert_models(self, study_id: int) -> list[dict]:
+        self.get_study(study_id)
+        rows = self.conn().execute("SELECT * FROM expert_models WHERE study_id = ? ORDER BY version",
+                                   (study_id,)).fetchall()
+        return [decode(r, ("model",)) for r in rows]
+
+    def get_participant(self, participant_id: int) -> dict:
+        check_id("participant", participant_id)
+        row = self.conn().execute("SELECT * FROM participants WHERE id = ?", (participant_id,)).fetchone()
+        if row is None:
+            raise NotFound(f"no participant with id {participant_id}")
+        return decode(row, ("condition_order",))
+
+    def participant_by_token(self, token: str) -> dict | None:
+        row = self.conn().execute("SELECT * FROM participants WHERE token = ?", (token,)).fetchone()
+        return decode(row, ("condition_order",))
+
+    def list_participants(self, study_id: int) -> list[dict]:
+        self.get_study(study_id)
+        rows = self.conn().execute("SELECT * FROM participants WHERE study_id = ? ORDER BY id", (study_id,)).fetchall()
+        return [decode(r, ("condition_order",)) for r in rows]
+
+    def first_unstarted_participant(self, study_id: int, role: str = "novice") -> dict | None:
+        row = self.conn().execute(
+            "SELECT * FROM participants p WHERE study_id = ? AND role = ? AND NOT EXISTS "
+            "(SELECT 1 FROM trials t WHERE t.participant_id = p.id) ORDER BY id LIMIT 1",
+            (study_id, role)).fetchone()
+        return decode(row, ("condition_order",))
+
+
+class _Tx:
+    def __init__(self, conn: sqlite3.Connection, immediate: bool) -> None:
+        self.c, self.immediate = conn, immediate
+
+    def __enter__(self) -> sqlite3.Connection:
+        self.c.execute("BEGIN IMMEDIATE" if self.immediate else "BEGIN")
+        return self.c
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.c.execute("ROLLBACK" if exc_type else "COMMIT")

@@ -1,0 +1,176 @@
+"""Experimenter REST API under /api (Bearer token; OpenAPI at /docs).
+
+Every route except ``GET /api/health`` depends on :func:`require_admin`; the participant
+token never opens these routes (it is not the experimenter token).
+"""
+
+from __future__ import annotations
+
+import json
+import unicodedata
+
+import orjson
+
+from fastapi import APIRouter, Depends, HTTPException, Request
+from fastapi.responses import Response, StreamingResponse
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from records.status import IllegalTransition
+from studies import protocol as protocols
+
+from ..runtime import Runtime
+from ..session.messages import PROTOCOL_VERSION
+from .common import require_admin, runtime
+from .studies import add_study_routes
+
+class StudyIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(min_length=1, max_length=200)
+    protocol: str | dict = Field(default="paper", description="a shipped protocol name (studies/NAME.toml, "
+                                 "default paper) or an object of overrides on the paper's protocol")
+    ordering: str | None = Field(default=None, description="blocked-random, balanced or interleaved")
+    overrides: dict | None = Field(default=None, description="protocol keys (docs/studies.md) to override")
+    seed: int | None = Field(default=None, ge=0, lt=2**62)
+    expert: dict | None = Field(default=None, description="ExpertModel.to_dict(); default: the shipped fit")
+
+    @field_validator("name")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        bad = sorted({f"U+{ord(c):04X}" for c in v if unicodedata.category(c) == "Cc"})
+        if bad:
+            raise ValueError(f"a study name cannot contain control characters (found {', '.join(bad)})")
+        return v
+
+
+class ParticipantIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    role: str = Field(default="novice", description="novice, expert or pilot (pilot: kept out of counters)")
+
+
+def _participant_out(rt: Runtime, p: dict, request: Request) -> dict:
+    base = str(request.base_url).rstrip("/")
+    return {"id": p["id"], "study_id": p["study_id"], "token": p["token"], "role": p["role"],
+            "enrollment_index": p["enrollment_index"], "order": p["condition_order"], "seed": p["seed"],
+            "url": rt.participant_url(p["token"], rt.settings.public_url or base), "created_at": p["created_at"],
+            "withdrawn_at": p.get("withdrawn_at")}
+
+
+def _trial_out(t: dict) -> dict:
+    m = t.get("metrics") or {}
+    return {"id": t["id"], "participant_id": t["participant_id"], "study_id": t["study_id"],
+            "condition": t["condition"], "index": t["idx"], "attempt": t["attempt"], "block": t["block"],
+            "status": t["status"], "j_ratio": m.get("j_ratio"), "theta_avg": m.get("theta_avg"),
+            "landed": m.get("landed"), "crashed": m.get("crashed"), "steps": m.get("steps"),
+            "seed": t["seed"], "x0": t["x0"], "T": t["T"], "end_reason": t["end_reason"],
+            "created_at": t["created_at"], "started_at": t["started_at"], "ended_at": t["ended_at"],
+            "metrics": t.get("metrics")}
+
+
+def events_json(rows) -> bytes:
+    """Stored events as a JSON array, each ``data`` copied as stored (no parse): what the REST
+    route sends, whatever a client once managed to store."""
+    parts = []
+    for eid, pid, tid, t, kind, data in rows:
+        head = orjson.dumps({"id": eid, "participant_id": pid, "trial_id": tid, "t_wall": t, "kind": kind})
+        parts.append(head[:-1] + b',"data":' + (data.encode() if data is not None else b"null") + b"}")
+    return b"[" + b",".join(parts) + b"]"
+
+
+def build_router() -> APIRouter:
+    r = APIRouter(prefix="/api")
+    admin = [Depends(require_admin)]
+
+    @r.get("/health", summary="Liveness and the store's state, ok or degraded (no auth)")
+    def health(request: Request) -> dict:
+        rt = runtime(request)
+        store = rt.health.describe()
+        return {"status": store["state"], "protocol": PROTOCOL_VERSION, "sessions": len(rt.sessions),
+                "store": store}
+
+    @r.get("/studies", dependencies=admin)
+    def list_studies(request: Request) -> list[dict]:
+        return [{k: s[k] for k in ("id", "name", "protocol", "seed", "is_default", "created_at")}
+                for s in runtime(request).store.list_studies()]
+
+    @r.post("/studies", dependencies=admin, status_code=201)
+    def create_study(body: StudyIn, request: Request) -> dict:
+        try:
+            base = body.protocol if isinstance(body.protocol, str) else "paper"
+            if base not in protocols.available():
+                raise ValueError(f"unknown protocol {base!r}; shipped protocols: {protocols.available()}")
+            overrides = {**({} if isinstance(body.protocol, str) else body.protocol), **(body.overrides or {})}
+            if body.ordering is not None:
+                overrides["ordering"] = body.ordering
+            s = runtime(request).create_study(body.name, overrides, body.seed, body.expert, base=base)
+        except (ValueError, KeyError) as exc:
+            raise HTTPException(422, str(exc)) from None
+        return {k: s[k] for k in ("id", "name", "protocol", "seed", "is_default", "created_at")}
+
+    @r.get("/studies/{study_id}", dependencies=admin)
+    def get_study(study_id: int, request: Request) -> dict:
+        return runtime(request).store.get_study(study_id)
+
+    @r.post("/studies/{study_id}/participants", dependencies=admin, status_code=201)
+    def enroll(study_id: int, request: Request, body: ParticipantIn | None = None) -> dict:
+        rt = runtime(request)
+        try:
+            p = rt.enroll(study_id, (body or ParticipantIn()).role)
+        except ValueError as exc:
+            raise HTTPException(422, str(exc)) from None
+        return _participant_out(rt, p, request)
+
+    @r.get("/studies/{study_id}/participants", dependencies=admin)
+    def participants(study_id: int, request: Request) -> list[dict]:
+        rt = runtime(request)
+        return [_participant_out(rt, p, request) for p in rt.store.list_participants(study_id)]
+
+    @r.get("/studies/{study_id}/trials", dependencies=admin)
+    def trials(study_id: int, request: Request) -> list[dict]:
+        return [_trial_out(t) for t in runtime(request).store.list_trials(study_id=study_id)]
+
+    @r.get("/trials/{trial_id}", dependencies=admin)
+    def trial(trial_id: int, request: Request) -> dict:
+        return _trial_out(runtime(request).store.get_trial(trial_id))
+
+    @r.get("/trials/{trial_id}/ticks", dependencies=admin,
+           summary="Ticks of a trial, streamed as NDJSON (one JSON object per line, k order)")
+    def ticks(trial_id: int, request: Request) -> StreamingResponse:
+        store = runtime(request).store
+        store.get_trial(trial_id)
+        lines = (json.dumps(t) + "\n" for t in store.iter_ticks(trial_id))
+        return StreamingResponse(lines, media_type="application/x-ndjson")
+
+    @r.get("/participants/{participant_id}/events", dependencies=admin,
+           summary="A participant's session events: connects, gamepad/browser meta, visibility, errors")
+    def events(participant_id: int, request: Request) -> Response:
+        store = runtime(request).store
+        store.get_participant(participant_id)
+        return Response(events_json(store.event_rows(participant_id)), media_type="application/json")
+
+    @r.get("/sessions", dependencies=admin, summary="Live participant sessions")
+    def sessions(request: Request) -> list[dict]:
+        return [s.describe() for s in runtime(request).sessions]
+
+    @r.get("/monitor", dependencies=admin, summary="URL of the viser 3D monitor (live sessions, replay)")
+    def monitor(request: Request) -> dict:
+        mon = runtime(request).monitor
+        if mon is None:
+            raise HTTPException(404, "the 3D monitor is off: start the server without --no-monitor "
+                                     "(hsc serve starts it by default)")
+        return mon.describe()
+
+    @r.get("/stats", dependencies=admin, summary="Tick lateness since the last call, writer and collector counters")
+    def stats(request: Request) -> dict:
+        rt = runtime(request)
+        pacing = getattr(rt.clock, "pacing", None)
+        w = rt.writer
+        return {"lateness": rt.lateness.take(), "sessions": len(rt.sessions),
+                "rows_written": w.rows_written, "commits": w.commits, "failed_batches": w.failed_batches,
+                "retained": w.retained, "refused_blocks": w.refused_blocks, "dropped_ticks": w.dropped_ticks,
+                "gc": pacing.stats() if pacing is not None else None}
+
+    add_study_routes(r, admin)
+    return r
+
+
+__all__ = ["build_router", "require_admin", "IllegalTransition"]

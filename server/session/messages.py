@@ -1,0 +1,146 @@
+"""Wire messages of the participant protocol (docs/protocol.md): parse, validate, build.
+
+Parsing never lets a non-finite or out-of-range number through: every problem becomes a
+:class:`BadMessage` with a stable ``code`` and a message saying what was expected.
+
+Nothing here recurses over client data: orjson parses (natively, nesting capped at 1024),
+and the shape checks walk with an explicit stack. ``meta`` frames are at most
+``META_MAX_BYTES`` and ``META_MAX_DEPTH`` deep; ``visibility`` takes only its two fields.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+import orjson
+
+#: Version of the participant WebSocket protocol (docs/protocol.md).
+PROTOCOL_VERSION = 1
+CLIENT_TYPES = ("input", "ready", "meta", "visibility")
+META_MAX_BYTES = 4096  # a whole meta frame, as sent
+META_MAX_DEPTH = 8  # nesting of objects and arrays, the frame itself counting as 1
+VISIBILITY_FIELDS = frozenset({"type", "hidden", "reason"})
+
+
+class BadMessage(ValueError):
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code, self.message = code, message
+
+
+@dataclass(frozen=True)
+class ClientMessage:
+    type: str
+    u: tuple[float, float] | None = None  # input
+    hidden: bool | None = None  # visibility
+    data: dict | None = None  # meta
+
+
+def _number(v, what: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise BadMessage("bad_message", f"{what} must be a number, found {type(v).__name__} {v!r}"[:200])
+    v = float(v)  # orjson gives finite floats only, and ints beyond 64 bits as floats
+    if not math.isfinite(v):
+        raise BadMessage("non_finite", f"{what} must be finite, found {v!r}")
+    return v
+
+
+def _json_error(text: str, exc: orjson.JSONDecodeError) -> BadMessage:
+    """What is wrong with a frame orjson refused, in the protocol's codes."""
+    at = text[exc.pos:exc.pos + 8]
+    if "infinity" in exc.msg.lower() or at.startswith(("NaN", "Infinity")):
+        return BadMessage("non_finite", f"a number is not finite ({exc.msg}, at character {exc.pos}): NaN, "
+                                        "Infinity and numbers beyond 1.8e308 are not allowed")
+    if "depth" in exc.msg.lower() or "recursion" in exc.msg.lower():
+        return BadMessage("too_deep", f"the frame is nested too deeply ({exc.msg}); "
+                                      f"meta may nest at most {META_MAX_DEPTH} levels")
+    return BadMessage("invalid_json", f"the frame is not valid JSON ({exc.msg} at character {exc.pos}); "
+                                      "send one JSON object per frame")
+
+
+def _depth(obj, limit: int) -> int:
+    """Nesting depth of the objects and arrays of a parsed JSON value (the outermost counts 1,
+    a scalar 0), walked with a stack; stops past ``limit`` (returns limit + 1)."""
+    if not isinstance(obj, (dict, list)):
+        return 0
+    deepest, stack = 1, [(obj, 1)]
+    while stack:
+        v, d = stack.pop()
+        for x in (v.values() if isinstance(v, dict) else v):
+            if isinstance(x, (dict, list)):
+                if d + 1 > deepest:
+                    deepest = d + 1
+                    if deepest > limit:
+                        return deepest
+                stack.append((x, d + 1))
+    return deepest
+
+
+def parse_client(text: str) -> ClientMessage:
+    """One client frame to a :class:`ClientMessage`, or :class:`BadMessage`."""
+    try:
+        obj = orjson.loads(text)  # strict JSON: no NaN/Infinity, no overflowing number, no lone surrogate
+    except orjson.JSONDecodeError as exc:
+        raise _json_error(text, exc) from None
+    if not isinstance(obj, dict):
+        raise BadMessage("bad_message", f"a message must be a JSON object with a \"type\", found {type(obj).__name__}")
+    kind = obj.get("type")
+    if not isinstance(kind, str):
+        raise BadMessage("bad_message", "a message needs a string field \"type\"; "
+                                        f"expected one of {list(CLIENT_TYPES)}")
+    if kind == "input":
+        u = obj.get("u")
+        if not isinstance(u, list) or len(u) != 2:
+            found = f"a list of {len(u)}" if isinstance(u, list) else type(u).__name__
+            raise BadMessage("bad_message", f"input.u must be a list of 2 numbers [u_x, u_y], found {found}")
+        ux, uy = _number(u[0], "u[0]"), _number(u[1], "u[1]")
+        if not (math.isfinite(ux) and math.isfinite(uy)):
+            raise BadMessage("non_finite", f"input.u must be finite, found {u!r}"[:200])
+        if abs(ux) > 1.0 or abs(uy) > 1.0:
+            raise BadMessage("out_of_range", f"input.u must lie in [-1, 1] per axis, found [{ux:g}, {uy:g}]; "
+                                             "scale the stick axes to [-1, 1] (the input was ignored)")
+        return ClientMessage("input", u=(ux, uy))
+    if kind == "ready":
+        return ClientMessage("ready")
+    if kind == "visibility":
+        extra = sorted(set(obj) - VISIBILITY_FIELDS)
+        if extra:
+            raise BadMessage("bad_message", f"visibility takes only \"hidden\" and \"reason\", found "
+                                            f"{', '.join(map(repr, extra))}"[:200])
+        hidden = obj.get("hidden")
+        if not isinstance(hidden, bool):
+            raise BadMessage("bad_message", f"visibility.hidden must be true or false, found {hidden!r}"[:200])
+        reason = obj.get("reason")
+        if reason is not None and not (isinstance(reason, str) and len(reason) <= 40):
+            raise BadMessage("bad_message", "visibility.reason must be a short string "
+                                            "(e.g. \"blur\", \"visibilitychange\") when given")
+        return ClientMessage("visibility", hidden=hidden, data={"reason": reason} if reason else None)
+    if kind == "meta":
+        if len(text) > META_MAX_BYTES:
+            raise BadMessage("too_large", f"a meta message may have at most {META_MAX_BYTES} characters, found "
+                                          f"{len(text)}; send the device description only")
+        if _depth(obj, META_MAX_DEPTH) > META_MAX_DEPTH:
+            raise BadMessage("too_deep", f"meta may nest objects and arrays at most {META_MAX_DEPTH} levels deep")
+        return ClientMessage("meta", data={k: v for k, v in obj.items() if k != "type"})
+    raise BadMessage("unknown_type", f"unknown message type {kind!r}"[:120] + f"; expected one of {list(CLIENT_TYPES)}")
+
+
+def dumps(msg: dict) -> str:
+    """Server messages are strict JSON (no NaN/Infinity)."""
+    return json.dumps(msg, allow_nan=False, separators=(",", ":"))
+
+
+def dumps_state(msg: dict) -> bytes:
+    """The 30 Hz ``state`` frame as UTF-8 JSON, with orjson (~10x faster than json on float lists).
+
+    Its numbers come from the plant, which only ever sees finite inputs and states; orjson
+    would write a non-finite float as ``null`` rather than fail, so :func:`dumps` stays the
+    strict path for everything else.
+    """
+    return orjson.dumps(msg)
+
+
+def error(code: str, message: str, **extra) -> str:
+    return dumps({"type": "error", "code": code, "message": message, **extra})

@@ -1,0 +1,143 @@
+"""Pure planning: protocols, a participant's trials (condition, seed, x0), arbiters, the default expert.
+
+No I/O and no clock (the shipped expert fit is read from its file); the server's sessions and
+the offline simulation call these. The protocol is one representation,
+:class:`studies.protocol.Protocol` (stored as its ``to_dict()`` JSON); counterbalancing and
+trial sequences come from :mod:`studies.ordering`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from core.arbiter import HybridSharedController, Manual, MaxwellsDemon
+from core.expert import ExpertModel
+from core.humans import simulated_expert
+from core.plant import PlanarQuadrotor, PlantParams
+from . import ordering
+from .protocol import CONDITIONS, Protocol, coerce, load
+
+#: Demonstrations and seed of the shipped default expert model (``hsc serve``'s and ``hsc simulate``'s).
+DEFAULT_EXPERT_DEMOS = 10
+DEFAULT_EXPERT_SEED = 20240601
+
+
+def default_protocol(trials_per_block: int | None = None, T: int | None = None,
+                     countdown: float | None = None, **overrides) -> dict:
+    """The paper's study (``studies/paper.toml``) with overrides, in its stored dict form."""
+    ov = {k: v for k, v in {"trials_per_condition": trials_per_block, "trial_steps": T,
+                            "countdown": countdown}.items() if v is not None}
+    return load().with_overrides({**ov, **overrides}).to_dict()
+
+
+def validate_protocol(protocol: Mapping | None, base: str = "paper") -> dict:
+    """The shipped protocol ``base`` with ``protocol``'s overrides, validated, as a stored dict.
+
+    Raises :class:`studies.protocol.ProtocolError` (a ValueError) naming the bad key or value.
+    """
+    return load(base).with_overrides(protocol or {}).to_dict()
+
+
+def task_description(plant: PlanarQuadrotor, protocol: Mapping | Protocol) -> dict:
+    """What the participant page tells about the task (``hello.task``, docs/protocol.md).
+
+    The touchdown thresholds are the plant's (px, px/s, rad), with the scale that makes them
+    plain units on the page (``px_per_m``: the plant's g is 9.81 m/s^2); the plant's gains let
+    the instruction screen animate the real dynamics; ``invert_x`` is the study's mapping.
+    """
+    p, proto = plant.params, coerce(protocol)
+    return {"px_per_m": p.g / 9.81, "pad_half_width": p.pad_half_width,
+            "soft_landing_speed": p.soft_landing_speed, "max_landing_speed": p.max_landing_speed,
+            "max_landing_tilt": p.max_landing_tilt, "g": p.g, "a_y": p.a_y, "b_psi": p.b_psi,
+            "trial_seconds": proto.trial_steps * plant.dt, "practice_trials": proto.practice_trials,
+            "invert_x": proto.invert_x}
+
+
+@dataclass(frozen=True)
+class PlannedTrial:
+    index: int  # 0-based over the whole protocol
+    block: int  # block position; -1 for practice
+    condition: str
+    seed: int
+    x0: tuple[float, ...]
+
+
+def participant_plan(plant: PlanarQuadrotor, protocol: Mapping | Protocol, participant: dict) -> list[PlannedTrial]:
+    """Every trial of a participant: condition from the order, x0 from a per-trial seed."""
+    proto = coerce(protocol)
+    slots = ordering.trial_sequence(proto, participant["condition_order"], participant["seed"],
+                                    role=participant["role"])
+    plan = []
+    for s in slots:
+        x0 = plant.sample_initial_state(np.random.default_rng(s.seed))
+        plan.append(PlannedTrial(s.index, s.block, s.condition, s.seed, tuple(float(v) for v in x0)))
+    return plan
+
+
+def make_arbiter(condition: str, plant: PlanarQuadrotor, expert: ExpertModel, protocol: Mapping | Protocol):
+    """The arbiter of ``condition`` with the protocol's parameters (practice: manual)."""
+    if condition in ("manual", ordering.PRACTICE):
+        return Manual(plant)
+    proto = coerce(protocol)
+    if condition == "mda":
+        return MaxwellsDemon(plant, expert, rule=proto.condition("mda").params.get("rule", "half-plane"))
+    if condition == "hybrid":
+        return HybridSharedController(plant, expert, **proto.condition("hybrid").hybrid_kwargs())
+    raise ValueError(f"unknown condition {condition!r}; choose one of {CONDITIONS}")
+
+
+def expert_demonstrations(plant: PlanarQuadrotor, n: int, seed: int, T: int = 300):
+    """``n`` seeded simulated-expert landings, cut before touchdown (``ExpertModel.fit`` input)."""
+    rng = np.random.default_rng(seed)
+    teacher = ExpertModel.default(plant)
+    demos = []
+    for _ in range(n):
+        x = plant.sample_initial_state(rng)
+        human = simulated_expert(plant, teacher.K, rng)
+        human.reset(x)
+        xs, us = [x], []
+        for _ in range(T):
+            res = plant.step(x, human.act(x))
+            if res.touchdown is not None:
+                break
+            xs.append(res.x)
+            us.append(res.u)
+            x = res.x
+        demos.append((np.array(xs), np.array(us)))
+    return demos
+
+
+#: The default expert model fitted once (``fit_default_expert(PlanarQuadrotor(), DEFAULT_EXPERT_DEMOS,
+#: DEFAULT_EXPERT_SEED)``) and shipped, so that starting a server or a simulation does not refit
+#: it (~0.5 s); tests/studies/test_plan.py refits it and fails if the file is stale.
+SHIPPED_EXPERT = Path(__file__).resolve().parent / "default_expert.json"
+
+
+def fit_default_expert(plant: PlanarQuadrotor, n: int, seed: int, use_shipped: bool = True) -> dict:
+    """The shipped expert model as stored JSON (with how it was obtained).
+
+    Fitted from ``n`` seeded simulated-expert demonstrations; the fit of the default plant with
+    :data:`DEFAULT_EXPERT_DEMOS` and :data:`DEFAULT_EXPERT_SEED` is read from
+    :data:`SHIPPED_EXPERT` unless ``use_shipped`` is false.
+    """
+    source = {"kind": "simulated-expert", "demos": n, "seed": seed, "fit": "ExpertModel.fit"}
+    if use_shipped and plant.params == PlantParams() and SHIPPED_EXPERT.is_file():
+        shipped = json.loads(SHIPPED_EXPERT.read_text())
+        if shipped.get("source") == source:
+            return shipped
+    model = ExpertModel.fit(plant, expert_demonstrations(plant, n, seed))
+    d = model.to_dict()
+    d["source"] = source
+    return d
+
+
+def write_shipped_expert() -> Path:
+    """Refit the default expert and write :data:`SHIPPED_EXPERT` (after a change to the fit)."""
+    d = fit_default_expert(PlanarQuadrotor(), DEFAULT_EXPERT_DEMOS, DEFAULT_EXPERT_SEED, use_shipped=False)
+    SHIPPED_EXPERT.write_text(json.dumps(d, indent=1) + "\n")
+    return SHIPPED_EXPERT
