@@ -41,7 +41,7 @@ CEILING_QUEUE = 100_000  # ticks queued at most a writer while measuring the cei
 def setup(url: str, sessions: int, base: int) -> list[tuple[int, int]]:
     """``sessions`` running trials, each of its own participant: (trial_id, participant_id)."""
     from records.status import TrialStatus
-    from records.store import open_store
+    from records.backends import open_store
 
     store = open_store(url)
     sid = store.create_study(f"ingest-{base}-{time.time_ns()}", {}, seed=1)["id"]
@@ -60,7 +60,7 @@ def writer_process(url: str, trials: list[tuple[int, int]], rate: float, seconds
     """One worker's writer fed at ``rate`` ticks/s (0: as fast as it takes); reports to ``out``."""
     import numpy as np
 
-    from records.store import open_store
+    from records.backends import open_store
     from server.writer import TickWriter
 
     store = open_store(url)

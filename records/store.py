@@ -1,8 +1,8 @@
 """The store: studies, participants, trials, ticks, session events, config - queries only.
 
 :class:`Store` is SQLite (WAL, one file); :class:`records.pgstore.PgStore` is the same store
-on PostgreSQL, which several server processes share (:func:`open_store` picks one by URL,
-:mod:`records.db`). The queries are written once for both; the schema is
+on PostgreSQL, which several server processes share (:func:`records.backends.open_store`
+picks one by URL, :mod:`records.db`). The queries are written once for both; the schema is
 :mod:`records.migrations`'.
 
 Ticks are stored in blocks: one row of ``tick_blocks`` holds consecutive ticks of one trial
@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 from . import migrations
-from .db import POSTGRESQL, SQLITE_DIALECT, Target, parse_url
+from .db import SQLITE_DIALECT, Target
 from .leases import LocalLeases
 from .live import LiveQueries
 from .rows import NotFound, check_id, decode
@@ -49,16 +49,6 @@ CONNECT_EVENT = "connect"
 def db_path(folder: Path | str) -> Path:
     """The database file of a data folder."""
     return Path(folder) / DB_NAME
-
-
-def open_store(url: str | Path | Target) -> Store:
-    """The store a URL names (:func:`records.db.parse_url`): SQLite or PostgreSQL."""
-    target = url if isinstance(url, Target) else parse_url(url)
-    if target.kind == POSTGRESQL:
-        from .pgstore import PgStore
-
-        return PgStore(target.url)
-    return Store(target.path)
 
 
 class Store(TrialQueries, LiveQueries):

@@ -110,7 +110,7 @@ def token(args: argparse.Namespace) -> int:
 
     from .runtime import ADMIN_HASH_KEY, hash_token, new_token
     from .settings import ADMIN_TOKEN_ENV, Settings
-    from records.store import open_store
+    from records.backends import open_store
 
     url = database_url(args)
     with contextlib.nullcontext() if shared_store(url) else DataLock.acquire(args.data, "hsc token --reset"):

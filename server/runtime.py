@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 from core.expert import ExpertModel
 from core.loss import compile_task_loss
 from core.plant import PlanarQuadrotor
-from records.store import open_store
+from records.backends import open_store
 from studies import plan
 from studies import protocol as protocols
 from studies.enrollment import enroll

@@ -12,7 +12,7 @@ import os
 
 import pytest
 
-from records.store import open_store
+from records.backends import open_store
 from tests.support import BACKENDS
 
 

@@ -159,7 +159,7 @@ def test_no_import_cycle_between_files():
 def test_the_walk_sees_real_arrows():
     """The graph is not empty by accident: known arrows of the tree are in it."""
     assert "core.plant" in GRAPH["core.trial"]
-    assert "records.store" in GRAPH["server.runtime"]
+    assert "records.backends" in GRAPH["server.runtime"]
     assert "server.session.protocol" in GRAPH["server.session.adapter"]  # a relative import
     assert "server.monitor.live" in GRAPH["server.runtime"]  # a lazy one, inside a function
 

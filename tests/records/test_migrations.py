@@ -8,7 +8,7 @@ import threading
 
 from records import migrations
 from records.migrations import LATEST, MIGRATIONS, Migration
-from records.store import open_store
+from records.backends import open_store
 
 LATER = Migration(LATEST + 1, "a later column", ddl="ALTER TABLE participants ADD COLUMN later_at {real};\n"
                                                    "CREATE INDEX later_by_time ON participants (later_at);")

@@ -51,7 +51,7 @@ def test_recover_leaves_the_trials_of_live_sessions_alone(store):
 def test_a_lease_is_one_processs_until_it_dies(pg_url):
     """PostgreSQL: another process (another store) cannot take a held lease; it can once the
     holder's connection is gone (as when its process is killed), and the orphan trial is its to recover."""
-    from records.store import open_store
+    from records.backends import open_store
 
     one, two = open_store(pg_url), open_store(pg_url)
     sid = one.create_study("s", {}, seed=1)["id"]

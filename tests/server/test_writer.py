@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from records.status import TrialStatus
-from records.store import Store, open_store
+from records.backends import open_store
+from records.store import Store
 from server.health import StoreHealth
 from server.writer import StoreUnavailable, TickWriter
 from tests.support import SmallDisk, checkpoint_wal

@@ -107,7 +107,7 @@ def test_concurrent_enrollments_from_two_stores_stay_balanced(store_url):
     """50 enrollments at once, from 10 threads over two stores (on PostgreSQL two stores are two
     workers' connections; a SQLite file has one server, so there both are one process's): the
     indices are 0..49 and the six orders' counts differ by at most 1."""
-    from records.store import open_store
+    from records.backends import open_store
     from studies.enrollment import enroll
     from studies.plan import default_protocol
 

@@ -1,0 +1,18 @@
+"""The store a URL names: :class:`records.store.Store` (SQLite) or :class:`records.pgstore.PgStore`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .db import POSTGRESQL, Target, parse_url
+from .store import Store
+
+
+def open_store(url: str | Path | Target) -> Store:
+    """The store a URL names (:func:`records.db.parse_url`): SQLite or PostgreSQL."""
+    target = url if isinstance(url, Target) else parse_url(url)
+    if target.kind == POSTGRESQL:
+        from .pgstore import PgStore  # psycopg is imported only for a PostgreSQL store
+
+        return PgStore(target.url)
+    return Store(target.path)
