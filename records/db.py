@@ -1,6 +1,6 @@
 """Which database a store is, and what differs between SQLite and PostgreSQL.
 
-A store is named by a URL: ``sqlite:///path/to/file`` (or a plain path; the default is the
+A store is named by a URL: ``sqlite:///relative/file``, ``sqlite:////absolute/file`` (or a plain path; the default is the
 data folder's file) or ``postgresql://user@host:port/dbname`` (any libpq URL). The store's
 queries are written once, in the SQL both databases take (``?`` placeholders, ``RETURNING``,
 ``ON CONFLICT``); :class:`PgConnection` gives a psycopg connection the little of the
@@ -38,8 +38,9 @@ class Target:
 
 
 def parse_url(url: str | Path) -> Target:
-    """``sqlite:///abs/path``, ``sqlite:///rel/path`` (relative to the working folder), a plain
-    path (SQLite), or ``postgresql://…`` / ``postgres://…`` (libpq)."""
+    """``sqlite:////abs/path``, ``sqlite:///rel/path`` (relative to the working folder: the
+    spelling of SQLAlchemy's URLs), a plain path (SQLite), or ``postgresql://…`` /
+    ``postgres://…`` (libpq)."""
     if isinstance(url, Path):
         return Target(SQLITE, path=url)
     text = str(url).strip()

@@ -7,9 +7,18 @@ import json
 import sys
 
 
-def _store(data: str, must_exist: bool = True):
+def _store(data: str, must_exist: bool = True, database: str | None = None, env: bool = True):
+    """The data folder's SQLite store, or the store ``--database`` (or ``HSC_DATABASE_URL``,
+    with ``env``) names."""
+    import os
+
+    from records.backends import open_store
+    from records.db import URL_ENV
     from records.store import Store, db_path
 
+    url = database or (os.environ.get(URL_ENV) if env else None)
+    if url:
+        return open_store(url)
     path = db_path(data)
     if must_exist and not path.is_file():
         raise ValueError(f"no study data in {data!r} ({path} is missing); run `hsc simulate --data {data}` "
@@ -38,7 +47,7 @@ def simulate(args: argparse.Namespace) -> int:
     protocol = load(args.protocol)
     if args.trials is not None:
         protocol = protocol.with_overrides({"trials_per_condition": args.trials})
-    store = _store(args.data, must_exist=False)
+    store = _store(args.data, must_exist=False, database=args.database, env=False)  # never by surprise
     try:
         res = simulate_study(store, protocol, participants=args.participants, seed=args.seed, name=args.name,
                              learning=args.learning, progress=None if args.quiet else text_progress(participants=args.participants),
@@ -54,7 +63,7 @@ def simulate(args: argparse.Namespace) -> int:
 def export(args: argparse.Namespace) -> int:
     from .results import export as export_chunks
 
-    store = _store(args.data)
+    store = _store(args.data, database=args.database)
     try:
         sid = _pick_study(store, args.study)
         out = open(args.out, "w", newline="") if args.out else sys.stdout
@@ -78,7 +87,7 @@ def export(args: argparse.Namespace) -> int:
 def analyze(args: argparse.Namespace) -> int:
     from .results import analyze_study
 
-    store = _store(args.data)
+    store = _store(args.data, database=args.database)
     try:
         res = analyze_study(store, _pick_study(store, args.study))
     finally:
@@ -95,6 +104,7 @@ def analyze(args: argparse.Namespace) -> int:
 def add_study_commands(sub) -> None:
     sm = sub.add_parser("simulate", help="run a whole study offline with simulated participants")
     sm.add_argument("--data", default="data", help="data folder (SQLite database); default ./data")
+    sm.add_argument("--database", default=None, metavar="URL", help="a store URL instead of the data folder's file")
     sm.add_argument("--participants", type=int, default=6)
     sm.add_argument("--seed", type=int, default=0)
     sm.add_argument("--protocol", default="paper", help="shipped protocol name or path of a .toml file")
@@ -111,6 +121,7 @@ def add_study_commands(sub) -> None:
     sm.set_defaults(func=simulate)
     ex = sub.add_parser("export", help="write a study's trial table (or ticks) as CSV or JSON")
     ex.add_argument("--data", default="data")
+    ex.add_argument("--database", default=None, metavar="URL", help="a store URL instead of the data folder's file (also HSC_DATABASE_URL)")
     ex.add_argument("--study", type=int, default=None, help="study id (default: the latest with data)")
     ex.add_argument("--format", choices=("csv", "json"), default="csv")
     ex.add_argument("--ticks", action="store_true", help="per-tick samples (long format) instead of trials")
@@ -118,6 +129,7 @@ def add_study_commands(sub) -> None:
     ex.set_defaults(func=export)
     an = sub.add_parser("analyze", help="statistics of a study (ANOVA, pairwise, authority vs skill)")
     an.add_argument("--data", default="data")
+    an.add_argument("--database", default=None, metavar="URL", help="a store URL instead of the data folder's file (also HSC_DATABASE_URL)")
     an.add_argument("--study", type=int, default=None, help="study id (default: the latest with data)")
     an.add_argument("--json", action="store_true", help="print the full result as JSON")
     an.set_defaults(func=analyze)

@@ -36,7 +36,7 @@ class LiveServer:
         from server.cli import uvicorn_config
         from server.settings import Settings
 
-        self.data_dir = data_dir
+        self.data_dir, self.database_url = data_dir, database_url
         self.admin_token = ADMIN_TOKEN
         self.port = free_port()
         self.base = f"http://127.0.0.1:{self.port}"

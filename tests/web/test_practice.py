@@ -87,7 +87,8 @@ def test_practice_block_first_labelled_exported_and_left_out(live_server, probe,
 
     # `hsc analyze` on the live store: the three scored trials, no practice condition.
     capsys.readouterr()
-    assert main(["analyze", "--data", str(srv.data_dir), "--study", str(sid), "--json"]) == 0
+    store = ["--database", srv.database_url] if srv.database_url else ["--data", str(srv.data_dir)]
+    assert main(["analyze", *store, "--study", str(sid), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["study"]["completed_trials"] == 3 and res["study"]["participants"] == 1
     assert set(res["conditions"]) == {"manual", "mda", "hybrid"}
