@@ -217,26 +217,11 @@ def worker_pids(parent: int, n: int, timeout: float = 120.0) -> list[int]:
     raise RuntimeError(f"{n} workers did not start")
 
 
-def owner_of(port: int, client_port: int, pids: list[int]) -> int | None:
-    """The pid among ``pids`` holding the server end of the connection from ``client_port`` (/proc)."""
-    inode = None
-    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
-        f = line.split()
-        if int(f[1].split(":")[1], 16) == port and int(f[2].split(":")[1], 16) == client_port:
-            inode = f[9]
-    for pid in pids:
-        try:
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                if os.readlink(f"/proc/{pid}/fd/{fd}") == f"socket:[{inode}]":
-                    return pid
-        except OSError:
-            continue
-    return None
-
-
 def stats_of_each(port: int, pids: list[int]) -> dict[int, dict]:
     """GET /api/stats from every worker once (new connections until each has answered)."""
     import socket
+
+    from tests.support import socket_owner
 
     out: dict[int, dict] = {}
     for _ in range(400):
@@ -245,7 +230,7 @@ def stats_of_each(port: int, pids: list[int]) -> dict[int, dict]:
         with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
             owner = None
             for _ in range(100):
-                owner = owner_of(port, s.getsockname()[1], pids)
+                owner = socket_owner(port, s.getsockname()[1], pids)
                 if owner is not None:
                     break
                 time.sleep(0.005)

@@ -40,6 +40,27 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def socket_owner(port: int, client_port: int, pids: list[int]) -> int | None:
+    """The pid among ``pids`` holding the server end (local ``port``) of the loopback TCP
+    connection from ``client_port``, read from /proc (None: not accepted yet, or closed)."""
+    inode = None
+    with open("/proc/net/tcp") as f:
+        for line in f.readlines()[1:]:
+            fields = line.split()
+            if int(fields[1].split(":")[1], 16) == port and int(fields[2].split(":")[1], 16) == client_port:
+                inode = fields[9]
+    if not inode or inode == "0":
+        return None
+    for pid in pids:
+        try:
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                if os.readlink(f"/proc/{pid}/fd/{fd}") == f"socket:[{inode}]":
+                    return pid
+        except OSError:
+            continue
+    return None
+
+
 def require_chromium(what: str) -> None:
     """Skip without Chromium on a developer machine; fail in CI (env ``CI`` set)."""
     if CHROMIUM.exists():

@@ -34,7 +34,7 @@ import psycopg
 import pytest
 from websockets.asyncio.client import connect
 
-from tests.support import ROOT, free_port
+from tests.support import ROOT, free_port, socket_owner
 
 from reliability_helpers import ADMIN, AUTH, Timed, study_and_people, timed_play
 
@@ -77,21 +77,9 @@ class Workers:
         """The worker pid whose socket is the server end of the connection from ``client_port``."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            inode = None
-            with open("/proc/net/tcp") as f:
-                for line in f.readlines()[1:]:
-                    fields = line.split()
-                    if (int(fields[1].split(":")[1], 16) == self.port
-                            and int(fields[2].split(":")[1], 16) == client_port):
-                        inode = fields[9]
-            if inode and inode != "0":
-                for pid in self.pids:
-                    try:
-                        for fd in os.listdir(f"/proc/{pid}/fd"):
-                            if os.readlink(f"/proc/{pid}/fd/{fd}") == f"socket:[{inode}]":
-                                return pid
-                    except OSError:
-                        continue
+            pid = socket_owner(self.port, client_port, self.pids)
+            if pid is not None:
+                return pid
             time.sleep(0.01)
         raise AssertionError(f"no worker holds the connection from port {client_port}")
 
