@@ -4,7 +4,8 @@ import { loadError } from "./authority.js";
 import { InputManager } from "./input.js";
 import { Renderer } from "./renderer.js";
 import { Transport, participantSocketUrl } from "./transport.js";
-import { Flow } from "./ui.js";
+import { Screen } from "./flow.js";
+import { ParticipantPage } from "./ui.js";
 
 const MIN_SEND_MS = 16; // once per animation frame, and at most ~60 Hz on 120 Hz displays
 const NOT_A_PRESS = new Set(["Tab", "Shift", "Control", "Alt", "Meta", "CapsLock", "Escape"]);
@@ -20,47 +21,48 @@ function start() {
     return;
   }
 
-  if (loadError) console.error(loadError); // and in the status line (Flow.status)
+  if (loadError) console.error(loadError); // and in the status line (ParticipantPage.status)
 
-  let flow = null;
+  let page = null;
   const input = new InputManager(window, {
     onPadConnected: (pad) => {
       document.getElementById("device").textContent = `Gamepad: ${pad.id} (${pad.mapping || "non-standard mapping"})`;
       // A pad plugged in after the press step (e.g. a keyboard user switching): describe it.
-      if (flow && flow.device) flow.sendMeta();
-      if (flow) flow.status("");
+      if (page && page.flow.device) page.sendMeta();
+      if (page) page.status("");
     },
     onPadDisconnected: (info) => {
       document.getElementById("device").textContent = "";
-      flow.status(`Gamepad disconnected (${info ? info.id : "unknown"}): reconnect it and press one of its buttons, or use the keyboard.`);
+      page.status(`Gamepad disconnected (${info ? info.id : "unknown"}): reconnect it and press one of its buttons, or use the keyboard.`);
     },
   });
   const renderer = new Renderer(document.getElementById("scene"));
   let transport = null;
   let lastHidden = null; // last visibility reported to the server
-  flow = new Flow({ send: (msg) => transport.send(msg), renderer, input });
+  page = new ParticipantPage({ send: (msg) => transport.send(msg), renderer, input });
+  const flow = page.flow;
   transport = new Transport(target.url, {
     handlers: {
       hello: (m) => {
-        flow.onHello(m);
+        page.onHello(m);
         // A new connection is a new server session: repeat a hidden / unfocused state.
         const hidden = lastHidden;
         lastHidden = null;
         if (hidden) sendVisibility(true, "reconnect");
       },
-      trial: (m) => flow.onTrial(m),
+      trial: (m) => page.onTrial(m),
       state: (m) => flow.onState(m),
       trial_end: (m) => flow.onTrialEnd(m),
       done: (m) => {
         flow.onDone(m);
         transport.close();
       },
-      error: (m) => flow.onError(m),
+      error: (m) => page.onError(m),
     },
-    onStatus: (st) => flow.onConnection(st),
+    onStatus: (st) => page.onConnection(st),
     onProtocolError: (err) => {
       // Never swallow protocol drift silently: show it and log it.
-      flow.status(`Protocol error: ${err.message}`);
+      page.status(`Protocol error: ${err.message}`);
       console.error(err);
     },
   });
@@ -68,12 +70,12 @@ function start() {
   window.addEventListener("keydown", (e) => {
     // Auto-repeat of a held key is not a press (holding Enter must not skip screens).
     if (e.isComposing || e.repeat || NOT_A_PRESS.has(e.key)) return;
-    if (flow.screen === "press") {
+    if (flow.screen === Screen.PRESS) {
       e.preventDefault();
       flow.anyPress("keyboard");
     } else if (e.key === "Enter" || e.key === " ") {
       e.preventDefault(); // we advance here; stop the focused button from clicking too
-      flow.advance();
+      page.advance();
     }
   });
 
@@ -92,7 +94,7 @@ function start() {
   let lastSend = -Infinity;
   const loop = (now) => {
     const polled = input.poll(now);
-    flow.frame(now, polled);
+    page.frame(now, polled);
     if (flow.wantsInput() && now - lastSend >= MIN_SEND_MS) {
       // The stick becomes (u_x, u_y) in one place: the study's mapping (controls.js).
       if (transport.send({ type: "input", u: flow.inputFor(polled.stick) })) lastSend = now;
@@ -102,10 +104,10 @@ function start() {
   };
   requestAnimationFrame(loop);
 
-  flow.render();
+  page.render();
   transport.connect();
   // Diagnostics hook (read-only use: tests and the experimenter's console).
-  window.hsc = { flow, input, renderer, transport };
+  window.hsc = { flow, page, input, renderer, transport };
 }
 
 start();

@@ -7,6 +7,7 @@
 import { conditionEntry } from "./authority.js";
 import { keyNames } from "./demo.js";
 import { landingRule, outcome, scoreLine } from "./feedback.js";
+import { Close, Screen } from "./flow.js";
 
 function el(tag, attrs = {}, ...children) {
   const node = document.createElement(tag);
@@ -27,23 +28,24 @@ function continueHint(f, what) {
 }
 
 /** "A gamepad is easier" for keyboard users (it gives finer control than keys). */
-function keyboardNote(f) {
+function keyboardNote(f, env) {
   if (f.device !== "keyboard") return [];
-  const text = f.input.padInfo
+  const text = env.padInfo
     ? "A gamepad is connected: it is easier to fly with than the keys. Press one of its buttons to use it."
     : "Tip: a gamepad is easier to fly with than the keys. If you have one, connect it and press one of its buttons.";
   return [el("p", { class: "keyboard-note" }, text)];
 }
 
+/** Screen -> its render function ``(flow, panel, {padInfo})`` (the flow is read only). */
 export const SCREENS = {
-  connecting(f, out) {
+  [Screen.CONNECTING](f, out, env) {
     out.title(f.hello ? "Reconnecting…" : "Connecting…");
     out.body(para(f.hello
       ? "The connection to the study server was lost. The page reconnects by itself and continues where you left off."
       : "Connecting to the study server."));
   },
 
-  elsewhere(f, out) {
+  [Screen.ELSEWHERE](f, out, env) {
     out.title("Open in another tab");
     out.body(
       para("This study link is already open in another tab or window (or the page you just reloaded is still closing)."),
@@ -51,7 +53,7 @@ export const SCREENS = {
     );
   },
 
-  welcome(f, out) {
+  [Screen.WELCOME](f, out, env) {
     const p = f.hello?.progress;
     const back = p && p.done > 0;
     out.title(back ? "Welcome back" : "Welcome");
@@ -69,16 +71,16 @@ export const SCREENS = {
     out.action("Continue", ...continueHint(f, "to continue"));
   },
 
-  press(f, out) {
+  [Screen.PRESS](f, out, env) {
     out.title("Connect your controller");
     out.body(para("Press any button on your gamepad, or any key on the keyboard if you have no gamepad."));
     out.note("A gamepad only appears to the browser after you press one of its buttons.");
   },
 
-  calibrate(f, out) {
+  [Screen.CALIBRATE](f, out, env) {
     const step = f.calibration.step;
     out.title("Check your gamepad");
-    out.body(para(`Your gamepad (${f.input.padInfo?.id || "unknown"}) does not report the standard layout.`));
+    out.body(para(`Your gamepad (${env.padInfo?.id || "unknown"}) does not report the standard layout.`));
     const ask = {
       right: "Push the LEFT stick fully to the RIGHT and hold it.",
       center: "Release the stick.",
@@ -88,7 +90,7 @@ export const SCREENS = {
     out.body(el("p", { class: "big-instruction" }, el("strong", {}, ask)));
   },
 
-  instructions(f, out) {
+  [Screen.INSTRUCTIONS](f, out, env) {
     const t = f.task;
     const rule = landingRule(t);
     const k = keyNames(f.device, f.controls);
@@ -105,11 +107,11 @@ export const SCREENS = {
         0: "", 1: " The first is practice: not scored, so try things out.",
       }[f.practiceTotal()] ?? ` The first ${f.practiceTotal()} are practice: not scored, so try things out.`),
     ));
-    out.body(...keyboardNote(f));
+    out.body(...keyboardNote(f, env));
     out.action("Continue", ...continueHint(f, "to continue"));
   },
 
-  ready(f, out) {
+  [Screen.READY](f, out, env) {
     if (f.doneReceived) return;
     if (!f.trial) {
       out.title("Please wait");
@@ -122,19 +124,19 @@ export const SCREENS = {
     if (f.isPractice(tr)) out.body(badge(PRACTICE_LABEL, "practice"));
     if (f.blockChanged(tr)) out.body(el("p", { class: "new-block" }, el("strong", {}, "A new block begins.")));
     out.body(para(f.isExpert() ? "You fly on your own, without assistance." : conditionEntry(tr.condition).summary));
-    out.body(para("Land gently on the pad."), ...keyboardNote(f));
+    out.body(para("Land gently on the pad."), ...keyboardNote(f, env));
     out.action("Start", ...continueHint(f, "to start"));
   },
 
-  countdown(f, out) {
+  [Screen.COUNTDOWN](f, out, env) {
     out.hidePanel(); // the countdown number is drawn over the field
   },
 
-  running(f, out) {
+  [Screen.RUNNING](f, out, env) {
     out.hidePanel();
   },
 
-  feedback(f, out) {
+  [Screen.FEEDBACK](f, out, env) {
     const end = f.lastTrialEnd || {};
     const flown = f.lastTrialAnnounced;
     out.title(flown ? `${f.trialName(flown)} finished` : "Trial finished");
@@ -154,7 +156,7 @@ export const SCREENS = {
     out.guard(); // no stray press skips this screen (FEEDBACK_GUARD_MS)
   },
 
-  done(f, out) {
+  [Screen.DONE](f, out, env) {
     const n = f.scoredTotal();
     if (f.finishedBefore) {
       out.title("Already completed");
@@ -167,7 +169,7 @@ export const SCREENS = {
     }
   },
 
-  refused(f, out) {
+  [Screen.REFUSED](f, out, env) {
     const r = REFUSALS[f.refusal?.code] || REFUSALS.other;
     out.title(r.title);
     out.body(...r.text(f.refusal || {}).map((t) => para(t)));
@@ -178,12 +180,12 @@ const cap = (s) => s.charAt(0).toUpperCase() + s.slice(1);
 
 /** Each refusal names the true reason and what to do (close codes: docs/protocol.md). */
 const REFUSALS = {
-  4404: {
+  [Close.UNKNOWN]: {
     title: "This link does not work",
     text: () => ["The study server does not know this link: no participant has it.",
       "Check that you opened the whole link you were given (copy it again from your invitation). If it still does not work, contact the experimenter."],
   },
-  4403: {
+  [Close.WITHDRAWN]: {
     title: "Participation ended",
     text: () => ["The experimenter has withdrawn this participation, so this link no longer runs trials. Your data so far are kept.",
       "If you think this is a mistake, contact the experimenter."],

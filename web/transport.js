@@ -3,9 +3,6 @@
 // The server is authoritative and records everything; the client only shows state and
 // sends input. A reconnect resumes the protocol: the server sends `hello` again.
 
-/** Message types the server may send (docs/protocol.md). */
-export const SERVER_TYPES = Object.freeze(["hello", "trial", "state", "trial_end", "done", "error"]);
-
 export class ProtocolError extends Error {
   constructor(message) {
     super(message);
@@ -54,7 +51,8 @@ export function participantSocketUrl(loc) {
 
 // Close codes after which reconnecting cannot help (the server said why in an error).
 // 4409 (already connected: another tab, or our previous socket not yet closed) retries.
-const FINAL_CLOSE_CODES = new Set([1008, 4403, 4404]);
+// (A page of a foreign origin is refused in the HTTP handshake: it sees 1006 and retries.)
+const FINAL_CLOSE_CODES = new Set([4403, 4404]);
 
 export class Transport {
   /**
