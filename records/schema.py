@@ -11,6 +11,12 @@ middle of a migration leaves a database the next open migrates again:
    ~3x the data in pages): copied into the current ``tick_blocks`` in blocks of
    ``records.ticks.BLOCK`` ticks, each under its trial's participant; then the old table is dropped.
 
+3. Running a study online (schema version 3): ``studies`` gets its public link (``slug``,
+   ``link_open``), ``participants`` their panel IDs (``external_id``, ``panel``), consent
+   (``consented_at``, ``consent_digest``) and ``completion_shown_at``: columns added
+   (:data:`ADDED_COLUMNS`); the new tables ``declines``, ``answers`` and ``audit`` and their
+   indexes are in :data:`SCHEMA` (``IF NOT EXISTS``).
+
 The trigger that refuses blocks of ended trials is created after the copies (``TRIGGERS``),
 and ``PRAGMA user_version`` is set to the schema version.
 """
@@ -32,12 +38,13 @@ CREATE TABLE IF NOT EXISTS config (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS studies (
     id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE, protocol TEXT NOT NULL,
     expert TEXT, seed INTEGER NOT NULL, is_default INTEGER NOT NULL DEFAULT 0,
-    created_at REAL NOT NULL);
+    created_at REAL NOT NULL, slug TEXT, link_open INTEGER NOT NULL DEFAULT 0);
 CREATE TABLE IF NOT EXISTS participants (
     id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id),
     token TEXT NOT NULL UNIQUE, role TEXT NOT NULL, enrollment_index INTEGER NOT NULL,
     condition_order TEXT NOT NULL, seed INTEGER NOT NULL, created_at REAL NOT NULL,
     withdrawn_at REAL, withdrawn_reason TEXT,
+    external_id TEXT, panel TEXT, consented_at REAL, consent_digest TEXT, completion_shown_at REAL,
     UNIQUE (study_id, role, enrollment_index));
 CREATE TABLE IF NOT EXISTS trials (
     id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL REFERENCES participants(id),
@@ -58,7 +65,32 @@ CREATE INDEX IF NOT EXISTS events_by_participant ON events (participant_id, id);
 CREATE TABLE IF NOT EXISTS expert_models (
     id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id), version INTEGER NOT NULL,
     model TEXT NOT NULL, created_at REAL NOT NULL, UNIQUE (study_id, version));
+CREATE TABLE IF NOT EXISTS declines (
+    id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id), t_wall REAL NOT NULL,
+    consent_digest TEXT NOT NULL);
+CREATE INDEX IF NOT EXISTS declines_by_study ON declines (study_id);
+CREATE TABLE IF NOT EXISTS answers (
+    id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL REFERENCES participants(id),
+    study_id INTEGER NOT NULL REFERENCES studies(id), questionnaire TEXT NOT NULL, block INTEGER NOT NULL,
+    condition TEXT, item TEXT NOT NULL, value REAL, text TEXT, t_wall REAL NOT NULL);
+CREATE UNIQUE INDEX IF NOT EXISTS answers_by_participant ON answers (participant_id, questionnaire, block, item);
+CREATE INDEX IF NOT EXISTS answers_by_study ON answers (study_id, participant_id);
+CREATE TABLE IF NOT EXISTS audit (
+    id INTEGER PRIMARY KEY, t_wall REAL NOT NULL, action TEXT NOT NULL, study_id INTEGER,
+    participant_id INTEGER, detail TEXT);
 """
+#: Indexes on columns that step 3 adds to older tables (created after the columns exist).
+INDEXES = """
+CREATE UNIQUE INDEX IF NOT EXISTS studies_by_slug ON studies (slug);
+CREATE UNIQUE INDEX IF NOT EXISTS participants_by_external ON participants (study_id, external_id);
+"""
+#: Columns added to the tables of earlier layouts: steps 1 and 3.
+ADDED_COLUMNS = {
+    "participants": (("withdrawn_at", "REAL"), ("withdrawn_reason", "TEXT"), ("external_id", "TEXT"),
+                     ("panel", "TEXT"), ("consented_at", "REAL"), ("consent_digest", "TEXT"),
+                     ("completion_shown_at", "REAL")),
+    "studies": (("slug", "TEXT"), ("link_open", "INTEGER NOT NULL DEFAULT 0")),
+}
 #: Created after the migrations (which copy the ticks of finished trials). A block whose trial
 #: does not exist, belongs to another participant, or has ended is not stored (RAISE(IGNORE):
 #: the statement goes on, and the writer counts the blocks refused).
@@ -68,7 +100,7 @@ WHEN NOT EXISTS (SELECT 1 FROM trials WHERE id = NEW.trial_id AND participant_id
                  AND status IN ('{TrialStatus.CREATED.value}', '{TrialStatus.RUNNING.value}'))
 BEGIN SELECT RAISE(IGNORE); END;
 """
-SCHEMA_VERSION = 2  # PRAGMA user_version: 2 = rowid tick blocks with their participant
+SCHEMA_VERSION = 3  # PRAGMA user_version: 2 = rowid tick blocks with their participant; 3 = online studies
 INSERT_BLOCK = "INSERT OR REPLACE INTO tick_blocks (trial_id, participant_id, k0, n, data) VALUES (?, ?, ?, ?, ?)"
 LEGACY_BLOCKS = "tick_blocks_v1"
 
@@ -89,10 +121,12 @@ def migrate(store) -> None:
     c.executescript(SCHEMA)
     if _has_table(c, "ticks") or _has_table(c, LEGACY_BLOCKS):  # the copies hold ticks of ended trials
         c.execute("DROP TRIGGER IF EXISTS tick_blocks_own_trial")
-    cols = _columns(c, "participants")
-    for col, decl in (("withdrawn_at", "REAL"), ("withdrawn_reason", "TEXT")):
-        if col not in cols:
-            c.execute(f"ALTER TABLE participants ADD COLUMN {col} {decl}")
+    for table, added in ADDED_COLUMNS.items():
+        cols = _columns(c, table)
+        for col, decl in added:
+            if col not in cols:
+                c.execute(f"ALTER TABLE {table} ADD COLUMN {col} {decl}")
+    c.executescript(INDEXES)
     if _has_table(c, "ticks"):
         _copy(store, "ticks", _rows_of_tick_table)
     if _has_table(c, LEGACY_BLOCKS):

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from .rows import NotFound, check_id, decode
+from .online import OnlineQueries
 from .schema import migrate
 from .status import TrialStatus
 from .trials import TrialQueries
@@ -40,7 +41,7 @@ def db_path(folder: Path | str) -> Path:
     return Path(folder) / DB_NAME
 
 
-class Store(TrialQueries):
+class Store(TrialQueries, OnlineQueries):
     """The platform database at ``path`` (created with its schema if missing)."""
 
     def __init__(self, path: Path) -> None:
@@ -188,23 +189,23 @@ class Store(TrialQueries):
         row = self.conn().execute("SELECT * FROM participants WHERE id = ?", (participant_id,)).fetchone()
         if row is None:
             raise NotFound(f"no participant with id {participant_id}")
-        return decode(row, ("condition_order",))
+        return decode(row, ("condition_order", "panel"))
 
     def participant_by_token(self, token: str) -> dict | None:
         row = self.conn().execute("SELECT * FROM participants WHERE token = ?", (token,)).fetchone()
-        return decode(row, ("condition_order",))
+        return decode(row, ("condition_order", "panel"))
 
     def list_participants(self, study_id: int) -> list[dict]:
         self.get_study(study_id)
         rows = self.conn().execute("SELECT * FROM participants WHERE study_id = ? ORDER BY id", (study_id,)).fetchall()
-        return [decode(r, ("condition_order",)) for r in rows]
+        return [decode(r, ("condition_order", "panel")) for r in rows]
 
     def first_unstarted_participant(self, study_id: int, role: str = "novice") -> dict | None:
         row = self.conn().execute(
             "SELECT * FROM participants p WHERE study_id = ? AND role = ? AND NOT EXISTS "
             "(SELECT 1 FROM trials t WHERE t.participant_id = p.id) ORDER BY id LIMIT 1",
             (study_id, role)).fetchone()
-        return decode(row, ("condition_order",))
+        return decode(row, ("condition_order", "panel"))
 
 
 class _Tx:

@@ -27,13 +27,13 @@ import math
 import time
 
 from records import ticks
-from studies import plan
+from studies import plan, steps
 
 from ..writer import MAX_BACKOFF, StoreUnavailable
 from .context import SessionContext
 from .frames import FrameSender
-from .protocol import (CLIENT_EVENTS, Close, EventRow, ParticipantProtocol, ReadyWhenOk, Send, TickBlock, TrialEnd,
-                       Transition)
+from .protocol import (CLIENT_EVENTS, Close, CompletionShown, EventRow, ParticipantProtocol, ReadyWhenOk, SaveAnswers,
+                       Send, TickBlock, TrialEnd, Transition)
 from .states import CloseCode, SessionState
 
 log = logging.getLogger("hsc.session")
@@ -50,6 +50,7 @@ class ParticipantSession:
         self._finishing: asyncio.Task | None = None
         self._announcing: asyncio.Task | None = None
         self._ready_waiter: asyncio.Task | None = None
+        self._saving: asyncio.Task | None = None  # a questionnaire's answers being stored
         self._gone = asyncio.Event()  # set when the connection closes: every wait ends
 
     def describe(self) -> dict:
@@ -74,6 +75,11 @@ class ParticipantSession:
                 if a.code is CloseCode.NORMAL:  # done: a reconnect must not see this session
                     self.ctx.live.release(self.token, self)
                 self.frames.close(a.code)
+            elif kind is SaveAnswers:
+                self._saving = asyncio.get_running_loop().create_task(self._save_answers(a.rows))
+            elif kind is CompletionShown:
+                self._writer.call(self.ctx.store.mark_completion_shown, a.participant_id,
+                                  durable=True).add_done_callback(_log_failure)
             elif kind is ReadyWhenOk:
                 if self._ready_waiter is None:
                     self._ready_waiter = asyncio.get_running_loop().create_task(self._ready_when_ok())
@@ -95,8 +101,8 @@ class ParticipantSession:
         ws, p = self.ws, self.protocol
         p.connected(ws.client.host if ws.client else None, ws.headers.get("user-agent"))
         self._act()
-        trials, used = await asyncio.to_thread(self._stored)
-        p.loaded(trials, used)
+        trials, used, answered = await asyncio.to_thread(self._stored)
+        p.loaded(trials, used, answered)
         self._act()
         sender = asyncio.create_task(self.frames.run())
         self._clock.add(self)
@@ -107,10 +113,11 @@ class ParticipantSession:
         finally:
             await self._close(sender)
 
-    def _stored(self) -> tuple[list[dict], int]:
-        """(worker thread) This participant's trials, and the bytes of events its messages stored."""
+    def _stored(self) -> tuple[list[dict], int, set]:
+        """(worker thread) This participant's trials, the bytes of events its messages stored,
+        the questionnaires answered."""
         store, pid = self.ctx.store, self.protocol.pid
-        return store.list_trials(participant_id=pid), store.event_bytes(pid, CLIENT_EVENTS)
+        return store.list_trials(participant_id=pid), store.event_bytes(pid, CLIENT_EVENTS), store.answered(pid)
 
     async def _close(self, sender: asyncio.Task) -> None:
         self._gone.set()
@@ -128,7 +135,7 @@ class ParticipantSession:
             fut.add_done_callback(_log_failure)
             if self.ctx.health.ok:
                 await asyncio.wait({fut}, timeout=5.0)
-        for task in (self._announcing, self._ready_waiter, self._finishing):
+        for task in (self._announcing, self._ready_waiter, self._finishing, self._saving):
             if task is not None:
                 await asyncio.gather(task, return_exceptions=True)
         self.protocol.disconnected(self.frames.outbox.dropped_states)
@@ -146,17 +153,22 @@ class ParticipantSession:
 
     # -- trials ------------------------------------------------------------------------------------
     async def _next_trial(self, trials: list[dict] | None = None, created: asyncio.Future | None = None,
-                          pt: plan.PlannedTrial | None = None) -> None:
-        """Announce the next trial (``pt``, else the first not completed) or say done.
+                          pt: "plan.PlannedTrial | steps.Ask | None" = None) -> None:
+        """Announce the next step (``pt``, else the first not done): a trial, a questionnaire, or done.
 
-        Its attempt is a never-started one among ``trials`` (at hello), else ``created`` (its row,
-        queued with the last trial's commit, see :meth:`_finish`), else created here.
+        A trial's attempt is a never-started one among ``trials`` (at hello), else ``created`` (its
+        row, queued with the last trial's commit, see :meth:`_finish`), else created here.
         """
         p = self.protocol
-        pt = pt or p.next_planned()
+        pt = pt or p.next_step()
         if pt is None:
             p.done()
             self._act()
+            return
+        if isinstance(pt, steps.Ask):
+            if p.state is not SessionState.CLOSED:
+                p.ask(pt)
+                self._act()
             return
         row = p.reusable(pt, trials)
         if row is None and created is not None:
@@ -198,7 +210,8 @@ class ParticipantSession:
         p = self.protocol
         end: TrialEnd = p.trial_over()  # ~0.1 ms, on the loop (see ParticipantProtocol.announce)
         completed = self._write(end.complete)
-        created = self._create(end.next) if end.next is not None and self.ctx.health.ok else None
+        created = (self._create(end.next) if isinstance(end.next, plan.PlannedTrial) and self.ctx.health.ok
+                   else None)
         try:
             await self._commit(completed, lambda: self._write(end.complete), "saving_failed", p.saving_failed_message,
                                limit=self.ctx.settings.save_retry_seconds)
@@ -220,6 +233,21 @@ class ParticipantSession:
         self._act()
         if p.state is SessionState.FINISHING:
             await self._next_trial(created=created, pt=end.next)
+
+    async def _save_answers(self, rows: list) -> None:
+        """A questionnaire's answers: committed (retried like a trial's end), then the next step."""
+        p = self.protocol
+        save = lambda: self._writer.call(self.ctx.store.save_answers, rows)  # noqa: E731
+        try:
+            await self._commit(save(), save, "saving_failed", lambda: "your answers could not be saved yet; please "
+                               "wait: the server keeps trying", limit=self.ctx.settings.save_retry_seconds)
+        except StoreUnavailable:
+            self._writer.call(self.ctx.store.save_answers, rows, durable=True).add_done_callback(_log_failure)
+            p.not_saved()
+            self._act()
+            return
+        if p.state is SessionState.FINISHING:
+            await self._next_trial()
 
     # -- storage failures --------------------------------------------------------------------------
     async def _until_ok(self) -> bool:

@@ -18,10 +18,13 @@ import orjson
 
 #: Version of the participant WebSocket protocol (docs/protocol.md).
 PROTOCOL_VERSION = 1
-CLIENT_TYPES = ("input", "ready", "meta", "visibility")
+CLIENT_TYPES = ("input", "ready", "meta", "visibility", "answers")
 META_MAX_BYTES = 4096  # a whole meta frame, as sent
 META_MAX_DEPTH = 8  # nesting of objects and arrays, the frame itself counting as 1
 VISIBILITY_FIELDS = frozenset({"type", "hidden", "reason"})
+ANSWERS_FIELDS = frozenset({"type", "questionnaire", "block", "answers"})
+ANSWERS_MAX_BYTES = 16384  # a whole answers frame, as sent (a free-text item holds at most 2000 characters)
+ANSWERS_MAX_ITEMS = 30
 
 
 class BadMessage(ValueError):
@@ -35,7 +38,7 @@ class ClientMessage:
     type: str
     u: tuple[float, float] | None = None  # input
     hidden: bool | None = None  # visibility
-    data: dict | None = None  # meta
+    data: dict | None = None  # meta; answers: {"questionnaire", "block", "answers"}
 
 
 def _number(v, what: str) -> float:
@@ -124,7 +127,33 @@ def parse_client(text: str) -> ClientMessage:
         if _depth(obj, META_MAX_DEPTH) > META_MAX_DEPTH:
             raise BadMessage("too_deep", f"meta may nest objects and arrays at most {META_MAX_DEPTH} levels deep")
         return ClientMessage("meta", data={k: v for k, v in obj.items() if k != "type"})
+    if kind == "answers":
+        return _answers(text, obj)
     raise BadMessage("unknown_type", f"unknown message type {kind!r}"[:120] + f"; expected one of {list(CLIENT_TYPES)}")
+
+
+def _answers(text: str, obj: dict) -> ClientMessage:
+    """``answers``: flat, capped (size, item count, scalar values only); the items themselves
+    are checked against the questionnaire asked (``studies.steps.answer_rows``)."""
+    if len(text) > ANSWERS_MAX_BYTES:
+        raise BadMessage("too_large", f"an answers message may have at most {ANSWERS_MAX_BYTES} characters, "
+                                      f"found {len(text)}")
+    extra = sorted(set(obj) - ANSWERS_FIELDS)
+    if extra:
+        raise BadMessage("bad_message", f"answers takes only \"questionnaire\", \"block\" and \"answers\", found "
+                                        f"{', '.join(map(repr, extra))}"[:200])
+    qid, block, answers = obj.get("questionnaire"), obj.get("block"), obj.get("answers")
+    if not isinstance(qid, str) or len(qid) > 40:
+        raise BadMessage("bad_message", "answers.questionnaire must be the id of the questionnaire asked")
+    if isinstance(block, bool) or not isinstance(block, int) or not -1 <= block <= 10_000:
+        raise BadMessage("bad_message", "answers.block must be the block of the questionnaire asked (an integer)")
+    if not isinstance(answers, dict) or len(answers) > ANSWERS_MAX_ITEMS:
+        raise BadMessage("bad_message", f"answers.answers must be an object of at most {ANSWERS_MAX_ITEMS} "
+                                        "item ids -> number, text or null")
+    for k, v in answers.items():
+        if len(k) > 40 or not (v is None or isinstance(v, (str, int, float)) and not isinstance(v, bool)):
+            raise BadMessage("bad_message", f"answers.answers[{k[:40]!r}] must be a number, a text or null")
+    return ClientMessage("answers", data={"questionnaire": qid, "block": block, "answers": answers})
 
 
 def dumps(msg: dict) -> str:

@@ -36,7 +36,7 @@ from core.trial import TrialRun, expert_reference
 from records.status import TrialStatus
 from records.store import CONNECT_EVENT
 from records.trials import EVENT_ROW_BYTES
-from studies import plan
+from studies import plan, steps
 from studies.study import LoadedStudy
 
 from ..throttle import TokenBucket
@@ -84,11 +84,24 @@ class ReadyWhenOk(NamedTuple):
     pass
 
 
+class SaveAnswers(NamedTuple):
+    """A questionnaire's answers to store (``records.online.ANSWER_COLUMNS`` rows without the time,
+    which the store adds); the next step follows."""
+
+    rows: list
+
+
+class CompletionShown(NamedTuple):
+    """The end screen (with the completion code or redirect) went out: store when."""
+
+    participant_id: int
+
+
 class TrialEnd(NamedTuple):
     """A trial just over: its completion to commit, and the trial that comes next (or None)."""
 
     complete: Transition
-    next: plan.PlannedTrial | None
+    next: "plan.PlannedTrial | steps.Ask | None"
 
 
 class ParticipantProtocol:
@@ -105,6 +118,8 @@ class ParticipantProtocol:
         self.actions: list = []
         self.plan = plan.participant_plan(study.plant, study.protocol, participant)
         self.completed: set[int] = set()
+        self.answered: set[tuple[str, int]] = set()  # (questionnaire, block) stored
+        self.asking: steps.Ask | None = None  # the questionnaire on show
         self.bucket = TokenBucket(settings.rate_limit, settings.rate_burst)
         self._limit = settings.max_message_bytes
         self._stale_after = settings.stale_after
@@ -175,10 +190,12 @@ class ParticipantProtocol:
     def connected(self, client: str | None, user_agent: str | None) -> None:
         self._event(CONNECT_EVENT, {"client": client, "user_agent": (user_agent or "")[:512] or None})
 
-    def loaded(self, trials: list[dict], event_bytes: int) -> None:
-        """The participant's stored trials and the bytes its messages' events use: hello."""
+    def loaded(self, trials: list[dict], event_bytes: int, answered=()) -> None:
+        """The participant's stored trials, the bytes its messages' events use and the
+        questionnaires answered (``(id, block)``): hello."""
         self._event_budget = self.settings.event_quota_bytes - event_bytes
         self.completed = {t["idx"] for t in trials if t["status"] == TrialStatus.COMPLETED.value}
+        self.answered = set(answered)
         st, fb = self.study, self.study.protocol.feedback
         self.actions.append(Send(dumps({
             "type": "hello", "protocol": PROTOCOL_VERSION, "participant": self.pid, "role": self.p["role"],
@@ -189,6 +206,38 @@ class ParticipantProtocol:
     def next_planned(self, finishing: int | None = None) -> plan.PlannedTrial | None:
         """The first planned trial not completed (nor ``finishing``, the trial being committed)."""
         return next((t for t in self.plan if t.index not in self.completed and t.index != finishing), None)
+
+    def next_step(self, finishing: int | None = None) -> "plan.PlannedTrial | steps.Ask | None":
+        """The next trial, questionnaire or None (done), ``finishing`` counted as completed."""
+        done = self.completed if finishing is None else self.completed | {finishing}
+        return steps.next_step(self.plan, self.study.protocol.pages, done, self.answered, self.p["role"])
+
+    def ask(self, ask: steps.Ask) -> None:
+        """Send the questionnaire ``ask`` and wait for its answers."""
+        self._to(SessionState.AWAITING_ANSWERS)
+        self.asking = ask
+        self.planned = self.trial_row = None
+        self.actions.append(Send(dumps({"type": "questionnaire", "questionnaire": {
+            **ask.questionnaire.describe(), "block": ask.block, "condition": ask.condition}})))
+
+    def answers(self, data: dict) -> None:
+        """The participant's answers to the questionnaire on show: stored, then the next step."""
+        ask = self.asking
+        if self.state is not SessionState.AWAITING_ANSWERS or ask is None \
+                or (data["questionnaire"], data["block"]) != ask.key:
+            self.tell("unexpected_answers", "\"answers\" are only accepted for the questionnaire on show "
+                      f"({ask.key if ask else 'none'}); the session is {self.state.value}")
+            return
+        try:
+            rows = steps.answer_rows(ask, data["answers"], self.pid, self.p["study_id"])
+        except ValueError as exc:
+            self.tell("bad_answers", str(exc)[:300])
+            return
+        self._to(SessionState.FINISHING)
+        self.answered.add(ask.key)
+        self.asking = None
+        self._event("answers", {"questionnaire": ask.questionnaire.id, "block": ask.block})
+        self.actions.append(SaveAnswers(rows))
 
     @staticmethod
     def reusable(pt: plan.PlannedTrial, trials: list[dict] | None) -> dict | None:
@@ -222,9 +271,17 @@ class ParticipantProtocol:
             "dt": st.plant.dt, "countdown": proto.countdown, "show_j_ratio": proto.feedback.show_j_ratio}})))
 
     def done(self) -> None:
-        """No trial is left: ``done``, then close with 1000."""
+        """No step is left: ``done`` (with the completion code or redirect, if the protocol has
+        one; that it was shown is stored), then close with 1000."""
         self._to(SessionState.DONE)
-        self.actions.append(Send(dumps({"type": "done", "progress": self._progress()})))
+        msg = {"type": "done", "progress": self._progress()}
+        completion = self.study.protocol.pages.completion.for_participant(self.p.get("panel"))
+        if completion is not None and self.p["role"] == "novice":
+            msg["completion"] = completion
+            self._event("completion", {"code": completion["code"] is not None,
+                                       "redirect": completion["redirect"] is not None})
+            self.actions.append(CompletionShown(self.pid))
+        self.actions.append(Send(dumps(msg)))
         self.actions.append(Close(CloseCode.NORMAL))
 
     # -- client messages ---------------------------------------------------------------------------
@@ -260,6 +317,8 @@ class ParticipantProtocol:
             self._event("visibility", {"hidden": m.hidden, **(m.data or {})})
         elif m.type == "meta":
             self._event("meta", m.data)
+        elif m.type == "answers":
+            self.answers(m.data)
 
     def binary_frame(self, now: float) -> None:
         if self._allow(now):
@@ -333,7 +392,7 @@ class ParticipantProtocol:
         metrics["stale_ticks"] = self.stale_ticks
         metrics["expert_model"] = self.study.expert_label
         complete = Transition(row["id"], TrialStatus.COMPLETED, "touchdown" if run.touchdown else "time", metrics)
-        return TrialEnd(complete, self.next_planned(finishing=pt.index))
+        return TrialEnd(complete, self.next_step(finishing=pt.index))
 
     def saving_failed_message(self) -> str:
         return (f"trial {self.planned.index + 1} is over but could not be saved yet "
@@ -353,8 +412,9 @@ class ParticipantProtocol:
         participant (if still here) is told to come back later, and the connection closes (1011)."""
         if self.state is SessionState.CLOSED:
             return
+        what = f"trial {self.planned.index + 1}" if self.planned else "your answers"
         self.actions.append(Send(error(
-            "saving_failed", f"trial {self.planned.index + 1} could not be saved for "
+            "saving_failed", f"{what} could not be saved for "
             f"{self.settings.save_retry_seconds:g} s; it will be saved when the server recovers. Please close "
             "this page and come back later with the same link")))
         self.actions.append(Close(CloseCode.INTERNAL_ERROR))

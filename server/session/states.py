@@ -16,19 +16,23 @@ class SessionState(enum.Enum):
 
     CONNECTED = "connected"  # accepted, hello not yet sent
     AWAITING_READY = "awaiting_ready"  # trial announced, waiting for {"type": "ready"}
+    AWAITING_ANSWERS = "awaiting_answers"  # questionnaire sent, waiting for {"type": "answers"}
     COUNTDOWN = "countdown"  # ready received, counting down on the clock
     RUNNING = "running"  # ticking at 30 Hz
-    FINISHING = "finishing"  # trial over: flushing ticks, storing metrics, announcing the next
+    FINISHING = "finishing"  # trial over (or answers in): storing them, then the next step
     DONE = "done"  # protocol complete
     CLOSED = "closed"  # connection gone (terminal)
 
 
 SESSION_TRANSITIONS: dict[SessionState, frozenset[SessionState]] = {
-    SessionState.CONNECTED: frozenset({SessionState.AWAITING_READY, SessionState.DONE, SessionState.CLOSED}),
+    SessionState.CONNECTED: frozenset({SessionState.AWAITING_READY, SessionState.AWAITING_ANSWERS, SessionState.DONE,
+                                       SessionState.CLOSED}),
+    SessionState.AWAITING_ANSWERS: frozenset({SessionState.FINISHING, SessionState.CLOSED}),
     SessionState.AWAITING_READY: frozenset({SessionState.COUNTDOWN, SessionState.CLOSED}),
     SessionState.COUNTDOWN: frozenset({SessionState.RUNNING, SessionState.CLOSED}),
     SessionState.RUNNING: frozenset({SessionState.FINISHING, SessionState.CLOSED}),
-    SessionState.FINISHING: frozenset({SessionState.AWAITING_READY, SessionState.DONE, SessionState.CLOSED}),
+    SessionState.FINISHING: frozenset({SessionState.AWAITING_READY, SessionState.AWAITING_ANSWERS, SessionState.DONE,
+                                       SessionState.CLOSED}),
     SessionState.DONE: frozenset({SessionState.CLOSED}),
     SessionState.CLOSED: frozenset(),
 }

@@ -7,6 +7,7 @@ import sqlite3
 
 import numpy as np
 
+from records.schema import SCHEMA_VERSION
 from records.status import TrialStatus
 from records.store import Store
 from records.ticks import BLOCK as TICK_BLOCK
@@ -55,7 +56,7 @@ def test_a_database_of_the_8_tick_layout_opens_migrated(tmp_path):
     assert store.get_ticks(a) == [expected(r) for r in ra]
     assert store.get_ticks(b) == [expected(r) for r in rb] and store.count_ticks(c) == 0
     db = sqlite3.connect(path)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == 2
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
     assert db.execute("SELECT name FROM sqlite_master WHERE name = 'tick_blocks_v1'").fetchone() is None
     sizes = [n for (n,) in db.execute("SELECT n FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (a,))]
     assert sizes == [TICK_BLOCK] * (300 // TICK_BLOCK)
@@ -65,3 +66,32 @@ def test_a_database_of_the_8_tick_layout_opens_migrated(tmp_path):
     assert owners == {(store.get_trial(a)["participant_id"],)}
     # the trigger is back: the migrated completed trial takes no more ticks
     assert store.insert_tick_bytes([(a, store.get_trial(a)["participant_id"], 300, 1, encode(ra[:1]))]) == 1
+
+
+def test_a_version_2_database_gains_the_online_study_columns_and_tables(tmp_path):
+    """Step 3: a database of schema version 2 (no public link, panel, consent or answers)
+    opens with the columns added and the new tables, its rows kept."""
+    path = tmp_path / "v2.sqlite3"
+    db = sqlite3.connect(path)
+    db.executescript("""
+        CREATE TABLE studies (id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE, protocol TEXT NOT NULL,
+            expert TEXT, seed INTEGER NOT NULL, is_default INTEGER NOT NULL DEFAULT 0, created_at REAL NOT NULL);
+        CREATE TABLE participants (id INTEGER PRIMARY KEY, study_id INTEGER NOT NULL REFERENCES studies(id),
+            token TEXT NOT NULL UNIQUE, role TEXT NOT NULL, enrollment_index INTEGER NOT NULL,
+            condition_order TEXT NOT NULL, seed INTEGER NOT NULL, created_at REAL NOT NULL,
+            withdrawn_at REAL, withdrawn_reason TEXT, UNIQUE (study_id, role, enrollment_index));
+        INSERT INTO studies VALUES (1, 's', '{}', NULL, 1, 0, 0.0);
+        INSERT INTO participants VALUES (1, 1, 'tok', 'novice', 0, '["manual"]', 1, 0.0, NULL, NULL);
+        PRAGMA user_version = 2;""")
+    db.close()
+    store = Store(path)
+    p = store.get_participant(1)
+    assert p["token"] == "tok" and p["external_id"] is None and p["consented_at"] is None
+    assert store.get_study(1)["link_open"] == 0 and store.get_study(1)["slug"] is None
+    assert store.list_answers(1) == [] and store.count_declines(1) == 0 and store.list_audit() == []
+    db = sqlite3.connect(path)
+    assert db.execute("PRAGMA user_version").fetchone()[0] == 3
+    indexes = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'index'")}
+    assert {"studies_by_slug", "participants_by_external", "answers_by_participant"} <= indexes
+    db.close()
+    store.close()
