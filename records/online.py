@@ -65,6 +65,11 @@ class OnlineQueries:
     def count_declines(self, study_id: int) -> int:
         return self.conn().execute("SELECT COUNT(*) FROM declines WHERE study_id = ?", (study_id,)).fetchone()[0]
 
+    def participant_progress(self, study_id: int, completed: str, connect_event: str) -> dict[int, tuple[int, bool]]:
+        """participant id -> (distinct trials of status ``completed``, started: a trial or a connect event)."""
+        return {pid: (n, bool(started)) for pid, n, started in
+                self.conn().execute(_progress_sql(), (completed, connect_event, study_id))}
+
     # -- questionnaire answers ------------------------------------------------------------------
     def save_answers(self, rows: list[tuple], conn=None) -> int:
         """Store one questionnaire's answers, tuples in :data:`ANSWER_COLUMNS` order without the
@@ -126,3 +131,9 @@ class OnlineQueries:
 
     def list_audit(self) -> list[dict]:
         return [decode(r, ("detail",)) for r in self.conn().execute("SELECT * FROM audit ORDER BY id")]
+
+
+def _progress_sql() -> str:
+    return ("SELECT p.id, (SELECT COUNT(DISTINCT t.idx) FROM trials t WHERE t.participant_id = p.id AND t.status = ?),"
+            " (EXISTS (SELECT 1 FROM trials t WHERE t.participant_id = p.id) OR EXISTS (SELECT 1 FROM events e"
+            " WHERE e.participant_id = p.id AND e.kind = ?)) FROM participants p WHERE p.study_id = ?")

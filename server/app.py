@@ -14,6 +14,7 @@ from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from .api import build_router
+from .api.public import add_public_routes
 from .http.headers import PAGE_HEADERS
 from .runtime import Runtime
 from .session.endpoint import ParticipantSockets
@@ -64,7 +65,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
                                        "disk space and retry"}, status_code=503, headers={"Retry-After": "5"})
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
-                           allow_methods=["GET", "POST"], allow_headers=["Authorization", "Content-Type"])
+                           allow_methods=["GET", "POST", "DELETE"], allow_headers=["Authorization", "Content-Type"])
     app.include_router(build_router())
     app.add_middleware(ParticipantSockets)  # the participant WebSocket, /ws/participant/{token}
     web = web_dir()
@@ -85,5 +86,6 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
             return JSONResponse({"detail": f"the dashboard is not installed ({page} is missing)"}, status_code=503)
         return FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
 
+    add_public_routes(app, web)
     app.mount("/static", _RevalidatedStaticFiles(directory=web, check_dir=False), name="static")
     return app

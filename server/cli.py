@@ -2,6 +2,8 @@
 
 ``serve`` and ``token`` lock the data folder (server.datalock) before anything else, the
 platform's imports included: a second server on a folder exits within a fraction of a second.
+``serve`` then binds its port, still before the store is opened: a port in use ends it with one
+line naming the port, and nothing stored.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
+import socket
 import sys
 from typing import TYPE_CHECKING
 
@@ -39,8 +42,33 @@ def uvicorn_config(app, settings: Settings, **extra):
                           h11_max_incomplete_event_size=settings.max_header_bytes, log_level="warning", **extra)
 
 
+class PortBusy(OSError):
+    pass
+
+
+def bind(host: str, port: int) -> socket.socket:
+    """A listening socket on (host, port) for uvicorn; PortBusy says which port could not be had."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host, port))
+        sock.listen(2048)
+    except OSError as exc:
+        sock.close()
+        raise PortBusy(f"port {port} on {host} is not available ({exc.strerror or exc}): another server uses it? "
+                       f"choose another with --port") from None
+    sock.set_inheritable(True)
+    return sock
+
+
 def serve(args: argparse.Namespace) -> int:
     lock = DataLock.acquire(args.data, f"hsc serve (port {args.port})")  # first: nothing touches the store before
+    try:
+        sock = bind(args.host, args.port)  # then the port, still before the store
+    except PortBusy:
+        lock.release()
+        raise
     try:
         import uvicorn
 
@@ -50,10 +78,11 @@ def serve(args: argparse.Namespace) -> int:
 
         settings = Settings.build(host=args.host, port=args.port, data_dir=args.data, public_url=args.public_url,
                                   monitor=args.monitor, allowed_origins=tuple(args.allow_origin or ()) or None,
-                                  min_free_mb=args.min_free_mb)
+                                  min_free_mb=args.min_free_mb, protocols_dir=args.protocols)
         logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
         rt = Runtime(settings, lock)
     except BaseException:
+        sock.close()
         lock.release()
         raise
     if rt.generated_token:
@@ -69,7 +98,7 @@ def serve(args: argparse.Namespace) -> int:
           flush=True)
     if settings.monitor:
         print("3D monitor: starts with the server; its URL is at GET /api/monitor (experimenter)", flush=True)
-    uvicorn.Server(uvicorn_config(app_module.create_app(settings, rt), settings)).run()
+    uvicorn.Server(uvicorn_config(app_module.create_app(settings, rt), settings)).run(sockets=[sock])
     return 0
 
 
@@ -127,6 +156,9 @@ def main(argv: list[str] | None = None) -> int:
                         "besides the public URL's; repeatable")
     s.add_argument("--min-free-mb", type=float, default=None,
                    help="no new trial starts while the data folder has less free space (default 200)")
+    s.add_argument("--protocols", default=None, metavar="DIR",
+                   help="folder of protocol files (*.toml) the dashboard creates studies from; default the shipped "
+                        "studies/")
     s.set_defaults(func=serve)
     t = sub.add_parser("token", help="replace the stored experimenter token (with the server stopped)")
     t.add_argument("--reset", action="store_true", required=True,
@@ -147,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return args.func(args)
-    except DataFolderBusy as exc:
+    except (DataFolderBusy, PortBusy) as exc:
         print(f"hsc: error: {exc}", file=sys.stderr)
         return 1
     except ValueError as exc:

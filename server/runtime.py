@@ -20,7 +20,7 @@ from core.plant import PlanarQuadrotor
 from records.store import Store
 from studies import plan
 from studies import protocol as protocols
-from studies.enrollment import enroll
+from studies.enrollment import enroll, enroll_visitor
 from studies.study import LoadedStudy, load_study
 
 from .clock import LatenessStats, PerSessionClock, SharedClock
@@ -30,7 +30,7 @@ from .session.adapter import record_ticks
 from .session.context import SessionContext
 from .session.registry import LiveSessions
 from .settings import ADMIN_TOKEN_ENV, Settings
-from .throttle import AuthThrottle
+from .throttle import AuthThrottle, VisitThrottle
 from .writer import TickWriter
 
 if TYPE_CHECKING:
@@ -79,6 +79,7 @@ class Runtime:
         self.writer = TickWriter(self.store, settings.flush_interval, self.health,
                                  retain_bytes=int(settings.writer_retain_mb * MB))
         self.auth = AuthThrottle(settings.auth_failures_burst, settings.auth_failures_per_s)
+        self.visits = VisitThrottle(settings.link_burst, settings.link_per_s)  # the public study links
         self._watch: asyncio.Task | None = None
         dt = PlanarQuadrotor().dt
         self.clock = (SharedClock(dt, settings.clock_slots, record=record_ticks) if settings.scheduler == "shared"
@@ -148,7 +149,7 @@ class Runtime:
     def create_study(self, name: str, protocol: dict, seed: int | None = None, expert: dict | None = None,
                      base: str = protocols.DEFAULT_PROTOCOL) -> dict:
         """A study from the shipped protocol ``base`` (or a .toml path) with ``protocol`` overrides."""
-        protocol = plan.validate_protocol(protocol, base)
+        protocol = plan.validate_protocol(protocol, base, self.settings.protocols_dir)
         if expert is None:  # reuse the default study's fitted expert
             expert = self.store.get_study(self.default_study_id)["expert"]
         else:
@@ -159,9 +160,53 @@ class Runtime:
     def enroll(self, study_id: int, role: str = "novice") -> dict:
         return enroll(self.store, study_id, new_token(), role)
 
-    def withdraw(self, participant_id: int, reason: str | None = None) -> dict:
-        """Mark a participant withdrawn (abandoned): out of the balancing counts from now on."""
-        return self.store.withdraw_participant(participant_id, reason)
+    def enroll_visitor(self, study_id: int, panel: dict, consent_digest: str | None) -> tuple[dict, bool]:
+        """A consenting visitor of the public link: ``(participant, resumed)`` (studies.enrollment)."""
+        return enroll_visitor(self.store, study_id, new_token(), panel, consent_digest)
+
+    def protocol_names(self) -> list[str]:
+        return protocols.available(self.settings.protocols_dir)
+
+    def set_link(self, study_id: int, is_open: bool) -> dict:
+        """Open or close the study's public link (its slug is made the first time, then kept)."""
+        return self.store.set_link(study_id, secrets.token_urlsafe(9), is_open)
+
+    def link_url(self, slug: str | None, base: str | None = None) -> str | None:
+        return None if slug is None else f"{(base or self.settings.base_url).rstrip('/')}/s/{slug}"
+
+    async def _end_session(self, participant_id: int) -> None:
+        """Close a live session of the participant (4403) and wait until all it wrote is stored."""
+        p = await asyncio.to_thread(self.store.get_participant, participant_id)
+        if p["token"] in self.sessions:
+            await self.sessions[p["token"]].end_participation()
+        await self.writer.flush()
+
+    async def withdraw(self, participant_id: int, reason: str | None = None) -> dict:
+        """Mark a participant withdrawn: out of the balancing counts from now on; a live session is
+        closed (its page shows the refusal) and the link runs nothing more."""
+        p = await asyncio.to_thread(self.store.withdraw_participant, participant_id, reason)
+        await self._end_session(participant_id)
+        return p
+
+    async def delete_participant(self, participant_id: int, reason: str | None = None) -> dict:
+        """Erase the participant's rows (after closing a live session); returns the audit row."""
+        await asyncio.to_thread(self.store.withdraw_participant, participant_id, "deleting")
+        await self._end_session(participant_id)
+        return await asyncio.to_thread(self.store.delete_participant, participant_id, reason)
+
+    async def delete_study(self, study_id: int, reason: str | None = None) -> dict:
+        """Erase a study (not the default one) and everything of its participants."""
+        if study_id == self.default_study_id:
+            raise ValueError("the default study cannot be deleted (hsc serve's participant links use it); "
+                             "delete its participants one by one instead")
+        people = await asyncio.to_thread(self.store.list_participants, study_id)
+        for p in people:
+            if p["withdrawn_at"] is None:
+                await asyncio.to_thread(self.store.withdraw_participant, p["id"], "deleting")
+            await self._end_session(p["id"])
+        audit = await asyncio.to_thread(self.store.delete_study, study_id, reason)
+        self.forget_study(study_id)
+        return audit
 
     def participant_url(self, token: str, base: str | None = None) -> str:
         return f"{(base or self.settings.base_url).rstrip('/')}/p/{token}"

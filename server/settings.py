@@ -60,6 +60,10 @@ class Settings:
     max_body_bytes: int = 2**20  # body of one HTTP request (more: 413)
     auth_failures_burst: int = 10  # wrong experimenter tokens accepted at once from one address,
     auth_failures_per_s: float = 1.0  # then this many a second (else 429)
+    link_burst: int = 40  # requests to a public study link (/s/...) at once from one address,
+    link_per_s: float = 2.0  # then this many a second (else 429)
+    # Protocol files (GET /api/protocols, studies created from a file); None: the shipped studies/.
+    protocols_dir: Path | None = None
     # HTTP.
     cors_origins: tuple[str, ...] = ()  # closed by default
     allowed_origins: tuple[str, ...] = ()  # browser origins (besides the public URL's) for the participant socket
@@ -70,6 +74,8 @@ class Settings:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data_dir", Path(self.data_dir))
+        if self.protocols_dir is not None:
+            object.__setattr__(self, "protocols_dir", Path(self.protocols_dir))
         object.__setattr__(self, "cors_origins", tuple(self.cors_origins))
         object.__setattr__(self, "allowed_origins", tuple(normalize_origin(o) for o in self.allowed_origins))
         if self.scheduler not in SCHEDULERS:
@@ -87,7 +93,7 @@ class Settings:
             raise ValueError("countdown must be >= 0, stale_after and rate_limit > 0")
         for name in ("writer_retain_mb", "space_check_interval", "save_retry_seconds", "event_quota_bytes",
                      "max_header_bytes", "max_body_bytes", "auth_failures_burst", "auth_failures_per_s",
-                     "monitor_link_ttl"):
+                     "monitor_link_ttl", "link_burst", "link_per_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, found {getattr(self, name)}")
         if self.min_free_mb < 0:

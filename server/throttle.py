@@ -53,3 +53,23 @@ class AuthThrottle:
 
 def retry_header(seconds: float) -> str:
     return str(max(1, math.ceil(seconds)))
+
+
+class VisitThrottle:
+    """Visits of the public study link per client address: ``burst`` at once, then ``rate`` a
+    second (past it: 429 with Retry-After). Bounded memory like :class:`AuthThrottle`."""
+
+    def __init__(self, burst: int, rate: float, max_addresses: int = 4096) -> None:
+        self.burst, self.rate, self.max_addresses = burst, rate, max_addresses
+        self._buckets: OrderedDict[str, TokenBucket] = OrderedDict()
+
+    def allow(self, address: str, now: float | None = None) -> float:
+        """0 if this visit may go on (it is counted), else the seconds to wait."""
+        now = time.monotonic() if now is None else now
+        b = self._buckets.pop(address, None) or TokenBucket(self.rate, self.burst)
+        self._buckets[address] = b
+        while len(self._buckets) > self.max_addresses:
+            self._buckets.popitem(last=False)
+        if b.allow(now):
+            return 0.0
+        return (1.0 - b.tokens) / b.rate

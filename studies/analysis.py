@@ -71,11 +71,44 @@ def one_way_anova(table: pd.DataFrame) -> dict:
 
 def rm_anova(table: pd.DataFrame) -> dict:
     """pingouin's repeated-measures ANOVA of per-participant mean J_ratio across conditions."""
-    means = participant_means(table)
+    return _rm_anova(participant_means(table), "j_ratio")
+
+
+def tlx_table(answers: pd.DataFrame) -> pd.DataFrame:
+    """Raw NASA-TLX per participant and condition: the mean of the six subscales (0-100) of each
+    after-block TLX answered in full, averaged over the condition's blocks; only participants
+    with every condition. ``answers``: the questionnaire table (:mod:`studies.results`)."""
+    from .pages import TLX_ITEMS
+
+    cols = ["participant_id", "condition", "tlx"]
+    if answers.empty or "preset" not in answers.columns:
+        return pd.DataFrame(columns=cols)
+    t = answers[(answers["preset"] == "nasa-tlx") & answers["item"].isin(TLX_ITEMS) & answers["condition"].notna()]
+    t = t[np.isfinite(pd.to_numeric(t["value"], errors="coerce"))]
+    per_block = t.groupby(["participant_id", "questionnaire", "block", "condition"])["value"].agg(["mean", "count"])
+    per_block = per_block[per_block["count"] == len(TLX_ITEMS)].reset_index()
+    means = per_block.groupby(["participant_id", "condition"], as_index=False)["mean"].mean().rename(
+        columns={"mean": "tlx"})
+    n_cond = means["condition"].nunique()
+    full = means.groupby("participant_id")["condition"].transform("nunique") == n_cond
+    return means[full].reset_index(drop=True)[cols]
+
+
+def tlx_anova(answers: pd.DataFrame) -> dict:
+    """Repeated-measures ANOVA of raw TLX across conditions (as :func:`rm_anova`), with each
+    condition's mean and SD."""
+    means = tlx_table(answers)
+    out = _rm_anova(means, "tlx")
+    out["conditions"] = {c: {"mean": _finite(g["tlx"].mean()), "sd": _finite(g["tlx"].std(ddof=1)) if len(g) > 1
+                             else None, "n": int(len(g))} for c, g in means.groupby("condition")}
+    return out
+
+
+def _rm_anova(means: pd.DataFrame, dv: str) -> dict:
     n_subj = means["participant_id"].nunique()
     if n_subj < 2 or means["condition"].nunique() < 2:
         return {"error": "need at least two participants who completed every condition"}
-    aov = pg.rm_anova(data=means, dv="j_ratio", within="condition", subject="participant_id",
+    aov = pg.rm_anova(data=means, dv=dv, within="condition", subject="participant_id",
                       correction=True, detailed=True, effsize="ng2")
     row = aov.iloc[0]
     err = aov.iloc[1]

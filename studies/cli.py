@@ -54,12 +54,15 @@ def simulate(args: argparse.Namespace) -> int:
 def export(args: argparse.Namespace) -> int:
     from .results import export as export_chunks
 
+    if args.ticks and args.table not in (None, "ticks"):
+        raise ValueError(f"give either --ticks or --table {args.table}, not both")
+    table = args.table or ("ticks" if args.ticks else "trials")
     store = _store(args.data)
     try:
         sid = _pick_study(store, args.study)
         out = open(args.out, "w", newline="") if args.out else sys.stdout
         try:
-            for chunk in export_chunks(store, sid, args.format, args.ticks):
+            for chunk in export_chunks(store, sid, args.format, table=table):
                 out.write(chunk)
         except BrokenPipeError:  # `hsc export | head`: the reader is gone, not an error
             sys.stdout = None
@@ -70,7 +73,7 @@ def export(args: argparse.Namespace) -> int:
     finally:
         store.close()
     if args.out:
-        print(f"wrote study {sid} ({'ticks' if args.ticks else 'trials'}, {args.format}) to {args.out}",
+        print(f"wrote study {sid} ({table}, {args.format}) to {args.out}",
               file=sys.stderr)
     return 0
 
@@ -109,11 +112,15 @@ def add_study_commands(sub) -> None:
                     help="initial skills spread evenly over [LO, HI] (1 = the expert); default 0 0.6")
     sm.add_argument("--quiet", action="store_true", help="no progress bar")
     sm.set_defaults(func=simulate)
-    ex = sub.add_parser("export", help="write a study's trial table (or ticks) as CSV or JSON")
+    ex = sub.add_parser("export", help="write a study's table (trials, ticks, questionnaires, participants) as "
+                                       "CSV or JSON")
     ex.add_argument("--data", default="data")
     ex.add_argument("--study", type=int, default=None, help="study id (default: the latest with data)")
     ex.add_argument("--format", choices=("csv", "json"), default="csv")
     ex.add_argument("--ticks", action="store_true", help="per-tick samples (long format) instead of trials")
+    ex.add_argument("--table", choices=("trials", "ticks", "questionnaires", "participants"), default=None,
+                    help="which table: trials (default), ticks, questionnaires (one row per answered item), "
+                         "participants (status, panel IDs, consent)")
     ex.add_argument("--out", default=None, help="file to write (default: stdout)")
     ex.set_defaults(func=export)
     an = sub.add_parser("analyze", help="statistics of a study (ANOVA, pairwise, authority vs skill)")

@@ -35,12 +35,13 @@ def default_protocol(trials_per_block: int | None = None, T: int | None = None,
     return load().with_overrides({**ov, **overrides}).to_dict()
 
 
-def validate_protocol(protocol: Mapping | None, base: str = "paper") -> dict:
-    """The shipped protocol ``base`` with ``protocol``'s overrides, validated, as a stored dict.
+def validate_protocol(protocol: Mapping | None, base: str = "paper", directory: Path | None = None) -> dict:
+    """The protocol ``base`` (a file of ``directory``, default the shipped ones) with ``protocol``'s
+    overrides, validated, as a stored dict.
 
     Raises :class:`studies.protocol.ProtocolError` (a ValueError) naming the bad key or value.
     """
-    return load(base).with_overrides(protocol or {}).to_dict()
+    return load(base, directory).with_overrides(protocol or {}).to_dict()
 
 
 def task_description(plant: PlanarQuadrotor, protocol: Mapping | Protocol) -> dict:

@@ -10,6 +10,7 @@ are errors naming them. Reference: docs/studies.md.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +41,12 @@ LEGACY_PARAMS = {"mda_rule": ("mda", "rule"), "hybrid_preset": ("hybrid", "prese
 
 
 class ProtocolError(ValueError):
-    """A protocol file or override that cannot be used; the message names the key."""
+    """A protocol file or override that cannot be used; the message names the key (and, for a
+    file that is not valid TOML, ``line`` and ``column``)."""
+
+    def __init__(self, message: str, line: int | None = None, column: int | None = None) -> None:
+        super().__init__(message)
+        self.line, self.column = line, column
 
 
 @dataclass(frozen=True)
@@ -282,26 +288,45 @@ def _parse(data: Mapping, source: str) -> Protocol:
     )
 
 
-def available() -> list[str]:
-    """Names of the protocol files shipped in ``studies/``."""
-    return sorted(p.stem for p in STUDIES_DIR.glob("*.toml"))
+def available(directory: Path | None = None) -> list[str]:
+    """Names of the protocol files in ``directory`` (default: those shipped in ``studies/``)."""
+    return sorted(p.stem for p in (directory or STUDIES_DIR).glob("*.toml"))
 
 
-def load(name_or_path: str | Path = DEFAULT_PROTOCOL) -> Protocol:
-    """A shipped protocol by name (``"paper"``) or a TOML file by path."""
+def load(name_or_path: str | Path = DEFAULT_PROTOCOL, directory: Path | None = None) -> Protocol:
+    """A protocol by name (``"paper"``: ``directory``/paper.toml, default the shipped ones) or a
+    TOML file by path."""
     p = Path(name_or_path)
     if p.suffix != ".toml":
-        if not isinstance(name_or_path, str) or "/" in name_or_path or name_or_path not in available():
-            raise ProtocolError(f"unknown protocol {str(name_or_path)!r}; shipped protocols: {available()} "
+        names = available(directory)
+        if not isinstance(name_or_path, str) or "/" in name_or_path or name_or_path not in names:
+            raise ProtocolError(f"unknown protocol {str(name_or_path)!r}; protocols: {names} "
                                 "(or give the path of a .toml file)")
-        p = STUDIES_DIR / f"{name_or_path}.toml"
+        p = (directory or STUDIES_DIR) / f"{name_or_path}.toml"
     if not p.is_file():
         raise ProtocolError(f"protocol file {p} not found")
     try:
-        data = tomllib.loads(p.read_text())
+        text = p.read_text()
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ProtocolError(f"{p.name}: not valid TOML: {exc}") from None
+        at = re.search(r"line (\d+), column (\d+)", str(exc))
+        line, col = map(int, at.groups()) if at else (text.count("\n") + 1, len(text.rsplit("\n", 1)[-1]) + 1)
+        raise ProtocolError(f"{p.name}: not valid TOML: {exc}", line, col) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProtocolError(f"{p.name}: cannot be read: {exc}") from None
     return _parse(data, p.name)
+
+
+def listing(directory: Path | None = None) -> list[dict]:
+    """Every protocol file of ``directory``: its stored form with ``file`` (its name), or, for a
+    file that cannot be used, ``{"file", "error", "line", "column"}``; one bad file spoils no other."""
+    out = []
+    for name in available(directory):
+        try:
+            out.append({"file": name, **load(name, directory).to_dict()})
+        except ProtocolError as exc:
+            out.append({"file": name, "error": str(exc), "line": exc.line, "column": exc.column})
+    return out
 
 
 def coerce(protocol: "Protocol | Mapping") -> Protocol:

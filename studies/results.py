@@ -27,7 +27,7 @@ from .ordering import PRACTICE
 
 X0_NAMES = ticks.STATE_NAMES
 TRIAL_COLUMNS = (
-    "trial_id", "study_id", "participant_id", "role", "enrollment_index", "withdrawn", "condition",
+    "trial_id", "study_id", "participant_id", "external_id", "role", "enrollment_index", "withdrawn", "condition",
     "block", "trial_index", "attempt", "practice", *(f"x0_{n}" for n in X0_NAMES), "seed",
     "j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
     "touchdown_speed", "landing_error", "steps", "duration", "stale_ticks", "expert_model", "status",
@@ -35,6 +35,13 @@ TRIAL_COLUMNS = (
     "started_at", "ended_at")
 #: The long-format tick export: the trial's ids and condition, then the tick (:mod:`records.ticks`).
 TICK_COLUMNS = ("trial_id", "participant_id", "condition", *ticks.EXPORT_COLUMNS)
+#: The questionnaire table: one row per answered item (tidy), the participant's panel ID beside.
+QUESTIONNAIRE_COLUMNS = ("study_id", "participant_id", "external_id", "questionnaire", "preset", "after", "block",
+                         "condition", "item", "value", "text", "answered_at")
+#: The participant table: one row per participant, with status, panel IDs and consent.
+PARTICIPANT_COLUMNS = ("participant_id", "study_id", "external_id", "panel", "role", "enrollment_index",
+                       "condition_order", "status", "completed_trials", "planned_trials", "consented_at",
+                       "consent_digest", "completion_shown_at", "withdrawn_at", "created_at")
 METRICS = ("j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
            "touchdown_speed", "landing_error", "steps", "stale_ticks", "expert_model")
 
@@ -45,7 +52,7 @@ def _trial_rows(store: Store, study_id: int) -> Iterator[dict]:
         p = people[t["participant_id"]]
         m = t.get("metrics") or {}
         row = {"trial_id": t["id"], "study_id": t["study_id"], "participant_id": t["participant_id"],
-               "role": p["role"], "enrollment_index": p["enrollment_index"],
+               "external_id": p.get("external_id"), "role": p["role"], "enrollment_index": p["enrollment_index"],
                "withdrawn": p.get("withdrawn_at") is not None, "condition": t["condition"],
                "block": t["block"], "trial_index": t["idx"], "attempt": t["attempt"],
                "practice": t["condition"] == PRACTICE,
@@ -86,18 +93,57 @@ def _json_value(v):
     return v
 
 
+def _questionnaire_rows(store: Store, study_id: int) -> Iterator[dict]:
+    from .protocol import coerce
+    from .steps import END_BLOCK
+
+    people = {p["id"]: p for p in store.list_participants(study_id)}
+    presets = {q.id: q.preset for q in coerce(store.get_study(study_id)["protocol"]).pages.questionnaires}
+    for a in store.list_answers(study_id):
+        end = a["block"] == END_BLOCK
+        yield {"study_id": a["study_id"], "participant_id": a["participant_id"],
+               "external_id": people.get(a["participant_id"], {}).get("external_id"),
+               "questionnaire": a["questionnaire"], "preset": presets.get(a["questionnaire"]),
+               "after": "end" if end else "block", "block": None if end else a["block"],
+               "condition": a["condition"], "item": a["item"], "value": a["value"], "text": a["text"],
+               "answered_at": a["t_wall"]}
+
+
+def questionnaire_table(store: Store, study_id: int) -> pd.DataFrame:
+    """The tidy questionnaire table: one row per answered item, columns :data:`QUESTIONNAIRE_COLUMNS`."""
+    return pd.DataFrame(list(_questionnaire_rows(store, study_id)), columns=list(QUESTIONNAIRE_COLUMNS))
+
+
+def _participant_rows(store: Store, study_id: int) -> Iterator[dict]:
+    from .lifecycle import participants
+
+    for p in participants(store, study_id):
+        yield {"participant_id": p["id"], **{k: p.get(k) for k in PARTICIPANT_COLUMNS[1:] if k in p},
+               "panel": json.dumps(p["panel"]) if p.get("panel") else None,
+               "condition_order": " ".join(p["condition_order"])}
+
+
+def _table_csv(columns: tuple[str, ...], rows: Iterator[dict]) -> Iterator[str]:
+    yield _csv_line(columns)
+    for r in rows:
+        yield _csv_line(r.get(c) for c in columns)
+
+
+def _table_json(rows: Iterator[dict]) -> Iterator[str]:
+    """A JSON array of row objects, one per line."""
+    yield "["
+    for i, r in enumerate(rows):
+        yield ("," if i else "") + "\n" + json.dumps({k: _json_value(v) for k, v in r.items()})
+    yield "\n]\n"
+
+
 def iter_trials_csv(store: Store, study_id: int) -> Iterator[str]:
-    yield _csv_line(TRIAL_COLUMNS)
-    for r in _trial_rows(store, study_id):
-        yield _csv_line(r[c] for c in TRIAL_COLUMNS)
+    return _table_csv(TRIAL_COLUMNS, _trial_rows(store, study_id))
 
 
 def iter_trials_json(store: Store, study_id: int) -> Iterator[str]:
     """A JSON array of trial objects, one per line."""
-    yield "["
-    for i, r in enumerate(_trial_rows(store, study_id)):
-        yield ("," if i else "") + "\n" + json.dumps({k: _json_value(v) for k, v in r.items()})
-    yield "\n]\n"
+    return _table_json(_trial_rows(store, study_id))
 
 
 def _tick_rows(store: Store, study_id: int) -> Iterator[tuple]:
@@ -128,17 +174,28 @@ def iter_ticks_json(store: Store, study_id: int) -> Iterator[str]:
     yield "\n]\n"
 
 
-EXPORTS = {("csv", False): iter_trials_csv, ("csv", True): iter_ticks_csv,
-           ("json", False): iter_trials_json, ("json", True): iter_ticks_json}
+EXPORTS = {
+    ("csv", "trials"): iter_trials_csv, ("csv", "ticks"): iter_ticks_csv,
+    ("json", "trials"): iter_trials_json, ("json", "ticks"): iter_ticks_json,
+    ("csv", "questionnaires"): lambda s, i: _table_csv(QUESTIONNAIRE_COLUMNS, _questionnaire_rows(s, i)),
+    ("json", "questionnaires"): lambda s, i: _table_json(_questionnaire_rows(s, i)),
+    ("csv", "participants"): lambda s, i: _table_csv(PARTICIPANT_COLUMNS, _participant_rows(s, i)),
+    ("json", "participants"): lambda s, i: _table_json(_participant_rows(s, i)),
+}
 FORMATS = ("csv", "json")
+TABLES = ("trials", "ticks", "questionnaires", "participants")
 
 
-def export(store: Store, study_id: int, fmt: str = "csv", ticks: bool = False) -> Iterator[str]:
-    """The study's trial table (or, with ``ticks``, its ticks) as text chunks."""
+def export(store: Store, study_id: int, fmt: str = "csv", ticks: bool = False, table: str | None = None
+           ) -> Iterator[str]:
+    """The study's ``table`` (default trials; ``ticks=True`` = the ticks) as text chunks."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}; choose one of {FORMATS}")
+    table = table or ("ticks" if ticks else "trials")
+    if table not in TABLES:
+        raise ValueError(f"unknown table {table!r}; choose one of {TABLES}")
     store.get_study(study_id)  # NotFound before the first chunk
-    return EXPORTS[(fmt, bool(ticks))](store, study_id)
+    return EXPORTS[(fmt, table)](store, study_id)
 
 
 def analyze_study(store: Store, study_id: int) -> dict:
@@ -150,7 +207,16 @@ def analyze_study(store: Store, study_id: int) -> dict:
                      "participants": int(table["participant_id"].nunique()),
                      "completed_trials": int((table["status"] == TrialStatus.COMPLETED.value).sum())}}
     out.update(analysis.analyze(table))
+    answers = analysis_answers(questionnaire_table(store, study_id), trial_table(store, study_id))
+    if not answers.empty:
+        out["tlx_rm_anova"] = analysis.tlx_anova(answers)
     return out
+
+
+def analysis_answers(answers: pd.DataFrame, trials: pd.DataFrame) -> pd.DataFrame:
+    """Questionnaire rows of the participants the statistics use (novices, not withdrawn)."""
+    keep = set(analysis_table(trials)["participant_id"]) if not trials.empty else set()
+    return answers[answers["participant_id"].isin(keep)].reset_index(drop=True)
 
 
 def trajectories(store: Store, study_id: int) -> dict[str, list[np.ndarray]]:

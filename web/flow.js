@@ -3,10 +3,12 @@
 //   connecting -> welcome -> press -> [calibrate] -> instructions -> ready -> countdown -> running
 //        ^   \                                                        ^                      |
 //        |    elsewhere (link open in another tab: retrying)          +-- feedback <---------+
-//        |  (reconnect: hello again, resume at ready)
+//        |  (reconnect: hello again, resume at ready)                 |       |
+//        |                                                            +-- questionnaire (after a block)
 //        +------------------------------------------------------------------ done / refused
 //
-// What moves it: the server's messages (hello, trial, state, trial_end, done, error), the
+// What moves it: the server's messages (hello, trial, state, trial_end, questionnaire, done,
+// error), the
 // participant's presses ("any press" on the press step, "continue" elsewhere), the
 // transport's connection status (close codes: docs/protocol.md) and the calibration's end.
 // The server owns the protocol position: after a reload or a reconnect it says, in `hello`
@@ -30,6 +32,7 @@ export const Screen = Object.freeze({
   COUNTDOWN: "countdown",
   RUNNING: "running",
   FEEDBACK: "feedback",
+  QUESTIONNAIRE: "questionnaire",
   DONE: "done",
   REFUSED: "refused",
 });
@@ -46,11 +49,12 @@ export const ALLOWED = Object.freeze({
   [S.WELCOME]: [S.PRESS, S.WELCOME, ...LEAVE],
   [S.PRESS]: [S.CALIBRATE, S.INSTRUCTIONS, ...LEAVE],
   [S.CALIBRATE]: [S.INSTRUCTIONS, ...LEAVE],
-  [S.INSTRUCTIONS]: [S.READY, ...LEAVE],
-  [S.READY]: [S.COUNTDOWN, S.READY, S.FEEDBACK, ...LEAVE],
+  [S.INSTRUCTIONS]: [S.READY, S.QUESTIONNAIRE, ...LEAVE],
+  [S.READY]: [S.COUNTDOWN, S.READY, S.FEEDBACK, S.QUESTIONNAIRE, ...LEAVE],
   [S.COUNTDOWN]: [S.RUNNING, S.FEEDBACK, S.READY, ...LEAVE],
   [S.RUNNING]: [S.FEEDBACK, S.READY, ...LEAVE],
-  [S.FEEDBACK]: [S.READY, ...LEAVE],
+  [S.FEEDBACK]: [S.READY, S.QUESTIONNAIRE, ...LEAVE],
+  [S.QUESTIONNAIRE]: [S.READY, ...LEAVE],
   [S.DONE]: [S.DONE],
   [S.REFUSED]: [S.REFUSED, S.CONNECTING],
 });
@@ -93,6 +97,8 @@ export class ScreenFlow {
     this.states = 0;
     this.doneReceived = false;
     this.finishedBefore = false; // done arrived before any trial on this page: completed earlier
+    this.questionnaire = null; // the questionnaire to answer next (the server's `questionnaire`)
+    this.completion = null; // done.completion: {code, redirect, redirect_after, text}
     this.device = null; // "gamepad" | "keyboard" once the press step has passed
     this.calibration = null; // a StickCalibration on the calibrate screen
     this.readySentAt = null;
@@ -124,7 +130,7 @@ export class ScreenFlow {
         this.go(S.PRESS);
         return true;
       case S.INSTRUCTIONS:
-        this.go(this.doneReceived ? S.DONE : S.READY);
+        this.go(this.doneReceived ? S.DONE : this.questionnaire ? S.QUESTIONNAIRE : S.READY);
         return true;
       case S.READY:
         if (!this.trial) return false;
@@ -135,6 +141,7 @@ export class ScreenFlow {
         return true;
       case S.FEEDBACK:
         if (this.doneReceived) this.go(S.DONE);
+        else if (this.questionnaire) this.go(S.QUESTIONNAIRE);
         else if (this.trial) this.go(S.READY);
         else return false;
         return true;
@@ -155,6 +162,15 @@ export class ScreenFlow {
       this.go(S.INSTRUCTIONS);
     }
     return true;
+  }
+
+  /** The participant submitted the questionnaire on show: `answers` item id -> value. */
+  submitAnswers(answers) {
+    const q = this.questionnaire;
+    if (this.screen !== S.QUESTIONNAIRE || !q) throw new Error(`page flow: no questionnaire to answer on "${this.screen}"`);
+    this.send({ type: "answers", questionnaire: q.id, block: q.block, answers });
+    this.questionnaire = null;
+    this.go(S.READY); // "Please wait" until the next trial, questionnaire or done
   }
 
   /** The stick calibration finished (the page has applied its mapping). */
@@ -179,6 +195,7 @@ export class ScreenFlow {
     this.task = msg.task;
     this.controls = inputMapping({ invertX: Boolean(msg.task.invert_x) });
     this.trial = null;
+    this.questionnaire = null;
     this.doneReceived = false;
     // Whether J_ratio / the outcome are shown after a trial are study settings (hello.study).
     this.showJRatio = Boolean(msg.study?.show_j_ratio ?? false);
@@ -227,9 +244,18 @@ export class ScreenFlow {
     this.go(S.FEEDBACK);
   }
 
+  onQuestionnaire(msg) {
+    this.record(msg);
+    this.questionnaire = msg.questionnaire;
+    // After the block's last feedback (or at the welcome, after a reload) it waits for continue.
+    if (this.screen === S.READY) this.go(S.QUESTIONNAIRE);
+    else this.view.render();
+  }
+
   onDone(msg) {
     this.record(msg);
     this.doneReceived = true;
+    this.completion = msg.completion ?? null;
     this.finishedBefore = this.lastTrialEnd === null;
     this.trial = null;
     if (this.hello && this.hello.progress) this.hello.progress.done = this.hello.progress.total;
@@ -320,6 +346,7 @@ export class ScreenFlow {
   progressText() {
     const p = this.hello?.progress;
     if (!p || !Number.isFinite(p.total)) return "Trial – of –";
+    if (this.screen === S.QUESTIONNAIRE) return "Questionnaire";
     if (this.doneReceived || p.done >= p.total) return `All ${this.scoredTotal()} trials complete`;
     // On the feedback screen the bar still names the trial just flown.
     const shown = this.screen === S.FEEDBACK ? this.lastTrialAnnounced : this.trial;

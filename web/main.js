@@ -53,6 +53,7 @@ function start() {
       trial: (m) => page.onTrial(m),
       state: (m) => flow.onState(m),
       trial_end: (m) => flow.onTrialEnd(m),
+      questionnaire: (m) => flow.onQuestionnaire(m),
       done: (m) => {
         flow.onDone(m);
         transport.close();
@@ -70,7 +71,9 @@ function start() {
   window.addEventListener("keydown", (e) => {
     // Auto-repeat of a held key is not a press (holding Enter must not skip screens).
     if (e.isComposing || e.repeat || NOT_A_PRESS.has(e.key)) return;
-    if (flow.screen === Screen.PRESS) {
+    if (flow.screen === Screen.QUESTIONNAIRE) {
+      page.questionnaireKey(e); // the form's own keys (Tab, arrows, Space, typing) work as usual
+    } else if (flow.screen === Screen.PRESS) {
       e.preventDefault();
       flow.anyPress("keyboard");
     } else if (e.key === "Enter" || e.key === " ") {

@@ -151,21 +151,50 @@ export const SCREENS = {
     const score = f.showJRatio ? scoreLine(end) : null;
     if (score) out.body(el("p", { "data-j-ratio": String(end.j_ratio) }, score.text), el("p", { class: "hint" }, score.explain));
     if (f.doneReceived) out.action("Finish", ...continueHint(f, "to finish"));
+    else if (f.questionnaire) out.action("Continue", ...continueHint(f, "to the questions about this block"));
     else if (f.trial) out.action("Continue", ...continueHint(f, "for the next trial"));
     else out.body(para("Waiting for the server…"));
     out.guard(); // no stray press skips this screen (FEEDBACK_GUARD_MS)
+  },
+
+  [Screen.QUESTIONNAIRE](f, out, env) {
+    const q = f.questionnaire;
+    out.title(q.title);
+    out.body(el("p", { class: "questionnaire-intro" }, q.block >= 0
+      ? "About the block you just finished. Pick a point on each scale."
+      : "A few last questions about the study."));
+    out.body(el("div", { class: "questionnaire", "data-questionnaire": q.id },
+      ...q.items.map((item, n) => questionnaireItem(item, n))));
+    out.action("Submit", ...(f.device === "gamepad"
+      ? ["Stick up/down: next question; left/right: change the answer; any button: next / submit."]
+      : ["Tab / ", kbd("Enter"), ": next question; arrow keys change an answer."]));
   },
 
   [Screen.DONE](f, out, env) {
     const n = f.scoredTotal();
     if (f.finishedBefore) {
       out.title("Already completed");
-      out.body(para(`You have already completed ${n ? `all ${n} trials of ` : ""}this study. Your data are saved.`),
-        para("There is nothing more to do: you can close this tab."));
+      out.body(para(`You have already completed ${n ? `all ${n} trials of ` : ""}this study. Your data are saved.`));
     } else {
       out.title("Thank you!");
       out.body(para(n ? `You completed all ${n} trials.` : "You completed the study."),
-        para("Your data have been saved. You can close this tab now."));
+        para("Your data have been saved."));
+    }
+    const c = f.completion;
+    if (!c) {
+      out.body(para(f.finishedBefore ? "There is nothing more to do: you can close this tab." : "You can close this tab now."));
+      return;
+    }
+    if (c.text) out.body(para(c.text));
+    if (c.code) {
+      out.body(el("p", {}, "Your completion code:"),
+        el("p", { class: "completion-code", id: "completion-code", "data-code": c.code }, c.code));
+    }
+    if (c.redirect) {
+      out.body(para(`You will be taken back to the panel in ${Math.round(c.redirect_after)} s.`),
+        el("p", {}, el("a", { class: "completion-link", id: "completion-link", href: c.redirect }, "Go back now")));
+    } else if (c.code) {
+      out.body(para("Copy this code into the panel's page to confirm that you finished; then you can close this tab."));
     }
   },
 
@@ -177,6 +206,34 @@ export const SCREENS = {
 };
 
 const cap = (s) => s.charAt(0).toUpperCase() + s.slice(1);
+
+/** One questionnaire item: a 0-100 slider, a Likert scale (radio buttons) or a text box. Every
+ * answer control carries data-item; a slider counts as answered once moved (data-touched). */
+function questionnaireItem(item, n) {
+  const id = `q-${item.id}`;
+  const head = el("label", { class: "q-text", for: item.type === "likert" ? `${id}-1` : id },
+    item.label ? el("strong", {}, `${item.label}. `) : "", item.text, item.required ? "" : " (optional)");
+  const box = el("div", { class: `q-item q-${item.type}`, "data-item": item.id, "data-type": item.type,
+    "data-required": String(item.required) }, head);
+  if (item.type === "slider") {
+    box.append(el("input", { type: "range", id, min: "0", max: "100", step: "5", value: "50",
+      "data-touched": "false", "aria-valuetext": "not answered", "data-answer": item.id }),
+    el("div", { class: "q-anchors" }, el("span", {}, item.low), el("output", { class: "q-value", for: id }, "–"),
+      el("span", {}, item.high)));
+  } else if (item.type === "likert") {
+    const row = el("div", { class: "q-scale", role: "radiogroup" });
+    for (let v = 1; v <= item.points; v += 1) {
+      row.append(el("label", { class: "q-point" },
+        el("input", { type: "radio", name: id, id: `${id}-${v}`, value: String(v), "data-answer": item.id }),
+        el("span", {}, String(v))));
+    }
+    box.append(row, el("div", { class: "q-anchors" }, el("span", {}, item.low), el("span", {}, item.high)));
+  } else {
+    box.append(el("textarea", { id, rows: "3", maxlength: String(item.max_length), "data-answer": item.id }));
+  }
+  box.dataset.index = String(n);
+  return box;
+}
 
 /** Each refusal names the true reason and what to do (close codes: docs/protocol.md). */
 const REFUSALS = {

@@ -17,12 +17,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from records.rows import NotFound
 from records.status import IllegalTransition
-from studies import protocol as protocols
+from studies import lifecycle
 
 from ..runtime import Runtime
 from ..session.messages import PROTOCOL_VERSION
 from .common import not_found, require_admin, runtime
-from .studies import add_study_routes
+from .studies import add_study_routes, link_out
 
 class StudyIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -53,7 +53,10 @@ def _participant_out(rt: Runtime, p: dict, request: Request) -> dict:
     return {"id": p["id"], "study_id": p["study_id"], "token": p["token"], "role": p["role"],
             "enrollment_index": p["enrollment_index"], "order": p["condition_order"], "seed": p["seed"],
             "url": rt.participant_url(p["token"], rt.settings.public_url or base), "created_at": p["created_at"],
-            "withdrawn_at": p.get("withdrawn_at")}
+            "withdrawn_at": p.get("withdrawn_at"), "status": p.get("status", "enrolled"),
+            "external_id": p.get("external_id"), "panel": p.get("panel"), "consented_at": p.get("consented_at"),
+            "completion_shown_at": p.get("completion_shown_at"), "completed_trials": p.get("completed_trials"),
+            "planned_trials": p.get("planned_trials")}
 
 
 def _trial_out(t: dict) -> dict:
@@ -90,15 +93,17 @@ def build_router() -> APIRouter:
 
     @r.get("/studies", dependencies=admin)
     def list_studies(request: Request) -> list[dict]:
-        return [{k: s[k] for k in ("id", "name", "protocol", "seed", "is_default", "created_at")}
-                for s in runtime(request).store.list_studies()]
+        rt = runtime(request)
+        return [{**{k: s[k] for k in ("id", "name", "protocol", "seed", "is_default", "created_at")},
+                 "link": link_out(rt, s, request), "declines": rt.store.count_declines(s["id"])}
+                for s in rt.store.list_studies()]
 
     @r.post("/studies", dependencies=admin, status_code=201)
     def create_study(body: StudyIn, request: Request) -> dict:
         try:
             base = body.protocol if isinstance(body.protocol, str) else "paper"
-            if base not in protocols.available():
-                raise ValueError(f"unknown protocol {base!r}; shipped protocols: {protocols.available()}")
+            if base not in runtime(request).protocol_names():
+                raise ValueError(f"unknown protocol {base!r}; protocols: {runtime(request).protocol_names()}")
             overrides = {**({} if isinstance(body.protocol, str) else body.protocol), **(body.overrides or {})}
             if body.ordering is not None:
                 overrides["ordering"] = body.ordering
@@ -129,7 +134,7 @@ def build_router() -> APIRouter:
     def participants(study_id: int, request: Request) -> list[dict]:
         rt = runtime(request)
         try:
-            return [_participant_out(rt, p, request) for p in rt.store.list_participants(study_id)]
+            return [_participant_out(rt, p, request) for p in lifecycle.participants(rt.store, study_id)]
         except NotFound as exc:
             raise not_found(exc) from None
 

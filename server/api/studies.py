@@ -1,4 +1,5 @@
-"""Study-manager routes (Bearer token): protocols, withdrawal, export, analysis, figures, expert fit.
+"""Study-manager routes (Bearer token): protocols, the public link, withdrawal and deletion,
+export, analysis, figures, expert fit.
 
 Registered on the same ``/api`` router by :func:`server.api.experimenter.build_router` (so the auth test
 that enumerates the OpenAPI schema covers them).
@@ -26,33 +27,86 @@ class WithdrawIn(BaseModel):
     reason: str | None = Field(default=None, max_length=500)
 
 
+class LinkIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    open: bool = Field(default=True, description="true (default): the public link enrolls new visitors; "
+                                                 "false: only returning ones")
+
+
+class DeleteIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    reason: str | None = Field(default=None, max_length=500, description="kept in the audit row")
+
+
 class FitIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     method: str = Field(default="inverse-lqr", description="inverse-lqr (robust) or kkt (the paper)")
 
 
+def link_out(rt, s: dict, request: Request) -> dict:
+    base = rt.settings.public_url or str(request.base_url).rstrip("/")
+    return {"study_id": s["id"], "slug": s.get("slug"), "open": bool(s.get("link_open")),
+            "url": rt.link_url(s.get("slug"), base)}
+
+
 def add_study_routes(r: APIRouter, admin: list) -> None:
-    @r.get("/protocols", dependencies=admin, summary="Shipped protocol files (studies/*.toml)")
-    def list_protocols() -> list[dict]:
-        return [protocols.load(n).to_dict() for n in protocols.available()]
+    @r.get("/protocols", dependencies=admin,
+           summary="Protocol files (studies/*.toml): each good one's protocol, each bad one with its error")
+    def list_protocols(request: Request) -> list[dict]:
+        return protocols.listing(runtime(request).settings.protocols_dir)
 
     @r.post("/participants/{participant_id}/withdraw", dependencies=admin,
-            summary="Mark a participant withdrawn: data kept, out of the balancing counts")
-    def withdraw(participant_id: int, request: Request, body: WithdrawIn | None = None) -> dict:
+            summary="Mark a participant withdrawn: data kept, out of the balancing counts, the link runs no more")
+    async def withdraw(participant_id: int, request: Request, body: WithdrawIn | None = None) -> dict:
         try:
-            p = runtime(request).withdraw(participant_id, (body or WithdrawIn()).reason)
+            p = await runtime(request).withdraw(participant_id, (body or WithdrawIn()).reason)
         except NotFound as exc:
             raise not_found(exc) from None
         return {"id": p["id"], "withdrawn_at": p["withdrawn_at"], "withdrawn_reason": p["withdrawn_reason"]}
 
+    @r.delete("/participants/{participant_id}", dependencies=admin,
+              summary="Erase a participant: ticks, trials, answers, events; leaves an audit row (no personal data)")
+    async def delete_participant(participant_id: int, request: Request, body: DeleteIn | None = None) -> dict:
+        try:
+            return await runtime(request).delete_participant(participant_id, (body or DeleteIn()).reason)
+        except NotFound as exc:
+            raise not_found(exc) from None
+
+    @r.delete("/studies/{study_id}", dependencies=admin,
+              summary="Erase a study and all its participants' data; leaves an audit row")
+    async def delete_study(study_id: int, request: Request, body: DeleteIn | None = None) -> dict:
+        try:
+            return await runtime(request).delete_study(study_id, (body or DeleteIn()).reason)
+        except NotFound as exc:
+            raise not_found(exc) from None
+        except ValueError as exc:
+            raise HTTPException(409, str(exc)) from None
+
+    @r.get("/audit", dependencies=admin, summary="Deletions so far (what was erased, when; no personal data)")
+    def audit(request: Request) -> list[dict]:
+        return runtime(request).store.list_audit()
+
+    @r.post("/studies/{study_id}/link", dependencies=admin,
+            summary="Open or close the study's public link /s/{slug} (one link for a participant panel)")
+    def link(study_id: int, request: Request, body: LinkIn | None = None) -> dict:
+        rt = runtime(request)
+        try:
+            s = rt.set_link(study_id, (body or LinkIn()).open)
+        except NotFound as exc:
+            raise not_found(exc) from None
+        return link_out(rt, s, request)
+
     @r.get("/studies/{study_id}/export", dependencies=admin,
-           summary="The trial table (or per-tick samples with ticks=1), streamed as CSV or JSON")
+           summary="A table of the study streamed as CSV or JSON: trials (default), ticks, questionnaires, "
+                   "participants")
     def export(study_id: int, request: Request, format: str = Query("csv", pattern="^(csv|json)$"),
-               ticks: bool = False) -> StreamingResponse:
+               ticks: bool = False, table: str | None = Query(None, pattern=f"^({'|'.join(results.TABLES)})$")
+               ) -> StreamingResponse:
         rt = runtime(request)
         study = study_or_404(rt, study_id)
-        chunks = results.export(rt.store, study_id, format, ticks)
-        fname = f"study{study_id}-{study['name']}-{'ticks' if ticks else 'trials'}.{format}"
+        table = table or ("ticks" if ticks else "trials")
+        chunks = results.export(rt.store, study_id, format, table=table)
+        fname = f"study{study_id}-{study['name']}-{table}.{format}"
         return StreamingResponse(chunks, media_type=MEDIA[format],
                                  headers={"Content-Disposition": content_disposition(fname)})
 

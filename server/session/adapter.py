@@ -52,6 +52,7 @@ class ParticipantSession:
         self._ready_waiter: asyncio.Task | None = None
         self._saving: asyncio.Task | None = None  # a questionnaire's answers being stored
         self._gone = asyncio.Event()  # set when the connection closes: every wait ends
+        self.ended = asyncio.Event()  # set when everything the connection started has been handed to the writer
 
     def describe(self) -> dict:
         """Live view for GET /api/sessions."""
@@ -143,6 +144,17 @@ class ParticipantSession:
         sender.cancel()
         await asyncio.gather(sender, return_exceptions=True)
         self.ctx.live.release(self.token, self)
+        self.ended.set()
+
+    async def end_participation(self, timeout: float = 10.0) -> None:
+        """Withdrawn or deleted while connected: tell the page (close 4403) and wait for the end."""
+        self.protocol.withdrawn()
+        self._act()
+        try:
+            await asyncio.wait_for(self.ended.wait(), timeout)
+        except TimeoutError:
+            await self.shutdown()
+            await asyncio.wait_for(self.ended.wait(), timeout)
 
     async def shutdown(self) -> None:
         """Server stopping: close the socket (the serve() finally block records the rest)."""

@@ -419,6 +419,14 @@ class ParticipantProtocol:
             "this page and come back later with the same link")))
         self.actions.append(Close(CloseCode.INTERNAL_ERROR))
 
+    def withdrawn(self) -> None:
+        """The experimenter withdrew (or deleted) this participant while connected: said, closed (4403)."""
+        if self.state is SessionState.CLOSED:
+            return
+        self.actions.append(Send(error("withdrawn", "the experimenter has ended this participation, so this link "
+                                       "no longer runs trials. Contact the experimenter if this is a mistake")))
+        self.actions.append(Close(CloseCode.WITHDRAWN))
+
     def failed(self) -> None:
         """This session's step raised (a bug): close with 1011; the trial is kept as interrupted."""
         self.actions.append(Send(error("internal_error", "the server could not step this trial (an internal error, "

@@ -1,0 +1,179 @@
+"""The public study link, ``/s/{slug}`` (no token: whoever has the link), and its study page.
+
+* ``GET /s/{slug}`` - a visitor: resumed when their cookie (``hsc_p{study id}``: the
+  participant's token) or the panel's external ID (the protocol's ``[panel] id_param``) names a
+  participant of the study (303 to ``/p/{token}``); else the information / consent page
+  (``web/study.html``), or a page saying the link is closed.
+* ``GET /s/{slug}/info`` - what that page shows: the consent text and its digest, the panel
+  parameters it forwards.
+* ``POST /s/{slug}/enroll`` - consent given: a new participant in the study's ordering (the
+  balanced count in the enrollment's transaction), its panel IDs and consent stored; the
+  cookie is set and the page goes on to ``/p/{token}``.
+* ``POST /s/{slug}/decline`` - consent refused: one ``declines`` row, nothing else.
+
+Every request here counts against the client address's visit budget (``link_burst`` at once,
+then ``link_per_s``; past it 429 with Retry-After), before the store is read.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import html
+import unicodedata
+
+from fastapi import APIRouter, HTTPException, Request
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, RedirectResponse
+from pydantic import BaseModel, ConfigDict, Field
+
+from studies.protocol import coerce
+
+from ..http.headers import PAGE_HEADERS
+from ..throttle import retry_header
+from .common import runtime
+
+COOKIE_DAYS = 30
+MAX_PANEL_VALUE = 200
+
+
+class EnrollIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    consent_digest: str | None = Field(default=None, max_length=64)
+    panel: dict[str, str] = Field(default_factory=dict, max_length=10)
+
+
+class DeclineIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    consent_digest: str = Field(max_length=64)
+
+
+def cookie_name(study_id: int) -> str:
+    return f"hsc_p{study_id}"
+
+
+def _throttle(request: Request) -> None:
+    rt = runtime(request)
+    address = request.client.host if request.client else "?"
+    wait = rt.visits.allow(address)
+    if wait > 0:
+        raise HTTPException(429, f"too many requests to study links from {address}; retry in {wait:.0f} s",
+                            headers={"Retry-After": retry_header(wait)})
+
+
+def _message_page(title: str, text: str, status: int) -> HTMLResponse:
+    """A page of one message (the link is closed, unknown, or busy), under the pages' CSP."""
+    body = (f'<!doctype html><html lang="en"><head><meta charset="utf-8"><meta name="viewport" '
+            f'content="width=device-width, initial-scale=1"><title>{html.escape(title)}</title>'
+            '<link rel="icon" href="/static/favicon.svg" type="image/svg+xml">'
+            '<link rel="stylesheet" href="/static/style.css"></head><body class="study-page">'
+            f'<main class="study-box" data-page="message"><h1>{html.escape(title)}</h1><p>{html.escape(text)}</p>'
+            '</main></body></html>')
+    return HTMLResponse(body, status_code=status, headers=PAGE_HEADERS)
+
+
+def _study(rt, slug: str) -> dict | None:
+    if len(slug) > 64:
+        return None
+    return rt.store.study_by_slug(slug)
+
+
+def _set_cookie(response, request: Request, study: dict, token: str) -> None:
+    response.set_cookie(cookie_name(study["id"]), token, max_age=COOKIE_DAYS * 86400, path="/s/",
+                        httponly=True, samesite="lax", secure=request.url.scheme == "https")
+
+
+def _panel_values(protocol, given: dict[str, str]) -> dict[str, str]:
+    """The visit's values of the protocol's panel parameters (others ignored), capped, printable."""
+    out = {}
+    for name in protocol.pages.panel.params:
+        v = given.get(name)
+        if v is None or v == "":
+            continue
+        if len(v) > MAX_PANEL_VALUE or any(unicodedata.category(c) in ("Cc", "Cs") for c in v):
+            raise HTTPException(422, f"{name} must be at most {MAX_PANEL_VALUE} printable characters")
+        out[name] = v
+    return out
+
+
+def add_public_routes(app, web) -> None:
+    r = APIRouter(prefix="/s", include_in_schema=False)
+
+    @r.get("/{slug}")
+    def visit(slug: str, request: Request):
+        _throttle(request)
+        rt = runtime(request)
+        study = _study(rt, slug)
+        if study is None:
+            return _message_page("This link does not work", "No study has this link. Check that you opened the "
+                                 "whole link you were given.", 404)
+        protocol = coerce(study["protocol"])
+        token = request.cookies.get(cookie_name(study["id"]))
+        p = rt.store.participant_by_token(token) if token and len(token) < 100 else None
+        if p is None and (id_param := protocol.pages.panel.id_param):
+            external = request.query_params.get(id_param)
+            if external and len(external) <= MAX_PANEL_VALUE:
+                p = rt.store.participant_by_external(study["id"], external)
+        if p is not None and p["study_id"] == study["id"]:  # a returning participant: resume
+            resp = RedirectResponse(f"/p/{p['token']}", status_code=303)
+            _set_cookie(resp, request, study, p["token"])
+            return resp
+        if not study["link_open"]:
+            return _message_page("This study is closed", "This study is not taking new participants at the "
+                                 "moment. Thank you for your interest.", 403)
+        return FileResponse(web / "study.html", media_type="text/html", headers=PAGE_HEADERS)
+
+    @r.get("/{slug}/info")
+    def info(slug: str, request: Request) -> dict:
+        _throttle(request)
+        study = _study(runtime(request), slug)
+        if study is None:
+            raise HTTPException(404, "no study has this link")
+        protocol = coerce(study["protocol"])
+        c = protocol.pages.consent
+        return {"name": protocol.name, "description": protocol.description, "open": bool(study["link_open"]),
+                "panel": list(protocol.pages.panel.params),
+                "consent": None if c is None else {
+                    "title": c.title, "text": c.text, "checkbox": c.checkbox, "agree": c.agree,
+                    "decline": c.decline, "digest": c.digest}}
+
+    @r.post("/{slug}/enroll")
+    async def enroll(slug: str, body: EnrollIn, request: Request):
+        _throttle(request)
+        rt = runtime(request)
+        study = await asyncio.to_thread(_study, rt, slug)
+        if study is None:
+            raise HTTPException(404, "no study has this link")
+        protocol = coerce(study["protocol"])
+        consent = protocol.pages.consent
+        if consent is not None and body.consent_digest != consent.digest:
+            raise HTTPException(409, "the consent text has changed since this page was loaded: reload the page")
+        panel = _panel_values(protocol, body.panel)
+        token = request.cookies.get(cookie_name(study["id"]))
+        known = await asyncio.to_thread(rt.store.participant_by_token, token) if token and len(token) < 100 else None
+        if known is not None and known["study_id"] == study["id"]:  # this browser enrolled already
+            return JSONResponse({"url": f"/p/{known['token']}", "resumed": True})
+        if not study["link_open"]:
+            id_param = protocol.pages.panel.id_param
+            known = id_param and panel.get(id_param) and await asyncio.to_thread(
+                rt.store.participant_by_external, study["id"], panel[id_param])
+            if not known:
+                raise HTTPException(403, "this study is closed: it takes no new participants")
+        p, resumed = await asyncio.to_thread(rt.enroll_visitor, study["id"], panel,
+                                             consent.digest if consent else None)
+        resp = JSONResponse({"url": f"/p/{p['token']}", "resumed": resumed})
+        _set_cookie(resp, request, study, p["token"])
+        return resp
+
+    @r.post("/{slug}/decline")
+    async def decline(slug: str, body: DeclineIn, request: Request) -> dict:
+        _throttle(request)
+        rt = runtime(request)
+        study = await asyncio.to_thread(_study, rt, slug)
+        if study is None:
+            raise HTTPException(404, "no study has this link")
+        consent = coerce(study["protocol"]).pages.consent
+        if consent is None or body.consent_digest != consent.digest:
+            raise HTTPException(409, "the consent text has changed since this page was loaded: reload the page")
+        await asyncio.to_thread(rt.store.add_decline, study["id"], consent.digest)
+        return {"text": consent.declined_text}
+
+    app.include_router(r)

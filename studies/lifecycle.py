@@ -1,0 +1,54 @@
+"""A participant's status (docs/studies.md, *Participant lifecycle*), from the stored rows.
+
+``withdrawn`` (the experimenter withdrew them), ``completed`` (the end screen went out, or every
+planned trial is completed in a protocol without questionnaires or completion), ``in progress``
+(connected or a trial exists), ``abandoned`` (enrolled longer than the protocol's
+``abandon_after`` and never started: the balancing rule of :mod:`studies.ordering`),
+``consented`` (agreed at the public link, not started yet), ``enrolled`` otherwise.
+``declined`` visitors are not participants: a decline stores one row of its own
+(``records.online``), counted per study.
+"""
+
+from __future__ import annotations
+
+import time
+
+from records.status import TrialStatus
+from records.store import CONNECT_EVENT, Store
+
+from .protocol import Protocol, coerce
+
+STATUSES = ("enrolled", "consented", "in progress", "completed", "withdrawn", "abandoned", "declined")
+
+
+def planned_trials(protocol: Protocol, role: str) -> int:
+    if role == "expert":
+        return protocol.expert_trials
+    return protocol.practice_trials + len(protocol.conditions) * protocol.trials_per_condition
+
+
+def status(p: dict, protocol: Protocol, completed: int, started: bool, now: float) -> str:
+    if p.get("withdrawn_at") is not None:
+        return "withdrawn"
+    pages = protocol.pages
+    if p.get("completion_shown_at") is not None or (
+            completed >= planned_trials(protocol, p["role"]) and not pages.questionnaires):
+        return "completed"
+    if started:
+        return "in progress"
+    if p["created_at"] < now - protocol.abandon_after:
+        return "abandoned"
+    return "consented" if p.get("consented_at") is not None else "enrolled"
+
+
+def participants(store: Store, study_id: int, now: float | None = None) -> list[dict]:
+    """The study's participants, each with ``status``, ``completed_trials`` and ``planned_trials``."""
+    protocol = coerce(store.get_study(study_id)["protocol"])
+    progress = store.participant_progress(study_id, TrialStatus.COMPLETED.value, CONNECT_EVENT)
+    now = time.time() if now is None else now
+    out = []
+    for p in store.list_participants(study_id):
+        done, started = progress.get(p["id"], (0, False))
+        out.append({**p, "status": status(p, protocol, done, started, now), "completed_trials": done,
+                    "planned_trials": planned_trials(protocol, p["role"])})
+    return out
