@@ -216,10 +216,10 @@ function questionnaireItem(item, n) {
   const box = el("div", { class: `q-item q-${item.type}`, "data-item": item.id, "data-type": item.type,
     "data-required": String(item.required) }, head);
   if (item.type === "slider") {
-    box.append(el("input", { type: "range", id, min: "0", max: "100", step: "5", value: "50",
-      "data-touched": "false", "aria-valuetext": "not answered", "data-answer": item.id }),
-    el("div", { class: "q-anchors" }, el("span", {}, item.low), el("output", { class: "q-value", for: id }, "–"),
-      el("span", {}, item.high)));
+    box.append(el("div", { class: "q-anchors q-row" }, el("span", { class: "q-low" }, item.low),
+      el("input", { type: "range", id, min: "0", max: "100", step: "5", value: "50",
+        "data-touched": "false", "aria-valuetext": "not answered", "data-answer": item.id }),
+      el("span", { class: "q-high" }, item.high), el("output", { class: "q-value", for: id }, "–")));
   } else if (item.type === "likert") {
     const row = el("div", { class: "q-scale", role: "radiogroup" });
     for (let v = 1; v <= item.points; v += 1) {

@@ -363,6 +363,12 @@ export class ParticipantPage {
     for (const input of body.querySelectorAll('input[type="range"]')) {
       input.addEventListener("input", () => this.touched(input));
     }
+    // Keys inside the questionnaire's form are the form's (arrows move a slider or a radio
+    // button, letters type): they stop here, before the page's flight keys (which cancel them).
+    body.querySelector(".questionnaire")?.addEventListener("keydown", (e) => {
+      e.stopPropagation();
+      if (!e.isComposing && !e.repeat) this.questionnaireKey(e);
+    });
     // The hint names a key only while the button (and so the key) works.
     if (!action.hidden && !action.disabled) hint.append(...hintNodes);
     const first = body.querySelector(".q-item input, .q-item textarea");

@@ -85,6 +85,7 @@ SCREENSHOTS = (
     "feedback_landed", "feedback_hard", "feedback_beside", "feedback_crashed_fast", "feedback_crashed_tilted",
     "feedback_time", "feedback_guard", "done", "already_completed", "reconnecting",
     "refused_second_tab", "refused_unknown_link", "refused_withdrawn",
+    "consent", "declined", "questionnaire_tlx", "questionnaire_end", "done_completion", "link_closed",
 )
 
 
