@@ -124,6 +124,11 @@ async def play(url: str, token: str, skill: float = 0.5, seed: int = 0, learning
                                  f"landed={e['landed']} ({current.rate_hz:.2f} Hz at the client)")
                     if max_trials is not None and sum(t.end is not None for t in res.trials) >= max_trials:
                         break
+                elif kind == "questionnaire":  # the scales' middles; free text left empty
+                    q = msg["questionnaire"]
+                    await send({"type": "answers", "questionnaire": q["id"], "block": q["block"], "answers": {
+                        i["id"]: 50 if i["type"] == "slider" else (i["points"] + 1) // 2 if i["type"] == "likert"
+                        else None for i in q["items"]}})
                 elif kind == "done":
                     res.done = True
                 elif kind == "error":

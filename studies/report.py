@@ -66,9 +66,24 @@ def report(res: dict) -> list[str]:
         out.append(f"  order check (J_ratio by block position, rm-ANOVA): F({oe['df_block']}, {oe['df_error']}) = "
                    f"{oe['F']:.2f}, {_p(oe['p'])}; means {means}")
         out.append("")
+    tlx = res.get("tlx_rm_anova")
+    if tlx:
+        means = ", ".join(f"{c}: {v['mean']:.1f} (SD {_num(v.get('sd'), '.1f')})" for c, v in tlx["conditions"].items()
+                          if v.get("mean") is not None)
+        if "F" in tlx:
+            out.append(f"  raw NASA-TLX (rm-ANOVA over participant means): F({tlx['df_condition']}, {tlx['df_error']}) = "
+                       f"{tlx['F']:.2f}, {_p(tlx['p'])}, eta2_G = {_num(tlx.get('ng2'))}; means {means}")
+        else:
+            out.append(f"  raw NASA-TLX: {tlx.get('error', 'n/a')}; means {means or 'none'}")
+        out.append("")
     out.append("What the tests support:")
-    out += _sentences(res)
+    out += sentences(res)
     return out
+
+
+def sentences(res: dict) -> list[str]:
+    """One sentence per claim, saying which test supports it at which level."""
+    return _sentences(res)
 
 
 def _sentences(res: dict) -> list[str]:

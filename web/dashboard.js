@@ -2,11 +2,13 @@
 // in sessionStorage (gone when the tab closes). Live sessions are polled every second.
 
 import { indicator } from "./authority.js";
+import { analysisTables } from "./dashboard_analysis.js";
 
 const TOKEN_KEY = "hsc.admin";
 const $ = (id) => document.getElementById(id);
 let studyId = null;
 let pollTimer = null;
+let studies = []; // the last GET /api/studies
 
 function token() { return sessionStorage.getItem(TOKEN_KEY); }
 
@@ -82,13 +84,21 @@ async function loadMonitor() {
 }
 
 // -- studies -------------------------------------------------------------------------------------
+/** Protocol files: the good ones to choose from, each bad one with its error (file, line, column). */
 async function loadProtocols() {
   const protos = await api("/api/protocols");
-  $("study-protocol").replaceChildren(...protos.map((p) => new Option(`${p.name} (${p.ordering})`, p.name)));
+  const good = protos.filter((p) => !p.error);
+  $("study-protocol").replaceChildren(...good.map((p) => new Option(`${p.file} (${p.ordering})`, p.file)));
+  $("protocol-errors").replaceChildren(...protos.filter((p) => p.error).map((p) => {
+    const li = document.createElement("li");
+    li.dataset.file = p.file;
+    li.textContent = `${p.file}.toml cannot be used${p.line ? ` (line ${p.line}, column ${p.column})` : ""}: ${p.error}`;
+    return li;
+  }));
 }
 
 async function loadStudies() {
-  const studies = await api("/api/studies");
+  studies = await api("/api/studies");
   fill("studies", studies, (tr, s) => {
     cell(tr, s.id); cell(tr, s.name); cell(tr, s.protocol.ordering ?? s.protocol.order); cell(tr, (s.protocol.conditions || []).join(", "));
     tr.dataset.id = s.id;
@@ -102,8 +112,9 @@ async function selectStudy(id, name) {
   studyId = id;
   $("current-name").textContent = `${id} · ${name}`;
   for (const tr of $("studies").querySelectorAll("tbody tr")) tr.classList.toggle("selected", Number(tr.dataset.id) === id);
-  $("analysis").textContent = "";
-  $("fig5").removeAttribute("src"); $("fig6").removeAttribute("src");
+  $("analysis").replaceChildren();
+  for (const f of ["fig5", "fig6"]) { $(f).hidden = true; $(f).removeAttribute("src"); }
+  status("");
   await refreshStudy();
 }
 
@@ -122,24 +133,38 @@ async function createStudy(ev) {
 }
 
 // -- participants, trials, sessions ------------------------------------------------------------
+function button(text, className, onClick) {
+  const b = document.createElement("button");
+  b.type = "button"; b.textContent = text; b.className = className;
+  b.addEventListener("click", onClick);
+  return b;
+}
+
+async function copy(text) {
+  try { await navigator.clipboard.writeText(text); status(`Copied ${text}`); } catch { status(`Link: ${text}`); }
+}
+
 async function refreshStudy() {
   if (studyId === null) return;
   const [people, trials] = await Promise.all([api(`/api/studies/${studyId}/participants`), api(`/api/studies/${studyId}/trials`)]);
+  showLink(studies.find((s) => s.id === studyId));
   fill("participants", people, (tr, p) => {
-    cell(tr, p.id); cell(tr, p.role + (p.withdrawn_at ? " (withdrawn)" : "")); cell(tr, p.order.join(" → "));
+    cell(tr, p.id); cell(tr, p.role);
+    cell(tr, p.status).dataset.status = p.status;
+    cell(tr, p.external_id); cell(tr, p.order.join(" → "));
+    cell(tr, p.planned_trials ? `${p.completed_trials} / ${p.planned_trials}` : "–");
     const link = document.createElement("a");
     link.href = p.url; link.textContent = "open"; link.target = "_blank";
     cell(tr, "").appendChild(link);
-    const copy = document.createElement("button");
-    copy.type = "button"; copy.textContent = "Copy link"; copy.className = "copy";
-    copy.addEventListener("click", async () => {
-      try { await navigator.clipboard.writeText(p.url); status(`Copied ${p.url}`); } catch { status(`Link: ${p.url}`); }
-    });
-    cell(tr, "").appendChild(copy);
+    const actions = cell(tr, "");
+    actions.append(button("Copy link", "copy", () => copy(p.url)));
+    if (p.status !== "withdrawn") actions.append(button("Withdraw", "withdraw", () => withdraw(p)));
+    actions.append(button("Delete", "delete danger", () => deleteParticipant(p)));
     tr.dataset.token = p.token;
+    tr.dataset.status = p.status;
   });
   fill("trials", trials, (tr, t) => {
-    cell(tr, t.id); cell(tr, t.participant_id); cell(tr, t.index); cell(tr, t.condition); cell(tr, t.status);
+    cell(tr, t.id); cell(tr, t.participant_id); cell(tr, t.index + 1); cell(tr, t.condition); cell(tr, t.status);
     cell(tr, num(t.j_ratio)); cell(tr, num(t.theta_avg, 2)); cell(tr, t.landed === null ? "–" : t.landed ? "yes" : "no");
     tr.dataset.status = t.status;
   });
@@ -179,29 +204,88 @@ async function enroll() {
   } catch (err) { status(err.message, true); }
 }
 
-// -- export, analysis, expert --------------------------------------------------------------------
-async function download(ticks) {
+// -- the public link, withdrawal, deletion ---------------------------------------------------------
+function showLink(s) {
+  if (!s) return;
+  const link = s.link || {};
+  $("link-url").textContent = link.url ? `${link.url}${link.open ? "" : " (closed)"}` : "not opened yet";
+  $("link-url").dataset.open = String(Boolean(link.open));
+  $("link-toggle").textContent = link.open ? "Close the public link" : "Open the public link";
+  $("link-copy").classList.toggle("hidden", !link.url);
+  $("declines").textContent = s.declines ? `${s.declines} declined consent` : "";
+  $("delete-study").disabled = Boolean(s.is_default);
+}
+
+async function toggleLink() {
+  const s = studies.find((x) => x.id === studyId);
   try {
-    const res = await api(`/api/studies/${studyId}/export?format=csv&ticks=${ticks ? 1 : 0}`, { raw: true });
+    const link = await api(`/api/studies/${studyId}/link`, { method: "POST", body: { open: !s.link?.open } });
+    s.link = link;
+    showLink(s);
+    status(link.open ? `The public link is open: ${link.url}` : "The public link is closed: only those enrolled can come back.");
+  } catch (err) { status(err.message, true); }
+}
+
+async function withdraw(p) {
+  if (!window.confirm(`Withdraw participant ${p.id}? Their data are kept, their link stops running trials.`)) return;
+  try {
+    await api(`/api/participants/${p.id}/withdraw`, { method: "POST", body: { reason: "withdrawn from the dashboard" } });
+    status(`Participant ${p.id} withdrawn.`);
+    await refreshStudy();
+  } catch (err) { status(err.message, true); }
+}
+
+async function deleteParticipant(p) {
+  if (!window.confirm(`Delete participant ${p.id} and ALL their data (trials, ticks, answers, events)? This cannot be undone.`)) return;
+  try {
+    const audit = await api(`/api/participants/${p.id}`, { method: "DELETE", body: { reason: "deleted from the dashboard" } });
+    status(`Participant ${p.id} deleted (${audit.detail.trials} trials, ${audit.detail.answers} answers erased; audit row ${audit.id}).`);
+    await refreshStudy();
+  } catch (err) { status(err.message, true); }
+}
+
+async function deleteStudy() {
+  const s = studies.find((x) => x.id === studyId);
+  if (!window.confirm(`Delete study ${s.id} "${s.name}" and ALL data of its participants? This cannot be undone.`)) return;
+  try {
+    const audit = await api(`/api/studies/${studyId}`, { method: "DELETE", body: { reason: "deleted from the dashboard" } });
+    studyId = null;
+    await loadStudies();
+    const n = audit.detail.participants;
+    status(`Study ${s.id} deleted (${n} participant${n === 1 ? "" : "s"} erased; audit row ${audit.id}).`);
+  } catch (err) { status(err.message, true); }
+}
+
+// -- export, analysis, expert --------------------------------------------------------------------
+async function download(table) {
+  try {
+    const res = await api(`/api/studies/${studyId}/export?format=csv&table=${table}`, { raw: true });
     const blob = await res.blob();
     const a = document.createElement("a");
     a.href = URL.createObjectURL(blob);
-    a.download = `study${studyId}-${ticks ? "ticks" : "trials"}.csv`;
+    a.download = `study${studyId}-${table}.csv`;
     document.body.appendChild(a); a.click(); a.remove();
     setTimeout(() => URL.revokeObjectURL(a.href), 10000);
   } catch (err) { status(err.message, true); }
 }
 
+/** A figure, shown only once it exists (a study without completed trials has none: no broken image). */
 async function figure(name) {
-  const res = await api(`/api/studies/${studyId}/figures/${name}.png`, { raw: true });
-  $(name).src = URL.createObjectURL(await res.blob());
+  const img = $(name);
+  img.hidden = true;
+  const res = await fetch(`/api/studies/${studyId}/figures/${name}.png`, { headers: { Authorization: `Bearer ${token()}` } });
+  if (!res.ok) return false;
+  img.src = URL.createObjectURL(await res.blob());
+  img.hidden = false;
+  return true;
 }
 
 async function analyze() {
   try {
     const a = await api(`/api/studies/${studyId}/analysis`);
-    $("analysis").textContent = JSON.stringify(a, null, 2);
-    await Promise.all([figure("fig5"), figure("fig6")]);
+    $("analysis").replaceChildren(...analysisTables(a));
+    const shown = await Promise.all([figure("fig5"), figure("fig6")]);
+    status(shown.every(Boolean) ? "Analysis done." : "Analysis done (no figures yet: the study has no completed trials).");
   } catch (err) { status(err.message, true); }
 }
 
@@ -217,8 +301,13 @@ $("login-form").addEventListener("submit", (ev) => { ev.preventDefault(); login(
 $("logout").addEventListener("click", () => logout());
 $("create-form").addEventListener("submit", createStudy);
 $("enroll").addEventListener("click", enroll);
-$("export-csv").addEventListener("click", () => download(false));
-$("export-ticks").addEventListener("click", () => download(true));
+$("export-csv").addEventListener("click", () => download("trials"));
+$("export-ticks").addEventListener("click", () => download("ticks"));
+$("export-questionnaires").addEventListener("click", () => download("questionnaires"));
+$("export-participants").addEventListener("click", () => download("participants"));
+$("link-toggle").addEventListener("click", toggleLink);
+$("link-copy").addEventListener("click", () => { const s = studies.find((x) => x.id === studyId); if (s?.link?.url) copy(s.link.url); });
+$("delete-study").addEventListener("click", deleteStudy);
 $("analyze").addEventListener("click", analyze);
 $("fit-expert").addEventListener("click", fitExpert);
 if (token()) login(token());

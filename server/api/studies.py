@@ -12,7 +12,7 @@ from fastapi.responses import Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from records.rows import NotFound
-from studies import expert_phase, results
+from studies import expert_phase, report, results
 from studies import protocol as protocols
 
 from ..http.headers import content_disposition
@@ -115,7 +115,8 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
     def analysis(study_id: int, request: Request) -> dict:
         rt = runtime(request)
         study_or_404(rt, study_id)
-        return results.analyze_study(rt.store, study_id)
+        res = results.analyze_study(rt.store, study_id)
+        return {**res, "sentences": report.sentences(res)}
 
     @r.get("/studies/{study_id}/figures/{name}.{fmt}", dependencies=admin,
            summary="The paper's Fig. 5 or Fig. 6 (name fig5|fig6, fmt png|svg)")
