@@ -15,6 +15,7 @@ from fastapi.staticfiles import StaticFiles
 
 from .api import build_router
 from .api.public import add_public_routes
+from .http.docs import add_docs
 from .http.headers import PAGE_HEADERS
 from .runtime import Runtime
 from .session.endpoint import ParticipantSockets
@@ -51,7 +52,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         finally:
             await rt.stop()
 
-    app = FastAPI(title="hsc experiment platform", version="0.1.0", lifespan=lifespan,
+    app = FastAPI(title="hsc experiment platform", version="0.1.0", lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Experimenter API (Bearer token) and the participant WebSocket "
                               "`/ws/participant/{token}` (docs/protocol.md).")
     app.state.runtime = rt
@@ -87,5 +88,6 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         return FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
 
     add_public_routes(app, web)
+    add_docs(app)
     app.mount("/static", _RevalidatedStaticFiles(directory=web, check_dir=False), name="static")
     return app
