@@ -62,3 +62,10 @@ def test_raw_tlx_rm_anova_across_conditions():
     assert res["conditions"]["hybrid"]["mean"] == pytest.approx(30, abs=3)
     assert res["conditions"]["manual"]["n"] == 8
     assert "error" in analysis.tlx_anova(pd.DataFrame(rows[:6]))
+
+
+def test_the_shipped_online_protocol_is_the_paper_with_pages():
+    online, paper = load("online"), load("paper")
+    assert online.conditions == paper.conditions and online.practice_trials == paper.practice_trials == 3
+    assert online.pages.consent is not None and online.pages.panel.id_param == "PROLIFIC_PID"
+    assert [q.id for q in online.pages.questionnaires] == ["tlx", "end"]
