@@ -260,12 +260,17 @@ def _completion(d: Mapping, panel: Panel, where: str) -> Completion:
     return Completion(code, redirect, float(after), text)
 
 
+def _id(d: Mapping, where: str) -> str:
+    v = d.get("id")
+    if not isinstance(v, str) or not ID.match(v):
+        raise PagesError(f"{where}: id must be a short lower-case name (a-z, 0-9, _), found {v!r}"[:300])
+    return v
+
+
 def _item(d: Any, where: str) -> Item:
     d = _table(d, where)
     _unknown(d, ITEM_KEYS, where)
-    iid = d.get("id")
-    if not isinstance(iid, str) or not ID.match(iid):
-        raise PagesError(f"{where}: id must be a short lower-case name (a-z, 0-9, _), found {iid!r}"[:300])
+    iid = _id(d, where)
     where = f"{where} {iid!r}"
     kind = d.get("type")
     if kind not in ITEM_TYPES:
@@ -290,9 +295,7 @@ def _tlx() -> tuple[Item, ...]:
 def _questionnaire(d: Any, where: str) -> Questionnaire:
     d = _table(d, where)
     _unknown(d, QUESTIONNAIRE_KEYS, where)
-    qid = d.get("id")
-    if not isinstance(qid, str) or not ID.match(qid):
-        raise PagesError(f"{where}: id must be a short lower-case name (a-z, 0-9, _), found {qid!r}"[:300])
+    qid = _id(d, where)
     where = f"{where} {qid!r}"
     after = d.get("after", "block")
     if after not in AFTER:

@@ -18,6 +18,9 @@ from .messages import error
 from .states import CloseCode
 
 log = logging.getLogger("hsc.session")
+#: How long a new connection waits for the same participant's old session to end before it is
+#: refused as a second tab (4409): the old one may still be closing after a drop.
+RECONNECT_GRACE = 0.5
 
 
 async def refuse(ws: WebSocket, code: str, message: str, close_code: CloseCode) -> None:
@@ -49,6 +52,11 @@ async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None
                      "runs trials; your data so far are kept. Contact the experimenter if this is a mistake",
                      CloseCode.WITHDRAWN)
         return
+    if token in rt.sessions:  # a reconnect right after a drop may meet its old session still closing
+        try:
+            await asyncio.wait_for(rt.sessions[token].ended.wait(), RECONNECT_GRACE)
+        except (TimeoutError, KeyError):
+            pass
     if token in rt.sessions:
         await refuse(ws, "already_connected", "this participant is already connected in another tab or window; "
                      "close it first, then reload", CloseCode.ALREADY_CONNECTED)

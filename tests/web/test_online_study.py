@@ -14,7 +14,7 @@ import json
 import sqlite3
 
 import pytest
-from web_flow import continue_after_feedback, run_until_feedback, shot, wait_for
+from web_flow import continue_after_feedback, pass_press_step, run_until_feedback, shot, wait_for
 
 from records.store import db_path
 
@@ -65,17 +65,6 @@ def row_counts(srv) -> dict[str, int]:
         db.close()
 
 
-def consent_and_start(probe, url: str) -> None:
-    page = probe.page
-    page.goto(url)
-    page.wait_for_selector("#study[data-page=consent]")
-    assert page.is_disabled("#agree")
-    page.check("#consent-check")
-    page.click("#agree")
-    page.wait_for_url("**/p/*")
-    probe.wait_screen("welcome")
-
-
 def fly_one(probe) -> None:
     """From a trial card: start, let the time run out, continue after the feedback."""
     probe.page.keyboard.press("Enter")
@@ -99,6 +88,7 @@ def test_a_panel_participant_from_the_public_link_to_the_completion_code(live_se
     assert page.inner_text("#study-title") == CONSENT["title"]
     assert page.inner_text("#study-text strong") == "12 times" and page.locator("#study-text li").count() == 2
     shot(page, "consent")
+    assert page.is_disabled("#agree")  # not before the box is ticked
     page.check("#consent-check")
     page.click("#agree")
     page.wait_for_url("**/p/*")
@@ -108,13 +98,7 @@ def test_a_panel_participant_from_the_public_link_to_the_completion_code(live_se
     assert p["external_id"] == "abc" and p["panel"] == {"PROLIFIC_PID": "abc", "STUDY_ID": "s1", "SESSION_ID": "x"}
     assert p["status"] == "in progress" and p["consented_at"] is not None  # connected: started
 
-    # welcome -> press -> instructions -> the practice card.
-    page.keyboard.press("Enter")
-    probe.wait_screen("press")
-    page.keyboard.press("k")
-    probe.wait_screen("instructions")
-    page.keyboard.press("Enter")
-    probe.wait_screen("ready")
+    pass_press_step(probe, "keyboard")  # welcome -> press -> instructions -> the practice card
     assert page.inner_text("#panel-title") == "Practice 1 of 1"
     fly_one(probe)  # the practice: no questionnaire after it
     probe.wait_screen("ready")
@@ -171,13 +155,7 @@ def test_a_panel_participant_from_the_public_link_to_the_completion_code(live_se
     page.wait_for_url(f"**/p/{token}")
     probe.wait_screen("welcome")
     assert page.inner_text("#panel-title") == "Welcome back"
-    page.keyboard.press("Enter")
-    probe.wait_screen("press")
-    page.evaluate("window.__padConnect()")
-    probe.press_pad_button(0)
-    probe.wait_screen("instructions")
-    page.keyboard.press("Enter")
-    probe.wait_screen("ready")
+    pass_press_step(probe, "gamepad")
     assert page.inner_text("#panel-title") == "Trial 3 of 3"
 
     # Block 3, then its TLX with the gamepad: stick right moves a slider, a button goes on.

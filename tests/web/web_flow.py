@@ -32,8 +32,13 @@ def wait_for(page, expression: str, arg=None, timeout: float = 10.0):
 def open_and_pass_press_step(probe, url: str, device: str) -> None:
     """Welcome -> (Enter) -> 'press any button' -> pad button or key -> instructions ->
     (Enter) -> the first trial's card."""
+    probe.page.goto(url)
+    pass_press_step(probe, device)
+
+
+def pass_press_step(probe, device: str) -> None:
+    """From the welcome screen on show to the next card (open_and_pass_press_step without the goto)."""
     page = probe.page
-    page.goto(url)
     probe.wait_screen("welcome")
     page.keyboard.press("Enter")
     probe.wait_screen("press")
