@@ -130,3 +130,28 @@ def test_refusals_by_close_code_and_illegal_transitions_throw():
                              'page flow: cannot go from "done" to "ready"',
                              'page flow: cannot go from "press" to "ready"']
     assert out["doneStays"] == "done" and out["everyScreenHasEdges"] is True
+
+
+def test_a_questionnaire_after_a_block_and_the_completion_at_the_end():
+    out = run("""
+    flow.onHello(hello()); flow.advance(); flow.anyPress("keyboard");
+    flow.onTrial(trial(0, "practice")); flow.advance(); flow.advance();
+    flow.onState({ type: "state", k: 0, x: [0, 1, 0, 0, 0, 0] });
+    flow.onTrialEnd(end(0, 1));
+    flow.onQuestionnaire({ type: "questionnaire", questionnaire: { id: "tlx", block: 0, items: [] } }); note();
+    flow.advance(); note();                                   // feedback -> questionnaire
+    out.bar = flow.progressText();
+    flow.submitAnswers({ mental: 40 }); note();               // -> ready ("please wait")
+    flow.onTrial(trial(1)); note();
+    try { flow.submitAnswers({}); } catch (e) { out.noQuestionnaire = e.message; }
+    flow.onQuestionnaire({ type: "questionnaire", questionnaire: { id: "end", block: -1, items: [] } }); note();
+    flow.submitAnswers({}); 
+    flow.onDone({ type: "done", completion: { code: "C1", redirect: null } }); note();
+    out.completion = flow.completion; out.steps = steps; out.sent = sent.filter((m) => m.type === "answers");
+    """)
+    assert out["steps"] == ["feedback", "questionnaire", "ready", "ready", "questionnaire", "done"]
+    assert out["bar"] == "Questionnaire"
+    assert out["sent"] == [{"type": "answers", "questionnaire": "tlx", "block": 0, "answers": {"mental": 40}},
+                           {"type": "answers", "questionnaire": "end", "block": -1, "answers": {}}]
+    assert out["noQuestionnaire"] == 'page flow: no questionnaire to answer on "ready"'
+    assert out["completion"] == {"code": "C1", "redirect": None}
