@@ -248,3 +248,45 @@ def test_a_closed_link_takes_no_one_new(live_server, probe):
     assert page.inner_text("h1") == "This study is closed"
     shot(page, "link_closed")
     probe.problems[:] = [p for p in probe.problems if "403" not in p]  # the page's own status
+
+
+def test_twelve_browsers_at_once_get_each_order_twice_and_a_burst_gets_429(live_server, browser):
+    """Acceptance 2 in Chromium: 12 visitors (a browser context each) consent at about the same
+    moment; the balanced ordering gives each of the 6 block orders to two of them. Then one page
+    fires 100 requests at the link within a second: past the budget they are answered 429."""
+    srv = live_server
+    study, link = online_study(srv, "online-a2")
+    rt = srv.app.state.runtime
+    rt.visits = type(rt.visits)(rt.settings.link_burst, rt.settings.link_per_s)  # this test's own budget
+    contexts = [browser.new_context() for _ in range(12)]
+    try:
+        pages = [c.new_page() for c in contexts]
+        for i, page in enumerate(pages):
+            page.goto(f"{link}?PROLIFIC_PID=v{i}&STUDY_ID=s1&SESSION_ID=z")
+            page.wait_for_selector("#study[data-page=consent]")
+            page.check("#consent-check")
+        for page in pages:  # every click's enroll request is on its way before the first answer
+            page.evaluate("document.getElementById('agree').click()")
+        for page in pages:
+            page.wait_for_url("**/p/*", timeout=15_000)
+        tokens = {page.url.rsplit("/", 1)[1] for page in pages}
+        people = srv.api.get(f"/api/studies/{study['id']}/participants").json()
+        assert {p["token"] for p in people} == tokens and len(people) == 12
+        orders = {}
+        for p in people:
+            orders[tuple(p["order"])] = orders.get(tuple(p["order"]), 0) + 1
+        assert len(orders) == 6 and set(orders.values()) == {2}, orders
+        rt.visits = type(rt.visits)(rt.settings.link_burst, rt.settings.link_per_s)
+        codes = pages[0].evaluate("""async (url) => {
+            const t0 = performance.now();
+            const rs = await Promise.all(Array.from({length: 100}, () => fetch(url, {redirect: 'manual'})));
+            return {codes: rs.map((r) => r.status), ms: performance.now() - t0,
+                    retry: rs.find((r) => r.status === 429)?.headers.get('retry-after')};
+        }""", link)
+        assert codes["ms"] < 1000
+        refused = sum(c == 429 for c in codes["codes"])
+        assert 100 - rt.settings.link_burst - 3 <= refused <= 100 - rt.settings.link_burst, codes
+        assert codes["retry"] and codes["retry"].isdigit()
+    finally:
+        for c in contexts:
+            c.close()
