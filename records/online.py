@@ -50,6 +50,21 @@ class OnlineQueries:
             "UPDATE participants SET external_id = ?, panel = ?, consented_at = ?, consent_digest = ? WHERE id = ?",
             (external_id, json.dumps(panel) if panel else None, consented_at, consent_digest, participant_id))
 
+    def answer_consent(self, participant_id: int, agree: bool, consent_digest: str) -> bool:
+        """A participant enrolled by hand answers the consent page: agreed (consent stored) or
+        declined (``declined_at``, and withdrawn: out of the balancing, the link runs nothing).
+        False if they had already answered (nothing changes)."""
+        now = time.time()
+        with self.tx(immediate=True) as c:
+            if agree:
+                sql = "UPDATE participants SET consented_at = ?, consent_digest = ? WHERE id = ?"
+                args = (now, consent_digest, participant_id)
+            else:
+                sql = ("UPDATE participants SET declined_at = ?, consent_digest = ?, withdrawn_at = ?, "
+                       "withdrawn_reason = 'declined consent' WHERE id = ?")
+                args = (now, consent_digest, now, participant_id)
+            return c.execute(sql + " AND consented_at IS NULL AND declined_at IS NULL", args).rowcount == 1
+
     def mark_completion_shown(self, participant_id: int, conn=None) -> None:
         """The completion code (or redirect) was shown: the first time is kept."""
         c = conn or self.conn()

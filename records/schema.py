@@ -13,7 +13,7 @@ middle of a migration leaves a database the next open migrates again:
 
 3. Running a study online (schema version 3): ``studies`` gets its public link (``slug``,
    ``link_open``), ``participants`` their panel IDs (``external_id``, ``panel``), consent
-   (``consented_at``, ``consent_digest``) and ``completion_shown_at``: columns added
+   (``consented_at``, ``consent_digest``, ``declined_at``) and ``completion_shown_at``: columns added
    (:data:`ADDED_COLUMNS`); the new tables ``declines``, ``answers`` and ``audit`` and their
    indexes are in :data:`SCHEMA` (``IF NOT EXISTS``).
 
@@ -44,7 +44,7 @@ CREATE TABLE IF NOT EXISTS participants (
     token TEXT NOT NULL UNIQUE, role TEXT NOT NULL, enrollment_index INTEGER NOT NULL,
     condition_order TEXT NOT NULL, seed INTEGER NOT NULL, created_at REAL NOT NULL,
     withdrawn_at REAL, withdrawn_reason TEXT,
-    external_id TEXT, panel TEXT, consented_at REAL, consent_digest TEXT, completion_shown_at REAL,
+    external_id TEXT, panel TEXT, consented_at REAL, consent_digest TEXT, declined_at REAL, completion_shown_at REAL,
     UNIQUE (study_id, role, enrollment_index));
 CREATE TABLE IF NOT EXISTS trials (
     id INTEGER PRIMARY KEY, participant_id INTEGER NOT NULL REFERENCES participants(id),
@@ -88,7 +88,7 @@ CREATE UNIQUE INDEX IF NOT EXISTS participants_by_external ON participants (stud
 ADDED_COLUMNS = {
     "participants": (("withdrawn_at", "REAL"), ("withdrawn_reason", "TEXT"), ("external_id", "TEXT"),
                      ("panel", "TEXT"), ("consented_at", "REAL"), ("consent_digest", "TEXT"),
-                     ("completion_shown_at", "REAL")),
+                     ("declined_at", "REAL"), ("completion_shown_at", "REAL")),
     "studies": (("slug", "TEXT"), ("link_open", "INTEGER NOT NULL DEFAULT 0")),
 }
 #: Created after the migrations (which copy the ticks of finished trials). A block whose trial

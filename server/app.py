@@ -14,7 +14,7 @@ from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from .api import build_router
-from .api.public import add_public_routes
+from .api.public import add_public_routes, consent_gate
 from .http.docs import add_docs
 from .http.headers import PAGE_HEADERS
 from .runtime import Runtime
@@ -77,7 +77,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         if not page.is_file():
             return JSONResponse({"detail": f"the participant page is not installed ({page} is missing); "
                                            "the server and its API work without it"}, status_code=503)
-        return FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
+        return consent_gate(rt, token, web) or FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
 
     @app.get("/dashboard", include_in_schema=False)
     def dashboard_page():

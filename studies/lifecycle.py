@@ -5,8 +5,9 @@ planned trial is completed in a protocol without questionnaires or completion), 
 (connected or a trial exists), ``abandoned`` (enrolled longer than the protocol's
 ``abandon_after`` and never started: the balancing rule of :mod:`studies.ordering`),
 ``consented`` (agreed at the public link, not started yet), ``enrolled`` otherwise.
-``declined`` visitors are not participants: a decline stores one row of its own
-(``records.online``), counted per study.
+``declined``: a participant enrolled by hand who declined the consent page (also withdrawn: out of
+the balancing). A visitor of the public link who declines is not a participant: the decline
+stores one row of its own (``records.online``), counted per study.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ def planned_trials(protocol: Protocol, role: str) -> int:
 
 
 def status(p: dict, protocol: Protocol, completed: int, started: bool, now: float) -> str:
+    if p.get("declined_at") is not None:
+        return "declined"
     if p.get("withdrawn_at") is not None:
         return "withdrawn"
     pages = protocol.pages
@@ -52,3 +55,10 @@ def participants(store: Store, study_id: int, now: float | None = None) -> list[
         out.append({**p, "status": status(p, protocol, done, started, now), "completed_trials": done,
                     "planned_trials": planned_trials(protocol, p["role"])})
     return out
+
+
+def needs_consent(p: dict, protocol: Protocol) -> bool:
+    """Whether the participant must answer the protocol's consent page before anything runs:
+    a novice who has not (the public link asks before enrolling; a link made by hand asks first)."""
+    return (protocol.pages.consent is not None and p["role"] == "novice" and p.get("consented_at") is None
+            and p.get("declined_at") is None)

@@ -6,6 +6,12 @@
 
 const $ = (id) => document.getElementById(id);
 const base = location.pathname.replace(/\/+$/, "");
+// The public link enrolls on consent; a participant's own link (/p/<token>, enrolled by hand)
+// answers its consent page.
+const lab = base.startsWith("/p/");
+const paths = lab
+  ? { info: "consent", agree: "consent", decline: "consent" }
+  : { info: "info", agree: "enroll", decline: "decline" };
 
 /** "**bold** and plain" -> nodes. */
 function inline(text) {
@@ -62,7 +68,7 @@ async function post(path, body) {
 async function start() {
   let info;
   try {
-    const r = await fetch(`${base}/info`);
+    const r = await fetch(`${base}/${paths.info}`);
     info = await r.json();
     if (!r.ok) throw new Error(info.detail || `the server answered ${r.status}`);
   } catch (err) {
@@ -95,7 +101,7 @@ async function start() {
     if (!$("consent-check").checked) return;
     $("agree").disabled = true;
     try {
-      const { url } = await post("enroll", { consent_digest: digest, panel });
+      const { url } = await post(paths.agree, lab ? { agree: true, consent_digest: digest } : { consent_digest: digest, panel });
       location.replace(url);
     } catch (err) {
       $("study-status").textContent = err.message;
@@ -104,7 +110,7 @@ async function start() {
   });
   $("decline").addEventListener("click", async () => {
     try {
-      const { text } = await post("decline", { consent_digest: digest });
+      const { text } = await post(paths.decline, lab ? { agree: false, consent_digest: digest } : { consent_digest: digest });
       show("declined", "You declined", text);
     } catch (err) {
       $("study-status").textContent = err.message;

@@ -11,6 +11,11 @@
   cookie is set and the page goes on to ``/p/{token}``.
 * ``POST /s/{slug}/decline`` - consent refused: one ``declines`` row, nothing else.
 
+A participant enrolled by hand (a lab link ``/p/{token}``) in a study with a consent page gets
+the same page first (:func:`consent_gate`): ``GET /p/{token}/consent`` and
+``POST /p/{token}/consent {"agree": true|false, "consent_digest"}``; declining marks the
+participant declined (and withdrawn), agreeing stores the consent, and the page goes on.
+
 Every request here counts against the client address's visit budget (``link_burst`` at once,
 then ``link_per_s``; past it 429 with Retry-After), before the store is read.
 """
@@ -25,6 +30,7 @@ from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, RedirectResponse
 from pydantic import BaseModel, ConfigDict, Field
 
+from studies.lifecycle import needs_consent
 from studies.protocol import coerce
 
 from ..http.headers import PAGE_HEADERS
@@ -39,6 +45,12 @@ class EnrollIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     consent_digest: str | None = Field(default=None, max_length=64)
     panel: dict[str, str] = Field(default_factory=dict, max_length=10)
+
+
+class ConsentIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    agree: bool
+    consent_digest: str = Field(max_length=64)
 
 
 class DeclineIn(BaseModel):
@@ -94,6 +106,27 @@ def _panel_values(protocol, given: dict[str, str]) -> dict[str, str]:
     return out
 
 
+def _consent_out(protocol) -> dict | None:
+    c = protocol.pages.consent
+    return None if c is None else {"title": c.title, "text": c.text, "checkbox": c.checkbox, "agree": c.agree,
+                                   "decline": c.decline, "digest": c.digest}
+
+
+def consent_gate(rt, token: str, web):
+    """The page for ``/p/{token}`` instead of the participant page, or None: the consent page for
+    a participant who must answer it first, a message for one who declined it."""
+    p = rt.store.participant_by_token(token) if len(token) < 100 else None
+    if p is None:
+        return None
+    protocol = rt.study(p["study_id"]).protocol
+    if p.get("declined_at") is not None:
+        return _message_page("You declined", protocol.pages.consent.declined_text if protocol.pages.consent
+                             else "You declined to take part.", 403)
+    if needs_consent(p, protocol):
+        return FileResponse(web / "study.html", media_type="text/html", headers=PAGE_HEADERS)
+    return None
+
+
 def add_public_routes(app, web) -> None:
     r = APIRouter(prefix="/s", include_in_schema=False)
 
@@ -128,12 +161,8 @@ def add_public_routes(app, web) -> None:
         if study is None:
             raise HTTPException(404, "no study has this link")
         protocol = coerce(study["protocol"])
-        c = protocol.pages.consent
         return {"name": protocol.name, "description": protocol.description, "open": bool(study["link_open"]),
-                "panel": list(protocol.pages.panel.params),
-                "consent": None if c is None else {
-                    "title": c.title, "text": c.text, "checkbox": c.checkbox, "agree": c.agree,
-                    "decline": c.decline, "digest": c.digest}}
+                "panel": list(protocol.pages.panel.params), "consent": _consent_out(protocol)}
 
     @r.post("/{slug}/enroll")
     async def enroll(slug: str, body: EnrollIn, request: Request):
@@ -177,3 +206,30 @@ def add_public_routes(app, web) -> None:
         return {"text": consent.declined_text}
 
     app.include_router(r)
+    lab = APIRouter(prefix="/p", include_in_schema=False)
+
+    def _lab_participant(rt, token: str) -> tuple[dict, object]:
+        p = rt.store.participant_by_token(token) if len(token) < 100 else None
+        if p is None:
+            raise HTTPException(404, "no participant has this link")
+        return p, rt.study(p["study_id"]).protocol
+
+    @lab.get("/{token}/consent")
+    def lab_info(token: str, request: Request) -> dict:
+        _throttle(request)
+        p, protocol = _lab_participant(runtime(request), token)
+        return {"name": protocol.name, "description": protocol.description, "panel": [],
+                "consent": _consent_out(protocol)}
+
+    @lab.post("/{token}/consent")
+    async def lab_consent(token: str, body: ConsentIn, request: Request) -> dict:
+        _throttle(request)
+        rt = runtime(request)
+        p, protocol = await asyncio.to_thread(_lab_participant, rt, token)
+        consent = protocol.pages.consent
+        if consent is None or body.consent_digest != consent.digest:
+            raise HTTPException(409, "the consent text has changed since this page was loaded: reload the page")
+        await asyncio.to_thread(rt.store.answer_consent, p["id"], body.agree, consent.digest)
+        return {"url": f"/p/{token}"} if body.agree else {"text": consent.declined_text}
+
+    app.include_router(lab)

@@ -13,6 +13,8 @@ import logging
 
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
+from studies.lifecycle import needs_consent
+
 from .adapter import ParticipantSession
 from .messages import error
 from .states import CloseCode
@@ -51,6 +53,10 @@ async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None
         await refuse(ws, "withdrawn", "the experimenter has withdrawn this participation, so this link no longer "
                      "runs trials; your data so far are kept. Contact the experimenter if this is a mistake",
                      CloseCode.WITHDRAWN)
+        return
+    if needs_consent(participant, rt.study(participant["study_id"]).protocol):  # nothing runs before it
+        await refuse(ws, "consent_required", "this participant has not answered the study's consent page yet: open "
+                     "the link in a browser", CloseCode.WITHDRAWN)
         return
     if token in rt.sessions:  # a reconnect right after a drop may meet its old session still closing
         try:

@@ -97,3 +97,31 @@ def test_resume_by_cookie_and_panel_id_and_the_bounds(tmp_path):
             assert c.post(f"{link}/enroll", json={"consent_digest": digest}).status_code == 403
             assert c.get(f"{link}?PROLIFIC_PID=abc").status_code == 303  # those enrolled still resume
         assert len(api.get(f"/api/studies/{study['id']}/participants").json()) == 1
+
+
+def test_nothing_runs_for_a_participant_who_has_not_consented(tmp_path):
+    import json
+
+    from websockets.asyncio.client import connect
+
+    settings, app = _server(tmp_path)
+    base = f"http://127.0.0.1:{settings.port}"
+    with app, httpx.Client(base_url=base, headers={"Authorization": f"Bearer {ADMIN}"}) as api:
+        study, _, digest = _study(api, "lab-consent")
+        p = api.post(f"/api/studies/{study['id']}/participants", json={}).json()
+
+        async def first_message():
+            async with connect(f"ws://127.0.0.1:{settings.port}/ws/participant/{p['token']}") as ws:
+                msg = json.loads(await ws.recv())
+                if msg["type"] == "error":
+                    await ws.wait_closed()
+                return msg, ws.close_code
+
+        msg, code = asyncio.run(first_message())
+        assert msg["code"] == "consent_required" and code == 4403
+        assert "study.js" in httpx.get(f"{base}/p/{p['token']}").text  # the page asks first
+        r = httpx.post(f"{base}/p/{p['token']}/consent", json={"agree": True, "consent_digest": digest})
+        assert r.json() == {"url": f"/p/{p['token']}"}
+        assert "main.js" in httpx.get(f"{base}/p/{p['token']}").text
+        msg, _ = asyncio.run(first_message())
+        assert msg["type"] == "hello"

@@ -290,3 +290,36 @@ def test_twelve_browsers_at_once_get_each_order_twice_and_a_burst_gets_429(live_
     finally:
         for c in contexts:
             c.close()
+
+
+def test_a_lab_link_asks_for_consent_first_and_a_decline_ends_it(live_server, probe):
+    """A participant enrolled by hand in a study with a consent page answers it on their own link
+    before anything runs: agreeing goes on to the welcome screen, declining marks them declined
+    (and withdrawn) and their link shows the declined text from then on; no trial, no event."""
+    srv, page = live_server, probe.page
+    study, _ = online_study(srv, "online-lab")
+    agree, decline = srv.enroll(study["id"]), srv.enroll(study["id"])
+    page.goto(agree["url"])
+    page.wait_for_selector("#study[data-page=consent]")
+    page.check("#consent-check")
+    page.click("#agree")
+    probe.wait_screen("welcome")
+    assert page.url == agree["url"]
+    before = row_counts(srv)
+    page.goto(decline["url"])
+    page.wait_for_selector("#study[data-page=consent]")
+    page.click("#decline")
+    page.wait_for_selector("#study[data-page=declined]")
+    page.goto(decline["url"])
+    assert page.inner_text("h1") == "You declined"
+    probe.problems[:] = [p for p in probe.problems if "403" not in p]
+    people = {p["id"]: p for p in srv.api.get(f"/api/studies/{study['id']}/participants").json()}
+    assert people[agree["id"]]["consented_at"] is not None and people[agree["id"]]["status"] == "in progress"
+    assert people[decline["id"]]["status"] == "declined"
+    after = row_counts(srv)
+    assert after["participants"] == before["participants"] and after["trials"] == before["trials"]
+    db = sqlite3.connect(db_path(srv.data_dir))
+    mine = [db.execute(f"SELECT COUNT(*) FROM {t} WHERE participant_id = ?", (decline["id"],)).fetchone()[0]
+            for t in ("events", "trials", "answers", "tick_blocks")]
+    db.close()
+    assert mine == [0, 0, 0, 0]  # the declined participant never ran anything
