@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import time
 
 import httpx
 
@@ -60,11 +61,14 @@ def test_twelve_concurrent_visitors_get_each_order_twice_and_a_burst_is_refused(
 
         # One client, 100 visits within a second: refused past the burst with 429 and Retry-After.
         rt.visits = type(rt.visits)(settings.link_burst, settings.link_per_s)  # a fresh budget for the burst
+        t0 = time.monotonic()
         with httpx.Client() as c:
             codes = [c.get(link) for _ in range(100)]
+        took = time.monotonic() - t0
         ok = sum(r.status_code == 200 for r in codes)
         refused = [r for r in codes if r.status_code == 429]
-        assert settings.link_burst <= ok <= settings.link_burst + 3 and len(refused) == 100 - ok
+        let_in = settings.link_burst + settings.link_per_s * took + 1  # the burst, and what refilled meanwhile
+        assert took < 3 and settings.link_burst <= ok <= let_in and len(refused) == 100 - ok, (ok, took)
         assert refused[0].headers["Retry-After"].isdigit()
         assert codes[-1].status_code == 429 and codes[0].status_code == 200
 

@@ -283,9 +283,12 @@ def test_twelve_browsers_at_once_get_each_order_twice_and_a_burst_gets_429(live_
             return {codes: rs.map((r) => r.status), ms: performance.now() - t0,
                     retry: rs.find((r) => r.status === 429)?.headers.get('retry-after')};
         }""", link)
-        assert codes["ms"] < 1000
+        # Within about a second (on a busy machine a little more): the budget lets through the burst
+        # and what refills meanwhile, no more.
+        assert codes["ms"] < 3000
+        let_in = rt.settings.link_burst + rt.settings.link_per_s * codes["ms"] / 1000 + 1
         refused = sum(c == 429 for c in codes["codes"])
-        assert 100 - rt.settings.link_burst - 3 <= refused <= 100 - rt.settings.link_burst, codes
+        assert 100 - let_in <= refused <= 100 - rt.settings.link_burst, codes
         assert codes["retry"] and codes["retry"].isdigit()
     finally:
         for c in contexts:
@@ -317,7 +320,7 @@ def test_a_lab_link_asks_for_consent_first_and_a_decline_ends_it(live_server, pr
     assert people[agree["id"]]["consented_at"] is not None and people[agree["id"]]["status"] == "in progress"
     assert people[decline["id"]]["status"] == "declined"
     after = row_counts(srv)
-    assert after["participants"] == before["participants"] and after["trials"] == before["trials"]
+    assert after["participants"] == before["participants"]  # (the other participant's page may create a trial)
     db = sqlite3.connect(db_path(srv.data_dir))
     mine = [db.execute(f"SELECT COUNT(*) FROM {t} WHERE participant_id = ?", (decline["id"],)).fetchone()[0]
             for t in ("events", "trials", "answers", "tick_blocks")]
