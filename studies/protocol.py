@@ -10,6 +10,7 @@ are errors naming them. Reference: docs/studies.md.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +19,9 @@ from typing import Any, Mapping
 
 from core.arbiter import HybridParams, MaxwellsDemon
 
+from . import pages as study_pages
+from .pages import Pages
+
 STUDIES_DIR = Path(__file__).resolve().parent
 CONDITIONS = ("manual", "mda", "hybrid")
 ORDERINGS = ("blocked-random", "balanced", "interleaved")
@@ -25,7 +29,10 @@ DEFAULT_PROTOCOL = "paper"
 
 TOP_KEYS = ("name", "description", "conditions", "condition_params", "trials_per_condition",
             "practice_trials", "trial_steps", "countdown", "feedback", "ordering",
-            "same_x0_across_conditions", "expert_trials", "abandon_after", "invert_x")
+            "same_x0_across_conditions", "expert_trials", "abandon_after", "invert_x",
+            "consent", "panel", "completion", "questionnaires")
+#: The study pages' keys (:mod:`studies.pages`), kept out of the scalar keys.
+PAGE_KEYS = ("consent", "panel", "completion", "questionnaires")
 FEEDBACK_KEYS = ("show_outcome", "show_j_ratio")
 #: Older spellings (server issue's dict protocol) accepted in overrides.
 ALIASES = {"trials_per_block": "trials_per_condition", "T": "trial_steps"}
@@ -34,7 +41,12 @@ LEGACY_PARAMS = {"mda_rule": ("mda", "rule"), "hybrid_preset": ("hybrid", "prese
 
 
 class ProtocolError(ValueError):
-    """A protocol file or override that cannot be used; the message names the key."""
+    """A protocol file or override that cannot be used; the message names the key (and, for a
+    file that is not valid TOML, ``line`` and ``column``)."""
+
+    def __init__(self, message: str, line: int | None = None, column: int | None = None) -> None:
+        super().__init__(message)
+        self.line, self.column = line, column
 
 
 @dataclass(frozen=True)
@@ -77,6 +89,7 @@ class Protocol:
     expert_trials: int = 10
     abandon_after: float = 3600.0  # s enrolled without ever connecting -> abandoned
     invert_x: bool = False  # True: stick right = +u_x (raw torque, the craft moves left)
+    pages: Pages = Pages()  # consent, panel IDs, completion, questionnaires (studies.pages)
 
     @property
     def condition_names(self) -> tuple[str, ...]:
@@ -99,7 +112,7 @@ class Protocol:
                              "show_j_ratio": self.feedback.show_j_ratio},
                 "ordering": self.ordering, "same_x0_across_conditions": self.same_x0_across_conditions,
                 "expert_trials": self.expert_trials, "abandon_after": self.abandon_after,
-                "invert_x": self.invert_x}
+                "invert_x": self.invert_x, **self.pages.to_dict()}
 
     @classmethod
     def from_dict(cls, data: Mapping, source: str = "protocol") -> "Protocol":
@@ -248,13 +261,17 @@ def _parse(data: Mapping, source: str) -> Protocol:
         raise ProtocolError(f"{source}: condition_params must be a table, found {cparams!r}")
     conds = _conditions(d["conditions"], cparams, source)
     full = {k: d.get(k, getattr(defaults, k)) for k in TOP_KEYS
-            if k not in ("name", "description", "conditions", "condition_params", "feedback")}
+            if k not in ("name", "description", "conditions", "condition_params", "feedback", *PAGE_KEYS)}
     fb = d.get("feedback", {})
     if not isinstance(fb, Mapping):
         raise ProtocolError(f"{source}: feedback must be a table, found {fb!r}")
     _unknown(fb, FEEDBACK_KEYS, f"{source}: [feedback]")
     fbd = {k: fb.get(k, getattr(defaults.feedback, k)) for k in FEEDBACK_KEYS}
     feedback = Feedback(**{k: _bool(fbd, k, f"{source}: [feedback]") for k in FEEDBACK_KEYS})
+    try:
+        pages = study_pages.parse(d, source)
+    except study_pages.PagesError as exc:
+        raise ProtocolError(str(exc)) from None
     if full["ordering"] not in ORDERINGS:
         raise ProtocolError(f"{source}: ordering must be one of {list(ORDERINGS)}, found {full['ordering']!r}")
     return Protocol(
@@ -267,30 +284,49 @@ def _parse(data: Mapping, source: str) -> Protocol:
         same_x0_across_conditions=_bool(full, "same_x0_across_conditions", source),
         expert_trials=_int(full, "expert_trials", source, 1),
         abandon_after=_num(full, "abandon_after", source, 0.0, 1e9),
-        invert_x=_bool(full, "invert_x", source),
+        invert_x=_bool(full, "invert_x", source), pages=pages,
     )
 
 
-def available() -> list[str]:
-    """Names of the protocol files shipped in ``studies/``."""
-    return sorted(p.stem for p in STUDIES_DIR.glob("*.toml"))
+def available(directory: Path | None = None) -> list[str]:
+    """Names of the protocol files in ``directory`` (default: those shipped in ``studies/``)."""
+    return sorted(p.stem for p in (directory or STUDIES_DIR).glob("*.toml"))
 
 
-def load(name_or_path: str | Path = DEFAULT_PROTOCOL) -> Protocol:
-    """A shipped protocol by name (``"paper"``) or a TOML file by path."""
+def load(name_or_path: str | Path = DEFAULT_PROTOCOL, directory: Path | None = None) -> Protocol:
+    """A protocol by name (``"paper"``: ``directory``/paper.toml, default the shipped ones) or a
+    TOML file by path."""
     p = Path(name_or_path)
     if p.suffix != ".toml":
-        if not isinstance(name_or_path, str) or "/" in name_or_path or name_or_path not in available():
-            raise ProtocolError(f"unknown protocol {str(name_or_path)!r}; shipped protocols: {available()} "
+        names = available(directory)
+        if not isinstance(name_or_path, str) or "/" in name_or_path or name_or_path not in names:
+            raise ProtocolError(f"unknown protocol {str(name_or_path)!r}; protocols: {names} "
                                 "(or give the path of a .toml file)")
-        p = STUDIES_DIR / f"{name_or_path}.toml"
+        p = (directory or STUDIES_DIR) / f"{name_or_path}.toml"
     if not p.is_file():
         raise ProtocolError(f"protocol file {p} not found")
     try:
-        data = tomllib.loads(p.read_text())
+        text = p.read_text()
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ProtocolError(f"{p.name}: not valid TOML: {exc}") from None
+        at = re.search(r"line (\d+), column (\d+)", str(exc))
+        line, col = map(int, at.groups()) if at else (text.count("\n") + 1, len(text.rsplit("\n", 1)[-1]) + 1)
+        raise ProtocolError(f"{p.name}: not valid TOML: {exc}", line, col) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProtocolError(f"{p.name}: cannot be read: {exc}") from None
     return _parse(data, p.name)
+
+
+def listing(directory: Path | None = None) -> list[dict]:
+    """Every protocol file of ``directory``: its stored form with ``file`` (its name), or, for a
+    file that cannot be used, ``{"file", "error", "line", "column"}``; one bad file spoils no other."""
+    out = []
+    for name in available(directory):
+        try:
+            out.append({"file": name, **load(name, directory).to_dict()})
+        except ProtocolError as exc:
+            out.append({"file": name, "error": str(exc), "line": exc.line, "column": exc.column})
+    return out
 
 
 def coerce(protocol: "Protocol | Mapping") -> Protocol:
