@@ -45,15 +45,16 @@ class Migration:
 
 def _pg_layout(store) -> None:
     with store.tx(immediate=True) as tx:
-        tx.executescript(store.dialect.ddl(schema.SCHEMA) + schema.PG_TRIGGERS)
+        tx.executescript(store.dialect.ddl(schema.SCHEMA) + schema.INDEXES + schema.PG_TRIGGERS)
 
 
-#: Every schema version, oldest first. Versions 0 and 1 were SQLite's earlier layouts (no table):
-#: version 2 converts them.
+#: Every schema version, oldest first. Versions 0-3 were SQLite's layouts before this table
+#: (``PRAGMA user_version``; 3: issue 16's online studies): version 3 here creates that layout or
+#: converts the earlier ones (records.schema), on PostgreSQL the same tables.
 MIGRATIONS: tuple[Migration, ...] = (
-    Migration(2, "tick blocks with their participant, the ownership trigger",
+    Migration(3, "tick blocks with their participant and the ownership trigger; online studies",
               sqlite=schema.sqlite_layout, postgresql=_pg_layout),
-    Migration(3, "the workers' live sessions (records.live)", ddl="""
+    Migration(4, "the workers' live sessions (records.live)", ddl="""
 CREATE TABLE IF NOT EXISTS live_sessions (
     participant_id {int} PRIMARY KEY, worker TEXT NOT NULL, data TEXT NOT NULL, seen_at {real} NOT NULL);
 CREATE INDEX IF NOT EXISTS live_sessions_by_worker ON live_sessions (worker);

@@ -14,6 +14,12 @@ statement), so a crash in the middle of it leaves a database the next open migra
    ~3x the data in pages): copied into the current ``tick_blocks`` in blocks of
    ``records.ticks.BLOCK`` ticks, each under its trial's participant; then the old table is dropped.
 
+3. Running a study online (issue 16): ``studies`` gets its public link (``slug``,
+   ``link_open``), ``participants`` their panel IDs (``external_id``, ``panel``), consent
+   (``consented_at``, ``consent_digest``, ``declined_at``) and ``completion_shown_at``: columns added
+   (:data:`ADDED_COLUMNS`); the new tables ``declines``, ``answers`` and ``audit`` and their
+   indexes are in :data:`SCHEMA` (``IF NOT EXISTS``).
+
 The trigger that refuses blocks of ended trials is created after the copies (``TRIGGERS``).
 """
 
@@ -35,12 +41,13 @@ CREATE TABLE IF NOT EXISTS config (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS studies (
     id {id}, name TEXT NOT NULL UNIQUE, protocol TEXT NOT NULL,
     expert TEXT, seed {int} NOT NULL, is_default {int} NOT NULL DEFAULT 0,
-    created_at {real} NOT NULL);
+    created_at {real} NOT NULL, slug TEXT, link_open {int} NOT NULL DEFAULT 0);
 CREATE TABLE IF NOT EXISTS participants (
     id {id}, study_id {int} NOT NULL REFERENCES studies(id),
     token TEXT NOT NULL UNIQUE, role TEXT NOT NULL, enrollment_index {int} NOT NULL,
     condition_order TEXT NOT NULL, seed {int} NOT NULL, created_at {real} NOT NULL,
     withdrawn_at {real}, withdrawn_reason TEXT,
+    external_id TEXT, panel TEXT, consented_at {real}, consent_digest TEXT, declined_at {real}, completion_shown_at {real},
     UNIQUE (study_id, role, enrollment_index));
 CREATE TABLE IF NOT EXISTS trials (
     id {id}, participant_id {int} NOT NULL REFERENCES participants(id),
@@ -61,7 +68,32 @@ CREATE INDEX IF NOT EXISTS events_by_participant ON events (participant_id, id);
 CREATE TABLE IF NOT EXISTS expert_models (
     id {id}, study_id {int} NOT NULL REFERENCES studies(id), version {int} NOT NULL,
     model TEXT NOT NULL, created_at {real} NOT NULL, UNIQUE (study_id, version));
+CREATE TABLE IF NOT EXISTS declines (
+    id {id}, study_id {int} NOT NULL REFERENCES studies(id), t_wall {real} NOT NULL,
+    consent_digest TEXT NOT NULL);
+CREATE INDEX IF NOT EXISTS declines_by_study ON declines (study_id);
+CREATE TABLE IF NOT EXISTS answers (
+    id {id}, participant_id {int} NOT NULL REFERENCES participants(id),
+    study_id {int} NOT NULL REFERENCES studies(id), questionnaire TEXT NOT NULL, block {int} NOT NULL,
+    condition TEXT, item TEXT NOT NULL, value {real}, text TEXT, t_wall {real} NOT NULL);
+CREATE UNIQUE INDEX IF NOT EXISTS answers_by_participant ON answers (participant_id, questionnaire, block, item);
+CREATE INDEX IF NOT EXISTS answers_by_study ON answers (study_id, participant_id);
+CREATE TABLE IF NOT EXISTS audit (
+    id {id}, t_wall {real} NOT NULL, action TEXT NOT NULL, study_id {int},
+    participant_id {int}, detail TEXT);
 """
+#: Indexes on columns that step 3 adds to older tables (created after the columns exist).
+INDEXES = """
+CREATE UNIQUE INDEX IF NOT EXISTS studies_by_slug ON studies (slug);
+CREATE UNIQUE INDEX IF NOT EXISTS participants_by_external ON participants (study_id, external_id);
+"""
+#: Columns added to the tables of earlier layouts: steps 1 and 3.
+ADDED_COLUMNS = {
+    "participants": (("withdrawn_at", "REAL"), ("withdrawn_reason", "TEXT"), ("external_id", "TEXT"),
+                     ("panel", "TEXT"), ("consented_at", "REAL"), ("consent_digest", "TEXT"),
+                     ("declined_at", "REAL"), ("completion_shown_at", "REAL")),
+    "studies": (("slug", "TEXT"), ("link_open", "INTEGER NOT NULL DEFAULT 0")),
+}
 #: Created after the migrations (which copy the ticks of finished trials). A block whose trial
 #: does not exist, belongs to another participant, or has ended is not stored (RAISE(IGNORE):
 #: the statement goes on, and the writer counts the blocks refused).
@@ -108,10 +140,12 @@ def sqlite_layout(store) -> None:
     c.executescript(SQLITE_DIALECT.ddl(SCHEMA))
     if _has_table(c, "ticks") or _has_table(c, LEGACY_BLOCKS):  # the copies hold ticks of ended trials
         c.execute("DROP TRIGGER IF EXISTS tick_blocks_own_trial")
-    cols = _columns(c, "participants")
-    for col, decl in (("withdrawn_at", "REAL"), ("withdrawn_reason", "TEXT")):
-        if col not in cols:
-            c.execute(f"ALTER TABLE participants ADD COLUMN {col} {decl}")
+    for table, added in ADDED_COLUMNS.items():
+        cols = _columns(c, table)
+        for col, decl in added:
+            if col not in cols:
+                c.execute(f"ALTER TABLE {table} ADD COLUMN {col} {decl}")
+    c.executescript(INDEXES)
     if _has_table(c, "ticks"):
         _copy(store, "ticks", _rows_of_tick_table)
     if _has_table(c, LEGACY_BLOCKS):

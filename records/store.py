@@ -32,6 +32,7 @@ from .db import SQLITE_DIALECT, Target
 from .leases import LocalLeases
 from .live import LiveQueries
 from .rows import NotFound, check_id, decode
+from .online import OnlineQueries
 from .status import TrialStatus
 from .trials import TrialQueries
 
@@ -51,7 +52,7 @@ def db_path(folder: Path | str) -> Path:
     return Path(folder) / DB_NAME
 
 
-class Store(TrialQueries, LiveQueries):
+class Store(TrialQueries, OnlineQueries, LiveQueries):
     """The platform database at ``path`` (created with its schema if missing)."""
 
     dialect = SQLITE_DIALECT
@@ -220,23 +221,23 @@ class Store(TrialQueries, LiveQueries):
         row = self.conn().execute("SELECT * FROM participants WHERE id = ?", (participant_id,)).fetchone()
         if row is None:
             raise NotFound(f"no participant with id {participant_id}")
-        return decode(row, ("condition_order",))
+        return decode(row, ("condition_order", "panel"))
 
     def participant_by_token(self, token: str) -> dict | None:
         row = self.conn().execute("SELECT * FROM participants WHERE token = ?", (token,)).fetchone()
-        return decode(row, ("condition_order",))
+        return decode(row, ("condition_order", "panel"))
 
     def list_participants(self, study_id: int) -> list[dict]:
         self.get_study(study_id)
         rows = self.conn().execute("SELECT * FROM participants WHERE study_id = ? ORDER BY id", (study_id,)).fetchall()
-        return [decode(r, ("condition_order",)) for r in rows]
+        return [decode(r, ("condition_order", "panel")) for r in rows]
 
     def first_unstarted_participant(self, study_id: int, role: str = "novice") -> dict | None:
         row = self.conn().execute(
             "SELECT * FROM participants p WHERE study_id = ? AND role = ? AND NOT EXISTS "
             "(SELECT 1 FROM trials t WHERE t.participant_id = p.id) ORDER BY id LIMIT 1",
             (study_id, role)).fetchone()
-        return decode(row, ("condition_order",))
+        return decode(row, ("condition_order", "panel"))
 
 
 class _Tx:

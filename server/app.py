@@ -17,6 +17,8 @@ from records.rows import NotFound
 
 from .api import build_router
 from .api.common import not_found
+from .api.public import add_public_routes, consent_gate
+from .http.docs import add_docs
 from .http.headers import PAGE_HEADERS
 from .runtime import Runtime
 from .session.endpoint import ParticipantSockets
@@ -53,7 +55,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         finally:
             await rt.stop()
 
-    app = FastAPI(title="hsc experiment platform", version="0.1.0", lifespan=lifespan,
+    app = FastAPI(title="hsc experiment platform", version="0.1.0", lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Experimenter API (Bearer token) and the participant WebSocket "
                               "`/ws/participant/{token}` (docs/protocol.md).")
     app.state.runtime = rt
@@ -69,7 +71,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
                                        "disk space and retry"}, status_code=503, headers={"Retry-After": "5"})
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
-                           allow_methods=["GET", "POST"], allow_headers=["Authorization", "Content-Type"])
+                           allow_methods=["GET", "POST", "DELETE"], allow_headers=["Authorization", "Content-Type"])
     app.include_router(build_router())
     app.add_middleware(ParticipantSockets)  # the participant WebSocket, /ws/participant/{token}
     web = web_dir()
@@ -80,7 +82,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         if not page.is_file():
             return JSONResponse({"detail": f"the participant page is not installed ({page} is missing); "
                                            "the server and its API work without it"}, status_code=503)
-        return FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
+        return consent_gate(rt, token, web) or FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
 
     @app.get("/dashboard", include_in_schema=False)
     def dashboard_page():
@@ -90,5 +92,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
             return JSONResponse({"detail": f"the dashboard is not installed ({page} is missing)"}, status_code=503)
         return FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
 
+    add_public_routes(app, web)
+    add_docs(app)
     app.mount("/static", _RevalidatedStaticFiles(directory=web, check_dir=False), name="static")
     return app

@@ -2,6 +2,8 @@
 
 ``serve`` and ``token`` lock the data folder (server.datalock) before anything else, the
 platform's imports included: a second server on a folder exits within a fraction of a second.
+``serve`` then binds its port, still before the store is opened: a port in use ends it with one
+line naming the port, and nothing stored.
 A PostgreSQL store (``--database``) is not locked: its workers share it (server.workers).
 """
 
@@ -11,6 +13,7 @@ import argparse
 import asyncio
 import contextlib
 import logging
+import socket
 import sys
 from typing import TYPE_CHECKING
 
@@ -56,6 +59,26 @@ def shared_store(url: str | None) -> bool:
     return url is not None and parse_url(url).shared
 
 
+class PortBusy(OSError):
+    pass
+
+
+def bind(host: str, port: int) -> socket.socket:
+    """A listening socket on (host, port) for uvicorn; PortBusy says which port could not be had."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host, port))
+        sock.listen(2048)
+    except OSError as exc:
+        sock.close()
+        raise PortBusy(f"port {port} on {host} is not available ({exc.strerror or exc}): another server uses it? "
+                       f"choose another with --port") from None
+    sock.set_inheritable(True)
+    return sock
+
+
 def serve(args: argparse.Namespace) -> int:
     url = database_url(args)
     if args.workers > 1 and args.worker is None:
@@ -64,6 +87,17 @@ def serve(args: argparse.Namespace) -> int:
         return serve_workers(args, url)
     # First: nothing touches a SQLite store before its folder is locked (a shared store has no lock).
     lock = None if shared_store(url) else DataLock.acquire(args.data, f"hsc serve (port {args.port})")
+    try:  # then the port, still before the store (a worker of --workers shares it: SO_REUSEPORT)
+        if args.worker is not None:
+            from .workers import reuse_port_socket
+
+            sock = reuse_port_socket(args.host, args.port)
+        else:
+            sock = bind(args.host, args.port)
+    except OSError:
+        if lock is not None:
+            lock.release()
+        raise
     try:
         import uvicorn
 
@@ -73,17 +107,15 @@ def serve(args: argparse.Namespace) -> int:
 
         settings = Settings.build(host=args.host, port=args.port, data_dir=args.data, public_url=args.public_url,
                                   monitor=args.monitor, allowed_origins=tuple(args.allow_origin or ()) or None,
-                                  min_free_mb=args.min_free_mb, database_url=url)
+                                  min_free_mb=args.min_free_mb, protocols_dir=args.protocols, database_url=url)
         logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
         rt = Runtime(settings, lock)
     except BaseException:
+        sock.close()
         if lock is not None:
             lock.release()
         raise
     if args.worker is not None:  # a child of --workers (server.workers): the parent printed the rest
-        from .workers import reuse_port_socket
-
-        sock = reuse_port_socket(settings.host, settings.port)
         print(f"worker {args.worker} serving on http://{settings.host}:{settings.port}", flush=True)
         uvicorn.Server(uvicorn_config(app_module.create_app(settings, rt), settings)).run(sockets=[sock])
         return 0
@@ -100,7 +132,7 @@ def serve(args: argparse.Namespace) -> int:
     print(f"serving on http://{settings.host}:{settings.port} (API docs at /docs), data in {where}", flush=True)
     if settings.monitor:
         print("3D monitor: starts with the server; its URL is at GET /api/monitor (experimenter)", flush=True)
-    uvicorn.Server(uvicorn_config(app_module.create_app(settings, rt), settings)).run()
+    uvicorn.Server(uvicorn_config(app_module.create_app(settings, rt), settings)).run(sockets=[sock])
     return 0
 
 
@@ -159,6 +191,9 @@ def main(argv: list[str] | None = None) -> int:
                         "besides the public URL's; repeatable")
     s.add_argument("--min-free-mb", type=float, default=None,
                    help="no new trial starts while the data folder has less free space (default 200)")
+    s.add_argument("--protocols", default=None, metavar="DIR",
+                   help="folder of protocol files (*.toml) the dashboard creates studies from; default the shipped "
+                        "studies/")
     s.add_argument("--database", default=None, metavar="URL",
                    help="the store: sqlite:///path or postgresql://user@host/dbname (also HSC_DATABASE_URL); "
                         "default: the data folder's SQLite file")
@@ -188,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     args.argv = list(sys.argv[1:] if argv is None else argv)  # what `hsc serve --workers` gives its children
     try:
         return args.func(args)
-    except DataFolderBusy as exc:
+    except (DataFolderBusy, PortBusy) as exc:
         print(f"hsc: error: {exc}", file=sys.stderr)
         return 1
     except ValueError as exc:

@@ -80,8 +80,17 @@ def test_links_and_the_session_view(rt):
         rt.default_study_id)
 
 
-def test_withdraw_marks_the_participant(rt):
-    p = rt.enroll(rt.default_study_id)
-    out = rt.withdraw(p["id"], "asked to stop")
+def test_withdraw_marks_the_participant(tmp_path):
+    async def scenario():
+        rt = Runtime(settings(tmp_path))
+        rt.start()  # withdrawing waits for the writer to store what a live session wrote
+        try:
+            p = rt.enroll(rt.default_study_id)
+            out = await rt.withdraw(p["id"], "asked to stop")
+            return out, rt.store.get_participant(p["id"])
+        finally:
+            await rt.stop()
+
+    out, stored = asyncio.run(scenario())
     assert out["withdrawn_at"] is not None and out["withdrawn_reason"] == "asked to stop"
-    assert rt.store.get_participant(p["id"])["withdrawn_at"] == out["withdrawn_at"]
+    assert stored["withdrawn_at"] == out["withdrawn_at"]
