@@ -74,8 +74,8 @@ class OnlineQueries:
     def add_decline(self, study_id: int, consent_digest: str) -> int:
         """A visitor declined consent: one row, nothing else (no participant is enrolled)."""
         with self.tx(immediate=True) as c:
-            return c.execute("INSERT INTO declines (study_id, t_wall, consent_digest) VALUES (?, ?, ?)",
-                             (study_id, time.time(), consent_digest)).lastrowid
+            return c.execute("INSERT INTO declines (study_id, t_wall, consent_digest) VALUES (?, ?, ?) RETURNING id",
+                             (study_id, time.time(), consent_digest)).fetchone()[0]
 
     def count_declines(self, study_id: int) -> int:
         return self.conn().execute("SELECT COUNT(*) FROM declines WHERE study_id = ?", (study_id,)).fetchone()[0]
@@ -92,8 +92,9 @@ class OnlineQueries:
         stored. Returns the rows stored."""
         now = time.time()
         c = conn or self.conn()
-        cur = c.executemany(f"INSERT OR IGNORE INTO answers ({', '.join(ANSWER_COLUMNS)}) "
-                            f"VALUES ({', '.join('?' * len(ANSWER_COLUMNS))})", [(*r, now) for r in rows])
+        cur = c.executemany(f"INSERT INTO answers ({', '.join(ANSWER_COLUMNS)}) "
+                            f"VALUES ({', '.join('?' * len(ANSWER_COLUMNS))}) ON CONFLICT DO NOTHING",
+                            [(*r, now) for r in rows])
         return cur.rowcount
 
     def answered(self, participant_id: int) -> set[tuple[str, int]]:
@@ -140,9 +141,9 @@ class OnlineQueries:
 
     @staticmethod
     def _audit(c, action: str, study_id: int | None, participant_id: int | None, detail: dict) -> dict:
-        cur = c.execute("INSERT INTO audit (t_wall, action, study_id, participant_id, detail) VALUES (?,?,?,?,?)",
-                        (time.time(), action, study_id, participant_id, json.dumps(detail)))
-        return decode(c.execute("SELECT * FROM audit WHERE id = ?", (cur.lastrowid,)).fetchone(), ("detail",))
+        aid = c.execute("INSERT INTO audit (t_wall, action, study_id, participant_id, detail) VALUES (?,?,?,?,?)"
+                        " RETURNING id", (time.time(), action, study_id, participant_id, json.dumps(detail))).fetchone()[0]
+        return decode(c.execute("SELECT * FROM audit WHERE id = ?", (aid,)).fetchone(), ("detail",))
 
     def list_audit(self) -> list[dict]:
         return [decode(r, ("detail",)) for r in self.conn().execute("SELECT * FROM audit ORDER BY id")]

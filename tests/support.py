@@ -24,10 +24,41 @@ ROOT = Path(__file__).resolve().parent.parent
 ARTIFACTS = ROOT / "artifacts"
 
 
+#: The stores a server-level fixture runs on (tests/conftest.py: the PostgreSQL cluster).
+BACKENDS = ("sqlite", "postgresql")
+
+
+def database_url(request) -> str | None:
+    """For a fixture parametrised over :data:`BACKENDS`: None (the data folder's SQLite file),
+    or a fresh database in the session's throwaway PostgreSQL cluster."""
+    return None if request.param == "sqlite" else request.getfixturevalue("pg_cluster").database()
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def socket_owner(port: int, client_port: int, pids: list[int]) -> int | None:
+    """The pid among ``pids`` holding the server end (local ``port``) of the loopback TCP
+    connection from ``client_port``, read from /proc (None: not accepted yet, or closed)."""
+    inode = None
+    with open("/proc/net/tcp") as f:
+        for line in f.readlines()[1:]:
+            fields = line.split()
+            if int(fields[1].split(":")[1], 16) == port and int(fields[2].split(":")[1], 16) == client_port:
+                inode = fields[9]
+    if not inode or inode == "0":
+        return None
+    for pid in pids:
+        try:
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                if os.readlink(f"/proc/{pid}/fd/{fd}") == f"socket:[{inode}]":
+                    return pid
+        except OSError:
+            continue
+    return None
 
 
 def require_chromium(what: str) -> None:

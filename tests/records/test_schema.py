@@ -7,12 +7,16 @@ import sqlite3
 
 import numpy as np
 
-from records.schema import SCHEMA_VERSION
+from records.migrations import LATEST
 from records.status import TrialStatus
 from records.store import Store
 from records.ticks import BLOCK as TICK_BLOCK
 from records.ticks import COLUMNS as TICK_COLUMNS
 from records_helpers import OLD_TICKS_TABLE, V1_BLOCKS_TABLE, encode, expected, make_trials, tick_rows
+
+#: The releases before the migrations table had none (the layouts are made from today's file).
+FIRST_RELEASE = "DROP TABLE schema_migrations; DROP TRIGGER IF EXISTS tick_blocks_own_trial; PRAGMA user_version = 0;"
+
 
 def test_the_first_releases_tick_table_is_migrated(tmp_path):
     path = tmp_path / "db.sqlite3"
@@ -22,7 +26,7 @@ def test_the_first_releases_tick_table_is_migrated(tmp_path):
     rng = np.random.default_rng(1)
     old = tick_rows(a, range(300), rng) + tick_rows(b, [0, 1, 2, 5, 6], rng)  # a gap is kept as a gap
     db = sqlite3.connect(path)
-    db.executescript(OLD_TICKS_TABLE)
+    db.executescript(OLD_TICKS_TABLE + FIRST_RELEASE)
     db.executemany(f"INSERT INTO ticks ({', '.join(TICK_COLUMNS)}) VALUES ({', '.join('?' * len(TICK_COLUMNS))})",
                    old)
     db.commit()
@@ -45,6 +49,7 @@ def test_a_database_of_the_8_tick_layout_opens_migrated(tmp_path):
     ra, rb = tick_rows(a, range(300), rng), tick_rows(b, [0, 1, 2, 3, 7, 8, 9], rng)  # b has a gap
     db = sqlite3.connect(path)
     db.executescript("DROP TRIGGER tick_blocks_own_trial; DROP TABLE tick_blocks; PRAGMA user_version = 0;"
+                     + FIRST_RELEASE
                      + V1_BLOCKS_TABLE)
     for rows in ([ra[i:i + 8] for i in range(0, 300, 8)] + [rb[:4], rb[4:]]):
         db.execute("INSERT INTO tick_blocks VALUES (?, ?, ?, ?, ?)",
@@ -56,7 +61,7 @@ def test_a_database_of_the_8_tick_layout_opens_migrated(tmp_path):
     assert store.get_ticks(a) == [expected(r) for r in ra]
     assert store.get_ticks(b) == [expected(r) for r in rb] and store.count_ticks(c) == 0
     db = sqlite3.connect(path)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
+    assert db.execute("PRAGMA user_version").fetchone()[0] == LATEST
     assert db.execute("SELECT name FROM sqlite_master WHERE name = 'tick_blocks_v1'").fetchone() is None
     sizes = [n for (n,) in db.execute("SELECT n FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (a,))]
     assert sizes == [TICK_BLOCK] * (300 // TICK_BLOCK)
@@ -90,7 +95,7 @@ def test_a_version_2_database_gains_the_online_study_columns_and_tables(tmp_path
     assert store.get_study(1)["link_open"] == 0 and store.get_study(1)["slug"] is None
     assert store.list_answers(1) == [] and store.count_declines(1) == 0 and store.list_audit() == []
     db = sqlite3.connect(path)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == 3
+    assert db.execute("PRAGMA user_version").fetchone()[0] == LATEST
     indexes = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'index'")}
     assert {"studies_by_slug", "participants_by_external", "answers_by_participant"} <= indexes
     db.close()

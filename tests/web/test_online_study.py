@@ -11,12 +11,10 @@ Acceptance 3: declining stores one decline row and nothing else and shows the de
 from __future__ import annotations
 
 import json
-import sqlite3
 
 import pytest
 from web_flow import continue_after_feedback, pass_press_step, run_until_feedback, shot, wait_for
 
-from records.store import db_path
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
@@ -56,10 +54,19 @@ def table(srv, sid: int, name: str) -> list[dict]:
     return r.json()
 
 
+def connect(srv):
+    """A connection of its own to the server's store (SQLite or PostgreSQL), not the server's."""
+    return srv.app.state.runtime.store.stream_conn()
+
+
+TABLES = ("SELECT name FROM sqlite_master WHERE type = 'table'",
+          "SELECT tablename FROM pg_tables WHERE schemaname = 'public'")
+
+
 def row_counts(srv) -> dict[str, int]:
-    db = sqlite3.connect(db_path(srv.data_dir))
+    db = connect(srv)
     try:
-        names = [r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        names = [r[0] for r in db.execute(TABLES[bool(srv.database_url)]).fetchall()]
         return {n: db.execute(f"SELECT COUNT(*) FROM {n}").fetchone()[0] for n in names}
     finally:
         db.close()
@@ -233,7 +240,7 @@ def test_declining_consent_stores_one_row_and_nothing_else(live_server, probe):
     shot(page, "declined")
     after = row_counts(srv)
     assert {k: after[k] - before.get(k, 0) for k in after if after[k] != before.get(k, 0)} == {"declines": 1}
-    db = sqlite3.connect(db_path(srv.data_dir))
+    db = connect(srv)
     row = db.execute("SELECT * FROM declines ORDER BY id DESC LIMIT 1").fetchone()
     db.close()
     assert row[1] == study["id"] and len(row[3]) == 64  # study, time, the digest of the text declined: no PID
@@ -321,7 +328,7 @@ def test_a_lab_link_asks_for_consent_first_and_a_decline_ends_it(live_server, pr
     assert people[decline["id"]]["status"] == "declined"
     after = row_counts(srv)
     assert after["participants"] == before["participants"]  # (the other participant's page may create a trial)
-    db = sqlite3.connect(db_path(srv.data_dir))
+    db = connect(srv)
     mine = [db.execute(f"SELECT COUNT(*) FROM {t} WHERE participant_id = ?", (decline["id"],)).fetchone()[0]
             for t in ("events", "trials", "answers", "tick_blocks")]
     db.close()
