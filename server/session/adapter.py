@@ -32,8 +32,9 @@ from studies import plan, steps
 from ..writer import MAX_BACKOFF, StoreUnavailable
 from .context import SessionContext
 from .frames import FrameSender
-from .protocol import (CLIENT_EVENTS, Close, CompletionShown, EventRow, ParticipantProtocol, ReadyWhenOk, SaveAnswers,
-                       Send, TickBlock, TrialEnd, Transition)
+from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, TickBlock, TrialEnd,
+                      Transition)
+from .protocol import CLIENT_EVENTS, ParticipantProtocol
 from .states import CloseCode, SessionState
 
 log = logging.getLogger("hsc.session")

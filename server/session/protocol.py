@@ -4,7 +4,8 @@
 rules, the trial lifecycle and the tick rows. It reads no clock, touches no socket and awaits
 nothing: every method takes what it needs (``now`` in monotonic seconds, a stored row, a
 tick's row) and either returns a value or appends *actions* to :attr:`~ParticipantProtocol.actions`,
-which the asyncio adapter (:mod:`server.session.adapter`) carries out in order:
+which the asyncio adapter (:mod:`server.session.adapter`) carries out in order (the action
+types are in :mod:`server.session.actions`):
 
 * :class:`Send` - a control frame (queued in order; the state frames go out at once);
 * :class:`Close` - close with a code once everything queued before it is sent;
@@ -28,7 +29,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-from typing import NamedTuple
 
 import numpy as np
 
@@ -40,6 +40,8 @@ from studies import plan, steps
 from studies.study import LoadedStudy
 
 from ..throttle import TokenBucket
+from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, TickBlock, TrialEnd,
+                      Transition)
 from .messages import PROTOCOL_VERSION, BadMessage, dumps, dumps_state, error, parse_client
 from .states import CloseCode, SessionState, check_session_transition
 
@@ -47,61 +49,6 @@ log = logging.getLogger("hsc.session")
 ZERO = (0.0, 0.0)
 #: Events a client's messages cause; they count against the participant's storage quota.
 CLIENT_EVENTS = ("meta", "visibility", "error")
-
-
-class Send(NamedTuple):
-    text: str
-
-
-class Close(NamedTuple):
-    code: CloseCode
-
-
-class EventRow(NamedTuple):
-    participant_id: int
-    trial_id: int | None
-    kind: str
-    data: str | None  # JSON text
-
-
-class TickBlock(NamedTuple):
-    trial_id: int
-    participant_id: int
-    k0: int
-    n: int
-    data: bytes
-
-
-class Transition(NamedTuple):
-    trial_id: int
-    status: TrialStatus
-    reason: str | None = None
-    metrics: dict | None = None
-    durable: bool = False  # kept and retried until written, whatever the store's health
-
-
-class ReadyWhenOk(NamedTuple):
-    pass
-
-
-class SaveAnswers(NamedTuple):
-    """A questionnaire's answers to store (``records.online.ANSWER_COLUMNS`` rows without the time,
-    which the store adds); the next step follows."""
-
-    rows: list
-
-
-class CompletionShown(NamedTuple):
-    """The end screen (with the completion code or redirect) went out: store when."""
-
-    participant_id: int
-
-
-class TrialEnd(NamedTuple):
-    """A trial just over: its completion to commit, and the trial that comes next (or None)."""
-
-    complete: Transition
-    next: "plan.PlannedTrial | steps.Ask | None"
 
 
 class ParticipantProtocol:
