@@ -300,6 +300,8 @@ def test_twelve_browsers_at_once_get_each_order_twice_and_a_burst_gets_429(live_
     finally:
         for c in contexts:
             c.close()
+        # The burst emptied this address's budget: the tests after it (same server) start full.
+        rt.visits = type(rt.visits)(rt.settings.link_burst, rt.settings.link_per_s)
 
 
 def test_a_lab_link_asks_for_consent_first_and_a_decline_ends_it(live_server, probe):
