@@ -107,6 +107,11 @@ class TickWriter:
         return fut
 
     def flush(self) -> asyncio.Future:
+        """A future done once everything queued before it is committed (or has failed)."""
+        if self._thread is None or not self._thread.is_alive():
+            # Nothing would ever take the fence off the queue: say so instead of waiting forever.
+            raise RuntimeError("the tick writer is not running (start it, e.g. Runtime.start(), before waiting "
+                               "for it to commit)")
         loop = asyncio.get_running_loop()
         fut = loop.create_future()
         self._q.put((_FENCE, (loop, fut)))

@@ -211,3 +211,19 @@ def test_the_writer_thread_runs_at_the_lowest_priority(tmp_path):
     finally:
         writer.stop()
     assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == mine, "only the writer's thread"
+
+
+def test_waiting_on_a_writer_that_is_not_running_is_an_error(tmp_path):
+    """A flush nobody would ever answer (before start, after stop) raises at once."""
+    writer = TickWriter(Store(tmp_path / "db.sqlite3"))
+
+    async def flush():
+        await writer.flush()
+
+    with pytest.raises(RuntimeError, match="not running"):
+        asyncio.run(flush())
+    writer.start()
+    asyncio.run(asyncio.wait_for(flush(), 5.0))  # running: the fence comes back
+    writer.stop()
+    with pytest.raises(RuntimeError, match="not running"):
+        asyncio.run(flush())
