@@ -61,7 +61,15 @@ class HybridParams:
     min_dwell : float
         Minimum time in a mode after a switch, s (0: switch at every tick, eq. 19).
     hysteresis : float
-        Relative margin a new mode's loss must beat the current mode's by.
+        Relative margin a mode of less human authority must beat the current mode's loss by
+        to take authority (5 %: against chattering).
+    return_hysteresis : float or None
+        Relative margin a mode of more human authority must beat the current mode's loss by
+        to give authority back; None: ``hysteresis``. Default 15 %: take over as readily as
+        before, hand back only on clear evidence. Against a symmetric 5 % on 128 simulated
+        studies not used for tuning (``bench/study_seeds.py``, docs/arbitration.md): hybrid
+        J_ratio 1.134 against 1.153, authority following the participants' manual skill
+        (Spearman rho < -0.5) in 123 against 111.
     """
 
     modes: tuple[float, ...] = (1.0, 0.5, 0.0)
@@ -77,6 +85,7 @@ class HybridParams:
     skip_saturated: bool = True
     min_dwell: float = 0.5
     hysteresis: float = 0.05
+    return_hysteresis: float | None = 0.15
 
     @classmethod
     def preset(cls, name: str, **overrides) -> HybridParams:
@@ -85,7 +94,7 @@ class HybridParams:
             base = {}
         elif name == "paper":
             base = dict(estimator="dmd", sigma=0.9, alpha=10.0, warmup=1.7, min_dwell=0.0,
-                        hysteresis=0.0, loss="quadratic")
+                        hysteresis=0.0, return_hysteresis=None, loss="quadratic")
         else:
             raise ValueError(f"unknown preset {name!r}; choose 'default' or 'paper'")
         return cls.from_dict({**base, **overrides})
@@ -116,9 +125,13 @@ class HybridParams:
             raise ValueError(f"loss must be one of {list(LOSSES)}, found {self.loss!r}")
         if self.estimator not in ("robust", "dmd"):
             raise ValueError(f"estimator must be 'robust' or 'dmd', found {self.estimator!r}")
-        for name in ("warmup", "min_dwell", "hysteresis"):
+        for name in ("warmup", "min_dwell"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, found {getattr(self, name)}")
+        for name in ("hysteresis", "return_hysteresis"):
+            v = getattr(self, name)
+            if v is not None and not 0.0 <= v < 1.0:
+                raise ValueError(f"{name} must be a relative margin in [0, 1) (e.g. 0.05 for 5 %), found {v}")
 
 
 class HybridSharedController:
@@ -156,6 +169,7 @@ class HybridSharedController:
                                      self.thetas, p.alpha, p.horizon)
         self._warmup_steps = int(round(p.warmup / plant.dt))
         self._dwell_steps = int(round(p.min_dwell / plant.dt))
+        self._return_margin = p.hysteresis if p.return_hysteresis is None else p.return_hysteresis
         self._u_max = plant.params.u_max
         if p.estimator == "dmd":
             self.estimator = DMDSkillEstimator(plant, sigma=p.sigma,
@@ -221,7 +235,8 @@ class HybridSharedController:
             best = next(i for i, v in enumerate(losses) if v <= low)
             if best != mode and since >= self._dwell_steps:
                 current = losses[mode]
-                if losses[best] < current * (1.0 - self.params.hysteresis) or not current < np.inf:
+                h = self._return_margin if best < mode else self.params.hysteresis
+                if losses[best] < current * (1.0 - h) or not current < np.inf:
                     mode, since = best, 0
         return mode, since + 1
 

@@ -176,3 +176,75 @@ def test_hybrid_reset_restarts_warmup():
     assert ctrl.k == 0 and ctrl.mode == 0
     np.testing.assert_allclose(ctrl.K_n, EXPERT.K)  # robust estimator back at its prior
     assert ctrl.step(x, -EXPERT.K @ x).losses is None
+
+
+def _replay_guard(decisions, margin_take, margin_return, dwell_steps):
+    """The documented guard rule, written out independently: after warm-up, outside the dwell,
+    switch to the least-loss mode (ties to more authority) if it beats the current mode's loss
+    by ``margin_take`` (toward less human authority) or ``margin_return`` (toward more)."""
+    mode, since, modes, counts = 0, 0, [], {"take": 0, "return": 0, "held by the return margin": 0}
+    for d in decisions:
+        if d.losses is not None and since >= dwell_steps:
+            best = int(np.flatnonzero(d.losses <= d.losses.min() * (1 + 1e-12))[0])
+            if best != mode:
+                margin = margin_return if best < mode else margin_take
+                if d.losses[best] < d.losses[mode] * (1 - margin):
+                    counts["take" if best > mode else "return"] += 1
+                    mode, since = best, 0
+                elif best < mode and d.losses[best] < d.losses[mode] * (1 - margin_take):
+                    counts["held by the return margin"] += 1
+        modes.append(mode)
+        since += 1
+    return modes, counts
+
+
+@pytest.mark.parametrize("take,give_back", [(0.05, 0.15), (0.0, 0.1), (0.1, None)])
+def test_guard_takes_authority_at_hysteresis_and_gives_it_back_at_return_hysteresis(take, give_back):
+    from core.humans import FAST_DESCENT_FACTORS, NoviceProfile, SimulatedNovice
+    from core.trial import TrialRun
+
+    profile = NoviceProfile(kind="fast-descent", shape=FAST_DESCENT_FACTORS, vertical_damping=0.3, delay=0.13,
+                            tremor_std=0.05)
+    margin_return = take if give_back is None else give_back
+    totals = {"take": 0, "return": 0, "held by the return margin": 0}
+    for seed in range(8):
+        rng = np.random.default_rng(300 + seed)
+        x0 = PLANT.sample_initial_state(rng)
+        ctrl = HybridSharedController(PLANT, EXPERT, hysteresis=take, return_hysteresis=give_back)
+        human = SimulatedNovice(PLANT, EXPERT.K, (0.5, 0.9)[seed % 2], rng, profile=profile)
+        run = TrialRun(PLANT, _Recorder(ctrl), x0)
+        human.reset(x0)
+        while not run.done:
+            run.step(human.act(run.x))
+        decisions = run.arbiter.decisions
+        modes, counts = _replay_guard(decisions, take, margin_return, ctrl._dwell_steps)
+        assert [d.mode for d in decisions] == modes
+        for key in totals:
+            totals[key] += counts[key]
+    assert totals["take"] > 0 and totals["return"] > 0, totals
+    if margin_return > take:  # the return margin kept authority away at least once
+        assert totals["held by the return margin"] > 0, totals
+
+
+class _Recorder:
+    """An arbiter that records the decisions of the one it wraps."""
+
+    def __init__(self, arbiter):
+        self.arbiter, self.decisions = arbiter, []
+
+    def reset(self, x0):
+        self.arbiter.reset(x0)
+
+    def step(self, x, u_h):
+        d = self.arbiter.step(x, u_h)
+        self.decisions.append(d)
+        return d
+
+
+def test_hysteresis_margins_are_checked():
+    for bad in (-0.1, 1.0, 2.0):
+        with pytest.raises(ValueError, match="return_hysteresis must be a relative margin"):
+            HybridParams(return_hysteresis=bad).validate()
+        with pytest.raises(ValueError, match="hysteresis must be a relative margin"):
+            HybridParams(hysteresis=bad).validate()
+    assert HybridParams.preset("paper").return_hysteresis is None  # eq. (19): no margin either way

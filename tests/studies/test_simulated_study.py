@@ -71,10 +71,10 @@ def test_acceptance_paper_findings(simulated, capsys):
     assert res["one_way_anova"]["p"] < 0.001
     means = {c: res["conditions"][c]["j_ratio_mean"] for c in ("manual", "mda", "hybrid")}
     assert means["hybrid"] == min(means.values())
-    # Better manual performers get more authority: negative at the default population (novices
-    # over [0, 0.6], most of whom crash in manual, so their manual J_ratios order by crash counts:
-    # -0.49 here); below -0.5 over a skill range with near-experts (the next test).
-    assert f["more_skill_more_authority"]["spearman_rho"] < 0
+    # Better manual performers get more authority (issue 11's acceptance 4: rho < -0.5). The
+    # guard hands authority back only on a 15 % margin (HybridParams.return_hysteresis); with a
+    # symmetric 5 % this seed gave -0.49 (docs/arbitration.md has the rates over 96 seeds).
+    assert f["more_skill_more_authority"]["spearman_rho"] < -0.5
     print(f"\n[simulated study, seed 0] one-way p = {res['one_way_anova']['p']:.3g}; hybrid vs manual paired "
           f"(Holm) p = {hm['participant_level']['p_holm']:.3g}; mda vs manual trial-level p = "
           f"{f['mda_vs_manual']['trial_level']['p']:.3g}; Spearman rho = "

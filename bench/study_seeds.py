@@ -1,0 +1,85 @@
+"""The simulated study's findings over many seeds: the default guard against a baseline guard.
+
+    python bench/study_seeds.py [--seeds 0 32] [--baseline return_hysteresis=0.05] [--workers 2]
+
+For each seed, ``hsc simulate --participants 6 --seed S`` (in process: the paper's protocol,
+the mixed population) then ``hsc analyze``, once with the default hybrid parameters and once
+with the baseline's overrides; prints, per configuration, at how many seeds each of issue 11's
+acceptance-4 criteria holds (one-way ANOVA p < 0.001 with hybrid best; Holm-corrected paired
+t of hybrid vs manual on participant means p < 0.05; Spearman rho(manual J_ratio, hybrid
+theta_avg) < -0.5), the mean rho, and the hybrid condition's mean J_ratio and landing rate.
+The default baseline is the guard of the previous release (a symmetric 5 % hysteresis).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from records.store import Store  # noqa: E402
+from studies.protocol import Protocol, load  # noqa: E402
+from studies.results import analyze_study  # noqa: E402
+from studies.simulate import simulate_study  # noqa: E402
+
+
+def protocol_with(overrides: dict) -> Protocol:
+    d = load("paper").to_dict()
+    d["condition_params"]["hybrid"] = {**d["condition_params"]["hybrid"], **overrides}
+    return Protocol.from_dict(d, source="bench/study_seeds.py")
+
+
+def one(job: tuple[dict, int]) -> dict:
+    overrides, seed = job
+    with tempfile.TemporaryDirectory() as d:
+        store = Store(Path(d) / "hsc.sqlite3")
+        try:
+            study = simulate_study(store, protocol_with(overrides), participants=6, seed=seed).study
+            a = analyze_study(store, study["id"])
+        finally:
+            store.close()
+    c = a["conditions"]
+    holm = next(r["p_holm"] for r in a["pairwise"] if {r["a"], r["b"]} == {"hybrid", "manual"})
+    return dict(seed=seed, anova=a["one_way_anova"]["p"] < 1e-3 and min(c, key=lambda k: c[k]["j_ratio_mean"]) == "hybrid",
+                holm=holm < 0.05, rho=a["authority_vs_skill"]["spearman_rho"],
+                j=c["hybrid"]["j_ratio_mean"], landed=c["hybrid"]["landed_rate"])
+
+
+def parse_overrides(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--baseline takes KEY=VALUE items (HybridParams keys), found {item!r}")
+        out[key] = None if value == "none" else float(value)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs=2, default=(0, 32), metavar=("FIRST", "STOP"))
+    ap.add_argument("--baseline", nargs="*", default=["return_hysteresis=0.05"], metavar="KEY=VALUE")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    seeds = range(*args.seeds)
+    configs = {"default": {}, "baseline " + " ".join(args.baseline): parse_overrides(args.baseline)}
+    print(f"simulated study, 6 participants, seeds {seeds.start}-{seeds.stop - 1} ({len(seeds)})")
+    with ProcessPoolExecutor(args.workers) as ex:
+        for name, overrides in configs.items():
+            rows = list(ex.map(one, [(overrides, s) for s in seeds]))
+            all4 = sum(r["anova"] and r["holm"] and r["rho"] < -0.5 for r in rows)
+            print(f"{name:<40} all four {all4:>3}/{len(rows)} | ANOVA {sum(r['anova'] for r in rows):>3} | "
+                  f"Holm {sum(r['holm'] for r in rows):>3} | rho < -0.5 {sum(r['rho'] < -0.5 for r in rows):>3} "
+                  f"(mean {statistics.mean(r['rho'] for r in rows):+.3f}) | hybrid J_ratio "
+                  f"{statistics.mean(r['j'] for r in rows):.3f}, landed {statistics.mean(r['landed'] for r in rows):.3f}")
+            failed = [r["seed"] for r in rows if not (r["anova"] and r["holm"] and r["rho"] < -0.5)]
+            print(f"{'':<40} seeds where not all four hold: {failed}")
+
+
+if __name__ == "__main__":
+    main()
