@@ -13,6 +13,7 @@ import argparse
 import asyncio
 import contextlib
 import logging
+import os
 import socket
 import sys
 from typing import TYPE_CHECKING
@@ -229,6 +230,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"hsc: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `hsc analyze | head`: the reader has what it wanted
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so that the interpreter's final flush does not fail too
+        return 0
 
 
 if __name__ == "__main__":

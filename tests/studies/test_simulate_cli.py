@@ -40,3 +40,13 @@ def test_terminal_gets_a_bar_updated_at_most_once_per_percent():
     text = out.getvalue()
     assert text.count("\r") <= 101 and text.endswith("\n") and "1000/1000 trials" in text
     assert "participant" not in text
+
+
+def test_output_into_a_pipe_closed_early_ends_quietly(tmp_path):
+    """`hsc analyze | head -1` where head has gone before the report is written: no traceback, exit 0."""
+    assert run_simulate(tmp_path, "--quiet").returncode == 0
+    proc = subprocess.Popen([sys.executable, "-m", "server.cli", "analyze", "--data", str(tmp_path / "d")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the pipe's reader is gone before the analysis is printed
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and b"Traceback" not in err, err.decode()
