@@ -66,8 +66,15 @@ def main() -> None:
     ap.add_argument("--baseline", nargs="*", default=["return_hysteresis=0.05"], metavar="KEY=VALUE")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
+    if not args.baseline:
+        ap.error("--baseline needs at least one KEY=VALUE (else it is the default guard again)")
     seeds = range(*args.seeds)
     configs = {"default": {}, "baseline " + " ".join(args.baseline): parse_overrides(args.baseline)}
+    for overrides in configs.values():
+        try:
+            protocol_with(overrides)  # validates the hybrid parameters
+        except ValueError as exc:  # an unknown key or a bad value: say so before any worker starts
+            ap.error(str(exc))
     print(f"simulated study, 6 participants, seeds {seeds.start}-{seeds.stop - 1} ({len(seeds)})")
     with ProcessPoolExecutor(args.workers) as ex:
         for name, overrides in configs.items():

@@ -73,7 +73,7 @@ def test_acceptance_paper_findings(simulated, capsys):
     assert means["hybrid"] == min(means.values())
     # Better manual performers get more authority (issue 11's acceptance 4: rho < -0.5). The
     # guard hands authority back only on a 15 % margin (HybridParams.return_hysteresis); with a
-    # symmetric 5 % this seed gave -0.49 (docs/arbitration.md has the rates over 96 seeds).
+    # symmetric 5 % this seed gave -0.49 (docs/arbitration.md: the rates over 128 held-out seeds).
     assert f["more_skill_more_authority"]["spearman_rho"] < -0.5
     print(f"\n[simulated study, seed 0] one-way p = {res['one_way_anova']['p']:.3g}; hybrid vs manual paired "
           f"(Holm) p = {hm['participant_level']['p_holm']:.3g}; mda vs manual trial-level p = "
