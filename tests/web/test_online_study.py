@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from web_flow import continue_after_feedback, pass_press_step, run_until_feedback, shot, wait_for
+from web_flow import continue_after_feedback, pass_press_step, run_until_feedback, shot, start_trial, wait_for
 
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
@@ -74,7 +74,7 @@ def row_counts(srv) -> dict[str, int]:
 
 def fly_one(probe) -> None:
     """From a trial card: start, let the time run out, continue after the feedback."""
-    probe.page.keyboard.press("Enter")
+    start_trial(probe)
     run_until_feedback(probe)
     continue_after_feedback(probe)
 

@@ -58,6 +58,14 @@ def continue_after_feedback(probe) -> None:
     probe.page.keyboard.press("Enter")
 
 
+def start_trial(probe) -> None:
+    """Enter on a trial card once it offers Start: right after a questionnaire the card says
+    "Please wait" (no button, Enter does nothing) until the server has announced the next trial."""
+    probe.page.wait_for_selector("body[data-screen=ready] #panel-action:not([disabled])", state="visible",
+                                 timeout=10000)
+    probe.page.keyboard.press("Enter")
+
+
 def run_until_feedback(probe, timeout: float = 20.0) -> None:
     probe.wait_screen("running", timeout=10)
     probe.wait_screen("feedback", timeout=timeout)
