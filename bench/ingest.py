@@ -65,10 +65,12 @@ def writer_process(url: str, trials: list[tuple[int, int]], rate: float, seconds
 
     store = open_store(url)
     writer = TickWriter(store, interval=0.25)
-    rows = np.zeros((BLOCK, 24))
+    from records.ticks import WIDTH
+
+    rows = np.zeros((BLOCK, WIDTH))
     blocks = []
     for j in range(64):  # distinct payloads, k in column 0 as the clock writes it
-        rows[:, 1:] = np.random.default_rng(j).normal(size=(BLOCK, 23))
+        rows[:, 1:] = np.random.default_rng(j).normal(size=(BLOCK, WIDTH - 1))
         blocks.append(rows.copy())
     writer.start()
     offered = 0

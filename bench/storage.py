@@ -5,7 +5,7 @@
 
 Runs the platform under ``bench/load.py``'s bots (K sessions for the duration, the paper's
 conditions, trials staggered over T = 300), then counts with SQLite's ``dbstat`` table the
-pages the ticks take: ``tick_blocks`` and its index, against the raw tick bytes (24 float64 a
+pages the ticks take: ``tick_blocks`` and its index, against the raw tick bytes (``records.ticks.WIDTH`` float64 a
 tick). For comparison it writes the very same ticks, in the order they arrived (the table's
 rowid order), into the layout of the releases before (blocks of 8 ticks in a WITHOUT ROWID
 table keyed by (trial_id, k0)) in a scratch database and counts that too.
@@ -23,7 +23,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-TICK_BYTES = 8 * 24
+from records import ticks as tick_layout  # noqa: E402
+
+TICK_BYTES = tick_layout.BYTES
 V1_TABLE = ("CREATE TABLE tick_blocks (trial_id INTEGER NOT NULL, k0 INTEGER NOT NULL, k1 INTEGER NOT NULL, "
             "n INTEGER NOT NULL, data BLOB NOT NULL, PRIMARY KEY (trial_id, k0)) WITHOUT ROWID")
 
@@ -44,9 +46,9 @@ def measure(path: Path) -> dict:
         old = sqlite3.connect(Path(tmp) / "v1.sqlite3")
         old.execute(V1_TABLE)
         pending: dict[int, list[np.ndarray]] = {}
-        for tid, data in db.execute("SELECT trial_id, data FROM tick_blocks ORDER BY id"):
+        for tid, n, data in db.execute("SELECT trial_id, n, data FROM tick_blocks ORDER BY id"):
             rows = pending.setdefault(tid, [])
-            rows.extend(np.frombuffer(data, dtype="<f8").reshape(-1, 24))
+            rows.extend(tick_layout.decode_block(n, data))
             while len(rows) >= 8:
                 block, pending[tid] = rows[:8], rows[8:]
                 rows = pending[tid]

@@ -43,6 +43,12 @@ class BatchRecord:
     u_h, u_a, u : ndarray, shape (S, 2)
     theta : ndarray, shape (S,)
     mode : ndarray, shape (S,) int
+    losses : ndarray, shape (S, 3)
+        The hybrid guard's loss of the modes theta = 1, 0.5, 0 (``inf``: not eligible; NaN: not
+        evaluated this tick, or not a hybrid arbiter).
+    recoverable : ndarray, shape (S,)
+        1.0 / 0.0 whether the guard's recoverability test passed for the chosen mode; NaN: not
+        evaluated.
     """
 
     k: np.ndarray
@@ -53,6 +59,8 @@ class BatchRecord:
     theta: np.ndarray
     mode: np.ndarray
     x_next: np.ndarray
+    losses: np.ndarray
+    recoverable: np.ndarray
 
     def __len__(self) -> int:
         return len(self.k)
@@ -109,12 +117,17 @@ def step_many(runs: list[TrialRun], u_hs) -> BatchRecord:
         U_h = U_h[order]
     u_h, u_a, u = np.empty((S, 2)), np.empty((S, 2)), np.empty((S, 2))
     theta, mode = np.empty(S), np.empty(S, dtype=int)
+    losses, recoverable = np.full((S, 3), np.nan), np.full(S, np.nan)
     commits, start = [], 0
     for rows, arbiters in groups.values():
         ix = slice(start, start + len(rows))
         start += len(rows)
         d, commit = type(arbiters[0]).decide_many(arbiters, X[ix], U_h[ix])
         u_h[ix], u_a[ix], u[ix], theta[ix], mode[ix] = d.u_h, d.u_a, d.u, d.theta, d.mode
+        if d.losses is not None:
+            losses[ix] = d.losses
+        if d.recoverable is not None:
+            recoverable[ix] = d.recoverable
         commits.append(commit)
     if one_plant:
         X_next, U, touchdowns = plant.step_many(X, u)
@@ -132,7 +145,8 @@ def step_many(runs: list[TrialRun], u_hs) -> BatchRecord:
     k = np.array([run.k for run in runs], dtype=int)
     for s, (run, th, x_next, u_s) in enumerate(zip(runs, theta.tolist(), X_next, U)):
         run.advance(x_next, u_s, th, touchdowns.get(s) if touchdowns else None)
-    rec = BatchRecord(k=k, x=X, u_h=u_h, u_a=u_a, u=U, theta=theta, mode=mode, x_next=X_next)
+    rec = BatchRecord(k=k, x=X, u_h=u_h, u_a=u_a, u=U, theta=theta, mode=mode, x_next=X_next,
+                      losses=losses, recoverable=recoverable)
     if grouped:  # back to the callers' order
         back = np.argsort(order)
         rec = BatchRecord(*(getattr(rec, f)[back] for f in BatchRecord.__dataclass_fields__))

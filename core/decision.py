@@ -38,13 +38,17 @@ class Decision:
 
 @dataclass(frozen=True)
 class BatchDecision:
-    """:class:`Decision` of S arbiters stacked: u, u_a, u_h (S, 2); theta (S,); mode (S,) int."""
+    """:class:`Decision` of S arbiters stacked: u, u_a, u_h (S, 2); theta (S,); mode (S,) int;
+    the guard's evidence where an arbiter has one (else None): ``losses`` (S, 3), the losses of
+    the modes theta = 1, 0.5, 0 (NaN: not evaluated), ``recoverable`` (S,) 1.0 / 0.0 / NaN."""
 
     u: np.ndarray
     theta: np.ndarray
     u_a: np.ndarray
     u_h: np.ndarray
     mode: np.ndarray
+    losses: np.ndarray | None = None
+    recoverable: np.ndarray | None = None
 
     def row(self, s: int) -> Decision:
         """Arbiter s's :class:`Decision` (no losses)."""

@@ -155,13 +155,14 @@ def sqlite_layout(store) -> None:
 
 def _rows_of_tick_table(c: sqlite3.Connection):
     """(trial_id, rows (n, ticks.WIDTH) float64) per trial, from the first release's ``ticks``."""
-    cur = c.execute(f"SELECT {', '.join(ticks.COLUMNS)} FROM ticks ORDER BY trial_id, k")
-    yield from _per_trial((r[0], np.array(r[1:], dtype=ticks.DTYPE)[None, :]) for r in cur)
+    first = ticks.COLUMNS[:1 + ticks.LAYOUT_WIDTHS[0]]  # that table's columns: the first layout's
+    cur = c.execute(f"SELECT {', '.join(first)} FROM ticks ORDER BY trial_id, k")
+    yield from _per_trial((r[0], ticks.widen(np.array(r[1:], dtype=ticks.DTYPE)[None, :])) for r in cur)
 
 
 def _rows_of_legacy_blocks(c: sqlite3.Connection):
-    cur = c.execute(f"SELECT trial_id, data FROM {LEGACY_BLOCKS} ORDER BY trial_id, k0")
-    yield from _per_trial((tid, ticks.decode(data)) for tid, data in cur)
+    cur = c.execute(f"SELECT trial_id, n, data FROM {LEGACY_BLOCKS} ORDER BY trial_id, k0")
+    yield from _per_trial((tid, ticks.decode_block(n, data)) for tid, n, data in cur)
 
 
 def _per_trial(pieces):

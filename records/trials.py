@@ -190,11 +190,11 @@ class TrialQueries:
         self.get_trial(trial_id)
         c = self.stream_conn()  # own cursor: safe to stream across threads
         try:
-            cur = c.execute("SELECT data FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (trial_id,))
+            cur = c.execute("SELECT n, data FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (trial_id,))
             last_k = -1
             while blocks := cur.fetchmany(batch):
-                for (data,) in blocks:
-                    for r in ticks.decode(data).tolist():
+                for n, data in blocks:
+                    for r in ticks.decode_block(n, bytes(data)).tolist():
                         if r[0] <= last_k:  # a re-stored tick: the first copy is kept
                             continue
                         last_k = r[0]

@@ -54,7 +54,7 @@ class Settings:
     send_queue_states: int = 8  # state frames buffered per client before the oldest drop
     # Storage.
     flush_interval: float = 0.25  # s between the writer's commits
-    tick_block: int = ticks.BLOCK  # ticks a session gathers into one stored block (5 = 0.17 s at 30 Hz)
+    tick_block: int = ticks.BLOCK  # ticks a session gathers into one stored block (4 = 0.13 s at 30 Hz)
     writer_retain_mb: float = 64.0  # ticks and events kept in memory while writes fail (then the oldest drop)
     # Store health (docs/operations.md): no new trial while writes fail or free space is below the floor.
     min_free_mb: float = 200.0  # free space in the data folder below which no new trial starts

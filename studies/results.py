@@ -170,7 +170,7 @@ def iter_ticks_csv(store: Store, study_id: int) -> Iterator[str]:
 def iter_ticks_json(store: Store, study_id: int) -> Iterator[str]:
     yield "["
     for i, row in enumerate(_tick_rows(store, study_id)):
-        yield ("," if i else "") + "\n" + json.dumps(dict(zip(TICK_COLUMNS, row)))
+        yield ("," if i else "") + "\n" + json.dumps(dict(zip(TICK_COLUMNS, map(ticks.json_value, row))))
     yield "\n]\n"
 
 

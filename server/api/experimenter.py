@@ -15,6 +15,7 @@ from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from records import ticks as ticks_
 from records.status import IllegalTransition
 from studies import lifecycle
 
@@ -142,7 +143,7 @@ def build_router() -> APIRouter:
     def ticks(trial_id: int, request: Request) -> StreamingResponse:
         store = runtime(request).store
         store.get_trial(trial_id)
-        lines = (json.dumps(t) + "\n" for t in store.iter_ticks(trial_id))
+        lines = (json.dumps(ticks_.json_tick(t)) + "\n" for t in store.iter_ticks(trial_id))
         return StreamingResponse(lines, media_type="application/x-ndjson")
 
     @r.get("/participants/{participant_id}/events", dependencies=admin,

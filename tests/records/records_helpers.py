@@ -26,16 +26,33 @@ def make_trials(store: Store, n: int) -> list[int]:
     return [store.create_trial(pid, i, 0, "manual", [0.0] * 6, i, 300, 0.033)["id"] for i in range(n)]
 
 
-def tick_rows(trial_id: int, ks, rng) -> list[tuple]:
-    return [(trial_id, k, k * 0.033, float(rng.uniform(0, 1e-3)), *rng.normal(0, 100, 12).tolist(),
-             *rng.uniform(-1, 1, 6).tolist(), float(rng.choice([0.0, 0.5, 1.0])), int(rng.integers(0, 3)),
-             int(rng.integers(0, 2))) for k in ks]
+def tick_rows(trial_id: int, ks, rng, first_layout: bool = False) -> list[tuple]:
+    """Random tick rows in records.ticks.COLUMNS order; ``first_layout``: the first release's 24
+    values a tick (before the guard's evidence and the latency)."""
+    rows = []
+    for k in ks:
+        row = (trial_id, k, k * 0.033, float(rng.uniform(0, 1e-3)), *rng.normal(0, 100, 12).tolist(),
+               *rng.uniform(-1, 1, 6).tolist(), float(rng.choice([0.0, 0.5, 1.0])), int(rng.integers(0, 3)),
+               int(rng.integers(0, 2)))
+        if not first_layout:
+            row += (*rng.uniform(0, 1e4, 3).tolist(), float(rng.integers(0, 2)), *rng.uniform(0, 200, 2).tolist())
+        rows.append(row)
+    return rows
 
 
 def expected(row: tuple) -> dict:
+    """A tick of the first layout as it reads back today: the fields appended since are empty (NaN)."""
+    nan = float("nan")
+    later = list(row[25:]) if len(row) > 25 else [nan] * 6
     return {"k": row[1], "t": row[2], "lateness": row[3], "x": list(row[4:10]), "x_next": list(row[10:16]),
             "u_h": list(row[16:18]), "u_a": list(row[18:20]), "u": list(row[20:22]), "theta": row[22],
-            "mode": row[23], "stale": bool(row[24])}
+            "mode": row[23], "stale": bool(row[24]), "losses": later[:3], "recoverable": later[3],
+            "rtt_ms": later[4], "input_age_ms": later[5]}
+
+
+def assert_ticks(got: list[dict], want: list[dict]) -> None:
+    """Ticks equal field by field, NaN (not recorded) equal to NaN."""
+    np.testing.assert_equal(got, want)
 
 
 # The tick table of the releases before the compact layout (server/store.py at 5479c95, now records/):
@@ -50,4 +67,11 @@ CREATE TABLE tick_blocks (
 
 
 def encode(rows: list[tuple]) -> bytes:
+    """Rows (of either layout) as block bytes of their own layout."""
     return np.array([r[1:] for r in rows], dtype="<f8").tobytes()
+
+
+def encode_today(rows: list[tuple]) -> bytes:
+    """Rows of the first layout as a block of today's layout (the later fields NaN)."""
+    from records import ticks
+    return ticks.widen(np.array([r[1:] for r in rows], dtype="<f8")).tobytes()

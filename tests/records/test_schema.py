@@ -11,8 +11,11 @@ from records.migrations import LATEST
 from records.status import TrialStatus
 from records.store import Store
 from records.ticks import BLOCK as TICK_BLOCK
-from records.ticks import COLUMNS as TICK_COLUMNS
-from records_helpers import OLD_TICKS_TABLE, V1_BLOCKS_TABLE, encode, expected, make_trials, tick_rows
+from records.ticks import COLUMNS, LAYOUT_WIDTHS
+from records_helpers import (OLD_TICKS_TABLE, V1_BLOCKS_TABLE, assert_ticks, encode, encode_today, expected,
+                             make_trials, tick_rows)
+
+TICK_COLUMNS = COLUMNS[:1 + LAYOUT_WIDTHS[0]]  # the first release's table: the first layout
 
 #: The releases before the migrations table had none (the layouts are made from today's file).
 FIRST_RELEASE = "DROP TABLE schema_migrations; DROP TRIGGER IF EXISTS tick_blocks_own_trial; PRAGMA user_version = 0;"
@@ -24,7 +27,7 @@ def test_the_first_releases_tick_table_is_migrated(tmp_path):
     a, b = make_trials(store, 2)
     store.close()
     rng = np.random.default_rng(1)
-    old = tick_rows(a, range(300), rng) + tick_rows(b, [0, 1, 2, 5, 6], rng)  # a gap is kept as a gap
+    old = tick_rows(a, range(300), rng, True) + tick_rows(b, [0, 1, 2, 5, 6], rng, True)  # a gap is kept as a gap
     db = sqlite3.connect(path)
     db.executescript(OLD_TICKS_TABLE + FIRST_RELEASE)
     db.executemany(f"INSERT INTO ticks ({', '.join(TICK_COLUMNS)}) VALUES ({', '.join('?' * len(TICK_COLUMNS))})",
@@ -32,7 +35,7 @@ def test_the_first_releases_tick_table_is_migrated(tmp_path):
     db.commit()
     db.close()
     store = Store(path)
-    assert store.get_ticks(a) == [expected(r) for r in old[:300]]
+    assert_ticks(store.get_ticks(a), [expected(r) for r in old[:300]])
     assert [t["k"] for t in store.get_ticks(b)] == [0, 1, 2, 5, 6]
     assert store.conn().execute("SELECT name FROM sqlite_master WHERE name = 'ticks'").fetchone() is None
 
@@ -46,7 +49,7 @@ def test_a_database_of_the_8_tick_layout_opens_migrated(tmp_path):
     store.transition_trial(a, TrialStatus.COMPLETED, reason="time")  # a finished trial's ticks are kept too
     store.close()
     rng = np.random.default_rng(6)
-    ra, rb = tick_rows(a, range(300), rng), tick_rows(b, [0, 1, 2, 3, 7, 8, 9], rng)  # b has a gap
+    ra, rb = tick_rows(a, range(300), rng, True), tick_rows(b, [0, 1, 2, 3, 7, 8, 9], rng, True)  # b has a gap
     db = sqlite3.connect(path)
     db.executescript("DROP TRIGGER tick_blocks_own_trial; DROP TABLE tick_blocks; PRAGMA user_version = 0;"
                      + FIRST_RELEASE
@@ -58,8 +61,9 @@ def test_a_database_of_the_8_tick_layout_opens_migrated(tmp_path):
     db.close()
 
     store = Store(path)
-    assert store.get_ticks(a) == [expected(r) for r in ra]
-    assert store.get_ticks(b) == [expected(r) for r in rb] and store.count_ticks(c) == 0
+    assert_ticks(store.get_ticks(a), [expected(r) for r in ra])
+    assert_ticks(store.get_ticks(b), [expected(r) for r in rb])
+    assert store.count_ticks(c) == 0
     db = sqlite3.connect(path)
     assert db.execute("PRAGMA user_version").fetchone()[0] == LATEST
     assert db.execute("SELECT name FROM sqlite_master WHERE name = 'tick_blocks_v1'").fetchone() is None
@@ -70,7 +74,7 @@ def test_a_database_of_the_8_tick_layout_opens_migrated(tmp_path):
     owners = set(db.execute("SELECT DISTINCT participant_id FROM tick_blocks"))
     assert owners == {(store.get_trial(a)["participant_id"],)}
     # the trigger is back: the migrated completed trial takes no more ticks
-    assert store.insert_tick_bytes([(a, store.get_trial(a)["participant_id"], 300, 1, encode(ra[:1]))]) == 1
+    assert store.insert_tick_bytes([(a, store.get_trial(a)["participant_id"], 300, 1, encode_today(ra[:1]))]) == 1
 
 
 def test_a_version_2_database_gains_the_online_study_columns_and_tables(tmp_path):

@@ -32,7 +32,8 @@ def batch_ticks(n: int):
     for k in range(n):
         batch = step_many(runs, rng.uniform(-1, 1, (3, 2)))
         session = {"t": k * PLANT.dt + rng.uniform(0, 1e-3, 3), "lateness": rng.uniform(0, 2e-3, 3),
-                   "stale": np.array([0, 1, k % 2])}
+                   "stale": np.array([0, 1, k % 2]), "rtt_ms": rng.uniform(5, 200, 3),
+                   "input_age_ms": rng.uniform(0, 33, 3)}
         out.append((batch, session))
     return out
 
@@ -49,24 +50,25 @@ def test_every_field_is_a_batch_field_or_a_session_field():
     names = [f.name for f in ticks.FIELDS]
     assert len(set(names)) == len(names)
     assert set(names) == batch_fields | set(ticks.SESSION_FIELDS)
-    assert ticks.COLUMNS[0] == "trial_id" and ticks.WIDTH == sum(len(f.columns) for f in ticks.FIELDS) == 24
+    assert ticks.COLUMNS[0] == "trial_id" and ticks.WIDTH == sum(len(f.columns) for f in ticks.FIELDS) == 30
+    assert all(f.unit and f.description for f in ticks.FIELDS)  # the codebook reads them
     assert len(set(ticks.COLUMNS)) == len(ticks.COLUMNS) and len(set(ticks.EXPORT_COLUMNS)) == len(ticks.EXPORT_COLUMNS)
 
 
 def test_a_batch_encodes_and_decodes_field_by_field():
     for batch, session in batch_ticks(4):
-        rows = ticks.encode_batch(batch, session["t"], session["lateness"], session["stale"])
+        rows = ticks.encode_batch(batch, **session)
         assert rows.shape == (3, ticks.WIDTH) and rows.dtype == np.dtype(ticks.DTYPE)
         decoded = [ticks.tick_dict(r) for r in ticks.decode(rows.tobytes()).tolist()]
         for s, tick in enumerate(decoded):
             assert list(tick) == [f.name for f in ticks.FIELDS]
             for f in ticks.FIELDS:
-                assert tick[f.name] == expected_value(batch, session, s, f), (s, f.name)
+                np.testing.assert_equal(tick[f.name], expected_value(batch, session, s, f), err_msg=f"{s} {f.name}")
             # The stored columns, by name: column c of the row is component i of field f.
             by_column = dict(zip(ticks.COLUMNS[1:], rows[s].tolist()))
             for f in ticks.FIELDS:
                 values = tick[f.name] if isinstance(tick[f.name], list) else [tick[f.name]]
-                assert [by_column[c] for c in f.columns] == [float(v) for v in values], f.name
+                np.testing.assert_equal([by_column[c] for c in f.columns], [float(v) for v in values], err_msg=f.name)
 
 
 def test_stored_and_exported_ticks_match_the_batch_by_name(store):
@@ -79,7 +81,7 @@ def test_stored_and_exported_ticks_match_the_batch_by_name(store):
     made = batch_ticks(6)
     blocks = {t: b"" for t in tids}
     for batch, session in made:
-        data = ticks.encode_batch(batch, session["t"], session["lateness"], session["stale"]).tobytes()
+        data = ticks.encode_batch(batch, **session).tobytes()
         for s, t in enumerate(tids):
             blocks[t] += data[s * ticks.BYTES:(s + 1) * ticks.BYTES]
     assert store.insert_tick_bytes([(t, pid, 0, len(made), blocks[t]) for t in tids]) == 0
@@ -88,7 +90,7 @@ def test_stored_and_exported_ticks_match_the_batch_by_name(store):
         stored = store.get_ticks(t)
         assert [list(tick) for tick in stored] == [[f.name for f in ticks.FIELDS]] * len(made)
         for (batch, session), tick in zip(made, stored):
-            assert tick == {f.name: expected_value(batch, session, s, f) for f in ticks.FIELDS}
+            np.testing.assert_equal(tick, {f.name: expected_value(batch, session, s, f) for f in ticks.FIELDS})
 
     text = "".join(results.export(store, study["id"], "csv", ticks=True))  # exported, read back by the header
     table = list(csv.DictReader(io.StringIO(text)))
@@ -103,12 +105,41 @@ def test_stored_and_exported_ticks_match_the_batch_by_name(store):
                     continue
                 want = expected_value(batch, session, s, f)
                 want = want if isinstance(want, list) else [int(want) if f.kind is bool else want]
-                assert [float(row[c]) for c in f.export] == [float(v) for v in want], f.name
+                np.testing.assert_equal([float(row[c]) if row[c] != "" else np.nan for c in f.export],
+                                        [float(v) for v in want], err_msg=f.name)
 
 
 def test_a_block_of_the_wrong_size_or_rows_of_the_wrong_width_are_refused():
     ticks.check_block(2, b"\0" * (2 * ticks.BYTES))
     with pytest.raises(ValueError, match="bytes"):
         ticks.check_block(2, b"\0" * ticks.BYTES)
-    with pytest.raises(ValueError, match="25 values"):
+    with pytest.raises(ValueError, match="31 values"):
         ticks.encode_rows([(1, 0, 0.0)])
+
+
+def test_a_block_of_the_first_layout_reads_back_with_the_later_fields_empty(store):
+    """An old database's blocks (24 values a tick) are read as they are: the fields appended since
+    (the guard's evidence, the participant's latency) come back NaN, everything else unchanged."""
+    study = store.create_study("old-ticks", {}, seed=1)
+    pid = store.add_participant(study["id"], "tok-old", "novice", 0, ["manual"], 0)
+    tid = store.create_trial(pid, 0, 0, "manual", [0.0] * 6, 0, 300, PLANT.dt)["id"]
+    store.transition_trial(tid, TrialStatus.RUNNING)
+    made = batch_ticks(3)
+    rows = np.array([ticks.encode_batch(batch, **session)[2] for batch, session in made])  # the hybrid trial's
+    old = np.ascontiguousarray(rows[:, :ticks.LAYOUT_WIDTHS[0]])  # what the first layout stored
+    with store.tx() as tx:
+        tx.execute("INSERT INTO tick_blocks (trial_id, participant_id, k0, n, data) VALUES (?, ?, ?, ?, ?)",
+                   (tid, pid, 0, 3, old.tobytes()))
+    stored = store.get_ticks(tid)
+    assert [t["k"] for t in stored] == [0, 1, 2]
+    appended = [f for f in ticks.FIELDS if ticks.COLUMNS.index(f.columns[0]) > ticks.LAYOUT_WIDTHS[0]]
+    assert {f.name for f in appended} == {"losses", "recoverable", "rtt_ms", "input_age_ms"}
+    for (batch, session), tick in zip(made, stored):
+        s = 2
+        for f in ticks.FIELDS:
+            if f in appended:
+                assert np.all(np.isnan(tick[f.name])), f.name
+            else:
+                np.testing.assert_equal(tick[f.name], expected_value(batch, session, s, f), err_msg=f.name)
+    with pytest.raises(ValueError, match="no known layout"):
+        ticks.decode_block(2, b"\0" * (2 * 8 * 25))

@@ -12,7 +12,7 @@ from records.status import TrialStatus
 from records.store import Store
 from records.store import Store
 from records.ticks import BLOCK as TICK_BLOCK
-from records_helpers import V1_BLOCKS_TABLE, encode, expected, make_trials, tick_rows
+from records_helpers import V1_BLOCKS_TABLE, assert_ticks, encode, expected, make_trials, tick_rows
 
 def test_ticks_round_trip_through_blocks(store):
     a, b = make_trials(store, 2)
@@ -21,8 +21,8 @@ def test_ticks_round_trip_through_blocks(store):
     # Interleaved batches, as the writer receives blocks from several sessions.
     store.insert_ticks(ra[:8] + rb[:8] + ra[8:30])
     store.insert_ticks(rb[8:] + ra[30:])
-    assert store.get_ticks(a) == [expected(r) for r in ra]
-    assert store.get_ticks(b) == [expected(r) for r in rb]
+    assert_ticks(store.get_ticks(a), [expected(r) for r in ra])
+    assert_ticks(store.get_ticks(b), [expected(r) for r in rb])
     assert store.count_ticks(a) == 50 and store.count_ticks(b) == 20
     blocks = store.conn().execute("SELECT trial_id, k0, n FROM tick_blocks ORDER BY trial_id, k0").fetchall()
     assert [tuple(r) for r in blocks] == [(a, 0, 8), (a, 8, 22), (a, 30, 20), (b, 0, 8), (b, 8, 12)]
@@ -30,7 +30,7 @@ def test_ticks_round_trip_through_blocks(store):
 
 def test_a_row_of_the_wrong_width_is_refused(store):
     (a,) = make_trials(store, 1)
-    with pytest.raises(ValueError, match="25 values"):
+    with pytest.raises(ValueError, match="31 values"):
         store.insert_ticks([(a, 0, 0.0, 0.0, 1.0)])
 
 
@@ -60,21 +60,25 @@ def test_a_batched_ticks_table_reads_back_as_its_rows(store):
             r = batch.record(i)
             expect[tid].append({"k": k, "t": t[i], "lateness": late[i], "x": r.x.tolist(), "x_next": r.x_next.tolist(),
                                 "u_h": r.u_h.tolist(), "u_a": r.u_a.tolist(), "u": r.u.tolist(), "theta": r.theta,
-                                "mode": r.mode, "stale": bool(stale[i])})
+                                "mode": r.mode, "stale": bool(stale[i]), "losses": batch.losses[i].tolist(),
+                                "recoverable": float(batch.recoverable[i]), "rtt_ms": np.nan,
+                                "input_age_ms": np.nan})
     pid = store.get_trial(a)["participant_id"]
     assert store.insert_tick_bytes([(tid, pid, 0, 12, b"".join(stored[tid])) for tid in (a, b)]) == 0
-    assert store.get_ticks(a) == expect[a] and store.get_ticks(b) == expect[b]
+    assert_ticks(store.get_ticks(a), expect[a])
+    assert_ticks(store.get_ticks(b), expect[b])
     with pytest.raises(ValueError, match="bytes"):
         store.insert_tick_bytes([(a, pid, 12, 2, b"\0" * 8)])
 
 
-RAW_TICK_BYTES = 8 * 24  # 24 float64 per tick (TICK_COLUMNS without trial_id), as documented
+RAW_TICK_BYTES = 8 * 30  # 30 float64 per tick (TICK_COLUMNS without trial_id), as documented
 
 
-def interleaved_blocks(trials: list[int], pid: int, ticks: int, block: int, rng) -> list[tuple]:
+def interleaved_blocks(trials: list[int], pid: int, ticks: int, block: int, rng,
+                       first_layout: bool = False) -> list[tuple]:
     """What the writer receives from sessions running side by side: each trial's next block in
     turn, ``(trial_id, participant_id, k0, rows)``."""
-    rows = {t: tick_rows(t, range(ticks), rng) for t in trials}
+    rows = {t: tick_rows(t, range(ticks), rng, first_layout) for t in trials}
     return [(t, pid, k0, rows[t][k0:k0 + block]) for k0 in range(0, ticks, block) for t in trials]
 
 
@@ -103,10 +107,11 @@ def test_interleaved_blocks_take_at_most_1_3x_their_bytes_in_pages(tmp_path):
 
     old = sqlite3.connect(tmp_path / "v1.sqlite3")  # the same blocks, 8 ticks each, in the old table
     old.executescript(V1_BLOCKS_TABLE)
-    for t, _, k0, r in interleaved_blocks(trials, pid, 300, 8, np.random.default_rng(3)):
+    for t, _, k0, r in interleaved_blocks(trials, pid, 300, 8, np.random.default_rng(3), first_layout=True):
         old.execute("INSERT INTO tick_blocks VALUES (?, ?, ?, ?, ?)", (t, k0, k0 + len(r) - 1, len(r), encode(r)))
     old.commit()
-    assert pages_of(old, "tick_blocks") > 2 * raw  # what the measure saw before (issue 12: ~3x)
+    raw_first = 40 * 300 * 8 * 24  # that layout's 24 values a tick
+    assert pages_of(old, "tick_blocks") > 2 * raw_first  # what the measure saw before (issue 12: ~3x)
 
 
 def test_a_block_is_stored_only_under_its_own_running_trial(store):

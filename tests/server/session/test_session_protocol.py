@@ -112,13 +112,13 @@ def test_a_scripted_session_hello_ready_input_ticks_trial_end_bad_frames_flood_d
         ("error", '{"code":"invalid_json"}'), ("error", '{"code":"out_of_range"}'),
         ("error", '{"code":"unexpected_ready"}'), ("error", '{"code":"binary_frame"}'), ("meta", '{"pad":"x"}')]
 
-    # Ticks go to the writer in blocks of 5; input older than 0.5 s is stale (zero, flagged).
-    states = [tick(p, t0 + 0.1 + 0.033 * k, t0 + 0.1 + 0.033 * k)[0] for k in range(1, 4)]
+    # Ticks go to the writer in blocks of 4; input older than 0.5 s is stale (zero, flagged).
+    states = [tick(p, t0 + 0.1 + 0.033 * k, t0 + 0.1 + 0.033 * k)[0] for k in range(1, 3)]
     states.append(tick(p, t0 + 0.8, t0 + 0.8)[0])
     (block,) = take(p)
-    assert type(block) is TickBlock and (block.trial_id, block.participant_id, block.k0, block.n) == (100, 7, 0, 5)
+    assert type(block) is TickBlock and (block.trial_id, block.participant_id, block.k0, block.n) == (100, 7, 0, 4)
     decoded = [ticks.tick_dict(r) for r in ticks.decode(block.data).tolist()]
-    assert [d["k"] for d in decoded] == [0, 1, 2, 3, 4] and [d["stale"] for d in decoded] == [False] * 4 + [True]
+    assert [d["k"] for d in decoded] == [0, 1, 2, 3] and [d["stale"] for d in decoded] == [False] * 3 + [True]
     assert states[-1]["stale"] and states[-1]["u_h"] == [0.0, 0.0] and decoded[-1]["u_h"] == [0.0, 0.0]
 
     # A flood: past the burst, messages are dropped with one error a second.
@@ -128,13 +128,13 @@ def test_a_scripted_session_hello_ready_input_ticks_trial_end_bad_frames_flood_d
     assert errors(flood) == ["rate_limited"] and p.suppressed > 100
 
     # The trial runs to T: the session is finishing, the last block is flushed, the end committed.
-    k = 5
+    k = 4
     while p.state is SessionState.RUNNING:
         tick(p, t0 + 1 + 0.033 * k, t0 + 1 + 0.033 * k)
         k += 1
     assert k == T and p.state is SessionState.FINISHING
-    (last,) = take(p)
-    assert type(last) is TickBlock and (last.k0, last.n) == (5, 5)
+    blocks = take(p)
+    assert all(type(b) is TickBlock for b in blocks) and [(b.k0, b.n) for b in blocks] == [(4, 4), (8, 2)]
     end = p.trial_over()
     assert end.complete.trial_id == 100 and end.complete.status is TrialStatus.COMPLETED
     assert end.complete.reason == "time" and end.complete.metrics["steps"] == T
@@ -149,13 +149,13 @@ def test_a_scripted_session_hello_ready_input_ticks_trial_end_bad_frames_flood_d
     p.announce(end.next, {"id": 101, "attempt": 1})
     assert frames(take(p))[0]["trial"]["id"] == 101
     p.client_text('{"type": "ready"}', t0 + 2)
-    for i in range(7):  # 3 of countdown, then ticks 0 .. 3: less than a block
+    for i in range(6):  # 3 of countdown, then ticks 0 .. 2: less than a block
         tick(p, t0 + 2 + 0.033 * i, t0 + 2 + 0.033 * i)
     assert take(p) == [EventRow(7, 101, "ready", None), Transition(101, TrialStatus.RUNNING, durable=True)]
     interrupted = p.closed()
     assert interrupted == Transition(101, TrialStatus.INTERRUPTED, "disconnected", durable=True)
     (flushed,) = take(p)  # queued before the interruption
-    assert type(flushed) is TickBlock and (flushed.trial_id, flushed.k0, flushed.n) == (101, 0, 4)
+    assert type(flushed) is TickBlock and (flushed.trial_id, flushed.k0, flushed.n) == (101, 0, 3)
     assert p.state is SessionState.CLOSED
     p.disconnected(dropped_states=2)
     (bye,) = take(p)
