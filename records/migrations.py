@@ -59,6 +59,13 @@ CREATE TABLE IF NOT EXISTS live_sessions (
     participant_id {int} PRIMARY KEY, worker TEXT NOT NULL, data TEXT NOT NULL, seen_at {real} NOT NULL);
 CREATE INDEX IF NOT EXISTS live_sessions_by_worker ON live_sessions (worker);
 """),
+    Migration(5, "enrollment counters: an index is never given twice, not even after a deletion", ddl="""
+CREATE TABLE IF NOT EXISTS enrollment_counters (
+    study_id {int} NOT NULL REFERENCES studies(id), role TEXT NOT NULL, next_index {int} NOT NULL,
+    PRIMARY KEY (study_id, role));
+INSERT INTO enrollment_counters (study_id, role, next_index)
+    SELECT study_id, role, MAX(enrollment_index) + 1 FROM participants GROUP BY study_id, role;
+"""),
 )
 LATEST = MIGRATIONS[-1].version
 

@@ -127,7 +127,7 @@ class OnlineQueries:
                 raise NotFound(f"no study with id {study_id}")
             counts = self._erase_participants(
                 c, "participant_id IN (SELECT id FROM participants WHERE study_id = ?)", (study_id,))
-            for table in ("declines", "expert_models"):
+            for table in ("declines", "expert_models", "enrollment_counters"):
                 counts[table] = c.execute(f"DELETE FROM {table} WHERE study_id = ?", (study_id,)).rowcount
             c.execute("DELETE FROM studies WHERE id = ?", (study_id,))
             return self._audit(c, "delete_study", study_id, None, {**counts, "reason": reason})

@@ -160,9 +160,31 @@ class Store(TrialQueries, OnlineQueries, LiveQueries):
         return None if row is None else int(row[0])
 
     def count_participants(self, study_id: int, role: str) -> int:
-        """Participants of (study, role) so far: the next one's enrollment index."""
+        """Participants of (study, role) now (deleted ones are not counted)."""
         return self.conn().execute("SELECT COUNT(*) FROM participants WHERE study_id = ? AND role = ?",
                                    (study_id, role)).fetchone()[0]
+
+    def next_enrollment_index(self, study_id: int, role: str) -> int:
+        """Take the next enrollment index of (study, role): call it inside the enrolling
+        transaction (``tx(immediate=True)``, which serialises enrollments).
+
+        An index is never given twice, not even after its participant was deleted: it comes from
+        the study's counter (``enrollment_counters``), and never below the largest index stored
+        (a participant inserted with an explicit index does not collide with the next one).
+        """
+        c = self.conn()
+        row = c.execute("SELECT next_index FROM enrollment_counters WHERE study_id = ? AND role = ?",
+                        (study_id, role)).fetchone()
+        stored = c.execute("SELECT COALESCE(MAX(enrollment_index) + 1, 0) FROM participants "
+                           "WHERE study_id = ? AND role = ?", (study_id, role)).fetchone()[0]
+        index = max(stored, row[0] if row else 0)
+        if row is None:
+            c.execute("INSERT INTO enrollment_counters (study_id, role, next_index) VALUES (?, ?, ?)",
+                      (study_id, role, index + 1))
+        else:
+            c.execute("UPDATE enrollment_counters SET next_index = ? WHERE study_id = ? AND role = ?",
+                      (index + 1, study_id, role))
+        return index
 
     def add_participant(self, study_id: int, token: str, role: str, enrollment_index: int,
                         condition_order: list[str], seed: int) -> int:

@@ -33,7 +33,7 @@ def _add(store: Store, study_id: int, token: str, role: str, now: float | None) 
     """(inside the caller's transaction) The next participant of (study, role): index, order, seed."""
     study = store.get_study(study_id)
     protocol = coerce(study["protocol"])
-    index = store.count_participants(study_id, role)
+    index = store.next_enrollment_index(study_id, role)
     counts = ordering.active_order_counts(store.participant_starts(study_id), protocol.abandon_after,
                                           time.time() if now is None else now)
     order, seed = ordering.assign_order(protocol, index, study["seed"], counts)

@@ -37,3 +37,21 @@ def test_export_analysis_and_figures_of_an_empty_study(live):
         assert len(expert["current"]["w"]) == 8
         r = c.post(f"/api/studies/{sid}/expert/fit", json={"method": "kkt"})
         assert r.status_code == 422 and "expert" in r.text  # no expert trials to fit from
+
+
+def test_enrolling_after_a_deletion_takes_a_new_index(live):
+    """Enroll three, delete the first, enroll again: 201 (was a 500 on the unique index), and no
+    index is given twice - not the deleted one's, not one in use."""
+    study = live.study("delete-then-enroll")
+    first, *others = [live.enroll(study["id"]) for _ in range(3)]
+    with live.api() as c:
+        assert c.delete(f"/api/participants/{first['id']}").status_code == 200
+        r = c.post(f"/api/studies/{study['id']}/participants", json={"role": "novice"})
+        assert r.status_code == 201, r.text
+        again = c.post(f"/api/studies/{study['id']}/participants", json={"role": "novice"}).json()
+        last = c.delete(f"/api/participants/{again['id']}")  # the newest deleted: its index is not reused either
+        assert last.status_code == 200
+        newest = c.post(f"/api/studies/{study['id']}/participants", json={"role": "novice"}).json()
+        listed = c.get(f"/api/studies/{study['id']}/participants").json()
+    indexes = [p["enrollment_index"] for p in listed]
+    assert sorted(indexes) == [1, 2, 3, 5] and newest["enrollment_index"] == 5
