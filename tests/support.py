@@ -106,9 +106,10 @@ def running_app(settings, runtime=None):
 class SmallDisk:
     """A real, small tmpfs mounted on ``path`` (root only), to fill and free: what a full disk is.
 
-    ``SmallDisk.mount(path, mb)`` returns None where mounting is impossible (not root, no
-    CAP_SYS_ADMIN), or when ``HSC_TEST_NO_TMPFS`` is set (to run the fallbacks as root); the
-    caller then provokes SQLite's SQLITE_FULL another way.
+    ``SmallDisk.mount(path, mb)`` returns None where mounting is impossible (not root), or when
+    ``HSC_TEST_NO_TMPFS`` is set (to run the fallbacks as root); the caller then provokes
+    SQLite's SQLITE_FULL another way, and says so in a warning. As root a failed mount is an
+    error in CI (``CI`` set): the real out-of-space path must not be skipped silently there.
     """
 
     def __init__(self, path: Path) -> None:
@@ -120,11 +121,22 @@ class SmallDisk:
         import subprocess
 
         Path(path).mkdir(parents=True, exist_ok=True)
-        if os.geteuid() != 0 or os.environ.get("HSC_TEST_NO_TMPFS"):
+        import warnings
+
+        if os.environ.get("HSC_TEST_NO_TMPFS"):
+            return None
+        if os.geteuid() != 0:
+            warnings.warn("not root: no tmpfs; the disk-full tests fall back to SQLite's max_page_count", stacklevel=2)
             return None
         r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={mb}m", "tmpfs", str(path)],
                            capture_output=True, text=True)
-        return cls(path) if r.returncode == 0 else None
+        if r.returncode == 0:
+            return cls(path)
+        why = f"mount -t tmpfs failed ({r.returncode}): {(r.stderr or r.stdout).strip()}"
+        if os.environ.get("CI"):
+            raise RuntimeError(f"{why}; CI needs the real full disk (set HSC_TEST_NO_TMPFS=1 to test the fallback)")
+        warnings.warn(f"{why}: the disk-full tests fall back to SQLite's max_page_count", stacklevel=2)
+        return None
 
     def free_bytes(self) -> int:
         st = os.statvfs(self.path)

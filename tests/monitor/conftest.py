@@ -42,7 +42,8 @@ def play_and_store(store: Store, participant: dict, idx: int, condition: str, pl
     while not run.done:
         rec = run.step(human.act(run.x))
         rows.append((row["id"], rec.k, rec.k * plant.dt, 0.0, *rec.x.tolist(), *rec.x_next.tolist(),
-                     *rec.u_h.tolist(), *rec.u_a.tolist(), *rec.u.tolist(), rec.theta, rec.mode, 0))
+                     *rec.u_h.tolist(), *rec.u_a.tolist(), *rec.u.tolist(), rec.theta, rec.mode, 0,
+                     *[float("nan")] * 6))  # the guard's evidence and the latency: not recorded here
     with store.tx() as c:
         store.insert_ticks(rows, conn=c)
     store.transition_trial(row["id"], TrialStatus.COMPLETED, reason="touchdown" if run.touchdown else "time",

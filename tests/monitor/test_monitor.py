@@ -88,6 +88,31 @@ def test_export_replay_html_writes_a_standalone_file(study_store, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.browser
+def canvas_pixels(page) -> np.ndarray:
+    """The page as the browser drew it, (H, W, 3) uint8."""
+    import io
+
+    from matplotlib import image
+
+    return (image.imread(io.BytesIO(page.screenshot()), format="png")[..., :3] * 255).astype(np.uint8)
+
+
+def changed_pixels(a: np.ndarray, b: np.ndarray) -> int:
+    return int((np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 24).sum())
+
+
+def settled_pixels(page, timeout_s: float = 15.0) -> np.ndarray:
+    """The picture once it stops changing by itself (two shots 0.3 s apart nearly agree)."""
+    last, t0 = canvas_pixels(page), time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        page.wait_for_timeout(300)
+        now = canvas_pixels(page)
+        if changed_pixels(last, now) < 200:
+            return now
+        last = now
+    raise AssertionError(f"the monitor's picture kept changing for {timeout_s} s with nothing published")
+
+
 def test_chromium_sees_the_live_scene(monitor, study_store):
     """A real client: the page loads without errors and the live quadrotor moves while it watches."""
     require_chromium()
@@ -111,7 +136,9 @@ def test_chromium_sees_the_live_scene(monitor, study_store):
             assert monitor.server.get_clients(), "the browser never connected to the viser server"
             monitor.replay.load(trials[1].trial["id"])
             monitor.replay.show_condition(trials[0].trial["study_id"], "all conditions")
-            positions = []
+            # Headless Chromium renders WebGL in software; viser says so in a toast. Hide it.
+            page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
+            positions, shots = [], []
             n = min(len(xs), 60)
             for k in range(n):  # a running session at 30 Hz
                 monitor.publish("bot-1", "P1 \u00b7 trial 3/3 \u00b7 hybrid", xs[k].tolist(), thetas[k], k)
@@ -120,10 +147,19 @@ def test_chromium_sees_the_live_scene(monitor, study_store):
                 time.sleep(1 / 30)
                 if k in (5, n - 1):
                     positions.append(monitor.live_position("bot-1"))
+                    if k == 5:  # the page fades the scene in: wait until two pictures agree
+                        shots.append(settled_pixels(page))
+                        page.wait_for_timeout(400)
+                        shots.append(canvas_pixels(page))  # nothing published in between: the same picture
+                    else:
+                        page.wait_for_timeout(400)  # drawn
+                        shots.append(canvas_pixels(page))
             assert positions[0] is not None and not np.allclose(positions[0], positions[1])
+            # What the browser drew: still, the picture holds; as the sessions move, it changes.
+            still, moved = changed_pixels(shots[0], shots[1]), changed_pixels(shots[1], shots[2])
+            print(f"pixels changed: {still} while still, {moved} while the sessions moved")
+            assert moved > 2000 and moved > 20 * max(still, 1), (still, moved)
             page.wait_for_timeout(1500)
-            # Headless Chromium renders WebGL in software; viser says so in a toast. Hide it.
-            page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
             ARTIFACTS.mkdir(exist_ok=True)
             page.screenshot(path=str(ARTIFACTS / "monitor.png"))
         finally:

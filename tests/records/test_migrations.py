@@ -4,7 +4,11 @@ store at once apply each migration once."""
 
 from __future__ import annotations
 
+import sqlite3
 import threading
+
+import psycopg
+import pytest
 
 from records import migrations
 from records.migrations import LATEST, MIGRATIONS, Migration
@@ -39,12 +43,8 @@ def test_a_migration_appended_later_runs_once_on_an_existing_store(store):
 def test_a_failed_migration_leaves_nothing_half_applied(store):
     broken = Migration(LATEST + 1, "broken", ddl="ALTER TABLE participants ADD COLUMN half_at {real};\n"
                                                  "ALTER TABLE no_such_table ADD COLUMN x {int};")
-    try:
+    with pytest.raises((sqlite3.OperationalError, psycopg.errors.UndefinedTable), match="no_such_table|no such table"):
         migrations.apply(store, MIGRATIONS + (broken,))
-    except Exception:
-        pass
-    else:
-        raise AssertionError("the broken migration did not fail")
     assert "half_at" not in store.get_participant(store.add_participant(
         store.create_study("s", {}, seed=1)["id"], "tok", "novice", 0, ["manual"], 0))
     assert versions(store)[-1] == LATEST

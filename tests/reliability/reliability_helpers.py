@@ -53,6 +53,21 @@ class Timed:
                 out.setdefault(tid, {})[m["k"]] = m["x"]
         return out
 
+    def last_state_at(self) -> dict[int, float]:
+        """trial id -> when the client received that trial's last state frame (its end, as played)."""
+        out: dict[int, float] = {}
+        tid = None
+        for at, m in self.log:
+            if m["type"] == "trial":
+                tid = m["trial"]["id"]
+            elif m["type"] == "state":
+                out[tid] = at
+        return out
+
+    def ended_at(self) -> dict[int, float]:
+        """trial id -> when its ``trial_end`` arrived (the server announces only committed ends)."""
+        return {m["trial"]["id"]: at for at, m in self.log if m["type"] == "trial_end"}
+
     def ended(self) -> list[dict]:
         return [m["trial"] for _, m in self.log if m["type"] == "trial_end"]
 

@@ -88,7 +88,6 @@ def test_disk_full_under_8_sessions(disk, tmp_path):
                         "/api/health says degraded: writes are failing")
         assert health(url)["status"] == "degraded"
         time.sleep(max(0.0, 4.0 - took))  # every session's trial ends while the disk is full
-        ended_while_full = {t["id"] for r in runs for t in r.ended()}
         if disk is not None:
             disk.free()
         else:
@@ -116,7 +115,17 @@ def test_disk_full_under_8_sessions(disk, tmp_path):
         for t in r.ended():
             assert trials[t["id"]]["status"] == "completed", t["id"]
             assert trials[t["id"]]["metrics"]["j_ratio"] == t["j_ratio"]
-    assert ended_while_full <= {t["id"] for r in runs for t in r.ended()}
+    # The trials that ended *while* the disk was full (their last state frame fell after a write
+    # had failed and before space returned): each completed once space came back, and announced
+    # only then (a participant is never told of an end that was not committed). A session between
+    # trials when the disk filled starts none, so not every session has one; most do.
+    ended_while_full = {t: r.ended_at().get(t) for r in runs
+                        for t, at in r.last_state_at().items() if t_full + took < at < t_free}
+    print(f"{len(ended_while_full)} trial(s) ended while the disk was full")
+    assert len(ended_while_full) >= SESSIONS // 2, "too few trials ended while the disk was full (the premise)"
+    for t, announced in ended_while_full.items():
+        assert trials[t]["status"] == "completed", f"trial {t} ended while full but is {trials[t]['status']}"
+        assert announced is not None and announced > t_free, f"trial {t} was announced before space returned"
     assert sum(t["status"] == "completed" for t in trials.values()) == SESSIONS * 6
     assert check_ticks_are_their_trials(s.db_path, runs) > SESSIONS * 6 * 30
 

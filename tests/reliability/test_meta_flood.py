@@ -81,11 +81,12 @@ def test_a_meta_flood_is_bounded_and_events_stay_readable(tmp_path):
         assert codes[-4:] == ["too_deep"] * 4  # every deep frame answered, after the flood
         assert codes.count("quota_exceeded") == 1 and "rate_limited" in codes
         with httpx.Client(base_url=url, headers=AUTH, timeout=30) as c:
-            for p in c.get(f"/api/studies/{rt.default_study_id}/participants").json():
-                r = c.get(f"/api/participants/{p['id']}/events")
-                assert r.status_code == 200, (p["id"], r.status_code)
-                if p["id"] == flooder["id"]:
-                    kinds = [e["kind"] for e in r.json()]
-                    assert 0 < kinds.count("meta") <= s.event_quota_bytes // META_MAX_BYTES
+            people = [p["id"] for p in c.get(f"/api/studies/{rt.default_study_id}/participants").json()]
+            assert {flooder["id"], legacy["id"]} <= set(people)
+            for pid in people:
+                r = c.get(f"/api/participants/{pid}/events")
+                assert r.status_code == 200, (pid, r.status_code)
+            kinds = [e["kind"] for e in c.get(f"/api/participants/{flooder['id']}/events").json()]
+            assert 0 < kinds.count("meta") <= s.event_quota_bytes // META_MAX_BYTES
             text = c.get(f"/api/participants/{legacy['id']}/events").text
             assert text.count("[") >= 900  # the old event, passed through as stored

@@ -12,6 +12,7 @@ import httpx
 import numpy as np
 import pytest
 from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosedError
 
 from server.bot import play
 from tests.support import free_port, serve_subprocess
@@ -50,10 +51,13 @@ def test_kill_9_loses_no_completed_trial_and_at_most_a_second(tmp_path):
                         completed.append(m["trial"])
                     if len(completed) == 1 and len(streamed) == 60 and m["type"] == "state":
                         os.kill(proc.pid, signal.SIGKILL)  # mid-trial 2, ~2 s in
+                        killed.append(m["k"])
 
         completed: list[dict] = []
-        with pytest.raises(Exception):
+        killed: list[int] = []
+        with pytest.raises(ConnectionClosedError):  # the server died: no close frame (1006)
             asyncio.run(until_killed())
+        assert killed, "the server was not killed mid-trial (the test's premise)"
         proc.wait(timeout=10)
     finally:
         if proc.poll() is None:
