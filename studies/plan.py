@@ -119,6 +119,11 @@ def expert_demonstrations(plant: PlanarQuadrotor, n: int, seed: int, T: int = 30
 SHIPPED_EXPERT = Path(__file__).resolve().parent / "default_expert.json"
 
 
+def expert_source(n: int, seed: int) -> dict:
+    """How a default expert fit was obtained (stored with it; the shipped file is read only when it matches)."""
+    return {"kind": "simulated-expert", "demos": n, "seed": seed, "fit": "ExpertModel.fit"}
+
+
 def fit_default_expert(plant: PlanarQuadrotor, n: int, seed: int, use_shipped: bool = True) -> dict:
     """The shipped expert model as stored JSON (with how it was obtained).
 
@@ -126,7 +131,7 @@ def fit_default_expert(plant: PlanarQuadrotor, n: int, seed: int, use_shipped: b
     :data:`DEFAULT_EXPERT_DEMOS` and :data:`DEFAULT_EXPERT_SEED` is read from
     :data:`SHIPPED_EXPERT` unless ``use_shipped`` is false.
     """
-    source = {"kind": "simulated-expert", "demos": n, "seed": seed, "fit": "ExpertModel.fit"}
+    source = expert_source(n, seed)
     if use_shipped and plant.params == PlantParams() and SHIPPED_EXPERT.is_file():
         shipped = json.loads(SHIPPED_EXPERT.read_text())
         if shipped.get("source") == source:
