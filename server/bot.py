@@ -1,6 +1,9 @@
 """Headless participant: plays a whole protocol over the real WebSocket with a core human.
 
-``await play(url, token, ...)`` is used by ``hsc bot``, the tests and bench/load.py.
+``await play(url, token, ...)`` is used by ``hsc bot``, the tests and bench/load.py. A bot
+refused with ``consent_required`` (a study with a consent page, a participant enrolled by hand)
+reads the consent page and agrees to it over HTTP, as a participant ticking the box would, then
+connects again (``consent=False``: it stops there instead).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import httpx
 import numpy as np
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
@@ -18,6 +22,23 @@ from websockets.exceptions import ConnectionClosed
 from core.expert import ExpertModel
 from core.humans import SimulatedNovice, simulated_expert
 from core.plant import PlanarQuadrotor
+
+
+def http_url(url: str) -> str:
+    """``ws(s)://host:port[/...]`` or ``http(s)://host:port`` -> ``http(s)://host:port``."""
+    if url.startswith("ws"):
+        url = "http" + url[2:]
+    return url.split("/ws/participant/")[0].rstrip("/")
+
+
+async def agree_to_consent(url: str, token: str) -> None:
+    """Answer the participant's consent page (``/p/{token}/consent``): agree to the text shown."""
+    async with httpx.AsyncClient(base_url=http_url(url), timeout=30) as c:
+        page = (await c.get(f"/p/{token}/consent")).raise_for_status().json()
+        if page.get("consent") is None:
+            raise ValueError("the server asked for consent, but the study has no consent page")
+        (await c.post(f"/p/{token}/consent", json={"agree": True, "consent_digest": page["consent"]["digest"]})
+         ).raise_for_status()
 
 
 def ws_url(url: str, token: str) -> str:
@@ -69,11 +90,23 @@ async def play(url: str, token: str, skill: float = 0.5, seed: int = 0, learning
                max_trials: int | None = None, keep_states: bool = True,
                policy: Callable[[np.ndarray], np.ndarray] | None = None,
                on_message: Callable[[dict], None] | None = None,
-               progress: Callable[[str], None] | None = None) -> BotResult:
+               progress: Callable[[str], None] | None = None, consent: bool = True) -> BotResult:
     """Play until ``done`` (or ``max_trials`` trials ended, then disconnect).
 
-    ``policy(x) -> u`` replaces the simulated human when given.
+    ``policy(x) -> u`` replaces the simulated human when given; ``consent``: agree to the
+    study's consent page when the server asks for it first.
     """
+    res = await _play(url, token, skill, seed, learning, max_trials, keep_states, policy, on_message, progress)
+    if consent and res.hello is None and [e.get("code") for e in res.errors] == ["consent_required"]:
+        if progress:
+            progress("agreeing to the study's consent page")
+        await agree_to_consent(url, token)
+        res = await _play(url, token, skill, seed, learning, max_trials, keep_states, policy, on_message, progress)
+    return res
+
+
+async def _play(url, token, skill, seed, learning, max_trials, keep_states, policy, on_message,
+                progress) -> BotResult:
     res = BotResult()
     human = None
     current: TrialLog | None = None

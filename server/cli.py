@@ -171,7 +171,8 @@ def bot(args: argparse.Namespace) -> int:
     from .bot import play
 
     res = asyncio.run(play(args.url, args.token, skill=args.skill, seed=args.seed, learning=args.learning,
-                           max_trials=args.trials, keep_states=False, progress=lambda s: print(s, flush=True)))
+                           max_trials=args.trials, keep_states=False, progress=lambda s: print(s, flush=True),
+                           consent=args.consent))
     print("protocol complete" if res.done else f"stopped after {len(res.trials)} trial(s) "
           f"(close code {res.close_code})", flush=True)
     return 0 if res.done or args.trials else 1
@@ -216,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--learning", type=float, default=0.0, help="skill gap closed per trial, [0, 1)")
     b.add_argument("--trials", type=int, default=None, help="stop after this many trials")
+    b.add_argument("--no-consent", dest="consent", action="store_false",
+                   help="do not agree to the study's consent page when asked (default: agree, as a participant would)")
     b.set_defaults(func=bot)
     from studies.cli import add_study_commands  # simulate, export, analyze
 

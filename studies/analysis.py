@@ -11,11 +11,14 @@
 * ``order_effect`` - J_ratio by block position (repeated-measures ANOVA on the
   per-participant means of each position).
 
-Only completed trials count; the table's other rows are ignored.
+Only completed trials count; the table's other rows are ignored. Each part is computed on its
+own (:func:`analyze`): one that cannot be computed is ``{"error": why}`` in its place (too few
+participants, answers all alike, ...) and the others are still there.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
@@ -25,6 +28,10 @@ from scipy import stats
 
 from records.status import TrialStatus
 
+log = logging.getLogger("hsc.analysis")
+#: The level at which a sentence states a relation or a difference (studies.report); below it,
+#: "no evidence of ...".
+ALPHA = 0.05
 
 def _finite(x) -> float | None:
     x = float(x)
@@ -71,7 +78,7 @@ def one_way_anova(table: pd.DataFrame) -> dict:
 
 def rm_anova(table: pd.DataFrame) -> dict:
     """pingouin's repeated-measures ANOVA of per-participant mean J_ratio across conditions."""
-    return _rm_anova(participant_means(table), "j_ratio")
+    return _rm_anova(participant_means(table), "j_ratio", "J_ratio")
 
 
 def tlx_table(answers: pd.DataFrame) -> pd.DataFrame:
@@ -98,21 +105,45 @@ def tlx_anova(answers: pd.DataFrame) -> dict:
     """Repeated-measures ANOVA of raw TLX across conditions (as :func:`rm_anova`), with each
     condition's mean and SD."""
     means = tlx_table(answers)
-    out = _rm_anova(means, "tlx")
+    out = _rm_anova(means, "tlx", "raw TLX score", who="participants who answered the TLX after every condition")
     out["conditions"] = {c: {"mean": _finite(g["tlx"].mean()), "sd": _finite(g["tlx"].std(ddof=1)) if len(g) > 1
                              else None, "n": int(len(g))} for c, g in means.groupby("condition")}
     return out
 
 
-def _rm_anova(means: pd.DataFrame, dv: str) -> dict:
+def no_variance(means: pd.DataFrame, dv: str, within: str, what: str) -> str | None:
+    """Why an rm-ANOVA of ``dv`` across ``within`` has no F, or None: every value alike (bots
+    answering the middle of every scale), or the levels differing by the same amount for every
+    participant (no residual variance). pingouin then returns no ``F`` at all."""
+    wide = means.pivot(index="participant_id", columns=within, values=dv).to_numpy(float)
+    if np.ptp(wide) == 0:
+        return (f"every {what} is alike ({wide.flat[0]:g} for every participant and {within}): there is no "
+                "variance to test")
+    resid = wide - wide.mean(1, keepdims=True) - wide.mean(0, keepdims=True) + wide.mean()
+    if (resid**2).sum() <= 1e-20 * ((wide - wide.mean()) ** 2).sum():
+        return (f"the {within}s differ by the same amount for every participant (no residual variance): an F "
+                "cannot be computed")
+    return None
+
+
+def _rm_anova(means: pd.DataFrame, dv: str, what: str, within: str = "condition",
+              who: str = "participants who completed every condition") -> dict:
     n_subj = means["participant_id"].nunique()
-    if n_subj < 2 or means["condition"].nunique() < 2:
-        return {"error": "need at least two participants who completed every condition"}
-    aov = pg.rm_anova(data=means, dv=dv, within="condition", subject="participant_id",
+    n_levels = means[within].nunique() if len(means) else 0
+    if n_subj < 2 or n_levels < 2:
+        return {"error": f"needs at least two {who} and two {within}s; found {n_subj} participant"
+                         f"{'' if n_subj == 1 else 's'} and {n_levels} {within}{'' if n_levels == 1 else 's'}",
+                "n_participants": int(n_subj)}
+    why = no_variance(means, dv, within, what)
+    if why is not None:
+        return {"error": why, "n_participants": int(n_subj)}
+    aov = pg.rm_anova(data=means, dv=dv, within=within, subject="participant_id",
                       correction=True, detailed=True, effsize="ng2")
+    if "F" not in aov.columns:
+        return {"error": "pingouin's rm_anova returned no F for these data", "n_participants": int(n_subj)}
     row = aov.iloc[0]
     err = aov.iloc[1]
-    out = {"F": _finite(row["F"]), "p": _finite(row["p_unc"]), "df_condition": int(row["DF"]),
+    out = {"F": _finite(row["F"]), "p": _finite(row["p_unc"]), f"df_{within}": int(row["DF"]),
            "df_error": int(err["DF"]), "ng2": _finite(row["ng2"]), "n_participants": int(n_subj)}
     if "p_GG_corr" in aov.columns:
         out["p_gg"] = _finite(row["p_GG_corr"])
@@ -128,7 +159,8 @@ def pairwise(table: pd.DataFrame) -> list[dict]:
     res = pg.pairwise_tests(data=means, dv="j_ratio", within="condition", subject="participant_id",
                             padjust="holm", effsize="hedges")
     return [{"a": r["A"], "b": r["B"], "T": _finite(r["T"]), "dof": _finite(r["dof"]),
-             "p": _finite(r["p_unc"]), "p_holm": _finite(r["p_corr"]), "hedges_g": _finite(r["hedges"]),
+             "p": _finite(r["p_unc"]), "p_holm": _finite(r.get("p_corr", r["p_unc"])),  # one pair: Holm = raw
+             "hedges_g": _finite(r["hedges"]),
              "mean_a": _finite(means[means.condition == r["A"]]["j_ratio"].mean()),
              "mean_b": _finite(means[means.condition == r["B"]]["j_ratio"].mean())}
             for _, r in res.iterrows()]
@@ -142,15 +174,21 @@ def authority_vs_skill(table: pd.DataFrame, assisted: str = "hybrid", baseline: 
     both = pd.concat([th.rename("theta_avg"), jr.rename("manual_j_ratio")], axis=1).dropna()
     rows = [{"participant_id": int(pid), "theta_avg": float(r.theta_avg),
              "manual_j_ratio": float(r.manual_j_ratio)} for pid, r in both.iterrows()]
-    out = {"participants": rows}
-    if len(both) >= 3:
+    out = {"participants": rows, "n": len(rows)}
+    if len(both) < 3:
+        out["error"] = (f"needs at least three participants with both {assisted} and {baseline} trials; "
+                        f"found {len(both)}")
+    elif both["manual_j_ratio"].nunique() < 2 or both["theta_avg"].nunique() < 2:
+        out["error"] = "every participant has the same manual J_ratio or the same theta_avg: no rank correlation"
+    else:
         rho, p = stats.spearmanr(both["manual_j_ratio"], both["theta_avg"])
         out["spearman_rho"], out["p"] = _finite(rho), _finite(p)
     return out
 
 
 def order_effect(table: pd.DataFrame) -> dict:
-    """Does J_ratio depend on the block position (1st, 2nd, 3rd block)?"""
+    """Does J_ratio depend on the block position (1st, 2nd, 3rd block)? rm-ANOVA over the
+    per-participant means of each position (participants with every position)."""
     t = completed(table)
     if "block" not in t.columns:
         return {"error": "the trial table has no block column"}
@@ -158,15 +196,11 @@ def order_effect(table: pd.DataFrame) -> dict:
     n_blocks = means["block"].nunique()
     full = means.groupby("participant_id")["block"].transform("nunique") == n_blocks
     means = means[full]
-    if means["participant_id"].nunique() < 2 or n_blocks < 2:
-        return {"error": "need at least two participants who completed every block"}
-    aov = pg.rm_anova(data=means, dv="j_ratio", within="block", subject="participant_id",
-                      correction=True, detailed=True)
-    row = aov.iloc[0]
-    by_block = means.groupby("block")["j_ratio"].mean()
-    return {"F": _finite(row["F"]), "p": _finite(row["p_unc"]), "df_block": int(row["DF"]),
-            "df_error": int(aov.iloc[1]["DF"]),
-            "mean_by_block": {int(b): float(v) for b, v in by_block.items()}}
+    out = _rm_anova(means, "j_ratio", "J_ratio", within="block", who="participants who completed every block")
+    out.pop("ng2", None)
+    if "F" in out:
+        out["mean_by_block"] = {int(b): float(v) for b, v in means.groupby("block")["j_ratio"].mean().items()}
+    return out
 
 
 def condition_summary(table: pd.DataFrame) -> dict:
@@ -230,18 +264,33 @@ def findings(table: pd.DataFrame) -> dict:
     if {"hybrid", "mda"} <= conds:
         out["hybrid_vs_mda"] = versus(table, "hybrid", "mda")
     avs = authority_vs_skill(table)
-    if "spearman_rho" in avs:
+    if {"hybrid", "manual"} <= conds:
+        rho, p = avs.get("spearman_rho"), avs.get("p")
         out["more_skill_more_authority"] = {
-            "spearman_rho": avs["spearman_rho"], "p": avs["p"],
-            "holds": bool(avs["spearman_rho"] is not None and avs["spearman_rho"] < 0),
+            "spearman_rho": rho, "p": p, "n": avs["n"], "alpha": ALPHA,
+            "holds": bool(rho is not None and p is not None and rho < 0 and p < ALPHA),
             "meaning": "rho between manual J_ratio and hybrid theta_avg; negative = better manual "
-                       "performers (lower J_ratio) get more authority"}
+                       "performers (lower J_ratio) get more authority; holds only at p < alpha",
+            **({"error": avs["error"]} if "error" in avs else {})}
     return out
 
 
+def computed(name: str, fn, *args):
+    """``fn(*args)``, or ``{"error": why}`` when it raises: one part of the analysis that fails
+    (an input nobody foresaw) must not take the others with it. Logged with its traceback."""
+    try:
+        return fn(*args)
+    except Exception as exc:  # noqa: BLE001 - reported in the part's place, and logged
+        log.exception("the %s part of the analysis failed", name)
+        return {"error": f"could not be computed ({type(exc).__name__}: {exc})"[:500]}
+
+
+PARTS = {"conditions": condition_summary, "one_way_anova": one_way_anova, "rm_anova": rm_anova,
+         "pairwise": pairwise, "authority_vs_skill": authority_vs_skill, "order_effect": order_effect,
+         "findings": findings}
+
+
 def analyze(table: pd.DataFrame) -> dict:
-    """Every analysis above, as one JSON-ready dict."""
-    return {"conditions": condition_summary(table), "one_way_anova": one_way_anova(table),
-            "rm_anova": rm_anova(table), "pairwise": pairwise(table),
-            "authority_vs_skill": authority_vs_skill(table), "order_effect": order_effect(table),
-            "findings": findings(table)}
+    """Every analysis above, as one JSON-ready dict; each part computed on its own (:func:`computed`)."""
+    completed(table)  # a table without the needed columns is the caller's error, said at once
+    return {name: computed(name, fn, table) for name, fn in PARTS.items()}

@@ -9,7 +9,7 @@ one sentence per claim saying which test supports it at which level.
 
 from __future__ import annotations
 
-ALPHA = 0.05
+from .analysis import ALPHA
 
 
 def _p(p) -> str:
@@ -35,6 +35,9 @@ def report(res: dict) -> list[str]:
     out = [f"study {s['id']} {s['name']!r} ({s['ordering']}): {s['participants']} participants, "
            f"{s['completed_trials']} completed trials (novices, practice excluded)", ""]
     conds = res.get("conditions", {})
+    if "error" in conds:
+        out += [f"  J_ratio by condition: {conds['error']}", ""]
+        conds = {}
     out += _table(["condition", "trials", "J_ratio mean", "SD", "median", "theta_avg", "landed"],
                   [[c, str(v["trials"]), _num(v["j_ratio_mean"]), _num(v.get("j_ratio_sd")),
                     _num(v.get("j_ratio_median")), _num(v.get("theta_avg_mean"), ".2f"),
@@ -44,35 +47,48 @@ def report(res: dict) -> list[str]:
     rows = []
     if "F" in o:
         rows.append(["one-way ANOVA over trials (the paper's)", f"F({o['df_between']}, {o['df_within']})",
-                     f"{o['F']:.2f}", _p(o["p"]), f"eta2 = {_num(o.get('eta2'))}"])
+                     f"{_num(o['F'], '.2f')}", _p(o["p"]), f"eta2 = {_num(o.get('eta2'))}"])
     if "F" in r:
         rows.append(["repeated-measures ANOVA, participant means", f"F({r['df_condition']}, {r['df_error']})",
-                     f"{r['F']:.2f}", f"{_p(r['p'])}, GG {_p(r.get('p_gg'))}",
+                     f"{_num(r['F'], '.2f')}", f"{_p(r['p'])}, GG {_p(r.get('p_gg'))}",
                      f"eta2_G = {_num(r.get('ng2'))}"])
     if rows:
         out += _table(["test", "df", "F", "p", "effect size"], rows)
-        out.append("")
+    for name, part in (("one-way ANOVA over trials", o), ("repeated-measures ANOVA of J_ratio", r)):
+        if "error" in part:
+            out.append(f"  {name}: {part['error']}")
+    out.append("")
     pw = res.get("pairwise", [])
-    if pw:
+    if isinstance(pw, dict):
+        out += [f"  pairwise tests: {pw.get('error', 'n/a')}", ""]
+    elif pw:
         out += _table(["pair (paired t on participant means)", "mean a", "mean b", "t", "df", "p", "p Holm",
                        "Hedges' g"],
                       [[f"{x['a']} vs {x['b']}", _num(x["mean_a"]), _num(x["mean_b"]), _num(x["T"], ".2f"),
                         _num(x["dof"], ".0f"), _num(x["p"], ".4f"), _num(x["p_holm"], ".4f"),
                         _num(x["hedges_g"], ".2f")] for x in pw])
         out.append("")
+    avs = res.get("authority_vs_skill", {})
+    if "spearman_rho" in avs:
+        out += [f"  authority vs skill (hybrid theta_avg vs manual J_ratio, {avs.get('n')} participants): "
+                f"Spearman rho = {_num(avs['spearman_rho'], '.2f')}, {_p(avs['p'])}", ""]
+    elif "error" in avs:
+        out += [f"  authority vs skill: {avs['error']}", ""]
     oe = res.get("order_effect", {})
     if "F" in oe:
         means = ", ".join(f"block {int(b) + 1}: {m:.3f}" for b, m in oe.get("mean_by_block", {}).items())
         out.append(f"  order check (J_ratio by block position, rm-ANOVA): F({oe['df_block']}, {oe['df_error']}) = "
-                   f"{oe['F']:.2f}, {_p(oe['p'])}; means {means}")
+                   f"{_num(oe['F'], '.2f')}, {_p(oe['p'])}; means {means}")
         out.append("")
+    elif "error" in oe:
+        out += [f"  order check: {oe['error']}", ""]
     tlx = res.get("tlx_rm_anova")
     if tlx:
-        means = ", ".join(f"{c}: {v['mean']:.1f} (SD {_num(v.get('sd'), '.1f')})" for c, v in tlx["conditions"].items()
-                          if v.get("mean") is not None)
+        means = ", ".join(f"{c}: {v['mean']:.1f} (SD {_num(v.get('sd'), '.1f')})"
+                          for c, v in tlx.get("conditions", {}).items() if v.get("mean") is not None)
         if "F" in tlx:
             out.append(f"  raw NASA-TLX (rm-ANOVA over participant means): F({tlx['df_condition']}, {tlx['df_error']}) = "
-                       f"{tlx['F']:.2f}, {_p(tlx['p'])}, eta2_G = {_num(tlx.get('ng2'))}; means {means}")
+                       f"{_num(tlx['F'], '.2f')}, {_p(tlx['p'])}, eta2_G = {_num(tlx.get('ng2'))}; means {means}")
         else:
             out.append(f"  raw NASA-TLX: {tlx.get('error', 'n/a')}; means {means or 'none'}")
         out.append("")
@@ -93,6 +109,8 @@ def _sentences(res: dict) -> list[str]:
     for key in ("hybrid_vs_manual", "hybrid_vs_mda", "mda_vs_manual"):
         v = f.get(key)
         if not v or "trial_level" not in v:
+            if v and "error" in v:
+                lines.append(f"- {v['a']} against {v['b']}: not tested ({v['error']}).")
             continue
         a, b = names.get(v["a"], v["a"]), names.get(v["b"], v["b"])
         tl, pl = v["trial_level"], v.get("participant_level", {})
@@ -117,16 +135,20 @@ def _sentences(res: dict) -> list[str]:
         lines.append(text)
     m = f.get("more_skill_more_authority")
     if m:
-        rho, p = m["spearman_rho"], m["p"]
-        if rho is None:
-            lines.append("- Authority against skill: not enough participants with both conditions.")
-        else:
+        rho, p, n = m["spearman_rho"], m["p"], m.get("n")
+        if rho is None or p is None:
+            lines.append(f"- Authority against skill: not tested ({m.get('error', 'no rank correlation')}).")
+        elif p < ALPHA:
             trend = "more" if rho < 0 else "less"
             lines.append(f"- Participants who did better in manual control (lower J_ratio) got {trend} authority "
-                         f"under the hybrid controller: Spearman rho = {rho:.2f} ({_p(p)}"
-                         f"{'' if p is not None and p < ALPHA else ', not significant at this sample size'}).")
+                         f"under the hybrid controller: Spearman rho = {rho:.2f} ({_p(p)}, n = {n}).")
+        else:
+            lines.append(f"- Authority against skill: no evidence of a relation between manual performance and "
+                         f"authority under the hybrid controller (Spearman rho = {rho:.2f}, {_p(p)}, n = {n}; "
+                         f"a relation is stated only at p < {ALPHA}).")
     oe = res.get("order_effect", {})
     if "F" in oe:
-        lines.append(f"- Block order: {'an' if oe['p'] is not None and oe['p'] < ALPHA else 'no'} order effect "
+        found = oe["p"] is not None and oe["p"] < ALPHA
+        lines.append(f"- Block order: {'an order effect' if found else 'no evidence of an order effect'} "
                      f"on J_ratio ({_p(oe['p'])}).")
     return lines

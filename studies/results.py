@@ -207,10 +207,20 @@ def analyze_study(store: Store, study_id: int) -> dict:
                      "participants": int(table["participant_id"].nunique()),
                      "completed_trials": int((table["status"] == TrialStatus.COMPLETED.value).sum())}}
     out.update(analysis.analyze(table))
-    answers = analysis_answers(questionnaire_table(store, study_id), trial_table(store, study_id))
-    if not answers.empty:
-        out["tlx_rm_anova"] = analysis.tlx_anova(answers)
+    out["tlx_rm_anova"] = analysis.computed("tlx_rm_anova", _tlx_part, store, study)
     return out
+
+
+def _tlx_part(store: Store, study: dict) -> dict:
+    """The raw NASA-TLX rm-ANOVA, or why there is none (no TLX in the protocol, no answers yet)."""
+    from .protocol import coerce
+
+    if not any(q.preset == "nasa-tlx" for q in coerce(study["protocol"]).pages.questionnaires):
+        return {"error": "the protocol has no NASA-TLX questionnaire", "conditions": {}}
+    answers = analysis_answers(questionnaire_table(store, study["id"]), trial_table(store, study["id"]))
+    if answers.empty:
+        return {"error": "no analysed participant has answered a NASA-TLX yet", "conditions": {}}
+    return analysis.tlx_anova(answers)
 
 
 def analysis_answers(answers: pd.DataFrame, trials: pd.DataFrame) -> pd.DataFrame:

@@ -109,3 +109,79 @@ def test_incomplete_data_gives_a_message_not_an_exception():
     assert "error" in analysis.rm_anova(t)
     with pytest.raises(ValueError, match="lacks column"):
         analysis.one_way_anova(pd.DataFrame({"x": [1]}))
+
+
+def tlx_answers(value, n=3):
+    """NASA-TLX answers of n participants after each of three condition blocks: ``value(pid, cond, item)``."""
+    from studies.pages import TLX_ITEMS
+
+    return pd.DataFrame([{"participant_id": pid, "questionnaire": "tlx", "preset": "nasa-tlx", "block": b,
+                          "condition": c, "item": item, "value": float(value(pid, c, item))}
+                         for pid in range(n) for b, c in enumerate(("manual", "mda", "hybrid")) for item in TLX_ITEMS])
+
+
+def test_alike_tlx_answers_say_why_instead_of_raising():
+    """Bots answer every slider at its middle: pingouin returns no F (was KeyError: 'F')."""
+    import pingouin as pg
+
+    alike = tlx_answers(lambda p, c, i: 50)
+    means = analysis.tlx_table(alike)
+    assert len(means) == 9  # premise: three full participants, so the sample is not the reason
+    aov = pg.rm_anova(data=means, dv="tlx", within="condition", subject="participant_id", detailed=True)
+    assert "F" not in aov.columns  # premise: what broke the whole analysis
+    res = analysis.tlx_anova(alike)
+    assert "F" not in res and "every raw TLX score is alike (50 for every participant" in res["error"]
+    assert res["conditions"]["hybrid"] == {"mean": 50.0, "sd": 0.0, "n": 3}
+    # Participants differ, conditions shift everyone by the same amount: no residual variance.
+    shifted = analysis.tlx_anova(tlx_answers(lambda p, c, i: 20 + 10 * p + {"manual": 0, "mda": 5, "hybrid": 9}[c]))
+    assert "no residual variance" in shifted["error"]
+    # One participant's answer moved: now there is an F (the check is no blanket refusal).
+    varied = analysis.tlx_anova(tlx_answers(lambda p, c, i: 50 + (p == 1 and c == "mda") * 10 + p))
+    assert varied["F"] is not None and varied["df_condition"] == 2
+
+
+def test_each_part_is_computed_on_its_own():
+    """J_ratio alike in every trial (a degenerate dry run): the rm-ANOVA and the order check say
+    why; the per-condition summary and the one-way ANOVA's degrees of freedom are still there."""
+    t = make_table(seed=1).assign(j_ratio=1.0)
+    res = analysis.analyze(t)
+    assert set(res) == set(analysis.PARTS)
+    assert "every J_ratio is alike" in res["rm_anova"]["error"]
+    assert "every J_ratio is alike" in res["order_effect"]["error"]
+    assert res["conditions"]["manual"]["trials"] == 60
+    assert res["one_way_anova"]["df_between"] == 2
+    broken = analysis.computed("x", lambda: {"a": 1}["F"])
+    assert broken == {"error": "could not be computed (KeyError: 'F')"}
+
+
+def test_authority_vs_skill_needs_three_participants_and_says_so():
+    t = make_table(seed=2, n=2)
+    a = analysis.authority_vs_skill(t)
+    assert "spearman_rho" not in a and a["error"] == ("needs at least three participants with both hybrid and "
+                                                      "manual trials; found 2")
+    f = analysis.findings(t)["more_skill_more_authority"]
+    assert f["holds"] is False and f["spearman_rho"] is None
+
+
+def test_a_relation_holds_only_below_alpha():
+    """rho = -0.80 at n = 4 has p = 0.20: the direction alone is no finding."""
+    rows = []
+    for pid, (jr, th) in enumerate(((1.0, 0.9), (2.0, 0.6), (3.0, 0.7), (4.0, 0.3))):
+        for cond, j, theta in (("manual", jr, 1.0), ("hybrid", 1.1, th)):
+            rows += [{"participant_id": pid, "condition": cond, "block": 0, "status": "completed",
+                      "j_ratio": j, "theta_avg": theta}] * 2
+    t = pd.DataFrame(rows)
+    ref = stats.spearmanr([1, 2, 3, 4], [0.9, 0.6, 0.7, 0.3])
+    assert ref.statistic == pytest.approx(-0.8) and ref.pvalue == pytest.approx(0.2)  # the premise
+    f = analysis.findings(t)["more_skill_more_authority"]
+    assert f["spearman_rho"] == pytest.approx(-0.8) and f["p"] == pytest.approx(0.2) and f["n"] == 4
+    assert f["holds"] is False
+
+
+def test_two_conditions_have_one_pair_whose_holm_p_is_its_own():
+    """A protocol of two conditions: pingouin gives no p_corr for one comparison (was KeyError)."""
+    t = make_table(seed=4).query("condition != 'mda'")
+    (r,) = analysis.pairwise(t)
+    wide = analysis.participant_means(t).pivot(index="participant_id", columns="condition", values="j_ratio")
+    ref = stats.ttest_rel(wide[r["a"]], wide[r["b"]])
+    assert r["p"] == pytest.approx(ref.pvalue, rel=1e-8) and r["p_holm"] == r["p"]

@@ -18,7 +18,7 @@ RESULT = {
                              "trial_level": {"p": 1e-12}, "participant_level": {"p_holm": 0.033, "hedges_g": -1.7}},
         "mda_vs_manual": {"a": "mda", "b": "manual", "mean_a": 2.9, "mean_b": 3.0, "lower": True,
                           "trial_level": {"p": 0.6}, "participant_level": {"p_holm": 0.7, "hedges_g": -0.1}},
-        "more_skill_more_authority": {"spearman_rho": -0.83, "p": 0.04}},
+        "more_skill_more_authority": {"spearman_rho": -0.83, "p": 0.04, "n": 6}},
 }
 
 
@@ -29,7 +29,7 @@ def test_report_has_tables_effect_sizes_order_check_and_sentences():
     assert ("J_ratio under the hybrid controller (1.250) is lower than under manual control (3.000): supported "
             "over trials (one-way ANOVA, p < 0.001) and within participants") in text
     assert "and under manual control (3.000): no test supports a difference" in text
-    assert "got more authority under the hybrid controller: Spearman rho = -0.83 (p = 0.040)." in text
+    assert "got more authority under the hybrid controller: Spearman rho = -0.83 (p = 0.040, n = 6)." in text
     assert "trial_level" not in text and "neither" not in text  # no machine words in the sentences
 
 
@@ -38,3 +38,25 @@ def test_trial_level_only_is_said_so():
                                                         "participant_level": {"p_holm": 0.2, "hedges_g": -0.5}}}}
     text = "\n".join(report(res))
     assert "supported over trials only" in text and "does not reach 0.05 (Holm p = 0.200)" in text
+
+
+def test_a_relation_is_not_stated_above_alpha():
+    """The issue's case: rho = -0.80, p = 0.20, n = 4 must not read as "better performers got more authority"."""
+    res = {**RESULT, "findings": {"more_skill_more_authority": {"spearman_rho": -0.80, "p": 0.20, "n": 4}},
+           "order_effect": {**RESULT["order_effect"], "p": 0.3}}
+    text = "\n".join(report(res))
+    assert "got more authority" not in text and "got less authority" not in text
+    assert ("no evidence of a relation between manual performance and authority under the hybrid controller "
+            "(Spearman rho = -0.80, p = 0.200, n = 4") in text
+    assert "no evidence of an order effect on J_ratio (p = 0.300)" in text
+
+
+def test_a_part_that_cannot_be_computed_says_why_in_its_place():
+    res = {**RESULT, "rm_anova": {"error": "every J_ratio is alike"}, "pairwise": {"error": "could not be computed"},
+           "tlx_rm_anova": {"error": "every raw TLX score is alike (50 for every participant and condition)",
+                            "conditions": {"manual": {"mean": 50.0, "sd": 0.0, "n": 3}}}}
+    text = "\n".join(report(res))
+    assert "repeated-measures ANOVA of J_ratio: every J_ratio is alike" in text
+    assert "one-way ANOVA over trials (the paper's)" in text  # the rest is still shown
+    assert "pairwise tests: could not be computed" in text
+    assert "raw NASA-TLX: every raw TLX score is alike (50 for every participant and condition); means manual: 50.0" in text
