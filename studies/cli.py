@@ -65,10 +65,20 @@ def export(args: argparse.Namespace) -> int:
 
     if args.ticks and args.table not in (None, "ticks"):
         raise ValueError(f"give either --ticks or --table {args.table}, not both")
+    if args.package and (args.out or args.table or args.ticks or args.format != "csv"):
+        raise ValueError("--package writes every table as CSV with datapackage.json; give it without "
+                         "--out, --table, --ticks and --format")
     table = args.table or ("ticks" if args.ticks else "trials")
     store = _store(args.data, database=args.database)
     try:
         sid = _pick_study(store, args.study)
+        if args.package:
+            from .datapackage import write_package
+
+            files = write_package(store, sid, args.package)
+            print(f"wrote study {sid}: {', '.join(f.name for f in files)} in {args.package} "
+                  "(frictionless validate datapackage.json checks them)", file=sys.stderr)
+            return 0
         out = open(args.out, "w", newline="") if args.out else sys.stdout
         try:
             for chunk in export_chunks(store, sid, args.format, table=table):
@@ -133,6 +143,9 @@ def add_study_commands(sub) -> None:
                     help="which table: trials (default), ticks, questionnaires (one row per answered item), "
                          "participants (status, panel IDs, consent)")
     ex.add_argument("--out", default=None, help="file to write (default: stdout)")
+    ex.add_argument("--package", default=None, metavar="DIR",
+                    help="write every table as CSV into DIR with a Frictionless datapackage.json (the codebook: "
+                         "each column's type, unit and meaning)")
     ex.set_defaults(func=export)
     an = sub.add_parser("analyze", help="statistics of a study (ANOVA, pairwise, authority vs skill)")
     an.add_argument("--data", default="data")

@@ -99,6 +99,13 @@ class Slot:
     seed: int  # seeds the trial's x0
 
 
+def trial_number(index: int, condition: str, practice_trials: int) -> int:
+    """The number a participant sees for trial ``index`` (0-based over the whole sequence):
+    practice trials from 1 ("Practice 2 of 3"), scored trials from 1 after them ("Trial 1 of 30";
+    ``practice_trials``: the participant's practice block, 0 for an expert). As web/flow.js."""
+    return index + 1 if condition == PRACTICE else index - practice_trials + 1
+
+
 def interleaved_sequence(order: list[str], rounds: int, seed: int) -> list[str]:
     """``rounds`` rounds, each every condition once in a seeded order; the first round is
     ``order``; no condition twice in a row across a round boundary (when k > 1)."""

@@ -1,6 +1,7 @@
 """Results of a study from the store: the tidy trial table, tick export, analysis, figures.
 
-* :func:`trial_table` - one row per trial attempt (columns :data:`TRIAL_COLUMNS`).
+* :func:`trial_table` - one row per trial attempt (columns :data:`TRIAL_COLUMNS`; every table's
+  columns are defined once in :mod:`studies.tables`, the codebook's source).
 * :func:`iter_trials_csv` / :func:`iter_trials_json` / :func:`iter_ticks_csv` /
   :func:`iter_ticks_json` - exports as text chunks (streamed by the REST API and the CLI).
 * :func:`analysis_table` - the rows the statistics use: novices, not withdrawn, not practice.
@@ -22,50 +23,37 @@ from records import ticks
 from records.status import TrialStatus
 from records.store import Store
 
-from . import analysis, figures
-from .ordering import PRACTICE
+from . import analysis, figures, tables
 
-X0_NAMES = ticks.STATE_NAMES
-TRIAL_COLUMNS = (
-    "trial_id", "study_id", "participant_id", "external_id", "role", "enrollment_index", "withdrawn", "condition",
-    "block", "trial_index", "attempt", "practice", *(f"x0_{n}" for n in X0_NAMES), "seed",
-    "j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
-    "touchdown_speed", "landing_error", "steps", "duration", "stale_ticks", "expert_model", "status",
-    "end_reason",
-    "started_at", "ended_at")
+#: The exported tables' columns, defined once in :mod:`studies.tables` (the codebook's source).
+TRIAL_COLUMNS = tables.TRIALS.names
 #: The long-format tick export: the trial's ids and condition, then the tick (:mod:`records.ticks`).
-TICK_COLUMNS = ("trial_id", "participant_id", "condition", *ticks.EXPORT_COLUMNS)
-#: The questionnaire table: one row per answered item (tidy), the participant's panel ID beside.
-QUESTIONNAIRE_COLUMNS = ("study_id", "participant_id", "external_id", "questionnaire", "preset", "after", "block",
-                         "condition", "item", "value", "text", "answered_at")
-#: The participant table: one row per participant, with status, panel IDs and consent.
-PARTICIPANT_COLUMNS = ("participant_id", "study_id", "external_id", "panel", "role", "enrollment_index",
-                       "condition_order", "status", "completed_trials", "planned_trials", "consented_at",
-                       "consent_digest", "completion_shown_at", "withdrawn_at", "created_at")
-METRICS = ("j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
-           "touchdown_speed", "landing_error", "steps", "stale_ticks", "expert_model")
+TICK_COLUMNS = tables.TICKS.names
+QUESTIONNAIRE_COLUMNS = tables.QUESTIONNAIRES.names
+PARTICIPANT_COLUMNS = tables.PARTICIPANTS.names
+if TICK_COLUMNS != ("trial_id", "participant_id", "condition", *ticks.EXPORT_COLUMNS):  # the fast path below
+    raise RuntimeError("studies.tables.TICKS must be the trial's ids and condition, then records.ticks.EXPORT_COLUMNS")
 
 
-def _trial_rows(store: Store, study_id: int) -> Iterator[dict]:
+def _trial_sources(store: Store, study_id: int) -> Iterator[dict]:
+    """Per trial attempt: its row, participant, metrics and the practice block the participant had."""
+    from .protocol import coerce
+
+    practice = coerce(store.get_study(study_id)["protocol"]).practice_trials
     people = {p["id"]: p for p in store.list_participants(study_id)}
     for t in store.list_trials(study_id=study_id):
         p = people[t["participant_id"]]
-        m = t.get("metrics") or {}
-        row = {"trial_id": t["id"], "study_id": t["study_id"], "participant_id": t["participant_id"],
-               "external_id": p.get("external_id"), "role": p["role"], "enrollment_index": p["enrollment_index"],
-               "withdrawn": p.get("withdrawn_at") is not None, "condition": t["condition"],
-               "block": t["block"], "trial_index": t["idx"], "attempt": t["attempt"],
-               "practice": t["condition"] == PRACTICE,
-               **{f"x0_{n}": v for n, v in zip(X0_NAMES, t["x0"])}, "seed": t["seed"],
-               **{k: m.get(k) for k in METRICS},
-               "duration": (m["steps"] * t["dt"]) if m.get("steps") is not None else None,
-               "status": t["status"], "end_reason": t["end_reason"],
-               "started_at": t["started_at"], "ended_at": t["ended_at"]}
-        yield row
+        yield {"trial": t, "participant": p, "metrics": t.get("metrics") or {},
+               "practice_trials": 0 if p["role"] == "expert" else practice}
+
+
+def _trial_rows(store: Store, study_id: int) -> Iterator[dict]:
+    return map(tables.TRIALS.row, _trial_sources(store, study_id))
 
 
 def trial_table(store: Store, study_id: int) -> pd.DataFrame:
-    """The tidy trial table: one row per trial attempt, columns :data:`TRIAL_COLUMNS`."""
+    """The tidy trial table: one row per trial attempt, columns :data:`TRIAL_COLUMNS` (values as
+    stored: wall-clock times in s since the epoch)."""
     return pd.DataFrame(list(_trial_rows(store, study_id)), columns=list(TRIAL_COLUMNS))
 
 
@@ -93,57 +81,51 @@ def _json_value(v):
     return v
 
 
-def _questionnaire_rows(store: Store, study_id: int) -> Iterator[dict]:
+def _questionnaire_sources(store: Store, study_id: int) -> Iterator[dict]:
     from .protocol import coerce
     from .steps import END_BLOCK
 
     people = {p["id"]: p for p in store.list_participants(study_id)}
     presets = {q.id: q.preset for q in coerce(store.get_study(study_id)["protocol"]).pages.questionnaires}
     for a in store.list_answers(study_id):
-        end = a["block"] == END_BLOCK
-        yield {"study_id": a["study_id"], "participant_id": a["participant_id"],
-               "external_id": people.get(a["participant_id"], {}).get("external_id"),
-               "questionnaire": a["questionnaire"], "preset": presets.get(a["questionnaire"]),
-               "after": "end" if end else "block", "block": None if end else a["block"],
-               "condition": a["condition"], "item": a["item"], "value": a["value"], "text": a["text"],
-               "answered_at": a["t_wall"]}
+        yield {"answer": a, "participant": people.get(a["participant_id"], {}),
+               "preset": presets.get(a["questionnaire"]), "end": a["block"] == END_BLOCK}
 
 
 def questionnaire_table(store: Store, study_id: int) -> pd.DataFrame:
     """The tidy questionnaire table: one row per answered item, columns :data:`QUESTIONNAIRE_COLUMNS`."""
-    return pd.DataFrame(list(_questionnaire_rows(store, study_id)), columns=list(QUESTIONNAIRE_COLUMNS))
+    return pd.DataFrame([tables.QUESTIONNAIRES.row(s) for s in _questionnaire_sources(store, study_id)],
+                        columns=list(QUESTIONNAIRE_COLUMNS))
 
 
-def _participant_rows(store: Store, study_id: int) -> Iterator[dict]:
+def _participant_sources(store: Store, study_id: int) -> Iterator[dict]:
     from .lifecycle import participants
 
-    for p in participants(store, study_id):
-        yield {"participant_id": p["id"], **{k: p.get(k) for k in PARTICIPANT_COLUMNS[1:] if k in p},
-               "panel": json.dumps(p["panel"]) if p.get("panel") else None,
-               "condition_order": " ".join(p["condition_order"])}
+    return ({"participant": p} for p in participants(store, study_id))
 
 
-def _table_csv(columns: tuple[str, ...], rows: Iterator[dict]) -> Iterator[str]:
-    yield _csv_line(columns)
-    for r in rows:
-        yield _csv_line(r.get(c) for c in columns)
+def _table_csv(table: tables.Table, sources: Iterator[dict]) -> Iterator[str]:
+    yield _csv_line(table.names)
+    cols = table.columns
+    for s in sources:
+        yield _csv_line(c.exported(c.read(s)) for c in cols)
 
 
-def _table_json(rows: Iterator[dict]) -> Iterator[str]:
+def _table_json(table: tables.Table, sources: Iterator[dict]) -> Iterator[str]:
     """A JSON array of row objects, one per line."""
     yield "["
-    for i, r in enumerate(rows):
-        yield ("," if i else "") + "\n" + json.dumps({k: _json_value(v) for k, v in r.items()})
+    for i, s in enumerate(sources):
+        yield ("," if i else "") + "\n" + json.dumps({c.name: _json_value(c.exported(c.read(s))) for c in table.columns})
     yield "\n]\n"
 
 
 def iter_trials_csv(store: Store, study_id: int) -> Iterator[str]:
-    return _table_csv(TRIAL_COLUMNS, _trial_rows(store, study_id))
+    return _table_csv(tables.TRIALS, _trial_sources(store, study_id))
 
 
 def iter_trials_json(store: Store, study_id: int) -> Iterator[str]:
     """A JSON array of trial objects, one per line."""
-    return _table_json(_trial_rows(store, study_id))
+    return _table_json(tables.TRIALS, _trial_sources(store, study_id))
 
 
 def _tick_rows(store: Store, study_id: int) -> Iterator[tuple]:
@@ -177,13 +159,13 @@ def iter_ticks_json(store: Store, study_id: int) -> Iterator[str]:
 EXPORTS = {
     ("csv", "trials"): iter_trials_csv, ("csv", "ticks"): iter_ticks_csv,
     ("json", "trials"): iter_trials_json, ("json", "ticks"): iter_ticks_json,
-    ("csv", "questionnaires"): lambda s, i: _table_csv(QUESTIONNAIRE_COLUMNS, _questionnaire_rows(s, i)),
-    ("json", "questionnaires"): lambda s, i: _table_json(_questionnaire_rows(s, i)),
-    ("csv", "participants"): lambda s, i: _table_csv(PARTICIPANT_COLUMNS, _participant_rows(s, i)),
-    ("json", "participants"): lambda s, i: _table_json(_participant_rows(s, i)),
+    ("csv", "questionnaires"): lambda s, i: _table_csv(tables.QUESTIONNAIRES, _questionnaire_sources(s, i)),
+    ("json", "questionnaires"): lambda s, i: _table_json(tables.QUESTIONNAIRES, _questionnaire_sources(s, i)),
+    ("csv", "participants"): lambda s, i: _table_csv(tables.PARTICIPANTS, _participant_sources(s, i)),
+    ("json", "participants"): lambda s, i: _table_json(tables.PARTICIPANTS, _participant_sources(s, i)),
 }
 FORMATS = ("csv", "json")
-TABLES = ("trials", "ticks", "questionnaires", "participants")
+TABLES = tuple(tables.TABLES)
 
 
 def export(store: Store, study_id: int, fmt: str = "csv", ticks: bool = False, table: str | None = None

@@ -11,7 +11,7 @@ from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
-from studies import expert_phase, report, results
+from studies import expert_phase, report, results, tables
 from studies import protocol as protocols
 
 from ..http.headers import content_disposition
@@ -97,6 +97,11 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
         fname = f"study{study_id}-{study['name']}-{table}.{format}"
         return StreamingResponse(chunks, media_type=MEDIA[format],
                                  headers={"Content-Disposition": content_disposition(fname)})
+
+    @r.get("/codebook", dependencies=admin,
+           summary="Every exported table's columns: name, type, unit and meaning (studies/tables.py)")
+    def codebook() -> dict:
+        return tables.codebook()
 
     @r.get("/studies/{study_id}/analysis", dependencies=admin,
            summary="one-way and repeated-measures ANOVA, pairwise tests, authority vs skill, order effect")

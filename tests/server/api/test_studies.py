@@ -55,3 +55,23 @@ def test_enrolling_after_a_deletion_takes_a_new_index(live):
         listed = c.get(f"/api/studies/{study['id']}/participants").json()
     indexes = [p["enrollment_index"] for p in listed]
     assert sorted(indexes) == [1, 2, 3, 5] and newest["enrollment_index"] == 5
+
+
+def test_codebook_names_every_exported_column(live):
+    """GET /api/codebook: each table's columns are exactly the export's, in order (CSV header
+    and JSON keys), each with a type and a meaning."""
+    study = live.study("codebook")
+    with live.api() as c:
+        r = c.get("/api/codebook")
+        assert r.status_code == 200
+        book = {t["name"]: t["columns"] for t in r.json()["tables"]}
+        assert list(book) == ["trials", "ticks", "questionnaires", "participants"]
+        live.enroll(study["id"])
+        for table, columns in book.items():
+            header = c.get(f"/api/studies/{study['id']}/export?format=csv&table={table}").text.splitlines()[0]
+            assert header.split(",") == [col["name"] for col in columns]
+            assert all(col["type"] and col["description"] for col in columns)
+        (person,) = c.get(f"/api/studies/{study['id']}/export?format=json&table=participants").json()
+        assert list(person) == [col["name"] for col in book["participants"]]
+        assert person["created_at"].endswith("Z") and "T" in person["created_at"]  # ISO 8601 UTC
+        assert c.get("/api/codebook", headers={"Authorization": "Bearer wrong-token-0123456789"}).status_code == 401
