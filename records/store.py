@@ -175,9 +175,7 @@ class Store(TrialQueries, OnlineQueries, LiveQueries):
         c = self.conn()
         row = c.execute("SELECT next_index FROM enrollment_counters WHERE study_id = ? AND role = ?",
                         (study_id, role)).fetchone()
-        stored = c.execute("SELECT COALESCE(MAX(enrollment_index) + 1, 0) FROM participants "
-                           "WHERE study_id = ? AND role = ?", (study_id, role)).fetchone()[0]
-        index = max(stored, row[0] if row else 0)
+        index = self.peek_enrollment_index(study_id, role)
         if row is None:
             c.execute("INSERT INTO enrollment_counters (study_id, role, next_index) VALUES (?, ?, ?)",
                       (study_id, role, index + 1))
@@ -185,6 +183,15 @@ class Store(TrialQueries, OnlineQueries, LiveQueries):
             c.execute("UPDATE enrollment_counters SET next_index = ? WHERE study_id = ? AND role = ?",
                       (index + 1, study_id, role))
         return index
+
+    def peek_enrollment_index(self, study_id: int, role: str) -> int:
+        """The index the next enrollment of (study, role) takes, without taking it (the progress panel)."""
+        c = self.conn()
+        row = c.execute("SELECT next_index FROM enrollment_counters WHERE study_id = ? AND role = ?",
+                        (study_id, role)).fetchone()
+        stored = c.execute("SELECT COALESCE(MAX(enrollment_index) + 1, 0) FROM participants "
+                           "WHERE study_id = ? AND role = ?", (study_id, role)).fetchone()[0]
+        return max(stored, row[0] if row else 0)
 
     def add_participant(self, study_id: int, token: str, role: str, enrollment_index: int,
                         condition_order: list[str], seed: int) -> int:

@@ -1,7 +1,8 @@
 """A participant's status (docs/studies.md, *Participant lifecycle*), from the stored rows.
 
-``withdrawn`` (the experimenter withdrew them), ``completed`` (the end screen went out, or every
-planned trial is completed in a protocol without questionnaires or completion), ``in progress``
+``withdrawn`` (the experimenter withdrew them), ``completed`` (the end screen went out - to a
+novice, a pilot previewing the flow or an expert - or every planned trial is completed and no
+questionnaire is asked of the role), ``in progress``
 (connected or a trial exists), ``abandoned`` (enrolled longer than the protocol's
 ``abandon_after`` and never started: the balancing rule of :mod:`studies.ordering`),
 ``consented`` (agreed at the public link, not started yet), ``enrolled`` otherwise.
@@ -17,6 +18,7 @@ import time
 from records.status import TrialStatus
 from records.store import CONNECT_EVENT, Store
 
+from .ordering import FLOW_ROLES
 from .protocol import Protocol, coerce
 
 STATUSES = ("enrolled", "consented", "in progress", "completed", "withdrawn", "abandoned", "declined")
@@ -34,8 +36,8 @@ def status(p: dict, protocol: Protocol, completed: int, started: bool, now: floa
     if p.get("withdrawn_at") is not None:
         return "withdrawn"
     pages = protocol.pages
-    if p.get("completion_shown_at") is not None or (
-            completed >= planned_trials(protocol, p["role"]) and not pages.questionnaires):
+    asked = pages.questionnaires and p["role"] in FLOW_ROLES
+    if p.get("completion_shown_at") is not None or (completed >= planned_trials(protocol, p["role"]) and not asked):
         return "completed"
     if started:
         return "in progress"
@@ -59,6 +61,6 @@ def participants(store: Store, study_id: int, now: float | None = None) -> list[
 
 def needs_consent(p: dict, protocol: Protocol) -> bool:
     """Whether the participant must answer the protocol's consent page before anything runs:
-    a novice who has not (the public link asks before enrolling; a link made by hand asks first)."""
-    return (protocol.pages.consent is not None and p["role"] == "novice" and p.get("consented_at") is None
+    a novice or pilot who has not (the public link asks before enrolling; a link made by hand asks first)."""
+    return (protocol.pages.consent is not None and p["role"] in FLOW_ROLES and p.get("consented_at") is None
             and p.get("declined_at") is None)

@@ -27,6 +27,9 @@ X0_SAME_STREAM = 0x5A4E  # seed stream of the shared x0 set (same_x0_across_cond
 X0_PRACTICE_STREAM = 0x5052  # seed stream of the practice trials' x0
 #: Roles whose participants are counterbalanced (pilots and experts are kept out).
 BALANCED_ROLES = ("novice",)
+#: Roles that go through the participant's whole flow: the consent page, the questionnaires and
+#: the end screen with its code (a pilot previews it; an expert records demonstrations only).
+FLOW_ROLES = ("novice", "pilot")
 
 
 def derive_seed(*parts: int) -> int:

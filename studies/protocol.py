@@ -20,6 +20,7 @@ from typing import Any, Mapping
 from core.arbiter import HybridParams, MaxwellsDemon
 
 from . import pages as study_pages
+from . import texts
 from .pages import Pages
 
 STUDIES_DIR = Path(__file__).resolve().parent
@@ -30,7 +31,7 @@ DEFAULT_PROTOCOL = "paper"
 TOP_KEYS = ("name", "description", "conditions", "condition_params", "trials_per_condition",
             "practice_trials", "trial_steps", "countdown", "feedback", "ordering",
             "same_x0_across_conditions", "expert_trials", "abandon_after", "invert_x",
-            "consent", "panel", "completion", "questionnaires")
+            "target_participants", "consent", "panel", "completion", "questionnaires")
 #: The study pages' keys (:mod:`studies.pages`), kept out of the scalar keys.
 PAGE_KEYS = ("consent", "panel", "completion", "questionnaires")
 FEEDBACK_KEYS = ("show_outcome", "show_j_ratio")
@@ -89,6 +90,7 @@ class Protocol:
     expert_trials: int = 10
     abandon_after: float = 3600.0  # s enrolled without ever connecting -> abandoned
     invert_x: bool = False  # True: stick right = +u_x (raw torque, the craft moves left)
+    target_participants: int = 0  # novices the study aims for (0: not set): progress panel, preflight
     pages: Pages = Pages()  # consent, panel IDs, completion, questionnaires (studies.pages)
 
     @property
@@ -112,7 +114,7 @@ class Protocol:
                              "show_j_ratio": self.feedback.show_j_ratio},
                 "ordering": self.ordering, "same_x0_across_conditions": self.same_x0_across_conditions,
                 "expert_trials": self.expert_trials, "abandon_after": self.abandon_after,
-                "invert_x": self.invert_x, **self.pages.to_dict()}
+                "invert_x": self.invert_x, "target_participants": self.target_participants, **self.pages.to_dict()}
 
     @classmethod
     def from_dict(cls, data: Mapping, source: str = "protocol") -> "Protocol":
@@ -270,7 +272,8 @@ def _parse(data: Mapping, source: str) -> Protocol:
     feedback = Feedback(**{k: _bool(fbd, k, f"{source}: [feedback]") for k in FEEDBACK_KEYS})
     try:
         pages = study_pages.parse(d, source)
-    except study_pages.PagesError as exc:
+        texts.check(pages, source)
+    except (study_pages.PagesError, texts.TextError) as exc:
         raise ProtocolError(str(exc)) from None
     if full["ordering"] not in ORDERINGS:
         raise ProtocolError(f"{source}: ordering must be one of {list(ORDERINGS)}, found {full['ordering']!r}")
@@ -285,6 +288,7 @@ def _parse(data: Mapping, source: str) -> Protocol:
         expert_trials=_int(full, "expert_trials", source, 1),
         abandon_after=_num(full, "abandon_after", source, 0.0, 1e9),
         invert_x=_bool(full, "invert_x", source), pages=pages,
+        target_participants=_int(full, "target_participants", source, 0),
     )
 
 

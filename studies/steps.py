@@ -3,7 +3,8 @@
 A participant's steps are the planned trials in order (:func:`studies.plan.participant_plan`)
 with the protocol's questionnaires placed among them: each ``after = "block"`` questionnaire
 once a scored block's trials are all completed (practice and expert demonstrations get none;
-with interleaved ordering a block is a round), each ``after = "end"`` one after the last trial.
+with interleaved ordering a block is a round), each ``after = "end"`` one after the last trial;
+for novices and pilots (``ordering.FLOW_ROLES``), not experts.
 Resuming is the same rule: the first step not yet done.
 """
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Collection
 from dataclasses import dataclass
 
+from .ordering import FLOW_ROLES
 from .pages import Pages, Questionnaire
 from .plan import PlannedTrial
 
@@ -47,7 +49,7 @@ def next_step(plan: list[PlannedTrial], pages: Pages, completed: Collection[int]
               answered: Collection[tuple[str, int]], role: str = "novice") -> PlannedTrial | Ask | None:
     """The participant's next step; ``completed``: trial indexes done, ``answered``:
     ``(questionnaire id, block)`` pairs stored."""
-    asks = role == "novice"
+    asks = role in FLOW_ROLES
     for run in _blocks(plan):
         pending = [t for t in run if t.index not in completed]
         if pending:

@@ -18,9 +18,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from records import ticks as ticks_
 from records.status import IllegalTransition
 from studies import lifecycle
+from studies.ordering import PRACTICE, trial_number
+from studies.protocol import coerce
 
 from ..runtime import Runtime
 from ..session.messages import PROTOCOL_VERSION
+from .checks import add_check_routes
 from .common import require_admin, runtime
 from .studies import add_study_routes, link_out
 
@@ -59,15 +62,23 @@ def _participant_out(rt: Runtime, p: dict, request: Request) -> dict:
             "planned_trials": p.get("planned_trials")}
 
 
-def _trial_out(t: dict) -> dict:
+def _trial_out(t: dict, practice_trials: int = 0) -> dict:
+    """A trial for the dashboard; ``number`` as the participant saw it (``practice_trials``: theirs)."""
     m = t.get("metrics") or {}
     return {"id": t["id"], "participant_id": t["participant_id"], "study_id": t["study_id"],
             "condition": t["condition"], "index": t["idx"], "attempt": t["attempt"], "block": t["block"],
+            "practice": t["condition"] == PRACTICE, "number": trial_number(t["idx"], t["condition"], practice_trials),
             "status": t["status"], "j_ratio": m.get("j_ratio"), "theta_avg": m.get("theta_avg"),
             "landed": m.get("landed"), "crashed": m.get("crashed"), "steps": m.get("steps"),
             "seed": t["seed"], "x0": t["x0"], "T": t["T"], "end_reason": t["end_reason"],
             "created_at": t["created_at"], "started_at": t["started_at"], "ended_at": t["ended_at"],
             "metrics": t.get("metrics")}
+
+
+def _practice_trials(store, study_id: int) -> dict[int, int]:
+    """participant id -> the practice trials they had (none for an expert)."""
+    n = coerce(store.get_study(study_id)["protocol"]).practice_trials
+    return {p["id"]: 0 if p["role"] == "expert" else n for p in store.list_participants(study_id)}
 
 
 def events_json(rows) -> bytes:
@@ -132,11 +143,15 @@ def build_router() -> APIRouter:
 
     @r.get("/studies/{study_id}/trials", dependencies=admin)
     def trials(study_id: int, request: Request) -> list[dict]:
-        return [_trial_out(t) for t in runtime(request).store.list_trials(study_id=study_id)]
+        store = runtime(request).store
+        practice = _practice_trials(store, study_id)
+        return [_trial_out(t, practice.get(t["participant_id"], 0)) for t in store.list_trials(study_id=study_id)]
 
     @r.get("/trials/{trial_id}", dependencies=admin)
     def trial(trial_id: int, request: Request) -> dict:
-        return _trial_out(runtime(request).store.get_trial(trial_id))
+        store = runtime(request).store
+        t = store.get_trial(trial_id)
+        return _trial_out(t, _practice_trials(store, t["study_id"]).get(t["participant_id"], 0))
 
     @r.get("/trials/{trial_id}/ticks", dependencies=admin,
            summary="Ticks of a trial, streamed as NDJSON (one JSON object per line, k order)")
@@ -176,6 +191,7 @@ def build_router() -> APIRouter:
                 "gc": pacing.stats() if pacing is not None else None}
 
     add_study_routes(r, admin)
+    add_check_routes(r, admin)
     return r
 
 

@@ -32,6 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from studies.lifecycle import needs_consent
 from studies.protocol import coerce
+from studies.texts import pages as shown  # the pages as participants see them: {trials} etc. filled
 
 from ..http.headers import PAGE_HEADERS
 from ..throttle import retry_header
@@ -107,7 +108,7 @@ def _panel_values(protocol, given: dict[str, str]) -> dict[str, str]:
 
 
 def _consent_out(protocol) -> dict | None:
-    c = protocol.pages.consent
+    c = shown(protocol).consent
     return None if c is None else {"title": c.title, "text": c.text, "checkbox": c.checkbox, "agree": c.agree,
                                    "decline": c.decline, "digest": c.digest}
 
@@ -120,7 +121,7 @@ def consent_gate(rt, token: str, web):
         return None
     protocol = rt.study(p["study_id"]).protocol
     if p.get("declined_at") is not None:
-        return _message_page("You declined", protocol.pages.consent.declined_text if protocol.pages.consent
+        return _message_page("You declined", shown(protocol).consent.declined_text if protocol.pages.consent
                              else "You declined to take part.", 403)
     if needs_consent(p, protocol):
         return FileResponse(web / "study.html", media_type="text/html", headers=PAGE_HEADERS)
@@ -172,7 +173,7 @@ def add_public_routes(app, web) -> None:
         if study is None:
             raise HTTPException(404, "no study has this link")
         protocol = coerce(study["protocol"])
-        consent = protocol.pages.consent
+        consent = shown(protocol).consent
         if consent is not None and body.consent_digest != consent.digest:
             raise HTTPException(409, "the consent text has changed since this page was loaded: reload the page")
         panel = _panel_values(protocol, body.panel)
@@ -199,7 +200,7 @@ def add_public_routes(app, web) -> None:
         study = await asyncio.to_thread(_study, rt, slug)
         if study is None:
             raise HTTPException(404, "no study has this link")
-        consent = coerce(study["protocol"]).pages.consent
+        consent = shown(coerce(study["protocol"])).consent
         if consent is None or body.consent_digest != consent.digest:
             raise HTTPException(409, "the consent text has changed since this page was loaded: reload the page")
         await asyncio.to_thread(rt.store.add_decline, study["id"], consent.digest)
@@ -226,7 +227,7 @@ def add_public_routes(app, web) -> None:
         _throttle(request)
         rt = runtime(request)
         p, protocol = await asyncio.to_thread(_lab_participant, rt, token)
-        consent = protocol.pages.consent
+        consent = shown(protocol).consent
         if consent is None or body.consent_digest != consent.digest:
             raise HTTPException(409, "the consent text has changed since this page was loaded: reload the page")
         await asyncio.to_thread(rt.store.answer_consent, p["id"], body.agree, consent.digest)

@@ -8,13 +8,14 @@ that enumerates the OpenAPI schema covers them).
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Query, Request
-from fastapi.responses import Response, StreamingResponse
+from fastapi.responses import JSONResponse, Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
-from studies import expert_phase, report, results, tables
+from studies import expert_phase, preflight, report, results, tables
 from studies import protocol as protocols
 
 from ..http.headers import content_disposition
+from .checks import NOT_FOUND, REFUSED
 from .common import runtime
 
 MEDIA = {"csv": "text/csv; charset=utf-8", "json": "application/json"}
@@ -77,11 +78,18 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
     def audit(request: Request) -> list[dict]:
         return runtime(request).store.list_audit()
 
-    @r.post("/studies/{study_id}/link", dependencies=admin,
-            summary="Open or close the study's public link /s/{slug} (one link for a participant panel)")
-    def link(study_id: int, request: Request, body: LinkIn | None = None) -> dict:
+    @r.post("/studies/{study_id}/link", dependencies=admin, responses={**NOT_FOUND, **REFUSED},
+            summary="Open or close the study's public link /s/{slug} (one link for a participant panel); it "
+                    "does not open while the preflight finds a problem")
+    def link(study_id: int, request: Request, body: LinkIn | None = None):
         rt = runtime(request)
-        s = rt.set_link(study_id, (body or LinkIn()).open)
+        want = (body or LinkIn()).open
+        if want:
+            study = rt.store.get_study(study_id)
+            check = preflight.check(protocols.coerce(study["protocol"]), study)
+            if check["problems"]:
+                return JSONResponse({"detail": preflight.refusal(check), "problems": check["problems"]}, status_code=409)
+        s = rt.set_link(study_id, want)
         return link_out(rt, s, request)
 
     @r.get("/studies/{study_id}/export", dependencies=admin,

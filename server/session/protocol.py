@@ -36,7 +36,8 @@ from core.trial import TrialRun, expert_reference
 from records.status import TrialStatus
 from records.store import CONNECT_EVENT
 from records.trials import EVENT_ROW_BYTES
-from studies import plan, steps
+from studies import plan, steps, texts
+from studies.ordering import FLOW_ROLES
 from studies.study import LoadedStudy
 
 from ..throttle import TokenBucket
@@ -222,12 +223,12 @@ class ParticipantProtocol:
         one; that it was shown is stored), then close with 1000."""
         self._to(SessionState.DONE)
         msg = {"type": "done", "progress": self._progress()}
-        completion = self.study.protocol.pages.completion.for_participant(self.p.get("panel"))
-        if completion is not None and self.p["role"] == "novice":
+        completion = texts.pages(self.study.protocol).completion.for_participant(self.p.get("panel"))
+        if completion is not None and self.p["role"] in FLOW_ROLES:  # a pilot previews the end screen too
             msg["completion"] = completion
             self._event("completion", {"code": completion["code"] is not None,
                                        "redirect": completion["redirect"] is not None})
-            self.actions.append(CompletionShown(self.pid))
+        self.actions.append(CompletionShown(self.pid))  # the end screen went out: completed
         self.actions.append(Send(dumps(msg)))
         self.actions.append(Close(CloseCode.NORMAL))
 

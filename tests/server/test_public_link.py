@@ -16,7 +16,7 @@ from tests.server.conftest import ADMIN
 from tests.support import free_port, running_app
 
 ONLINE = {"trials_per_condition": 1, "practice_trials": 0, "trial_steps": 30, "ordering": "balanced",
-          "consent": {"text": "Information.", "checkbox": "I agree."},
+          "consent": {"text": "Information. Questions: quadrotor-study@uni-lab.de.", "checkbox": "I agree."},
           "panel": {"params": ["PROLIFIC_PID", "STUDY_ID"], "id_param": "PROLIFIC_PID"}}
 
 

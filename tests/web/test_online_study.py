@@ -22,7 +22,7 @@ CONSENT = {
     "title": "Landing a quadrotor: information and consent",
     "text": "You will land a simulated quadrotor about **12 times**. It takes about 10 minutes.\n\n"
             "- Your answers and flights are stored under a code, never with your name.\n"
-            "- You may stop at any time.\n\nQuestions: the research team.",
+            "- You may stop at any time.\n\nQuestions: the research team, quadrotor-study@uni-lab.de.",
     "checkbox": "I have read this information and agree to take part.",
     "declined_text": "You declined to take part. Nothing about you has been stored. Return to the panel.",
 }
