@@ -14,14 +14,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-from typing import TYPE_CHECKING
 
 from core.plant import PlantParams
 
 from .pages import Pages
 
-if TYPE_CHECKING:
-    from .protocol import Protocol
+Protocol = "studies.protocol.Protocol"  # the type of the ``protocol`` arguments (that module imports this one)
 
 PLACEHOLDERS = {
     "trials": "scored trials (conditions x trials_per_condition)",
