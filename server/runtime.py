@@ -155,8 +155,9 @@ class Runtime:
         self._studies.pop(study_id, None)
 
     def create_study(self, name: str, protocol: dict, seed: int | None = None, expert: dict | None = None,
-                     base: str = protocols.DEFAULT_PROTOCOL) -> dict:
-        """A study from the shipped protocol ``base`` (or a .toml path) with ``protocol`` overrides."""
+                     base: str | dict = protocols.DEFAULT_PROTOCOL) -> dict:
+        """A study from the shipped protocol ``base`` (or a .toml path, or a stored protocol: a copy)
+        with ``protocol`` overrides."""
         protocol = plan.validate_protocol(protocol, base, self.settings.protocols_dir)
         if expert is None:  # reuse the default study's fitted expert
             expert = self.store.get_study(self.default_study_id)["expert"]

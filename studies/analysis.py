@@ -137,8 +137,12 @@ def _rm_anova(means: pd.DataFrame, dv: str, what: str, within: str = "condition"
     why = no_variance(means, dv, within, what)
     if why is not None:
         return {"error": why, "n_participants": int(n_subj)}
-    aov = pg.rm_anova(data=means, dv=dv, within=within, subject="participant_id",
-                      correction=True, detailed=True, effsize="ng2")
+    try:
+        aov = pg.rm_anova(data=means, dv=dv, within=within, subject="participant_id",
+                          correction=True, detailed=True, effsize="ng2")
+    except ZeroDivisionError:  # pingouin's Mauchly test, e.g. 2 participants and 3 levels
+        return {"error": f"pingouin cannot test {n_levels} {within}s with {n_subj} participants (its sphericity "
+                         "test divides by zero): needs another participant", "n_participants": int(n_subj)}
     if "F" not in aov.columns:
         return {"error": "pingouin's rm_anova returned no F for these data", "n_participants": int(n_subj)}
     row = aov.iloc[0]

@@ -35,13 +35,14 @@ def default_protocol(trials_per_block: int | None = None, T: int | None = None,
     return load().with_overrides({**ov, **overrides}).to_dict()
 
 
-def validate_protocol(protocol: Mapping | None, base: str = "paper", directory: Path | None = None) -> dict:
-    """The protocol ``base`` (a file of ``directory``, default the shipped ones) with ``protocol``'s
-    overrides, validated, as a stored dict.
+def validate_protocol(protocol: Mapping | None, base: str | Mapping = "paper", directory: Path | None = None) -> dict:
+    """The protocol ``base`` (a file of ``directory``, default the shipped ones, or a stored
+    protocol: a study's, copied) with ``protocol``'s overrides, validated, as a stored dict.
 
     Raises :class:`studies.protocol.ProtocolError` (a ValueError) naming the bad key or value.
     """
-    return load(base, directory).with_overrides(protocol or {}).to_dict()
+    start = coerce(base) if isinstance(base, Mapping) else load(base, directory)
+    return start.with_overrides(protocol or {}).to_dict()
 
 
 def task_description(plant: PlanarQuadrotor, protocol: Mapping | Protocol) -> dict:

@@ -49,21 +49,23 @@ def _value(word: str) -> int:
 def _texts(protocol: Protocol) -> list[tuple[str, str]]:
     """(protocol key, text as participants see it) of every page text."""
     p = texts.pages(protocol)
-    out = [("description", protocol.description)]
+    out = [("description", texts.description(protocol))]
     if p.consent is not None:
         out += [(f"consent.{k}", getattr(p.consent, k)) for k in ("title", "text", "checkbox", "declined_text")]
     out += [(f"completion.{k}", getattr(p.completion, k)) for k in ("code", "redirect", "text")]
     return [(k, t) for k, t in out if t]
 
 
-def _numbers(key: str, text: str, n: dict, per_block: int, problems: list, warnings: list) -> None:
+def _numbers(key: str, text: str, n: dict, problems: list, warnings: list) -> None:
+    per_block = n["trials_per_condition"]
     ok_trials = {n["trials"], n["all_trials"], n["practice_trials"], per_block}
     for m in TRIALS.finditer(text):
         if _value(m.group(1)) not in ok_trials:
             problems.append(_item(key, f"says {m.group(0)!r}, but the plan has {n['trials']} scored trials "
                                        f"({n['all_trials']} with {n['practice_trials']} practice, "
                                        f"{per_block} a block): write "
-                                       "{trials}, {all_trials} or {practice_trials}, which are filled from the plan"))
+                                       "{trials}, {all_trials}, {practice_trials} or {trials_per_condition}, which "
+                                       "are filled from the plan"))
     for m in BLOCKS.finditer(text):
         if _value(m.group(1)) != n["blocks"]:
             problems.append(_item(key, f"says {m.group(0)!r}, but the plan has {n['blocks']} blocks: write {{blocks}}"))
@@ -86,7 +88,7 @@ def check(protocol: Protocol, study: dict | None = None) -> dict:
             problems.append(_item(key, f"still holds the placeholder {m!r}: put in your own "
                                        f"{'completion code' if key.startswith('completion') else 'text or address'}"))
         if key != "completion.code" and (key != "description" or pages.consent is None):  # as shown
-            _numbers(key, text, n, protocol.trials_per_condition, problems, warnings)
+            _numbers(key, text, n, problems, warnings)
     c = pages.completion
     if c.redirect:
         url = urlparse(c.redirect)

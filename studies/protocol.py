@@ -272,7 +272,7 @@ def _parse(data: Mapping, source: str) -> Protocol:
     feedback = Feedback(**{k: _bool(fbd, k, f"{source}: [feedback]") for k in FEEDBACK_KEYS})
     try:
         pages = study_pages.parse(d, source)
-        texts.check(pages, source)
+        texts.check(pages, source, desc)
     except (study_pages.PagesError, texts.TextError) as exc:
         raise ProtocolError(str(exc)) from None
     if full["ordering"] not in ORDERINGS:

@@ -3,8 +3,9 @@
 A consent text that says "33 short trials, about 20 minutes" is wrong the moment a study is made
 with 1 trial per condition; written as "{trials} short trials, about {minutes} minutes" it is
 right for every study made from the protocol. :data:`PLACEHOLDERS` lists the names; the texts
-that take them are the consent page (title, text, checkbox) and the end screen's text
-(:data:`FILLED`). An unknown name is an error when the protocol is loaded (:func:`check`);
+that take them are the consent page (title, text, checkbox), the end screen's text
+(:data:`FILLED`) and the protocol's description (the public link's first page when there is no
+consent page). An unknown name is an error when the protocol is loaded (:func:`check`);
 :func:`pages` gives the pages as participants see them (the consent's digest is of that text).
 Pure: no I/O.
 """
@@ -23,6 +24,7 @@ Protocol = "studies.protocol.Protocol"  # the type of the ``protocol`` arguments
 
 PLACEHOLDERS = {
     "trials": "scored trials (conditions x trials_per_condition)",
+    "trials_per_condition": "trials in each condition's block",
     "practice_trials": "practice trials before them",
     "all_trials": "every trial, practice included",
     "blocks": "scored blocks (one per condition; interleaved ordering: rounds)",
@@ -61,7 +63,8 @@ def _blocks(protocol: Protocol) -> int:
 def numbers(protocol: Protocol) -> dict[str, int]:
     """The value of every placeholder for ``protocol`` (a novice's plan)."""
     scored = len(protocol.conditions) * protocol.trials_per_condition
-    return {"trials": scored, "practice_trials": protocol.practice_trials,
+    return {"trials": scored, "trials_per_condition": protocol.trials_per_condition,
+            "practice_trials": protocol.practice_trials,
             "all_trials": scored + protocol.practice_trials, "blocks": _blocks(protocol),
             "trial_seconds": round(protocol.trial_steps * DT), "minutes": estimate_minutes(protocol)}
 
@@ -71,15 +74,14 @@ def fill(text: str, values: dict[str, int]) -> str:
     return NAME.sub(lambda m: str(values[m.group(1)]) if m.group(1) in values else m.group(0), text)
 
 
-def check(pages: Pages, source: str) -> None:
-    """Every ``{name}`` in the texts of :data:`FILLED` is a known placeholder, else TextError naming it."""
-    for table, key in FILLED:
-        part = getattr(pages, table)
-        if part is None:
-            continue
-        bad = sorted({n for n in NAME.findall(getattr(part, key)) if n not in PLACEHOLDERS})
+def check(pages: Pages, source: str, description: str = "") -> None:
+    """Every ``{name}`` in the texts of :data:`FILLED` and the description is a known placeholder,
+    else TextError naming it."""
+    parts = [(f"[{t}] {k}", getattr(getattr(pages, t), k)) for t, k in FILLED if getattr(pages, t) is not None]
+    for where, text in [("description", description), *parts]:
+        bad = sorted({n for n in NAME.findall(text) if n not in PLACEHOLDERS})
         if bad:
-            raise TextError(f"{source}: [{table}] {key} names {', '.join('{' + b + '}' for b in bad)}, which is not a "
+            raise TextError(f"{source}: {where} names {', '.join('{' + b + '}' for b in bad)}, which is not a "
                             f"placeholder; known: {', '.join('{' + p + '}' for p in PLACEHOLDERS)} (filled from the plan)")
 
 
@@ -91,3 +93,8 @@ def pages(protocol: Protocol) -> Pages:
         p.consent, **{k: fill(getattr(p.consent, k), values) for t, k in FILLED if t == "consent"})
     completion = dataclasses.replace(p.completion, text=fill(p.completion.text, values))
     return dataclasses.replace(p, consent=consent, completion=completion)
+
+
+def description(protocol: Protocol) -> str:
+    """The protocol's description as visitors see it (the placeholders filled)."""
+    return fill(protocol.description, numbers(protocol))

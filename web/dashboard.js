@@ -3,49 +3,16 @@
 
 import { indicator } from "./authority.js";
 import { analysisTables } from "./dashboard_analysis.js";
+import { $, TOKEN_KEY, api, button, cell, fill, num, setUnauthorised, status, token } from "./dashboard_api.js";
+import { loadPreflight, loadProgress, preflightNodes, progressNodes } from "./dashboard_checks.js";
+import { checkDraft, setTexts, studyBody } from "./dashboard_texts.js";
+import { showTrials } from "./dashboard_trials.js";
 
-const TOKEN_KEY = "hsc.admin";
-const $ = (id) => document.getElementById(id);
 let studyId = null;
 let pollTimer = null;
 let studies = []; // the last GET /api/studies
-
-function token() { return sessionStorage.getItem(TOKEN_KEY); }
-
-async function api(path, { method = "GET", body, raw = false } = {}) {
-  const res = await fetch(path, {
-    method,
-    headers: { Authorization: `Bearer ${token()}`, ...(body ? { "Content-Type": "application/json" } : {}) },
-    body: body ? JSON.stringify(body) : undefined,
-  });
-  if (res.status === 401) { logout("The token was refused: log in again."); throw new Error("unauthorised"); }
-  if (!res.ok) {
-    let detail = res.statusText;
-    try { const j = await res.json(); detail = typeof j.detail === "string" ? j.detail : JSON.stringify(j.detail); } catch { /* not JSON */ }
-    throw new Error(`${method} ${path}: ${res.status} ${detail}`);
-  }
-  return raw ? res : res.status === 204 ? null : res.json();
-}
-
-function status(text, isError = false) {
-  const el = $("status");
-  el.textContent = text;
-  el.classList.toggle("error", isError);
-}
-
-function cell(row, text) {
-  const td = document.createElement("td");
-  td.textContent = text ?? "–";
-  row.appendChild(td);
-  return td;
-}
-
-function fill(tableId, items, render) {
-  const tbody = $(tableId).querySelector("tbody");
-  tbody.replaceChildren(...items.map((item) => { const tr = document.createElement("tr"); render(tr, item); return tr; }));
-}
-
-const num = (v, d = 3) => (v === null || v === undefined ? "–" : Number(v).toFixed(d));
+let protocols = []; // the last GET /api/protocols (the good ones)
+let preflight = null; // the selected study's
 
 // -- login ---------------------------------------------------------------------------------------
 function logout(message = "") {
@@ -87,14 +54,38 @@ async function loadMonitor() {
 /** Protocol files: the good ones to choose from, each bad one with its error (file, line, column). */
 async function loadProtocols() {
   const protos = await api("/api/protocols");
-  const good = protos.filter((p) => !p.error);
+  const good = protocols = protos.filter((p) => !p.error);
   $("study-protocol").replaceChildren(...good.map((p) => new Option(`${p.file} (${p.ordering})`, p.file)));
+  chooseProtocol();
   $("protocol-errors").replaceChildren(...protos.filter((p) => p.error).map((p) => {
     const li = document.createElement("li");
     li.dataset.file = p.file;
     li.textContent = `${p.file}.toml cannot be used${p.line ? ` (line ${p.line}, column ${p.column})` : ""}: ${p.error}`;
     return li;
   }));
+}
+
+/** The create form's texts follow the protocol chosen (a file, or the study copied). */
+function chooseProtocol() {
+  const v = $("study-protocol").value;
+  const copied = v.startsWith("study:") ? studies.find((s) => `study:${s.id}` === v)?.protocol ?? null : null;
+  if (!v.startsWith("study:")) $("study-protocol").querySelector("option[data-copy]")?.remove();
+  setTexts(copied || protocols.find((p) => p.file === v));
+}
+
+/** "Copy into a new study": the form takes the selected study's protocol, to change its texts. */
+function copyStudy() {
+  const s = studies.find((x) => x.id === studyId);
+  $("study-protocol").querySelector("option[data-copy]")?.remove();
+  const opt = new Option(`copy of study ${s.id} (${s.name})`, `study:${s.id}`);
+  opt.dataset.copy = "true";
+  $("study-protocol").append(opt);
+  $("study-protocol").value = opt.value;
+  $("study-name").value = `${s.name}-2`;
+  chooseProtocol();
+  $("texts-edit").open = true;
+  $("create-form").scrollIntoView();
+  status(`The form holds study ${s.id}'s protocol: change its texts, check them, and create the new study.`);
 }
 
 async function loadStudies() {
@@ -115,14 +106,17 @@ async function selectStudy(id, name) {
   $("analysis").replaceChildren();
   for (const f of ["fig5", "fig6"]) { $(f).hidden = true; $(f).removeAttribute("src"); }
   status("");
+  preflight = null;
+  $("preflight").replaceChildren();
   await refreshStudy();
+  preflight = { ...(await loadPreflight(id)), study: id };
+  $("preflight").replaceChildren(...preflightNodes(preflight));
+  showLink(studies.find((s) => s.id === studyId));
 }
 
 async function createStudy(ev) {
   ev.preventDefault();
-  const body = { name: $("study-name").value.trim(), protocol: $("study-protocol").value };
-  if ($("study-ordering").value) body.ordering = $("study-ordering").value;
-  if ($("study-trials").value) body.overrides = { trials_per_condition: Number($("study-trials").value) };
+  const body = { name: $("study-name").value.trim(), ...studyBody($("study-protocol").value) };
   try {
     const s = await api("/api/studies", { method: "POST", body });
     status(`Created study ${s.id} (${s.name}).`);
@@ -133,21 +127,39 @@ async function createStudy(ev) {
 }
 
 // -- participants, trials, sessions ------------------------------------------------------------
-function button(text, className, onClick) {
-  const b = document.createElement("button");
-  b.type = "button"; b.textContent = text; b.className = className;
-  b.addEventListener("click", onClick);
-  return b;
-}
-
 async function copy(text) {
   try { await navigator.clipboard.writeText(text); status(`Copied ${text}`); } catch { status(`Link: ${text}`); }
 }
 
+const shown = {}; // what each polled table shows now (JSON): unchanged data is not drawn again
+
+/** Whether ``data`` differs from what ``key`` shows (and remember it): a row under the pointer stays put. */
+function changed(key, data) {
+  const text = JSON.stringify([studyId, data]);
+  if (shown[key] === text) return false;
+  shown[key] = text;
+  return true;
+}
+
+let refreshing = null; // one refresh of a study at a time: a slow one is not overtaken by the next poll
 async function refreshStudy() {
   if (studyId === null) return;
-  const [people, trials] = await Promise.all([api(`/api/studies/${studyId}/participants`), api(`/api/studies/${studyId}/trials`)]);
+  if (refreshing?.id !== studyId) {
+    const mine = { id: studyId };
+    mine.done = drawStudy(studyId).finally(() => { if (refreshing === mine) refreshing = null; });
+    refreshing = mine;
+  }
+  return refreshing.done;
+}
+
+async function drawStudy(id) {
+  const [people, trials, progress] = await Promise.all([api(`/api/studies/${id}/participants`),
+    api(`/api/studies/${id}/trials`), loadProgress(id)]);
+  if (id !== studyId) return; // another study was selected meanwhile
   showLink(studies.find((s) => s.id === studyId));
+  if (changed("trials", trials)) showTrials(trials);
+  if (changed("progress", progress)) $("progress").replaceChildren(...progressNodes(progress));
+  if (!changed("participants", people)) return;
   fill("participants", people, (tr, p) => {
     cell(tr, p.id); cell(tr, p.role);
     cell(tr, p.status).dataset.status = p.status;
@@ -162,11 +174,7 @@ async function refreshStudy() {
     actions.append(button("Delete", "delete danger", () => deleteParticipant(p)));
     tr.dataset.token = p.token;
     tr.dataset.status = p.status;
-  });
-  fill("trials", trials, (tr, t) => {
-    cell(tr, t.id); cell(tr, t.participant_id); cell(tr, t.index + 1); cell(tr, t.condition); cell(tr, t.status);
-    cell(tr, num(t.j_ratio)); cell(tr, num(t.theta_avg, 2)); cell(tr, t.landed === null ? "–" : t.landed ? "yes" : "no");
-    tr.dataset.status = t.status;
+    tr.dataset.role = p.role;
   });
 }
 
@@ -204,6 +212,17 @@ async function enroll() {
   } catch (err) { status(err.message, true); }
 }
 
+/** The participant's flow as a pilot (stored as one, left out of balancing and analysis), in a new tab. */
+async function preview() {
+  const tab = window.open("", "_blank"); // opened in the click, so that no popup blocker stops it
+  try {
+    const p = await api(`/api/studies/${studyId}/participants`, { method: "POST", body: { role: "pilot" } });
+    if (tab) tab.location = p.url;
+    status(`Previewing as pilot ${p.id} in a new tab (not counted, not analysed): ${p.url}`);
+    await refreshStudy();
+  } catch (err) { if (tab) tab.close(); status(err.message, true); }
+}
+
 // -- the public link, withdrawal, deletion ---------------------------------------------------------
 function showLink(s) {
   if (!s) return;
@@ -211,6 +230,9 @@ function showLink(s) {
   $("link-url").textContent = link.url ? `${link.url}${link.open ? "" : " (closed)"}` : "not opened yet";
   $("link-url").dataset.open = String(Boolean(link.open));
   $("link-toggle").textContent = link.open ? "Close the public link" : "Open the public link";
+  const blocked = !link.open && Boolean(preflight?.problems.length) && preflight.study === s.id;
+  $("link-toggle").disabled = blocked; // the server refuses it too (409)
+  $("link-blocked").classList.toggle("hidden", !blocked);
   $("link-copy").classList.toggle("hidden", !link.url);
   $("declines").textContent = s.declines ? `${s.declines} declined consent` : "";
   $("delete-study").disabled = Boolean(s.is_default);
@@ -223,7 +245,13 @@ async function toggleLink() {
     s.link = link;
     showLink(s);
     status(link.open ? `The public link is open: ${link.url}` : "The public link is closed: only those enrolled can come back.");
-  } catch (err) { status(err.message, true); }
+  } catch (err) {
+    if (err.status === 409 && err.body?.problems) { // the preflight found problems since: show them
+      preflight = { ...preflight, problems: err.body.problems };
+      $("preflight").replaceChildren(...preflightNodes(preflight));
+    }
+    status(err.message, true);
+  }
 }
 
 async function withdraw(p) {
@@ -259,11 +287,12 @@ async function deleteStudy() {
 // -- export, analysis, expert --------------------------------------------------------------------
 async function download(table) {
   try {
-    const res = await api(`/api/studies/${studyId}/export?format=csv&table=${table}`, { raw: true });
+    const codebook = table === "codebook";
+    const res = await api(codebook ? "/api/codebook" : `/api/studies/${studyId}/export?format=csv&table=${table}`, { raw: true });
     const blob = await res.blob();
     const a = document.createElement("a");
     a.href = URL.createObjectURL(blob);
-    a.download = `study${studyId}-${table}.csv`;
+    a.download = codebook ? "codebook.json" : `study${studyId}-${table}.csv`;
     document.body.appendChild(a); a.click(); a.remove();
     setTimeout(() => URL.revokeObjectURL(a.href), 10000);
   } catch (err) { status(err.message, true); }
@@ -305,9 +334,15 @@ $("export-csv").addEventListener("click", () => download("trials"));
 $("export-ticks").addEventListener("click", () => download("ticks"));
 $("export-questionnaires").addEventListener("click", () => download("questionnaires"));
 $("export-participants").addEventListener("click", () => download("participants"));
+$("export-codebook").addEventListener("click", () => download("codebook"));
 $("link-toggle").addEventListener("click", toggleLink);
 $("link-copy").addEventListener("click", () => { const s = studies.find((x) => x.id === studyId); if (s?.link?.url) copy(s.link.url); });
 $("delete-study").addEventListener("click", deleteStudy);
+$("preview").addEventListener("click", preview);
+$("copy-study").addEventListener("click", copyStudy);
+$("study-protocol").addEventListener("change", chooseProtocol);
+$("check-texts").addEventListener("click", () => checkDraft($("study-protocol").value));
 $("analyze").addEventListener("click", analyze);
 $("fit-expert").addEventListener("click", fitExpert);
+setUnauthorised(logout);
 if (token()) login(token());

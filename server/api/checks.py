@@ -41,6 +41,7 @@ class Error(BaseModel):
 class ProtocolIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     protocol: str = Field(default="paper", description="a shipped protocol name (studies/NAME.toml)")
+    copy_of: int | None = Field(default=None, description="study N's stored protocol instead of a protocol file")
     ordering: str | None = Field(default=None, description="blocked-random, balanced or interleaved")
     overrides: dict | None = Field(default=None, description="protocol keys (docs/studies.md) to override, "
                                    "e.g. edited texts: {\"consent\": {...}, \"completion\": {...}}")
@@ -59,7 +60,7 @@ def add_check_routes(r: APIRouter, admin: list) -> None:
         return preflight.check(coerce(study["protocol"]), study)
 
     @r.post("/preflight", dependencies=admin, response_model=PreflightOut,
-            responses={422: {"model": Error, "description": "the protocol or an override is not valid"}},
+            responses={**NOT_FOUND, 422: {"model": Error, "description": "the protocol or an override is not valid"}},
             summary="The preflight of a protocol with overrides (e.g. edited texts) before a study is made from it")
     def protocol_preflight(body: ProtocolIn, request: Request) -> dict:
         rt = runtime(request)
@@ -67,9 +68,10 @@ def add_check_routes(r: APIRouter, admin: list) -> None:
         if body.ordering is not None:
             overrides["ordering"] = body.ordering
         try:
-            if body.protocol not in rt.protocol_names():
+            base = rt.store.get_study(body.copy_of)["protocol"] if body.copy_of is not None else body.protocol
+            if body.copy_of is None and body.protocol not in rt.protocol_names():
                 raise ValueError(f"unknown protocol {body.protocol!r}; protocols: {rt.protocol_names()}")
-            stored = plan.validate_protocol(overrides, body.protocol, rt.settings.protocols_dir)
+            stored = plan.validate_protocol(overrides, base, rt.settings.protocols_dir)
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
         return preflight.check(coerce(stored))

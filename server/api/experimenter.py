@@ -34,6 +34,8 @@ class StudyIn(BaseModel):
                                  "default paper) or an object of overrides on the paper's protocol")
     ordering: str | None = Field(default=None, description="blocked-random, balanced or interleaved")
     overrides: dict | None = Field(default=None, description="protocol keys (docs/studies.md) to override")
+    copy_of: int | None = Field(default=None, description="make it from study N's stored protocol (with the "
+                                "overrides, e.g. edited texts) instead of a protocol file; protocol is then ignored")
     seed: int | None = Field(default=None, ge=0, lt=2**62)
     expert: dict | None = Field(default=None, description="ExpertModel.to_dict(); default: the shipped fit")
 
@@ -113,7 +115,9 @@ def build_router() -> APIRouter:
     def create_study(body: StudyIn, request: Request) -> dict:
         try:
             base = body.protocol if isinstance(body.protocol, str) else "paper"
-            if base not in runtime(request).protocol_names():
+            if body.copy_of is not None:
+                base = runtime(request).store.get_study(body.copy_of)["protocol"]
+            elif base not in runtime(request).protocol_names():
                 raise ValueError(f"unknown protocol {base!r}; protocols: {runtime(request).protocol_names()}")
             overrides = {**({} if isinstance(body.protocol, str) else body.protocol), **(body.overrides or {})}
             if body.ordering is not None:

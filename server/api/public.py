@@ -32,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from studies.lifecycle import needs_consent
 from studies.protocol import coerce
-from studies.texts import pages as shown  # the pages as participants see them: {trials} etc. filled
+from studies.texts import description as describe, pages as shown  # as participants see them: {trials} filled
 
 from ..http.headers import PAGE_HEADERS
 from ..throttle import retry_header
@@ -162,7 +162,7 @@ def add_public_routes(app, web) -> None:
         if study is None:
             raise HTTPException(404, "no study has this link")
         protocol = coerce(study["protocol"])
-        return {"name": protocol.name, "description": protocol.description, "open": bool(study["link_open"]),
+        return {"name": protocol.name, "description": describe(protocol), "open": bool(study["link_open"]),
                 "panel": list(protocol.pages.panel.params), "consent": _consent_out(protocol)}
 
     @r.post("/{slug}/enroll")
@@ -219,7 +219,7 @@ def add_public_routes(app, web) -> None:
     def lab_info(token: str, request: Request) -> dict:
         _throttle(request)
         p, protocol = _lab_participant(runtime(request), token)
-        return {"name": protocol.name, "description": protocol.description, "panel": [],
+        return {"name": protocol.name, "description": describe(protocol), "panel": [],
                 "consent": _consent_out(protocol)}
 
     @lab.post("/{token}/consent")

@@ -185,3 +185,17 @@ def test_two_conditions_have_one_pair_whose_holm_p_is_its_own():
     wide = analysis.participant_means(t).pivot(index="participant_id", columns="condition", values="j_ratio")
     ref = stats.ttest_rel(wide[r["a"]], wide[r["b"]])
     assert r["p"] == pytest.approx(ref.pvalue, rel=1e-8) and r["p_holm"] == r["p"]
+
+
+def test_two_participants_and_three_conditions_say_what_is_missing():
+    """pingouin's sphericity test divides by zero for 2 participants and 3 conditions (a dry run with two bots)."""
+    import pingouin as pg
+
+    t = make_table(seed=6, n=2)
+    means = analysis.participant_means(t)
+    with pytest.raises(ZeroDivisionError):  # the premise
+        pg.rm_anova(data=means, dv="j_ratio", within="condition", subject="participant_id", correction=True)
+    res = analysis.analyze(t)
+    assert res["rm_anova"]["error"] == ("pingouin cannot test 3 conditions with 2 participants (its sphericity test "
+                                        "divides by zero): needs another participant")
+    assert len(res["pairwise"]) == 3  # the paired tests still run

@@ -40,7 +40,7 @@ def test_the_consent_text_says_the_plan_s_numbers():
     assert shown.digest != one.pages.consent.digest  # the digest is of what they agreed to
     full = texts.pages(load("online")).consent.text
     assert "you fly 30 short trials" in full and "about 20 minutes" in full  # the shipped text's old figure
-    assert texts.numbers(one) == {"trials": 3, "practice_trials": 3, "all_trials": 6, "blocks": 3,
+    assert texts.numbers(one) == {"trials": 3, "trials_per_condition": 1, "practice_trials": 3, "all_trials": 6, "blocks": 3,
                                   "trial_seconds": 10, "minutes": 9}
     assert preflight.check(one)["texts"]["consent"]["text"] == shown.text
 
@@ -99,3 +99,12 @@ def test_warnings_do_not_block():
 def test_the_estimate_grows_with_the_plan():
     minutes = [texts.estimate_minutes(load("online").with_overrides({"trials_per_condition": n})) for n in (1, 5, 10, 20)]
     assert minutes == sorted(minutes) and minutes[0] < 10 <= minutes[1] and all(m % 5 == 0 for m in minutes[1:])
+
+
+def test_the_paper_s_description_is_right_for_any_trial_count():
+    """The lab study's first page (no consent page) is its description: filled from the plan too."""
+    one = load("paper").with_overrides({"trials_per_condition": 1})
+    assert texts.description(one).endswith("3 blocks x 1 trials")
+    assert preflight.check(one)["problems"] == []
+    with pytest.raises(ProtocolError, match=r"description names \{rounds\}"):
+        load("paper").with_overrides({"description": "{rounds} rounds"})

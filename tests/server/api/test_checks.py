@@ -88,3 +88,18 @@ def test_progress_counts_and_the_next_order_is_what_enrolling_gives(live):
         nxt = live.enroll(sid)
         assert nxt["order"] == p["next"]["order"] and nxt["enrollment_index"] == 7
         assert c.get("/api/studies/999999/progress").status_code == 404
+
+
+def test_a_copy_takes_the_study_s_protocol_with_edited_texts(live):
+    """copy_of: the texts change without a protocol file; everything else is the copied study's."""
+    with live.api() as c:
+        s = online(c, "copy-source", trials_per_condition=2, target_participants=6)
+        body = {"copy_of": s["id"], "overrides": fixed_pages()}
+        assert c.post("/api/preflight", json=body).json()["problems"] == []
+        r = c.post("/api/studies", json={"name": "copy-fixed", **body})
+        assert r.status_code == 201, r.text
+        copy = r.json()["protocol"]
+        assert copy["consent"]["text"] == fixed_pages()["consent"]["text"]
+        assert {k: v for k, v in copy.items() if k not in ("consent", "completion")} == \
+            {k: v for k, v in s["protocol"].items() if k not in ("consent", "completion")}
+        assert c.post("/api/studies", json={"name": "copy-none", "copy_of": 999999}).status_code == 404
