@@ -229,7 +229,8 @@ PARTICIPANTS = Table("participants", "One row per participant (deleted ones are 
     Column("consented_at", DATETIME, WHEN, "When they agreed to the consent page.", _person("consented_at")),
     Column("consent_digest", STRING, "", "SHA-256 of the consent title, text and checkbox they agreed to.",
            _person("consent_digest")),
-    Column("completion_shown_at", DATETIME, WHEN, "When the end screen (with the completion code) went out.",
+    Column("completion_shown_at", DATETIME, WHEN, "When the end screen (with the completion code, if any) first went "
+           "out: the participant finished.",
            _person("completion_shown_at")),
     Column("withdrawn_at", DATETIME, WHEN, "When the experimenter withdrew them.", _person("withdrawn_at")),
     Column("created_at", DATETIME, WHEN, "When they were enrolled.", _person("created_at")),

@@ -72,7 +72,7 @@ def add_check_routes(r: APIRouter, admin: list) -> None:
             if body.copy_of is None and body.protocol not in rt.protocol_names():
                 raise ValueError(f"unknown protocol {body.protocol!r}; protocols: {rt.protocol_names()}")
             stored = plan.validate_protocol(overrides, base, rt.settings.protocols_dir)
-        except ValueError as exc:
+        except (ValueError, KeyError, TypeError) as exc:  # as POST /api/studies: a protocol that cannot be used
             raise HTTPException(422, str(exc)) from None
         return preflight.check(coerce(stored))
 

@@ -211,7 +211,7 @@ def test_a_panel_participant_from_the_public_link_to_the_completion_code(live_se
     conditions = {t["block"]: t["condition"] for t in trials if t["block"] >= 0}
     assert {a["block"]: a["condition"] for a in tlx} == conditions
     csv_text = srv.api.get(f"/api/studies/{sid}/export", params={"table": "questionnaires"}).text
-    assert csv_text.splitlines()[0].startswith("study_id,participant_id,external_id,questionnaire")
+    assert csv_text.splitlines()[0].startswith("study_id,participant_id,external_id,role,questionnaire")
 
     # The same link again (the cookie of this browser): this participant, already complete, the code again.
     page.goto(url)
