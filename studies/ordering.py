@@ -27,6 +27,9 @@ X0_SAME_STREAM = 0x5A4E  # seed stream of the shared x0 set (same_x0_across_cond
 X0_PRACTICE_STREAM = 0x5052  # seed stream of the practice trials' x0
 #: Roles whose participants are counterbalanced (pilots and experts are kept out).
 BALANCED_ROLES = ("novice",)
+#: Roles that go through the participant's whole flow: the consent page, the questionnaires and
+#: the end screen with its code (a pilot previews it; an expert records demonstrations only).
+FLOW_ROLES = ("novice", "pilot")
 
 
 def derive_seed(*parts: int) -> int:
@@ -97,6 +100,13 @@ class Slot:
     condition: str
     rep: int  # repetition of this condition (0-based)
     seed: int  # seeds the trial's x0
+
+
+def trial_number(index: int, condition: str, practice_trials: int) -> int:
+    """The number a participant sees for trial ``index`` (0-based over the whole sequence):
+    practice trials from 1 ("Practice 2 of 3"), scored trials from 1 after them ("Trial 1 of 30";
+    ``practice_trials``: the participant's practice block, 0 for an expert). As web/flow.js."""
+    return index + 1 if condition == PRACTICE else index - practice_trials + 1
 
 
 def interleaved_sequence(order: list[str], rounds: int, seed: int) -> list[str]:

@@ -18,9 +18,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from records import ticks as ticks_
 from records.status import IllegalTransition
 from studies import lifecycle
+from studies.ordering import PRACTICE, trial_number
+from studies.protocol import coerce
 
 from ..runtime import Runtime
 from ..session.messages import PROTOCOL_VERSION
+from .checks import add_check_routes
 from .common import require_admin, runtime
 from .studies import add_study_routes, link_out
 
@@ -31,6 +34,8 @@ class StudyIn(BaseModel):
                                  "default paper) or an object of overrides on the paper's protocol")
     ordering: str | None = Field(default=None, description="blocked-random, balanced or interleaved")
     overrides: dict | None = Field(default=None, description="protocol keys (docs/studies.md) to override")
+    copy_of: int | None = Field(default=None, description="make it from study N's stored protocol (with the "
+                                "overrides, e.g. edited texts) instead of a protocol file; protocol is then ignored")
     seed: int | None = Field(default=None, ge=0, lt=2**62)
     expert: dict | None = Field(default=None, description="ExpertModel.to_dict(); default: the shipped fit")
 
@@ -59,15 +64,23 @@ def _participant_out(rt: Runtime, p: dict, request: Request) -> dict:
             "planned_trials": p.get("planned_trials")}
 
 
-def _trial_out(t: dict) -> dict:
+def _trial_out(t: dict, practice_trials: int = 0) -> dict:
+    """A trial for the dashboard; ``number`` as the participant saw it (``practice_trials``: theirs)."""
     m = t.get("metrics") or {}
     return {"id": t["id"], "participant_id": t["participant_id"], "study_id": t["study_id"],
             "condition": t["condition"], "index": t["idx"], "attempt": t["attempt"], "block": t["block"],
+            "practice": t["condition"] == PRACTICE, "number": trial_number(t["idx"], t["condition"], practice_trials),
             "status": t["status"], "j_ratio": m.get("j_ratio"), "theta_avg": m.get("theta_avg"),
             "landed": m.get("landed"), "crashed": m.get("crashed"), "steps": m.get("steps"),
             "seed": t["seed"], "x0": t["x0"], "T": t["T"], "end_reason": t["end_reason"],
             "created_at": t["created_at"], "started_at": t["started_at"], "ended_at": t["ended_at"],
             "metrics": t.get("metrics")}
+
+
+def _practice_trials(store, study_id: int) -> dict[int, int]:
+    """participant id -> the practice trials they had (none for an expert)."""
+    n = coerce(store.get_study(study_id)["protocol"]).practice_trials
+    return {p["id"]: 0 if p["role"] == "expert" else n for p in store.list_participants(study_id)}
 
 
 def events_json(rows) -> bytes:
@@ -102,7 +115,9 @@ def build_router() -> APIRouter:
     def create_study(body: StudyIn, request: Request) -> dict:
         try:
             base = body.protocol if isinstance(body.protocol, str) else "paper"
-            if base not in runtime(request).protocol_names():
+            if body.copy_of is not None:
+                base = runtime(request).store.get_study(body.copy_of)["protocol"]
+            elif base not in runtime(request).protocol_names():
                 raise ValueError(f"unknown protocol {base!r}; protocols: {runtime(request).protocol_names()}")
             overrides = {**({} if isinstance(body.protocol, str) else body.protocol), **(body.overrides or {})}
             if body.ordering is not None:
@@ -132,11 +147,15 @@ def build_router() -> APIRouter:
 
     @r.get("/studies/{study_id}/trials", dependencies=admin)
     def trials(study_id: int, request: Request) -> list[dict]:
-        return [_trial_out(t) for t in runtime(request).store.list_trials(study_id=study_id)]
+        store = runtime(request).store
+        practice = _practice_trials(store, study_id)
+        return [_trial_out(t, practice.get(t["participant_id"], 0)) for t in store.list_trials(study_id=study_id)]
 
     @r.get("/trials/{trial_id}", dependencies=admin)
     def trial(trial_id: int, request: Request) -> dict:
-        return _trial_out(runtime(request).store.get_trial(trial_id))
+        store = runtime(request).store
+        t = store.get_trial(trial_id)
+        return _trial_out(t, _practice_trials(store, t["study_id"]).get(t["participant_id"], 0))
 
     @r.get("/trials/{trial_id}/ticks", dependencies=admin,
            summary="Ticks of a trial, streamed as NDJSON (one JSON object per line, k order)")
@@ -176,6 +195,7 @@ def build_router() -> APIRouter:
                 "gc": pacing.stats() if pacing is not None else None}
 
     add_study_routes(r, admin)
+    add_check_routes(r, admin)
     return r
 
 
