@@ -66,6 +66,10 @@ CREATE TABLE IF NOT EXISTS enrollment_counters (
 INSERT INTO enrollment_counters (study_id, role, next_index)
     SELECT study_id, role, MAX(enrollment_index) + 1 FROM participants GROUP BY study_id, role;
 """),
+    Migration(6, "rate-limit counters shared by every worker (records.buckets)", ddl="""
+CREATE TABLE IF NOT EXISTS rate_buckets (
+    kind TEXT NOT NULL, key TEXT NOT NULL, tokens {real} NOT NULL, at {real} NOT NULL, PRIMARY KEY (kind, key));
+"""),
 )
 LATEST = MIGRATIONS[-1].version
 

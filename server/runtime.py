@@ -32,7 +32,7 @@ from .session.adapter import record_ticks
 from .session.context import SessionContext
 from .session.registry import LiveSessions
 from .settings import ADMIN_TOKEN_ENV, Settings
-from .throttle import AuthThrottle, VisitThrottle
+from .throttle import AuthThrottle, SharedBuckets, VisitThrottle
 from .writer import TickWriter
 
 if TYPE_CHECKING:
@@ -84,8 +84,10 @@ class Runtime:
             log.warning("no new trial will start: %s", "; ".join(self.health.reasons()))
         self.writer = TickWriter(self.store, settings.flush_interval, self.health,
                                  retain_bytes=int(settings.writer_retain_mb * MB))
-        self.auth = AuthThrottle(settings.auth_failures_burst, settings.auth_failures_per_s)
-        self.visits = VisitThrottle(settings.link_burst, settings.link_per_s)  # the public study links
+        # A shared store's workers count in the same buckets (records.buckets); SQLite's one server in memory.
+        shared = (lambda kind: SharedBuckets(self.store, kind)) if target.shared else (lambda kind: None)
+        self.auth = AuthThrottle(settings.auth_failures_burst, settings.auth_failures_per_s, buckets=shared("auth"))
+        self.visits = VisitThrottle(settings.link_burst, settings.link_per_s, buckets=shared("visit"))  # /s/ links
         self._watch: asyncio.Task | None = None
         dt = PlanarQuadrotor().dt
         self.clock = (SharedClock(dt, settings.clock_slots, record=record_ticks) if settings.scheduler == "shared"

@@ -20,20 +20,23 @@ def runtime(request: Request) -> Runtime:
 
 
 def require_admin(request: Request, cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> Runtime:
+    """The experimenter token, checked first: the right one always gets in, however many wrong
+    ones came from its address (behind one proxy, everyone's); wrong ones are counted per
+    address (``Runtime.auth``, across workers on a shared store) and past the budget get 429."""
     rt = runtime(request)
     if cred is None or cred.scheme.lower() != "bearer":
         raise HTTPException(401, "missing experimenter token: send 'Authorization: Bearer <token>'",
                             headers={"WWW-Authenticate": "Bearer"})
+    if rt.check_admin(cred.credentials):
+        return rt
     address = request.client.host if request.client else "?"
-    wait = rt.auth.retry_after(address)
-    if wait > 0:  # too many wrong tokens from this address: none is checked until it has waited
-        raise HTTPException(429, f"too many wrong experimenter tokens from {address}; retry in {wait:.0f} s",
+    wait = rt.auth.failed(address)
+    if wait > 0:
+        raise HTTPException(429, f"too many wrong experimenter tokens from {address}: wrong ones are refused for "
+                            f"{retry_header(wait)} s (the right token works meanwhile)",
                             headers={"Retry-After": retry_header(wait)})
-    if not rt.check_admin(cred.credentials):
-        rt.auth.failed(address)
-        raise HTTPException(401, "wrong experimenter token (participant tokens do not open experimenter routes)",
-                            headers={"WWW-Authenticate": "Bearer"})
-    return rt
+    raise HTTPException(401, "wrong experimenter token (participant tokens do not open experimenter routes)",
+                        headers={"WWW-Authenticate": "Bearer"})
 
 
 async def not_found(request: Request, exc: NotFound) -> JSONResponse:

@@ -18,6 +18,8 @@ A WebSocket handshake is a request head like any other. uvicorn is pinned to 0.5
 
 from __future__ import annotations
 
+import json
+
 from uvicorn.protocols.http.httptools_impl import STATUS_LINE, HttpToolsProtocol
 
 
@@ -82,8 +84,8 @@ class LimitedHttpToolsProtocol(HttpToolsProtocol):
             cycle.disconnected = True  # the app's receive() ends, its sends are dropped
             cycle.message_event.set()
         if cycle is None or cycle.response_complete or not cycle.response_started:
-            body = (message + "\n").encode()
-            self.transport.write(b"".join([STATUS_LINE[status], b"content-type: text/plain; charset=utf-8\r\n",
+            body = json.dumps({"detail": message}).encode()  # the one error body (server.http.errors.Error)
+            self.transport.write(b"".join([STATUS_LINE[status], b"content-type: application/json\r\n",
                                            b"content-length: ", str(len(body)).encode(), b"\r\n",
                                            b"connection: close\r\n\r\n", body]))
         self.logger.info("refused a request from %s: %s", self.client, message)

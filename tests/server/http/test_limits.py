@@ -1,15 +1,18 @@
-"""Request heads and bodies above the limits are refused as they arrive (server.http.limits);
-wrong experimenter tokens are rate-limited per address."""
+"""Request heads and bodies above the limits are refused as they arrive (server.http.limits),
+with the one error body; wrong experimenter tokens are rate-limited per address, and the right
+token is never refused."""
 
 from __future__ import annotations
 
+import json
 import socket
 
 import httpx
+import pytest
 
 from server.settings import Settings
 from tests.server.conftest import ADMIN
-from tests.support import free_port, running_app
+from tests.support import BACKENDS, database_url, free_port, running_app
 
 LIMIT = 32 * 1024  # Settings.max_header_bytes (the live fixture's default)
 
@@ -54,6 +57,7 @@ def test_a_body_over_the_limit_is_413(live):
             + b"Content-Length: %d\r\n\r\n" % (2 * 2**20))
     status, data = exchange(live.url, head)  # answered on the headers, before any body byte is sent
     assert status == 413 and b"exceeds" in data
+    assert b"content-type: application/json" in data and json.loads(data.split(b"\r\n\r\n", 1)[1])["detail"]
     chunk = b"%x\r\n%s\r\n" % (2**16, b" " * 2**16)
     head = (b"POST /api/studies HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n" + auth
             + b"Transfer-Encoding: chunked\r\n\r\n")
@@ -67,14 +71,33 @@ def test_a_body_over_the_limit_is_413(live):
     assert httpx.get(live.url + "/api/health").json()["status"] == "ok"
 
 
-def test_wrong_tokens_are_rate_limited_per_address(tmp_path):
+@pytest.fixture(params=BACKENDS)
+def limited(request, tmp_path):
+    """A server of its own with a small budget of wrong tokens (5 at once, then one each 5 s)."""
     s = Settings.build(environ={}, data_dir=tmp_path, port=free_port(), admin_token=ADMIN, expert_demos=3,
-                       auth_failures_burst=5, auth_failures_per_s=0.2)
-    url = f"http://127.0.0.1:{s.port}/api/studies"
-    with running_app(s):
-        codes = [httpx.get(url, headers={"Authorization": f"Bearer wrong-token-{i:04d}"}).status_code
-                 for i in range(12)]
-        assert codes[:5] == [401] * 5 and set(codes[5:]) == {429}
-        r = httpx.get(url, headers={"Authorization": f"Bearer {ADMIN}"})  # not even the right one, for now
-        assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1 and "retry in" in r.json()["detail"]
-        assert httpx.get(f"http://127.0.0.1:{s.port}/api/health").status_code == 200  # public routes are not
+                       auth_failures_burst=5, auth_failures_per_s=0.2, database_url=database_url(request))
+    with running_app(s) as rt:
+        yield f"http://127.0.0.1:{s.port}", rt
+
+
+def test_wrong_tokens_are_limited_per_address_and_never_lock_out_the_right_one(limited):
+    """Acceptance 5 of issue 23: 100 wrong tokens from 127.0.0.1, then the right one from 127.0.0.1."""
+    base, rt = limited
+    url = base + "/api/studies"
+    with httpx.Client() as c:
+        wrong = [c.get(url, headers={"Authorization": f"Bearer wrong-token-{i:04d}"}) for i in range(100)]
+        codes = [r.status_code for r in wrong]
+        assert codes[:5] == [401] * 5 and codes.count(401) <= 5 + 2, codes  # 0.2 a second refill meanwhile
+        refused = [r for r in wrong if r.status_code == 429]
+        assert len(refused) >= 90 and all(int(r.headers["retry-after"]) >= 1 for r in refused)
+        assert "right token works meanwhile" in refused[-1].json()["detail"]
+        right = c.get(url, headers={"Authorization": f"Bearer {ADMIN}"})
+        assert right.status_code == 200 and isinstance(right.json(), list)
+        assert c.post(url, headers={"Authorization": f"Bearer {ADMIN}"},
+                      json={"name": "after-100-wrong", "protocol": {"trials_per_block": 1}}).status_code == 201
+        assert c.get(url, headers={"Authorization": "Bearer wrong-again-0000"}).status_code == 429  # still counted
+        assert c.get(url).status_code == 401  # no token at all: asked for one, never counted as a guess
+        assert c.get(base + "/api/health").status_code == 200  # public routes are not limited
+    if rt.store.shared:  # counted in the store, where every worker counts (tests/reliability/test_shared_limits.py)
+        (key,) = rt.store.conn().execute("SELECT key FROM rate_buckets WHERE kind = 'auth'").fetchone()
+        assert key == "127.0.0.1"
