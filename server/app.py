@@ -9,9 +9,11 @@ import logging
 import sqlite3
 
 from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from records.rows import NotFound
 
@@ -19,6 +21,8 @@ from .api import build_router
 from .api.common import not_found
 from .api.public import add_public_routes, consent_gate
 from .http.docs import add_docs
+from .http.errors import TEXT, http_error, validation_failed, value_refused
+from .http.openapi import document, returns
 from .http.headers import PAGE_HEADERS
 from .runtime import Runtime
 from .session.endpoint import ParticipantSockets
@@ -61,6 +65,12 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
     app.state.runtime = rt
 
     app.add_exception_handler(NotFound, not_found)  # any route asking for a row that does not exist
+    app.add_exception_handler(RequestValidationError, validation_failed)  # 422 with the one error body
+    app.add_exception_handler(StarletteHTTPException, http_error)
+    if settings.store_target.shared:  # a value PostgreSQL refuses (NUL in text) is the request's fault: 422
+        import psycopg
+
+        app.add_exception_handler(psycopg.DataError, value_refused)
 
     @app.exception_handler(sqlite3.OperationalError)
     async def store_failed(request: Request, exc: sqlite3.OperationalError) -> JSONResponse:
@@ -76,7 +86,9 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
     app.add_middleware(ParticipantSockets)  # the participant WebSocket, /ws/participant/{token}
     web = web_dir()
 
-    @app.get("/p/{token}", include_in_schema=False)
+    @app.get("/p/{token}", tags=["participant pages"], summary="The participant's page (or their consent page first)",
+             **returns(None, page_errors=(403,), content={"text/html": TEXT},
+                       description="web/participant.html, or web/study.html while consent is due"))
     def participant_page(token: str):
         page = web / "participant.html"
         if not page.is_file():
@@ -84,7 +96,8 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
                                            "the server and its API work without it"}, status_code=503)
         return consent_gate(rt, token, web) or FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
 
-    @app.get("/dashboard", include_in_schema=False)
+    @app.get("/dashboard", tags=["pages"], summary="The experimenter dashboard",
+             **returns(None, content={"text/html": TEXT}, description="web/dashboard.html"))
     def dashboard_page():
         """The experimenter dashboard (web/dashboard.html; it logs in with the experimenter token)."""
         page = web / "dashboard.html"
@@ -94,5 +107,6 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
 
     add_public_routes(app, web)
     add_docs(app)
+    document(app)  # /openapi.json lists every status each route may answer (server.http.openapi)
     app.mount("/static", _RevalidatedStaticFiles(directory=web, check_dir=False), name="static")
     return app

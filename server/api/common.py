@@ -10,6 +10,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from records.rows import NotFound
 
 from ..runtime import Runtime
+from ..http.openapi import answers
 from ..throttle import retry_header
 
 bearer = HTTPBearer(auto_error=False, description="the experimenter token printed by `hsc serve`")
@@ -19,6 +20,7 @@ def runtime(request: Request) -> Runtime:
     return request.app.state.runtime
 
 
+@answers(401, 429)
 def require_admin(request: Request, cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> Runtime:
     """The experimenter token, checked first: the right one always gets in, however many wrong
     ones came from its address (behind one proxy, everyone's); wrong ones are counted per

@@ -19,8 +19,11 @@ from records import ticks as ticks_
 from records.status import IllegalTransition
 from studies import lifecycle
 
+from ..http.errors import TEXT
+from ..http.openapi import returns, store_free
 from ..runtime import Runtime
 from ..session.messages import PROTOCOL_VERSION
+from . import models
 from .common import require_admin, runtime
 from .studies import add_study_routes, link_out
 
@@ -81,24 +84,25 @@ def events_json(rows) -> bytes:
 
 
 def build_router() -> APIRouter:
-    r = APIRouter(prefix="/api")
+    r = APIRouter(prefix="/api", tags=["experimenter"])
     admin = [Depends(require_admin)]
 
-    @r.get("/health", summary="Liveness and the store's state, ok or degraded (no auth)")
+    @r.get("/health", summary="Liveness and the store's state, ok or degraded (no auth)", **returns(models.Health))
+    @store_free
     def health(request: Request) -> dict:
         rt = runtime(request)
         store = rt.health.describe()
         return {"status": store["state"], "protocol": PROTOCOL_VERSION, "sessions": len(rt.sessions),
                 "store": store}
 
-    @r.get("/studies", dependencies=admin)
+    @r.get("/studies", dependencies=admin, **returns(list[models.StudyListed]))
     def list_studies(request: Request) -> list[dict]:
         rt = runtime(request)
         return [{**{k: s[k] for k in ("id", "name", "protocol", "seed", "is_default", "created_at")},
                  "link": link_out(rt, s, request), "declines": rt.store.count_declines(s["id"])}
                 for s in rt.store.list_studies()]
 
-    @r.post("/studies", dependencies=admin, status_code=201)
+    @r.post("/studies", dependencies=admin, status_code=201, **returns(models.Study, 422, status=201))
     def create_study(body: StudyIn, request: Request) -> dict:
         try:
             base = body.protocol if isinstance(body.protocol, str) else "paper"
@@ -112,11 +116,12 @@ def build_router() -> APIRouter:
             raise HTTPException(422, str(exc)) from None
         return {k: s[k] for k in ("id", "name", "protocol", "seed", "is_default", "created_at")}
 
-    @r.get("/studies/{study_id}", dependencies=admin)
+    @r.get("/studies/{study_id}", dependencies=admin, **returns(models.Study, 404))
     def get_study(study_id: int, request: Request) -> dict:
         return runtime(request).store.get_study(study_id)
 
-    @r.post("/studies/{study_id}/participants", dependencies=admin, status_code=201)
+    @r.post("/studies/{study_id}/participants", dependencies=admin, status_code=201,
+            **returns(models.Participant, 404, 422, status=201))
     def enroll(study_id: int, request: Request, body: ParticipantIn | None = None) -> dict:
         rt = runtime(request)
         try:
@@ -125,21 +130,22 @@ def build_router() -> APIRouter:
             raise HTTPException(422, str(exc)) from None
         return _participant_out(rt, p, request)
 
-    @r.get("/studies/{study_id}/participants", dependencies=admin)
+    @r.get("/studies/{study_id}/participants", dependencies=admin, **returns(list[models.Participant], 404))
     def participants(study_id: int, request: Request) -> list[dict]:
         rt = runtime(request)
         return [_participant_out(rt, p, request) for p in lifecycle.participants(rt.store, study_id)]
 
-    @r.get("/studies/{study_id}/trials", dependencies=admin)
+    @r.get("/studies/{study_id}/trials", dependencies=admin, **returns(list[models.Trial], 404))
     def trials(study_id: int, request: Request) -> list[dict]:
         return [_trial_out(t) for t in runtime(request).store.list_trials(study_id=study_id)]
 
-    @r.get("/trials/{trial_id}", dependencies=admin)
+    @r.get("/trials/{trial_id}", dependencies=admin, **returns(models.Trial, 404))
     def trial(trial_id: int, request: Request) -> dict:
         return _trial_out(runtime(request).store.get_trial(trial_id))
 
     @r.get("/trials/{trial_id}/ticks", dependencies=admin,
-           summary="Ticks of a trial, streamed as NDJSON (one JSON object per line, k order)")
+           summary="Ticks of a trial, streamed as NDJSON (one JSON object per line, k order)",
+           **returns(None, 404, content={"application/x-ndjson": TEXT}))
     def ticks(trial_id: int, request: Request) -> StreamingResponse:
         store = runtime(request).store
         store.get_trial(trial_id)
@@ -147,17 +153,19 @@ def build_router() -> APIRouter:
         return StreamingResponse(lines, media_type="application/x-ndjson")
 
     @r.get("/participants/{participant_id}/events", dependencies=admin,
-           summary="A participant's session events: connects, gamepad/browser meta, visibility, errors")
+           summary="A participant's session events: connects, gamepad/browser meta, visibility, errors",
+           **returns(list[models.Event], 404))
     def events(participant_id: int, request: Request) -> Response:
         store = runtime(request).store
         store.get_participant(participant_id)
         return Response(events_json(store.event_rows(participant_id)), media_type="application/json")
 
-    @r.get("/sessions", dependencies=admin, summary="Live participant sessions")
+    @r.get("/sessions", dependencies=admin, summary="Live participant sessions", **returns(list[dict]))
     def sessions(request: Request) -> list[dict]:
         return runtime(request).live_sessions()  # every worker's, on a shared store
 
-    @r.get("/monitor", dependencies=admin, summary="URL of the viser 3D monitor (live sessions, replay)")
+    @r.get("/monitor", dependencies=admin, summary="URL of the viser 3D monitor (live sessions, replay)",
+           **returns(dict, 404))
     def monitor(request: Request) -> dict:
         mon = runtime(request).monitor
         if mon is None:
@@ -165,7 +173,8 @@ def build_router() -> APIRouter:
                                      "(hsc serve starts it by default)")
         return mon.describe()
 
-    @r.get("/stats", dependencies=admin, summary="Tick lateness since the last call, writer and collector counters")
+    @r.get("/stats", dependencies=admin, summary="Tick lateness since the last call, writer and collector counters",
+           **returns(dict))
     def stats(request: Request) -> dict:
         rt = runtime(request)
         pacing = getattr(rt.clock, "pacing", None)

@@ -26,15 +26,18 @@ import asyncio
 import html
 import unicodedata
 
-from fastapi import APIRouter, HTTPException, Request
+from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, RedirectResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from studies.lifecycle import needs_consent
 from studies.protocol import coerce
 
+from ..http.errors import TEXT
 from ..http.headers import PAGE_HEADERS
+from ..http.openapi import answers, returns
 from ..throttle import retry_header
+from . import models
 from .common import runtime
 
 COOKIE_DAYS = 30
@@ -62,7 +65,10 @@ def cookie_name(study_id: int) -> str:
     return f"hsc_p{study_id}"
 
 
-def _throttle(request: Request) -> None:
+@answers(429)
+def count_visit(request: Request) -> None:
+    """The visit budget of the request's client address (a dependency of every route here: it
+    runs before the route, in the threadpool, since on a shared store it is a transaction)."""
     rt = runtime(request)
     address = request.client.host if request.client else "?"
     wait = rt.visits.allow(address)
@@ -128,11 +134,13 @@ def consent_gate(rt, token: str, web):
 
 
 def add_public_routes(app, web) -> None:
-    r = APIRouter(prefix="/s", include_in_schema=False)
+    r = APIRouter(prefix="/s", tags=["public study link"], dependencies=[Depends(count_visit)])
 
-    @r.get("/{slug}")
+    @r.get("/{slug}", summary="The study's page, or on to a returning visitor's own page",
+           **returns(None, page_errors=(403, 404), content={"text/html": TEXT},
+                     description="the information and consent page (web/study.html)",
+                     redirect="a returning visitor (cookie or panel ID): on to their /p/{token}"))
     def visit(slug: str, request: Request):
-        _throttle(request)
         rt = runtime(request)
         study = _study(rt, slug)
         if study is None:
@@ -154,9 +162,9 @@ def add_public_routes(app, web) -> None:
                                  "moment. Thank you for your interest.", 403)
         return FileResponse(web / "study.html", media_type="text/html", headers=PAGE_HEADERS)
 
-    @r.get("/{slug}/info")
+    @r.get("/{slug}/info", summary="What the study's page shows: consent text and digest, panel parameters",
+           **returns(models.StudyInfo, 404))
     def info(slug: str, request: Request) -> dict:
-        _throttle(request)
         study = _study(runtime(request), slug)
         if study is None:
             raise HTTPException(404, "no study has this link")
@@ -164,9 +172,9 @@ def add_public_routes(app, web) -> None:
         return {"name": protocol.name, "description": protocol.description, "open": bool(study["link_open"]),
                 "panel": list(protocol.pages.panel.params), "consent": _consent_out(protocol)}
 
-    @r.post("/{slug}/enroll")
+    @r.post("/{slug}/enroll", summary="Consent given: enroll this visitor (or resume them); sets their cookie",
+            **returns(models.Enrolled, 403, 404, 409))
     async def enroll(slug: str, body: EnrollIn, request: Request):
-        _throttle(request)
         rt = runtime(request)
         study = await asyncio.to_thread(_study, rt, slug)
         if study is None:
@@ -192,9 +200,9 @@ def add_public_routes(app, web) -> None:
         _set_cookie(resp, request, study, p["token"])
         return resp
 
-    @r.post("/{slug}/decline")
+    @r.post("/{slug}/decline", summary="Consent refused: counted, nothing else stored",
+            **returns(dict, 404, 409))
     async def decline(slug: str, body: DeclineIn, request: Request) -> dict:
-        _throttle(request)
         rt = runtime(request)
         study = await asyncio.to_thread(_study, rt, slug)
         if study is None:
@@ -206,7 +214,7 @@ def add_public_routes(app, web) -> None:
         return {"text": consent.declined_text}
 
     app.include_router(r)
-    lab = APIRouter(prefix="/p", include_in_schema=False)
+    lab = APIRouter(prefix="/p", tags=["participant pages"], dependencies=[Depends(count_visit)])
 
     def _lab_participant(rt, token: str) -> tuple[dict, object]:
         p = rt.store.participant_by_token(token) if len(token) < 100 else None
@@ -214,16 +222,16 @@ def add_public_routes(app, web) -> None:
             raise HTTPException(404, "no participant has this link")
         return p, rt.study(p["study_id"]).protocol
 
-    @lab.get("/{token}/consent")
+    @lab.get("/{token}/consent", summary="The consent page's content for a participant enrolled by hand",
+             **returns(models.StudyInfo, 404))
     def lab_info(token: str, request: Request) -> dict:
-        _throttle(request)
         p, protocol = _lab_participant(runtime(request), token)
         return {"name": protocol.name, "description": protocol.description, "panel": [],
                 "consent": _consent_out(protocol)}
 
-    @lab.post("/{token}/consent")
+    @lab.post("/{token}/consent", summary="A participant enrolled by hand agrees or declines",
+              **returns(dict, 404, 409))
     async def lab_consent(token: str, body: ConsentIn, request: Request) -> dict:
-        _throttle(request)
         rt = runtime(request)
         p, protocol = await asyncio.to_thread(_lab_participant, rt, token)
         consent = protocol.pages.consent

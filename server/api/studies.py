@@ -14,11 +14,15 @@ from pydantic import BaseModel, ConfigDict, Field
 from studies import expert_phase, report, results
 from studies import protocol as protocols
 
+from ..http.errors import BINARY, TEXT
 from ..http.headers import content_disposition
+from ..http.openapi import returns
+from . import models
 from .common import runtime
 
 MEDIA = {"csv": "text/csv; charset=utf-8", "json": "application/json"}
 IMAGE = {"png": "image/png", "svg": "image/svg+xml"}
+TABLE_JSON = {"type": "array", "items": {"type": "object"}}  # format=json: an array of row objects
 
 
 class WithdrawIn(BaseModel):
@@ -50,35 +54,41 @@ def link_out(rt, s: dict, request: Request) -> dict:
 
 def add_study_routes(r: APIRouter, admin: list) -> None:
     @r.get("/protocols", dependencies=admin,
-           summary="Protocol files (studies/*.toml): each good one's protocol, each bad one with its error")
+           summary="Protocol files (studies/*.toml): each good one's protocol, each bad one with its error",
+           **returns(list[dict]))
     def list_protocols(request: Request) -> list[dict]:
         return protocols.listing(runtime(request).settings.protocols_dir)
 
     @r.post("/participants/{participant_id}/withdraw", dependencies=admin,
-            summary="Mark a participant withdrawn: data kept, out of the balancing counts, the link runs no more")
+            summary="Mark a participant withdrawn: data kept, out of the balancing counts, the link runs no more",
+            **returns(models.Withdrawn, 404))
     async def withdraw(participant_id: int, request: Request, body: WithdrawIn | None = None) -> dict:
         p = await runtime(request).withdraw(participant_id, (body or WithdrawIn()).reason)
         return {"id": p["id"], "withdrawn_at": p["withdrawn_at"], "withdrawn_reason": p["withdrawn_reason"]}
 
     @r.delete("/participants/{participant_id}", dependencies=admin,
-              summary="Erase a participant: ticks, trials, answers, events; leaves an audit row (no personal data)")
+              summary="Erase a participant: ticks, trials, answers, events; leaves an audit row (no personal data)",
+              **returns(models.Audit, 404))
     async def delete_participant(participant_id: int, request: Request, body: DeleteIn | None = None) -> dict:
         return await runtime(request).delete_participant(participant_id, (body or DeleteIn()).reason)
 
     @r.delete("/studies/{study_id}", dependencies=admin,
-              summary="Erase a study and all its participants' data; leaves an audit row")
+              summary="Erase a study and all its participants' data; leaves an audit row",
+              **returns(models.Audit, 404, 409))
     async def delete_study(study_id: int, request: Request, body: DeleteIn | None = None) -> dict:
         try:
             return await runtime(request).delete_study(study_id, (body or DeleteIn()).reason)
         except ValueError as exc:
             raise HTTPException(409, str(exc)) from None
 
-    @r.get("/audit", dependencies=admin, summary="Deletions so far (what was erased, when; no personal data)")
+    @r.get("/audit", dependencies=admin, summary="Deletions so far (what was erased, when; no personal data)",
+           **returns(list[models.Audit]))
     def audit(request: Request) -> list[dict]:
         return runtime(request).store.list_audit()
 
     @r.post("/studies/{study_id}/link", dependencies=admin,
-            summary="Open or close the study's public link /s/{slug} (one link for a participant panel)")
+            summary="Open or close the study's public link /s/{slug} (one link for a participant panel)",
+            **returns(models.Link, 404))
     def link(study_id: int, request: Request, body: LinkIn | None = None) -> dict:
         rt = runtime(request)
         s = rt.set_link(study_id, (body or LinkIn()).open)
@@ -86,7 +96,7 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
 
     @r.get("/studies/{study_id}/export", dependencies=admin,
            summary="A table of the study streamed as CSV or JSON: trials (default), ticks, questionnaires, "
-                   "participants")
+                   "participants", **returns(None, 404, content={MEDIA["csv"]: TEXT, MEDIA["json"]: TABLE_JSON}))
     def export(study_id: int, request: Request, format: str = Query("csv", pattern="^(csv|json)$"),
                ticks: bool = False, table: str | None = Query(None, pattern=f"^({'|'.join(results.TABLES)})$")
                ) -> StreamingResponse:
@@ -99,7 +109,8 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
                                  headers={"Content-Disposition": content_disposition(fname)})
 
     @r.get("/studies/{study_id}/analysis", dependencies=admin,
-           summary="one-way and repeated-measures ANOVA, pairwise tests, authority vs skill, order effect")
+           summary="one-way and repeated-measures ANOVA, pairwise tests, authority vs skill, order effect",
+           **returns(dict, 404))
     def analysis(study_id: int, request: Request) -> dict:
         rt = runtime(request)
         rt.store.get_study(study_id)
@@ -107,7 +118,8 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
         return {**res, "sentences": report.sentences(res)}
 
     @r.get("/studies/{study_id}/figures/{name}.{fmt}", dependencies=admin,
-           summary="The paper's Fig. 5 or Fig. 6 (name fig5|fig6, fmt png|svg)")
+           summary="The paper's Fig. 5 or Fig. 6 (name fig5|fig6, fmt png|svg)",
+           **returns(None, 404, 409, content={IMAGE["png"]: BINARY, IMAGE["svg"]: TEXT}))
     def figure(study_id: int, name: str, fmt: str, request: Request) -> Response:
         rt = runtime(request)
         rt.store.get_study(study_id)
@@ -118,7 +130,8 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
         return Response(results.figure(rt.store, study_id, name, fmt), media_type=IMAGE[fmt])
 
     @r.post("/studies/{study_id}/expert/fit", dependencies=admin, status_code=201,
-            summary="Fit the expert model from the study's completed expert trials; attach it (new version)")
+            summary="Fit the expert model from the study's completed expert trials; attach it (new version)",
+            **returns(dict, 404, 422, status=201))
     def fit(study_id: int, request: Request, body: FitIn | None = None) -> dict:
         rt = runtime(request)
         rt.store.get_study(study_id)
@@ -130,7 +143,7 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
         return row
 
     @r.get("/studies/{study_id}/expert", dependencies=admin,
-           summary="The study's current expert model and every fitted version")
+           summary="The study's current expert model and every fitted version", **returns(models.Expert, 404))
     def expert(study_id: int, request: Request) -> dict:
         rt = runtime(request)
         study = rt.store.get_study(study_id)

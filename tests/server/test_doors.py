@@ -90,7 +90,8 @@ def test_a_study_name_with_control_characters_is_refused(live):
 
 def test_ids_out_of_range_are_404(live):
     schema = httpx.get(live.url + "/openapi.json").json()
-    routes = [(m.upper(), path) for path, ops in schema["paths"].items() for m in ops if "{" in path]
+    routes = [(m.upper(), path) for path, ops in schema["paths"].items() for m in ops
+              if "{" in path and path.startswith("/api/")]  # the ids (/s/{slug}, /p/{token} are texts)
     assert len(routes) >= 8
     with live.api() as c:
         for huge in ("99999999999999999999", "-99999999999999999999", "9223372036854775808"):
