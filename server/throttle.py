@@ -101,6 +101,11 @@ class _Limiter:
         self.burst, self.rate = burst, rate
         self.buckets = buckets if buckets is not None else LocalBuckets(max_addresses)
 
+    @property
+    def in_store(self) -> bool:
+        """Counted in the shared store (a transaction: keep it off the event loop)."""
+        return isinstance(self.buckets, SharedBuckets)
+
     def _hit(self, address: str) -> float:
         return self.buckets.take(address, self.rate, self.burst)
 

@@ -133,5 +133,6 @@ class Enrolled(_Out):
 class StudyInfo(_Out):
     name: str
     description: str | None
+    open: bool | None = Field(default=None, description="the public link's: whether it takes new visitors")
     panel: list[str] = Field(description="the panel's URL parameters the page forwards")
     consent: dict[str, Any] | None

@@ -66,12 +66,13 @@ def cookie_name(study_id: int) -> str:
 
 
 @answers(429)
-def count_visit(request: Request) -> None:
-    """The visit budget of the request's client address (a dependency of every route here: it
-    runs before the route, in the threadpool, since on a shared store it is a transaction)."""
+async def count_visit(request: Request) -> None:
+    """The visit budget of the request's client address (a dependency of every route here, run
+    before the route): in memory on the event loop, or on a shared store a transaction in a thread."""
     rt = runtime(request)
     address = request.client.host if request.client else "?"
-    wait = rt.visits.allow(address)
+    visits = rt.visits
+    wait = await asyncio.to_thread(visits.allow, address) if visits.in_store else visits.allow(address)
     if wait > 0:
         raise HTTPException(429, f"too many requests to study links from {address}; retry in {wait:.0f} s",
                             headers={"Retry-After": retry_header(wait)})
