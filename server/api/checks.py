@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from studies import plan, preflight, progress
 from studies.protocol import coerce
 
+from ..http.errors import errors
 from .common import runtime
 
 
@@ -34,10 +35,6 @@ class Refusal(BaseModel):
     problems: list[Item]
 
 
-class Error(BaseModel):
-    detail: str
-
-
 class ProtocolIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     protocol: str = Field(default="paper", description="a shipped protocol name (studies/NAME.toml)")
@@ -47,7 +44,7 @@ class ProtocolIn(BaseModel):
                                    "e.g. edited texts: {\"consent\": {...}, \"completion\": {...}}")
 
 
-NOT_FOUND = {404: {"model": Error, "description": "no study with this id"}}
+NOT_FOUND = errors(404)
 #: What ``POST /api/studies/{id}/link`` answers when the preflight finds problems.
 REFUSED = {409: {"model": Refusal, "description": "the preflight finds problems: the link stays closed"}}
 
@@ -60,7 +57,7 @@ def add_check_routes(r: APIRouter, admin: list) -> None:
         return preflight.check(coerce(study["protocol"]), study)
 
     @r.post("/preflight", dependencies=admin, response_model=PreflightOut,
-            responses={**NOT_FOUND, 422: {"model": Error, "description": "the protocol or an override is not valid"}},
+            responses=errors(404, 422),
             summary="The preflight of a protocol with overrides (e.g. edited texts) before a study is made from it")
     def protocol_preflight(body: ProtocolIn, request: Request) -> dict:
         rt = runtime(request)

@@ -26,7 +26,7 @@ import asyncio
 import html
 import unicodedata
 
-from fastapi import APIRouter, HTTPException, Request
+from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, RedirectResponse
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -34,8 +34,11 @@ from studies.lifecycle import needs_consent
 from studies.protocol import coerce
 from studies.texts import description as describe, pages as shown  # as participants see them: {trials} filled
 
+from ..http.errors import TEXT
 from ..http.headers import PAGE_HEADERS
+from ..http.openapi import answers, returns
 from ..throttle import retry_header
+from . import models
 from .common import runtime
 
 COOKIE_DAYS = 30
@@ -63,10 +66,14 @@ def cookie_name(study_id: int) -> str:
     return f"hsc_p{study_id}"
 
 
-def _throttle(request: Request) -> None:
+@answers(429)
+async def count_visit(request: Request) -> None:
+    """The visit budget of the request's client address (a dependency of every route here, run
+    before the route): in memory on the event loop, or on a shared store a transaction in a thread."""
     rt = runtime(request)
     address = request.client.host if request.client else "?"
-    wait = rt.visits.allow(address)
+    visits = rt.visits
+    wait = await asyncio.to_thread(visits.allow, address) if visits.in_store else visits.allow(address)
     if wait > 0:
         raise HTTPException(429, f"too many requests to study links from {address}; retry in {wait:.0f} s",
                             headers={"Retry-After": retry_header(wait)})
@@ -129,11 +136,13 @@ def consent_gate(rt, token: str, web):
 
 
 def add_public_routes(app, web) -> None:
-    r = APIRouter(prefix="/s", include_in_schema=False)
+    r = APIRouter(prefix="/s", tags=["public study link"], dependencies=[Depends(count_visit)])
 
-    @r.get("/{slug}")
+    @r.get("/{slug}", summary="The study's page, or on to a returning visitor's own page",
+           **returns(None, page_errors=(403, 404), content={"text/html": TEXT},
+                     description="the information and consent page (web/study.html)",
+                     redirect="a returning visitor (cookie or panel ID): on to their /p/{token}"))
     def visit(slug: str, request: Request):
-        _throttle(request)
         rt = runtime(request)
         study = _study(rt, slug)
         if study is None:
@@ -155,9 +164,9 @@ def add_public_routes(app, web) -> None:
                                  "moment. Thank you for your interest.", 403)
         return FileResponse(web / "study.html", media_type="text/html", headers=PAGE_HEADERS)
 
-    @r.get("/{slug}/info")
+    @r.get("/{slug}/info", summary="What the study's page shows: consent text and digest, panel parameters",
+           **returns(models.StudyInfo, 404))
     def info(slug: str, request: Request) -> dict:
-        _throttle(request)
         study = _study(runtime(request), slug)
         if study is None:
             raise HTTPException(404, "no study has this link")
@@ -165,9 +174,9 @@ def add_public_routes(app, web) -> None:
         return {"name": protocol.name, "description": describe(protocol), "open": bool(study["link_open"]),
                 "panel": list(protocol.pages.panel.params), "consent": _consent_out(protocol)}
 
-    @r.post("/{slug}/enroll")
+    @r.post("/{slug}/enroll", summary="Consent given: enroll this visitor (or resume them); sets their cookie",
+            **returns(models.Enrolled, 403, 404, 409))
     async def enroll(slug: str, body: EnrollIn, request: Request):
-        _throttle(request)
         rt = runtime(request)
         study = await asyncio.to_thread(_study, rt, slug)
         if study is None:
@@ -193,9 +202,9 @@ def add_public_routes(app, web) -> None:
         _set_cookie(resp, request, study, p["token"])
         return resp
 
-    @r.post("/{slug}/decline")
+    @r.post("/{slug}/decline", summary="Consent refused: counted, nothing else stored",
+            **returns(dict, 404, 409))
     async def decline(slug: str, body: DeclineIn, request: Request) -> dict:
-        _throttle(request)
         rt = runtime(request)
         study = await asyncio.to_thread(_study, rt, slug)
         if study is None:
@@ -207,7 +216,7 @@ def add_public_routes(app, web) -> None:
         return {"text": consent.declined_text}
 
     app.include_router(r)
-    lab = APIRouter(prefix="/p", include_in_schema=False)
+    lab = APIRouter(prefix="/p", tags=["participant pages"], dependencies=[Depends(count_visit)])
 
     def _lab_participant(rt, token: str) -> tuple[dict, object]:
         p = rt.store.participant_by_token(token) if len(token) < 100 else None
@@ -215,16 +224,16 @@ def add_public_routes(app, web) -> None:
             raise HTTPException(404, "no participant has this link")
         return p, rt.study(p["study_id"]).protocol
 
-    @lab.get("/{token}/consent")
+    @lab.get("/{token}/consent", summary="The consent page's content for a participant enrolled by hand",
+             **returns(models.StudyInfo, 404))
     def lab_info(token: str, request: Request) -> dict:
-        _throttle(request)
         p, protocol = _lab_participant(runtime(request), token)
         return {"name": protocol.name, "description": describe(protocol), "panel": [],
                 "consent": _consent_out(protocol)}
 
-    @lab.post("/{token}/consent")
+    @lab.post("/{token}/consent", summary="A participant enrolled by hand agrees or declines",
+              **returns(dict, 404, 409))
     async def lab_consent(token: str, body: ConsentIn, request: Request) -> dict:
-        _throttle(request)
         rt = runtime(request)
         p, protocol = await asyncio.to_thread(_lab_participant, rt, token)
         consent = shown(protocol).consent
