@@ -199,3 +199,14 @@ def serve_subprocess(data: Path, port: int, admin: str, *extra: str, env: dict |
             time.sleep(0.05)
     proc.kill()
     raise RuntimeError("hsc serve did not start: " + (proc.stdout.read() if proc.stdout else ""))
+
+
+def launch_ready(**overrides) -> dict:
+    """Overrides that make the shipped ``online`` protocol pass its preflight (a contact in the
+    consent text, a real completion code), so its public link can open; plus ``overrides``."""
+    from studies.protocol import load
+
+    consent = load("online").to_dict()["consent"]
+    consent["text"] = consent["text"].replace("write to CHANGE-ME (your e-mail address)",
+                                              "write to quadrotor-study@uni-lab.de")
+    return {"consent": consent, "completion": {"code": "C7A1B2", "text": "Thank you."}, **overrides}

@@ -14,13 +14,11 @@ from pydantic import BaseModel, ConfigDict, Field
 from studies import plan, preflight, progress
 from studies.protocol import coerce
 
-from ..http.errors import errors
+from ..http.errors import Problem, errors
 from .common import runtime
 
 
-class Item(BaseModel):
-    key: str = Field(description="the protocol key it concerns, e.g. completion.code")
-    message: str = Field(description="what is wrong and what to do")
+Item = Problem  # a preflight finding: one model for the report and the refusal
 
 
 class PreflightOut(BaseModel):
@@ -28,11 +26,6 @@ class PreflightOut(BaseModel):
     warnings: list[Item] = Field(description="shown; the link may open")
     numbers: dict[str, int] = Field(description="the plan's values of the text placeholders ({trials}, {minutes}, ...)")
     texts: dict = Field(description="the consent page and the end screen as participants see them")
-
-
-class Refusal(BaseModel):
-    detail: str
-    problems: list[Item]
 
 
 class ProtocolIn(BaseModel):
@@ -45,8 +38,8 @@ class ProtocolIn(BaseModel):
 
 
 NOT_FOUND = errors(404)
-#: What ``POST /api/studies/{id}/link`` answers when the preflight finds problems.
-REFUSED = {409: {"model": Refusal, "description": "the preflight finds problems: the link stays closed"}}
+#: What ``POST /api/studies/{id}/link`` answers when the preflight finds problems (``Error.problems``).
+REFUSED = errors(409)
 
 
 def add_check_routes(r: APIRouter, admin: list) -> None:

@@ -115,7 +115,7 @@ def build_router() -> APIRouter:
                  "link": link_out(rt, s, request), "declines": rt.store.count_declines(s["id"])}
                 for s in rt.store.list_studies()]
 
-    @r.post("/studies", dependencies=admin, status_code=201, **returns(models.Study, 422, status=201))
+    @r.post("/studies", dependencies=admin, status_code=201, **returns(models.Study, 404, 422, status=201))
     def create_study(body: StudyIn, request: Request) -> dict:
         try:
             base = body.protocol if isinstance(body.protocol, str) else "paper"

@@ -38,6 +38,14 @@ class FieldError(BaseModel):
     type: str
 
 
+class Problem(BaseModel):
+    """One problem the preflight finds (``studies.preflight``): the protocol key and what to do."""
+
+    model_config = ConfigDict(extra="forbid")
+    key: str = Field(description="the protocol key it concerns, e.g. completion.code")
+    message: str = Field(description="what is wrong and what to do")
+
+
 class Error(BaseModel):
     """Every error response's body."""
 
@@ -47,6 +55,8 @@ class Error(BaseModel):
          "errors": [{"loc": ["body", "role"], "msg": "Input should be a valid string", "type": "string_type"}]}]})
     detail: str = Field(description="what was wrong (expected vs found) and what to do")
     errors: list[FieldError] | None = Field(default=None, description="request validation only: each field refused")
+    problems: list[Problem] | None = Field(default=None, description="opening a study's public link only: the "
+                                           "preflight's problems that keep it closed")
 
 
 #: What each status means here (the description in the schema).
@@ -55,7 +65,8 @@ STATUS = {
     401: "No experimenter token, or a wrong one (`Authorization: Bearer <token>`)",
     403: "Refused for this participant or study (closed link, declined consent)",
     404: "No such row (study, participant, trial, link) or resource",
-    409: "Conflicts with the stored state (changed consent text, the default study, nothing to plot yet)",
+    409: "Conflicts with the stored state (changed consent text, the default study, nothing to plot yet, "
+         "the preflight's problems keep the public link closed: `problems`)",
     413: "The request body exceeds `max_body_bytes` (1 MiB), refused as it arrives",
     422: "The request's parameters or body are not valid: `detail` says which and why",
     429: "Too many requests from this client address: wait `Retry-After` seconds",

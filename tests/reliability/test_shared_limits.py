@@ -15,6 +15,7 @@ import httpx
 import pytest
 
 from reliability_helpers import AUTH
+from tests.support import launch_ready
 from test_workers import Workers
 
 pytestmark = [pytest.mark.reliability, pytest.mark.slow]
@@ -102,7 +103,8 @@ def test_wrong_tokens_are_counted_once_across_workers(workers):
 
 def test_the_public_link_budget_is_one_across_workers(workers):
     with httpx.Client(base_url=workers.http, headers=AUTH, timeout=30) as api:
-        study = api.post("/api/studies", json={"name": "limits-online", "protocol": "online", "seed": 3}).json()
+        study = api.post("/api/studies", json={"name": "limits-online", "protocol": "online", "seed": 3,
+                                                      "overrides": launch_ready()}).json()
         slug = api.post(f"/api/studies/{study['id']}/link", json={"open": True}).json()["slug"]
     held = on_each_worker(workers)
     try:

@@ -27,7 +27,7 @@ from records.backends import open_store
 from server.settings import Settings
 from studies.protocol import load
 from studies.simulate import simulate_study
-from tests.support import BACKENDS, database_url, free_port, running_app
+from tests.support import BACKENDS, database_url, free_port, launch_ready, running_app
 
 ADMIN = "schemathesis-admin-token-0123456789"
 AUTH = {"Authorization": f"Bearer {ADMIN}"}
@@ -55,7 +55,8 @@ def fuzzed(request, tmp_path_factory):
         url = f"http://127.0.0.1:{settings_.port}"
         with httpx.Client(base_url=url, headers=AUTH, timeout=60) as c:
             sid = played.study["id"]
-            online = c.post("/api/studies", json={"name": "online", "protocol": "online", "seed": 5}).json()
+            online = c.post("/api/studies", json={"name": "online", "protocol": "online", "seed": 5,
+                                                       "overrides": launch_ready()}).json()
             slug = c.post(f"/api/studies/{online['id']}/link", json={"open": True}).json()["slug"]
             people = [c.post(f"/api/studies/{sid}/participants", json={}).json() for _ in range(4)]
             c.post(f"/api/participants/{people[1]['id']}/withdraw", json={"reason": "fuzz"}).raise_for_status()
