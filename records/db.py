@@ -119,19 +119,32 @@ class Row:
         return f"Row({dict(zip(self._names, self._values))!r})"
 
 
-def _row_factory(cursor):
+CONNECT_TIMEOUT_S = 5  # an unreachable host fails a connection attempt after this (unless the URL says)
+
+
+def timeout_of(url: str) -> dict:
+    """libpq's ``connect_timeout``, unless the URL sets its own (else a black-holed host waits for TCP)."""
+    return {} if "connect_timeout" in url else {"connect_timeout": CONNECT_TIMEOUT_S}
+
+
+def row_factory(cursor):
+    """psycopg's row factory for :class:`Row`."""
     names = tuple(c.name for c in cursor.description or ())
     return lambda values: Row(names, values)
 
 
 class PgConnection:
     """A psycopg connection in autocommit mode (transactions are explicit ``BEGIN``/``COMMIT``,
-    as the store's sqlite3 connections are), with ``?`` placeholders and sqlite3-like rows."""
+    as the store's sqlite3 connections are), with ``?`` placeholders and sqlite3-like rows:
+    a new one to ``url``, or ``raw``, one made so (a pooled one, :mod:`records.pool`)."""
 
-    def __init__(self, url: str, application_name: str = "hsc") -> None:
-        import psycopg  # only a PostgreSQL store needs the driver
+    def __init__(self, url: str | None = None, application_name: str = "hsc", raw=None) -> None:
+        if raw is None:
+            import psycopg  # only a PostgreSQL store needs the driver
 
-        self.raw = psycopg.connect(url, autocommit=True, row_factory=_row_factory, application_name=application_name)
+            raw = psycopg.connect(url, autocommit=True, row_factory=row_factory, application_name=application_name,
+                                  **timeout_of(url))
+        self.raw = raw
 
     def execute(self, sql: str, params=None):
         cur = self.raw.execute(to_pyformat(sql) if params is not None else sql, params)

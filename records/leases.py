@@ -5,11 +5,21 @@ On SQLite the data folder has one server (its flock), so the leases are this pro
 (:class:`LocalLeases`). On PostgreSQL (:class:`PgLeases`) a lease is a session-level advisory
 lock ``pg_try_advisory_lock(participant_id)`` held on one connection of the process: when the
 process dies, its connection closes and the server frees every lease it held, so the
-participant can resume on another worker at once, without heartbeats or time-outs.
+participant can resume on another worker at once, without waiting for a time-out.
 
-Recovery uses the same rule: a running trial whose participant's lease nobody holds belongs to
-no live session (its process stopped or died); :meth:`records.store.Store.recover` marks only
-those interrupted, holding their leases meanwhile.
+A live process can lose that connection too (PostgreSQL restarted, failed over, or the
+backend was terminated): the server then frees its leases while its sessions go on. The
+process notices within a second (:meth:`PgLeases.refresh`, called by the server every second)
+and takes every lease again on a new connection; a lease that another session took meanwhile
+(the participant connected elsewhere) is reported, and the server ends the local session
+(close 1012: the page reconnects and is told where it stands).
+
+Recovery uses the same rule, plus a heartbeat: a running trial whose participant's lease
+nobody holds *and* whose session no worker has published for :data:`records.live.LIVE_S`
+seconds belongs to no live session (its process stopped or died);
+:meth:`records.store.Store.recover` marks only those interrupted, holding their leases
+meanwhile. The heartbeat covers the seconds in which a live worker has not yet taken its
+leases again after an outage.
 """
 
 from __future__ import annotations
@@ -50,6 +60,11 @@ class LocalLeases:
         without taking them: the caller takes them to be sure)."""
         return set(participant_ids) - self.held()
 
+    def refresh(self) -> set[int]:
+        """Make sure every held lease is still held; returns those lost to another session
+        (no longer held here). Local leases cannot be lost."""
+        return set()
+
     def close(self) -> None:
         with self._lock:
             self._held.clear()
@@ -68,29 +83,65 @@ class PgLeases(LocalLeases):
         super().__init__()
         self._connect = connect
         self._conn = None
+        self._retake = False  # the connection was lost: take the held leases again on the next one
+        self._lost: set[int] = set()  # leases another session took while ours were gone
 
     def _c(self):
-        if self._conn is None or not self._conn.usable:
-            lost = self._conn is not None
-            self._conn = self._connect()
-            if lost and self._held:  # the server freed them with the old connection: take them again
-                for pid in list(self._held):
-                    if not self._try(pid):
-                        self._held.discard(pid)
-                        log.error("the lease of participant %d was lost with the store connection and is now "
-                                  "another session's", pid)
+        if self._conn is not None and self._conn.usable:
+            return self._conn
+        if self._conn is not None:  # the server closed it, and freed our leases with it
+            self._retake = bool(self._held)
+            try:
+                self._conn.close()
+            except Exception:
+                pass
+            self._conn = None
+        self._conn = self._connect()  # raises while the server is down: the leases stay to re-take
+        if self._retake:
+            self._take_again()
         return self._conn
+
+    def _take_again(self) -> None:
+        kept = []
+        for pid in sorted(self._held):
+            if self._try(pid):
+                kept.append(pid)
+                continue
+            self._held.discard(pid)
+            self._lost.add(pid)
+            log.error("the lease of participant %d was lost with the store connection and is now another "
+                      "session's: its session here ends", pid)
+        self._retake = False
+        log.warning("took %d lease(s) again on a new store connection", len(kept))
+
+    def _run(self, sql: str, params=None):
+        """``sql`` on the lease connection; once more on a new one if the server had closed it."""
+        try:
+            return self._c().execute(sql, params)
+        except Exception:
+            if self._conn is not None and self._conn.usable:
+                raise  # not the connection
+            return self._c().execute(sql, params)
+
+    def refresh(self) -> set[int]:
+        """One round trip on the lease connection; if the server closed it, a new one with every
+        held lease taken again (raises while the server cannot be reached: call again later)."""
+        with self._lock:
+            self._run("SELECT 1")
+            lost, self._lost = self._lost, set()
+            return lost
 
     def _try(self, participant_id: int) -> bool:
         return bool(self._conn.execute("SELECT pg_try_advisory_lock(?)", (participant_id,)).fetchone()[0])
 
     def _acquire(self, participant_id: int) -> bool:
-        self._c()
-        return self._try(participant_id)
+        return bool(self._run("SELECT pg_try_advisory_lock(?)", (participant_id,)).fetchone()[0])
 
     def _free(self, participant_id: int) -> None:
+        if self._conn is None or not self._conn.usable:
+            return  # the connection is gone, and the server freed the lease with it
         try:
-            self._c().execute("SELECT pg_advisory_unlock(?)", (participant_id,))
+            self._conn.execute("SELECT pg_advisory_unlock(?)", (participant_id,))
         except Exception as exc:  # the connection is gone: the server has freed it already
             log.warning("could not release the lease of participant %d: %s", participant_id, exc)
 
@@ -99,7 +150,7 @@ class PgLeases(LocalLeases):
         if not participant_ids:
             return set()
         with self._lock:
-            rows = self._c().execute(
+            rows = self._run(
                 "SELECT p FROM unnest(?::bigint[]) AS p WHERE NOT EXISTS (SELECT 1 FROM pg_locks l WHERE "
                 "l.locktype = 'advisory' AND l.objsubid = 1 AND l.granted AND l.database = "
                 "(SELECT oid FROM pg_database WHERE datname = current_database()) AND "

@@ -48,6 +48,24 @@ def _pg_layout(store) -> None:
         tx.executescript(store.dialect.ddl(schema.SCHEMA) + schema.INDEXES + schema.PG_TRIGGERS)
 
 
+WORKERS_TABLE = """
+CREATE TABLE IF NOT EXISTS workers (
+    worker TEXT PRIMARY KEY, sessions {int} NOT NULL, monitor_link TEXT, seen_at {real} NOT NULL);
+"""
+
+
+def _v6(store, pg: bool) -> None:
+    """trials.dropped_ticks (a column only if missing: a database made from today's schema file
+    has it) and the workers table."""
+    with store.tx(immediate=True) as tx:
+        if pg:
+            tx.execute("ALTER TABLE trials ADD COLUMN IF NOT EXISTS dropped_ticks BIGINT NOT NULL DEFAULT 0")
+        elif "dropped_ticks" not in {r[1] for r in tx.execute("PRAGMA table_info(trials)")}:
+            tx.execute("ALTER TABLE trials ADD COLUMN dropped_ticks INTEGER NOT NULL DEFAULT 0")
+        for statement in _statements(store.dialect.ddl(WORKERS_TABLE)):
+            tx.execute(statement)
+
+
 #: Every schema version, oldest first. Versions 0-3 were SQLite's layouts before this table
 #: (``PRAGMA user_version``; 3: issue 16's online studies): version 3 here creates that layout or
 #: converts the earlier ones (records.schema), on PostgreSQL the same tables.
@@ -66,6 +84,9 @@ CREATE TABLE IF NOT EXISTS enrollment_counters (
 INSERT INTO enrollment_counters (study_id, role, next_index)
     SELECT study_id, role, MAX(enrollment_index) + 1 FROM participants GROUP BY study_id, role;
 """),
+    Migration(6, "ticks dropped past the writer's memory bound, counted per trial; the workers' heartbeat "
+                 "and 3D-monitor links (records.live)", sqlite=lambda store: _v6(store, False),
+              postgresql=lambda store: _v6(store, True)),
 )
 LATEST = MIGRATIONS[-1].version
 

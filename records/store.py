@@ -58,6 +58,9 @@ class Store(TrialQueries, OnlineQueries, LiveQueries):
     dialect = SQLITE_DIALECT
     #: Several processes may share this store (PostgreSQL); a SQLite file has one server.
     shared = False
+    #: What a query raises when the database cannot be reached (PostgreSQL: down, restarting, no
+    #: connection free); the server answers those with 503. A SQLite file is always there.
+    unreachable_errors: tuple[type[Exception], ...] = ()
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
@@ -102,7 +105,20 @@ class Store(TrialQueries, OnlineQueries, LiveQueries):
 
     def stream_conn(self):
         """A connection of its own, for a reader that streams across threads (closed by it)."""
-        return sqlite3.connect(self.path, timeout=30.0)
+        return sqlite3.connect(self.path, timeout=30.0, check_same_thread=False)
+
+    def stream(self):
+        """A connection for one streaming reader, opened now and closed at the end of its ``with``
+        block (PostgreSQL: a pooled one, given back): one export reads on one connection."""
+        return contextlib.closing(self.stream_conn())
+
+    def holding(self):
+        """Context manager: one connection for a block of work on this thread (the tick writer's
+        batch); SQLite: the thread's own."""
+        return contextlib.nullcontext(self.conn())
+
+    def notify(self, kind: str, **fields) -> None:
+        """Tell every worker of the store (:mod:`records.notices`); one SQLite server has no other."""
 
     def close(self) -> None:
         self.leases.close()

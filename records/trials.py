@@ -25,6 +25,7 @@ class TrialQueries:
 
     dialect: object  # the store's (records.db.Dialect)
     leases: object  # the store's participant leases (records.leases)
+    shared: bool  # several processes share the store (records.store.Store.shared)
 
     # -- trials --------------------------------------------------------------------------
     def create_trial(self, participant_id: int, idx: int, block: int, condition: str,
@@ -100,7 +101,9 @@ class TrialQueries:
 
         Those are the trials whose participant's lease (:mod:`records.leases`) nobody holds: on
         SQLite at a start, every running trial; on PostgreSQL, the trials of processes that
-        stopped or died, never another live worker's. Their leases are held meanwhile.
+        stopped or died, never another live worker's (nor a participant whose session a worker
+        published within ``records.live.LIVE_S``: a live worker still taking its leases again
+        after an outage). Their leases are held meanwhile.
         ``participant_id``: only that participant's, whose lease the caller holds (a session
         that resumes them).
         """
@@ -114,6 +117,8 @@ class TrialQueries:
             owned = {participant_id}
         else:
             free = self.leases.unheld({r[1] for r in running})
+            if self.shared and free:  # the heartbeat: published recently, so perhaps alive
+                free -= self.live_participants()
             taken = [p for p in sorted(free) if self.leases.take(p)]
             owned = set(taken)
         try:
@@ -181,26 +186,35 @@ class TrialQueries:
         """Insert checked blocks; returns how many the database stored (PostgreSQL: COPY)."""
         return conn.executemany(INSERT_BLOCK, blocks).rowcount
 
+    def add_dropped_ticks(self, trial_id: int, n: int, conn=None) -> None:
+        """Count ``n`` ticks of the trial lost before they were stored (the writer's memory bound,
+        ``server.writer``): the trial says so in ``dropped_ticks``, whatever its status."""
+        (conn or self.conn()).execute("UPDATE trials SET dropped_ticks = dropped_ticks + ? WHERE id = ?",
+                                      (int(n), trial_id))
+
     def count_ticks(self, trial_id: int) -> int:
         return self.conn().execute("SELECT COALESCE(SUM(n), 0) FROM tick_blocks WHERE trial_id = ?",
                                    (trial_id,)).fetchone()[0]
 
-    def iter_ticks(self, trial_id: int, batch: int = 100) -> Iterator[dict]:
-        """Ticks of a trial in k order, as dicts with list-valued x, x_next, u_h, u_a, u."""
+    def iter_ticks(self, trial_id: int, batch: int = 100, conn=None) -> Iterator[dict]:
+        """Ticks of a trial in k order, as dicts with list-valued x, x_next, u_h, u_a, u.
+
+        ``conn``: read on that connection (a stream's, :meth:`records.store.Store.stream`: one
+        export reads every trial on one); else on a stream of its own."""
         self.get_trial(trial_id)
-        c = self.stream_conn()  # own cursor: safe to stream across threads
-        try:
-            cur = c.execute("SELECT n, data FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (trial_id,))
-            last_k = -1
-            while blocks := cur.fetchmany(batch):
-                for n, data in blocks:
-                    for r in ticks.decode_block(n, bytes(data)).tolist():
-                        if r[0] <= last_k:  # a re-stored tick: the first copy is kept
-                            continue
-                        last_k = r[0]
-                        yield ticks.tick_dict(r)
-        finally:
-            c.close()
+        if conn is None:
+            with self.stream() as c:  # own cursor: safe to stream across threads
+                yield from self.iter_ticks(trial_id, batch, conn=c)
+            return
+        cur = conn.execute("SELECT n, data FROM tick_blocks WHERE trial_id = ? ORDER BY k0", (trial_id,))
+        last_k = -1
+        while blocks := cur.fetchmany(batch):
+            for n, data in blocks:
+                for r in ticks.decode_block(n, bytes(data)).tolist():
+                    if r[0] <= last_k:  # a re-stored tick: the first copy is kept
+                        continue
+                    last_k = r[0]
+                    yield ticks.tick_dict(r)
 
     def get_ticks(self, trial_id: int) -> list[dict]:
         return list(self.iter_ticks(trial_id))

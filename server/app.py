@@ -69,6 +69,17 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         rt.health.write_failed(exc)
         return JSONResponse({"detail": f"the store could not save this ({exc}); see GET /api/health, free some "
                                        "disk space and retry"}, status_code=503, headers={"Retry-After": "5"})
+
+    async def store_unreachable(request: Request, exc: Exception) -> JSONResponse:
+        """PostgreSQL down, restarting, or no pooled connection free in time: 503, never a 500."""
+        why = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        logging.getLogger("hsc").warning("%s %s: the store cannot be reached: %s", request.method, request.url.path, why)
+        return JSONResponse({"detail": f"the database cannot be reached right now ({why}); retry in a few seconds "
+                                       "(GET /api/health says ok once it is back)"},
+                            status_code=503, headers={"Retry-After": "5"})
+
+    for unreachable in rt.store.unreachable_errors:  # a shared store's (SQLite: none)
+        app.add_exception_handler(unreachable, store_unreachable)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
                            allow_methods=["GET", "POST", "DELETE"], allow_headers=["Authorization", "Content-Type"])

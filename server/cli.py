@@ -108,7 +108,8 @@ def serve(args: argparse.Namespace) -> int:
 
         settings = Settings.build(host=args.host, port=args.port, data_dir=args.data, public_url=args.public_url,
                                   monitor=args.monitor, allowed_origins=tuple(args.allow_origin or ()) or None,
-                                  min_free_mb=args.min_free_mb, protocols_dir=args.protocols, database_url=url)
+                                  min_free_mb=args.min_free_mb, protocols_dir=args.protocols, database_url=url,
+                                  db_pool_size=args.db_pool_size)
         logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
         rt = Runtime(settings, lock)
     except BaseException:
@@ -201,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--workers", type=int, default=1, metavar="N",
                    help="server processes sharing the port, each with its own 30 Hz clock (N > 1 needs a "
                         "PostgreSQL --database); default 1")
+    s.add_argument("--db-pool-size", type=int, default=None, metavar="N",
+                   help="PostgreSQL connections each worker's pool may open (default 10; docs/scaling.md)")
     s.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)  # a child of --workers
     s.set_defaults(func=serve)
     t = sub.add_parser("token", help="replace the stored experimenter token (with the server stopped)")

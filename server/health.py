@@ -1,9 +1,11 @@
 """Whether the store can take new trials: ``ok``, or ``degraded`` with the reasons why.
 
 The store is *degraded* while its last write failed (a writer batch or a REST write: disk
-full, I/O error) or while the data folder's free space is below the floor. The runtime checks
-the free space at start and every few seconds; the writer reports each batch. While degraded
-the sessions start no new trial, and ``GET /api/health`` says so.
+full, I/O error), while the data folder's free space is below the floor, or (a shared store)
+while the worker cannot reach the database (its once-a-second heartbeat fails: PostgreSQL
+down or restarting). The runtime checks the free space at start and every few seconds; the
+writer reports each batch. While degraded the sessions start no new trial, and
+``GET /api/health`` says so.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ class StoreHealth:
         self.folder, self.min_free_bytes = Path(folder), int(min_free_bytes)
         self._lock = threading.Lock()
         self.write_error: str | None = None  # the last write's error, while writes fail
+        self.unreachable: str | None = None  # why the database cannot be reached, while it cannot
         self.failing_since: float | None = None
         self.free_bytes: int | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -32,7 +35,7 @@ class StoreHealth:
     # -- state -----------------------------------------------------------------------------
     @property
     def ok(self) -> bool:
-        return self.write_error is None and not self.low_space
+        return self.write_error is None and self.unreachable is None and not self.low_space
 
     @property
     def low_space(self) -> bool:
@@ -46,6 +49,8 @@ class StoreHealth:
         out = []
         if self.write_error is not None:
             out.append(f"writes are failing ({self.write_error})")
+        if self.unreachable is not None:
+            out.append(f"the database cannot be reached ({self.unreachable})")
         if self.low_space:
             out.append(f"free space in {self.folder} is {self.free_bytes / MB:.1f} MB, below the floor of "
                        f"{self.min_free_bytes / MB:.1f} MB")
@@ -73,6 +78,18 @@ class StoreHealth:
             return
         with self._lock:
             self.write_error, self.failing_since = None, None
+        self._notify()
+
+    def store_unreachable(self, exc: BaseException) -> None:
+        with self._lock:
+            self.unreachable = (str(exc) or type(exc).__name__).strip().splitlines()[0]
+        self._notify()
+
+    def store_reachable(self) -> None:
+        if self.unreachable is None:
+            return
+        with self._lock:
+            self.unreachable = None
         self._notify()
 
     def check_space(self) -> int:

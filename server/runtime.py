@@ -28,6 +28,7 @@ from studies.study import LoadedStudy, load_study
 from .clock import LatenessStats, PerSessionClock, SharedClock
 from .datalock import DataLock
 from .health import MB, StoreHealth
+from .peers import Peers
 from .session.adapter import record_ticks
 from .session.context import SessionContext
 from .session.registry import LiveSessions
@@ -65,7 +66,7 @@ class Runtime:
         # A SQLite file has one server (the data folder's lock); a shared store has many workers.
         self.lock = lock or (None if target.shared else DataLock.acquire(settings.data_dir, "an hsc server"))
         try:
-            self.store = open_store(target)
+            self.store = open_store(target, pool_size=settings.db_pool_size)
             self.recovered = self.store.recover()  # the trials no live session of any process owns
             if self.recovered:
                 log.warning("marked %d trial(s) interrupted after an unclean stop: %s",
@@ -87,6 +88,7 @@ class Runtime:
         self.auth = AuthThrottle(settings.auth_failures_burst, settings.auth_failures_per_s)
         self.visits = VisitThrottle(settings.link_burst, settings.link_per_s)  # the public study links
         self._watch: asyncio.Task | None = None
+        self.peers = Peers(self) if target.shared else None  # heartbeat, leases, recovery, notices
         dt = PlanarQuadrotor().dt
         self.clock = (SharedClock(dt, settings.clock_slots, record=record_ticks) if settings.scheduler == "shared"
                       else PerSessionClock(dt, record=record_ticks))
@@ -182,11 +184,14 @@ class Runtime:
     def link_url(self, slug: str | None, base: str | None = None) -> str | None:
         return None if slug is None else f"{(base or self.settings.base_url).rstrip('/')}/s/{slug}"
 
-    async def _end_session(self, participant_id: int) -> None:
-        """Close a live session of the participant (4403) and wait until all it wrote is stored."""
+    async def _end_session(self, participant_id: int, reason: str = "withdrawn") -> None:
+        """Close a live session of the participant (4403), on this worker or any other (a notice,
+        records.notices), and wait until all it wrote is stored."""
         p = await asyncio.to_thread(self.store.get_participant, participant_id)
         if p["token"] in self.sessions:
             await self.sessions[p["token"]].end_participation()
+        elif self.peers is not None:
+            await self.peers.end_elsewhere(participant_id, reason)
         await self.writer.flush()
 
     async def withdraw(self, participant_id: int, reason: str | None = None) -> dict:
@@ -199,7 +204,7 @@ class Runtime:
     async def delete_participant(self, participant_id: int, reason: str | None = None) -> dict:
         """Erase the participant's rows (after closing a live session); returns the audit row."""
         await asyncio.to_thread(self.store.withdraw_participant, participant_id, "deleting")
-        await self._end_session(participant_id)
+        await self._end_session(participant_id, "deleted")
         return await asyncio.to_thread(self.store.delete_participant, participant_id, reason)
 
     async def delete_study(self, study_id: int, reason: str | None = None) -> dict:
@@ -211,7 +216,7 @@ class Runtime:
         for p in people:
             if p["withdrawn_at"] is None:
                 await asyncio.to_thread(self.store.withdraw_participant, p["id"], "deleting")
-            await self._end_session(p["id"])
+            await self._end_session(p["id"], "deleted")
         audit = await asyncio.to_thread(self.store.delete_study, study_id, reason)
         self.forget_study(study_id)
         return audit
@@ -233,7 +238,10 @@ class Runtime:
         gc.freeze()
         self.health.attach(asyncio.get_running_loop())
         loop = asyncio.get_running_loop()
-        self._watch = loop.create_task(self._share() if self.store.shared else self._watch_space())
+        if self.peers is not None:
+            self.peers.start()
+        else:
+            self._watch = loop.create_task(self._watch_space())
         self.writer.start()
 
     async def _watch_space(self) -> None:
@@ -252,23 +260,6 @@ class Runtime:
                     log.warning("no new trial will start: %s", "; ".join(self.health.reasons()))
                 else:
                     log.warning("free space is above the floor again (%.0f MB)", self.health.free_bytes / MB)
-
-    async def _share(self, publish_every: float = 1.0, recover_every: int = 5) -> None:
-        """Shared store: publish this worker's live sessions every second (records.live), and
-        every few seconds interrupt the running trials of workers that died (their participants'
-        leases are free; another worker's live sessions hold theirs)."""
-        n = 0
-        while True:
-            await asyncio.sleep(publish_every)
-            n += 1
-            try:
-                await asyncio.to_thread(self.store.publish_live, self.worker, [s.describe() for s in self.sessions])
-                if n % recover_every == 0:
-                    ids = await asyncio.to_thread(self.store.recover, None, "worker stopped")
-                    if ids:
-                        log.warning("marked %d trial(s) of a stopped worker interrupted: %s", len(ids), ids)
-            except Exception as exc:  # the store is failing: the writer's health says so
-                log.warning("could not publish the live sessions or look for a stopped worker's trials: %s", exc)
 
     def live_sessions(self) -> list[dict]:
         """Every live session's view: this worker's, and on a shared store the other workers'
@@ -296,12 +287,9 @@ class Runtime:
         await self.clock.stop()
         if self._watch is not None:
             self._watch.cancel()
+        if self.peers is not None:
+            await self.peers.stop()
         self.writer.stop()
-        if self.store.shared:
-            try:
-                self.store.publish_live(self.worker, [])
-            except Exception:
-                pass
         self.store.close()
         if self.lock is not None:
             self.lock.release()

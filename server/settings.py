@@ -34,6 +34,7 @@ class Settings:
     # worker of every machine; the data folder then holds no data and is not locked.
     database_url: str | None = None
     workers: int = 1  # server processes on one port (hsc serve --workers); > 1 needs a shared store
+    db_pool_size: int = 10  # PostgreSQL connections a worker's pool may open (records.pool, docs/scaling.md)
     host: str = "127.0.0.1"
     port: int = 8000
     admin_token: str | None = None
@@ -97,6 +98,9 @@ class Settings:
         if self.flush_interval <= 0 or at_risk > 1.0:
             raise ValueError(f"flush_interval + tick_block / 30 Hz must be at most 1 s (what a kill -9 may "
                              f"lose), found {self.flush_interval} s + {self.tick_block} ticks = {at_risk:.2f} s")
+        if int(self.db_pool_size) < 2:
+            raise ValueError(f"db_pool_size must be at least 2 (the tick writer's connection and one for the rest), "
+                             f"found {self.db_pool_size}")
         for name in ("trials_per_block", "trial_steps", "expert_demos", "send_queue_states", "rate_burst",
                      "clock_slots", "tick_block"):
             if int(getattr(self, name)) < 1:

@@ -63,7 +63,7 @@ def serve_workers(args, url: str | None) -> int:
 
     settings = Settings.build(host=args.host, port=args.port, data_dir=args.data, public_url=args.public_url,
                               monitor=args.monitor, min_free_mb=args.min_free_mb, database_url=url,
-                              protocols_dir=args.protocols,
+                              protocols_dir=args.protocols, db_pool_size=args.db_pool_size,
                               workers=args.workers)  # refuses N > 1 without a shared store
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     rt = Runtime(settings)

@@ -19,7 +19,10 @@ transaction is active"; a PostgreSQL COMMIT that the server turned into a rollba
   trial's id is never handed out before it is committed;
 - its tick blocks and events (and *durable* calls, see :meth:`TickWriter.call`) are kept, in
   order, and written first by the next batch that commits: nothing is lost while the store
-  recovers, up to ``retain_bytes`` (past that the oldest blocks are dropped, counted, logged);
+  recovers, up to ``retain_bytes`` (past that the oldest blocks are dropped, counted, logged,
+  and each trial that lost ticks gets them counted in its ``dropped_ticks`` once the store is
+  back);
+- no connection to be had (PostgreSQL down, restarting) fails the batch the same way;
 - the store's health is *degraded*. Until a write succeeds, each batch first tries a
   one-row probe write, failing its calls at once when that fails, and the writer probes on
   its own with back-off (0.25 s doubling to 2 s), so the health returns to ok by itself.
@@ -28,6 +31,7 @@ transaction is active"; a PostgreSQL COMMIT that the server turned into a rollba
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import os
 import queue
@@ -158,7 +162,18 @@ class TickWriter:
         items = self._take()
         if not items and not self._retained and not self._failures:
             return
-        conn = self.store.conn()
+        with contextlib.ExitStack() as stack:
+            try:
+                # The batch's one connection (PostgreSQL: from the pool, a broken one replaced); none
+                # to be had (the database down) fails the batch like a failed commit: nothing is lost.
+                conn = stack.enter_context(self.store.holding())
+            except Exception as exc:
+                log.error("no store connection for the writer (%d item(s) waiting): %s", len(items) + len(self._retained), exc)
+                self._fail(items, exc)
+                return
+            self._drain_on(conn, items)
+
+    def _drain_on(self, conn, items: list) -> None:
         if self._failures:
             if not self._probe(conn):
                 self._fail(items, self._last_exc)
@@ -263,17 +278,24 @@ class TickWriter:
     def _bound_retained(self) -> None:
         if self._retained_size <= self.retain_bytes:
             return
-        keep, dropped = [], 0
+        keep, by_trial = [], {}
         for kind, payload in self._retained:  # oldest first
             if self._retained_size > self.retain_bytes and kind in (_TICK, _EVENT):
                 self._retained_size -= _size(kind, payload)
-                dropped += payload[3] if kind == _TICK else 0
+                if kind == _TICK:
+                    by_trial[payload[0]] = by_trial.get(payload[0], 0) + payload[3]
                 continue
             keep.append((kind, payload))
+        # Each trial that lost ticks says so once the store takes writes again (trials.dropped_ticks):
+        # a durable call, kept like the trial's own transitions.
+        for trial_id, n in by_trial.items():
+            keep.append((_CALL, (self.store.add_dropped_ticks, (trial_id, n), {}, True, None, None)))
         self._retained = keep
+        dropped = sum(by_trial.values())
         self.dropped_ticks += dropped
-        log.error("the store has been failing for a while: dropped the %d oldest unwritten tick(s) to keep "
-                  "at most %d MB in memory", dropped, self.retain_bytes // 2**20)
+        log.error("the store has been failing for a while: dropped the %d oldest unwritten tick(s) of trial(s) %s "
+                  "to keep at most %d MB in memory (counted in each trial's dropped_ticks)", dropped,
+                  sorted(by_trial), self.retain_bytes // 2**20)
 
 
 def _size(kind: int, payload) -> int:
@@ -281,7 +303,7 @@ def _size(kind: int, payload) -> int:
         return len(payload[4])
     if kind == _EVENT:
         return 64 + len(payload[4] or "")
-    return 256
+    return 256 if payload[4] is not None else 0  # the writer's own counts are not what the bound is for
 
 
 def _storage_error(exc: BaseException) -> bool:
@@ -304,7 +326,11 @@ def _rollback(conn) -> None:
         log.warning("rollback after a failed batch: %s", exc)
 
 
-def _deliver(loop: asyncio.AbstractEventLoop, fut: asyncio.Future, result, exc) -> None:
+def _deliver(loop: asyncio.AbstractEventLoop | None, fut: asyncio.Future | None, result, exc) -> None:
+    if loop is None:  # the writer's own call (a dropped-ticks count): nobody waits for it
+        if exc is not None:
+            log.error("could not count a trial's dropped ticks: %s", exc)
+        return
     try:
         loop.call_soon_threadsafe(_resolve, fut, result, exc)
     except RuntimeError:  # the loop is closed: nobody waits any more

@@ -4,7 +4,8 @@
 ``/tmp``; ``Cluster.temporary()`` makes one) runs initdb and pg_ctl (as the ``postgres`` user when we are root:
 PostgreSQL refuses to run as root) on a free loopback port, trust authentication, its socket in
 the folder; :meth:`Cluster.database` creates a fresh database and returns its URL;
-:meth:`Cluster.stop` stops it (``immediate``). ``durable=False`` (tests) turns fsync off.
+:meth:`Cluster.stop` stops it (``immediate``); :meth:`Cluster.pause` / :meth:`Cluster.resume` stop
+it the way a restart does and start it again (the fault suite). ``durable=False`` (tests) turns fsync off.
 
     .venv/bin/python -m tests.pgcluster /tmp/pg     # start one by hand; prints its URL
 """
@@ -71,9 +72,18 @@ class Cluster:
                 "max_connections": "300", **({} if self.durable else {"fsync": "off", "full_page_writes": "off",
                                                                       "synchronous_commit": "off"}),
                 **self.settings}
-        self._run("pg_ctl", "-D", str(self.data), "-l", str(self.log), "-w", "-t", "60",
-                  "-o", " ".join(f"-c {k}={v}" for k, v in opts.items()) + f" -p {self.port}", "start")
+        self._opts = " ".join(f"-c {k}={v}" for k, v in opts.items()) + f" -p {self.port}"
+        self._run("pg_ctl", "-D", str(self.data), "-l", str(self.log), "-w", "-t", "60", "-o", self._opts, "start")
         return self
+
+    def pause(self) -> None:
+        """``pg_ctl stop -m fast``: what a managed database's restart or failover does (every
+        backend is told AdminShutdown, every connection closes); :meth:`resume` starts it again."""
+        self._run("pg_ctl", "-D", str(self.data), "-m", "fast", "-w", "-t", "60", "stop")
+
+    def resume(self) -> None:
+        """Start the cluster stopped by :meth:`pause` (same port, same data)."""
+        self._run("pg_ctl", "-D", str(self.data), "-l", str(self.log), "-w", "-t", "60", "-o", self._opts, "start")
 
     def url(self, dbname: str = "postgres") -> str:
         return f"postgresql://postgres@127.0.0.1:{self.port}/{dbname}"

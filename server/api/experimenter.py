@@ -66,6 +66,7 @@ def _trial_out(t: dict) -> dict:
             "status": t["status"], "j_ratio": m.get("j_ratio"), "theta_avg": m.get("theta_avg"),
             "landed": m.get("landed"), "crashed": m.get("crashed"), "steps": m.get("steps"),
             "seed": t["seed"], "x0": t["x0"], "T": t["T"], "end_reason": t["end_reason"],
+            "dropped_ticks": t.get("dropped_ticks", 0),
             "created_at": t["created_at"], "started_at": t["started_at"], "ended_at": t["ended_at"],
             "metrics": t.get("metrics")}
 
@@ -157,13 +158,17 @@ def build_router() -> APIRouter:
     def sessions(request: Request) -> list[dict]:
         return runtime(request).live_sessions()  # every worker's, on a shared store
 
-    @r.get("/monitor", dependencies=admin, summary="URL of the viser 3D monitor (live sessions, replay)")
+    @r.get("/monitor", dependencies=admin, summary="URL of the viser 3D monitor (live sessions, replay); "
+           "on a shared store also every worker's (each worker's monitor shows its own sessions)")
     def monitor(request: Request) -> dict:
-        mon = runtime(request).monitor
-        if mon is None:
+        rt = runtime(request)
+        if rt.monitor is None:
             raise HTTPException(404, "the 3D monitor is off: start the server without --no-monitor "
                                      "(hsc serve starts it by default)")
-        return mon.describe()
+        out = rt.monitor.describe()
+        if rt.peers is not None:
+            out["workers"] = rt.peers.monitor_links(out)
+        return out
 
     @r.get("/stats", dependencies=admin, summary="Tick lateness since the last call, writer and collector counters")
     def stats(request: Request) -> dict:

@@ -54,6 +54,7 @@ class ParticipantSession:
         self._saving: asyncio.Task | None = None  # a questionnaire's answers being stored
         self._gone = asyncio.Event()  # set when the connection closes: every wait ends
         self.ended = asyncio.Event()  # set when everything the connection started has been handed to the writer
+        self.withdrawn = False  # ended by a withdrawal or a deletion (end_participation)
 
     def describe(self) -> dict:
         """Live view for GET /api/sessions."""
@@ -147,9 +148,11 @@ class ParticipantSession:
         self.ctx.live.release(self.token, self)
         self.ended.set()
 
-    async def end_participation(self, timeout: float = 10.0) -> None:
-        """Withdrawn or deleted while connected: tell the page (close 4403) and wait for the end."""
-        self.protocol.withdrawn()
+    async def end_participation(self, timeout: float = 10.0, moved: bool = False) -> None:
+        """Withdrawn or deleted while connected: tell the page (close 4403) and wait for the end
+        (``moved``: the lease is another connection's, close 1012 and the page reconnects)."""
+        self.withdrawn = not moved  # the endpoint then waits for its writes before freeing the lease
+        self.protocol.withdrawn(moved)
         self._act()
         try:
             await asyncio.wait_for(self.ended.wait(), timeout)

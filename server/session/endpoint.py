@@ -9,9 +9,10 @@ otherwise pass through (about 3 µs a frame). Every other request goes on to the
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 
-from starlette.websockets import WebSocket, WebSocketDisconnect
+from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
 
 from studies.lifecycle import needs_consent
 
@@ -38,8 +39,27 @@ async def refuse_twice(ws: WebSocket) -> None:
                  "close it first, then reload", CloseCode.ALREADY_CONNECTED)
 
 
+async def refuse_for_now(ws: WebSocket, rt, exc: Exception) -> None:
+    """1013: the store cannot be reached to open the session; the page reconnects after a while."""
+    log.warning("a participant connection waits for the store: %s", exc)
+    await refuse(ws, "storage_unavailable", "the server cannot reach its database right now; nothing is lost, "
+                 "and this page reconnects by itself in a few seconds", CloseCode.TRY_LATER)
+
+
 async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None:
     rt = ws.app.state.runtime
+    try:
+        await _endpoint(rt, ws, token, receive, send)
+    except rt.store.unreachable_errors as exc:  # PostgreSQL down or restarting: never a 500
+        if ws.application_state is WebSocketState.CONNECTING:  # not accepted yet: say why
+            await refuse_for_now(ws, rt, exc)
+        else:
+            log.warning("a participant session ended: the store could not be reached (%s)", exc)
+            with contextlib.suppress(Exception):
+                await ws.close(CloseCode.TRY_LATER)
+
+
+async def _endpoint(rt, ws: WebSocket, token: str, receive, send) -> None:
     origin = ws.headers.get("origin")
     if origin is not None and origin not in rt.settings.participant_origins:
         # A page of another site (a browser always sends Origin; the bot and scripts send none):
@@ -75,7 +95,12 @@ async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None
     session = ParticipantSession(rt.session_context(), ws, participant, receive, send)
     rt.sessions.claim(token, session)  # claimed before the first await below: no double claim
     pid, leases = participant["id"], rt.store.leases
-    if not await asyncio.to_thread(leases.take, pid):  # the store's lease: a session of another worker
+    try:
+        taken = await asyncio.to_thread(leases.take, pid)  # the store's lease: a session of another worker?
+    except BaseException:
+        rt.sessions.release(token, session)
+        raise
+    if not taken:
         rt.sessions.release(token, session)
         await refuse_twice(ws)
         return
@@ -88,6 +113,8 @@ async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None
         pass
     finally:
         rt.sessions.release(token, session)
+        if session.withdrawn:  # a deletion (on any worker) waits for the lease: all written first
+            await asyncio.gather(asyncio.wait_for(rt.writer.flush(), 10.0), return_exceptions=True)
         # After the session's close (its trial's interruption committed): the lease is free.
         await asyncio.to_thread(leases.release, pid)
 

@@ -366,13 +366,16 @@ class ParticipantProtocol:
             "this page and come back later with the same link")))
         self.actions.append(Close(CloseCode.INTERNAL_ERROR))
 
-    def withdrawn(self) -> None:
-        """The experimenter withdrew (or deleted) this participant while connected: said, closed (4403)."""
+    def withdrawn(self, moved: bool = False) -> None:
+        """The experimenter withdrew (or deleted) this participant while connected: said, closed
+        (4403). ``moved``: the session's lease is another connection's now: said, closed (1012)."""
         if self.state is SessionState.CLOSED:
             return
-        self.actions.append(Send(error("withdrawn", "the experimenter has ended this participation, so this link "
-                                       "no longer runs trials. Contact the experimenter if this is a mistake")))
-        self.actions.append(Close(CloseCode.WITHDRAWN))
+        self.actions.append(Send(error("session_moved", "this connection lost its place to another one of this link "
+                                       "(the server reconnected to its database meanwhile); reconnecting") if moved
+                                 else error("withdrawn", "the experimenter has ended this participation, so this "
+                                            "link no longer runs trials. Contact the experimenter if this is a mistake")))
+        self.actions.append(Close(CloseCode.RESUME if moved else CloseCode.WITHDRAWN))
 
     def failed(self) -> None:
         """This session's step raised (a bug): close with 1011; the trial is kept as interrupted."""

@@ -50,6 +50,8 @@ class CloseCode(enum.IntEnum):
     GOING_AWAY = 1001  # server shutting down
     TOO_BIG = 1009  # frame larger than the limit (sent by the WebSocket layer)
     INTERNAL_ERROR = 1011  # the server failed to step the session (a bug; the data are kept)
+    RESUME = 1012  # the session's lease went to another connection (after a store reconnect): reconnect
+    TRY_LATER = 1013  # the store cannot be reached to open a session now: reconnect after a while
     WITHDRAWN = 4403  # the experimenter withdrew the participant: no more trials with this link
     UNKNOWN_PARTICIPANT = 4404
     ALREADY_CONNECTED = 4409

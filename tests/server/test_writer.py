@@ -196,6 +196,7 @@ def test_retained_ticks_are_bounded(full):
     stored = [t["k"] for t in store.get_ticks(a)]
     assert writer.dropped_ticks == 100 and len(stored) == 50
     assert stored == list(range(100, 150))  # the oldest were dropped, the newest kept in order
+    assert store.get_trial(a)["dropped_ticks"] == 100  # the trial says what it lost, once the store is back
     store.close()
 
 
