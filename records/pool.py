@@ -2,8 +2,9 @@
 
 Every query of :class:`records.pgstore.PgStore` runs on a connection of this pool
 (``psycopg_pool.ConnectionPool``, at most ``size`` connections), checked before each use
-(``check=ConnectionPool.check_connection``: a connection the server closed, by a restart or a
-failover, is replaced rather than handed out):
+(``ConnectionPool.check_connection``: a connection the server closed, by a restart or a
+failover, is replaced rather than handed out; the first broken one found has every idle one
+checked at once):
 
 - a statement outside a transaction takes a connection for that statement only (its rows are
   read into the cursor before the connection goes back); a ``SELECT`` whose connection broke
@@ -44,7 +45,7 @@ class PgPool:
             url, min_size=1, max_size=self.size, open=False, timeout=self.timeout, name=application_name,
             kwargs={"autocommit": True, "row_factory": row_factory, "application_name": application_name,
                     **timeout_of(url)},
-            check=ConnectionPool.check_connection, reconnect_timeout=RECONNECT_S)
+            check=self._check, reconnect_timeout=RECONNECT_S)
         self._bound = threading.local()
         self._free = _Unbound(self)
         # psycopg_pool warns at every failed attempt while the database is down; the server says
@@ -53,6 +54,18 @@ class PgPool:
 
     def open(self) -> None:
         self.pool.open(wait=False)
+
+    def _check(self, raw) -> None:
+        """``ConnectionPool.check_connection`` before each use; when one connection is broken the
+        server has likely closed them all (a restart): every idle one is checked now, so that the
+        pool's wait after a failed check (1 s, then doubling) is paid once, not once a connection."""
+        from psycopg_pool import ConnectionPool
+
+        try:
+            ConnectionPool.check_connection(raw)
+        except Exception:
+            self.pool.check()
+            raise
 
     def close(self) -> None:
         self.pool.close(timeout=5.0)

@@ -199,10 +199,11 @@ class TrialQueries:
     def iter_ticks(self, trial_id: int, batch: int = 100, conn=None) -> Iterator[dict]:
         """Ticks of a trial in k order, as dicts with list-valued x, x_next, u_h, u_a, u.
 
-        ``conn``: read on that connection (a stream's, :meth:`records.store.Store.stream`: one
-        export reads every trial on one); else on a stream of its own."""
-        self.get_trial(trial_id)
+        ``conn``: read on that connection only (a stream's, :meth:`records.store.Store.stream`:
+        one export reads every trial it listed on one connection); else the trial is looked up
+        (NotFound) and read on a stream of its own."""
         if conn is None:
+            self.get_trial(trial_id)
             with self.stream() as c:  # own cursor: safe to stream across threads
                 yield from self.iter_ticks(trial_id, batch, conn=c)
             return

@@ -147,9 +147,11 @@ def iter_trials_json(store: Store, study_id: int) -> Iterator[str]:
 
 
 def _tick_rows(store: Store, study_id: int) -> Iterator[tuple]:
-    for t in store.list_trials(study_id=study_id):
-        for k in store.iter_ticks(t["id"]):
-            yield (t["id"], t["participant_id"], t["condition"], *ticks.export_values(k))
+    trials = store.list_trials(study_id=study_id)
+    with store.stream() as conn:  # one connection for the whole export, not one a trial
+        for t in trials:
+            for k in store.iter_ticks(t["id"], conn=conn):
+                yield (t["id"], t["participant_id"], t["condition"], *ticks.export_values(k))
 
 
 def iter_ticks_csv(store: Store, study_id: int) -> Iterator[str]:
