@@ -33,7 +33,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import os
 import queue
 import sqlite3
 import sys
@@ -43,6 +42,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .health import StoreHealth
+from .threadwork import deliver, lower_priority
 from records import ticks
 from records.store import UPSERT_CONFIG, Store
 
@@ -129,7 +129,7 @@ class TickWriter:
 
     # -- writer thread -------------------------------------------------------------------------
     def _run(self) -> None:
-        _lower_priority()
+        lower_priority()
         started = time.monotonic()
         while True:
             # A batch starts ``interval`` after the last one started (a deadline, not a sleep
@@ -193,7 +193,7 @@ class TickWriter:
         self.commits += 1
         self._recovered()
         for loop, fut, result, exc in done:
-            _deliver(loop, fut, result, exc)
+            deliver(loop, fut, result, exc)
 
     def _recovered(self) -> None:
         if self._failures:
@@ -270,9 +270,9 @@ class TickWriter:
                 self._retained.append((kind, payload))
                 self._retained_size += _size(kind, payload)
             elif kind == _CALL:
-                _deliver(payload[4], payload[5], None, err)
+                deliver(payload[4], payload[5], None, err)
             else:
-                _deliver(payload[0], payload[1], None, err)
+                deliver(payload[0], payload[1], None, err)
         self._bound_retained()
 
     def _bound_retained(self) -> None:
@@ -324,39 +324,3 @@ def _rollback(conn) -> None:
         conn.execute("ROLLBACK")
     except Exception as exc:  # e.g. "cannot rollback - no transaction is active"
         log.warning("rollback after a failed batch: %s", exc)
-
-
-def _deliver(loop: asyncio.AbstractEventLoop | None, fut: asyncio.Future | None, result, exc) -> None:
-    if loop is None:  # the writer's own call (a dropped-ticks count): nobody waits for it
-        if exc is not None:
-            log.error("could not count a trial's dropped ticks: %s", exc)
-        return
-    try:
-        loop.call_soon_threadsafe(_resolve, fut, result, exc)
-    except RuntimeError:  # the loop is closed: nobody waits any more
-        pass
-
-
-def _resolve(fut: asyncio.Future, result, exc) -> None:
-    if fut.done():
-        return
-    if exc is not None:
-        fut.set_exception(exc)
-    else:
-        fut.set_result(result)
-
-
-def _lower_priority(niceness: int = 19) -> None:
-    """Give this thread the lowest OS priority (Linux: per-thread nice 19).
-
-    Its SQLite work runs without the GIL, so on the loop's core the scheduler gives it time
-    slices while a phase group waits to run: at nice +10 it still took 4-6 ms from a group
-    now and then at 300 sessions. At nice 19 (weight 15 against the loop's 1024) it yields
-    almost at once and mostly runs while the loop waits between groups. ``SCHED_IDLE``
-    (never run while the loop is runnable) starved it instead: at 350 sessions a trial's
-    end waited up to 0.35 s for its commit, against 0.05-0.1 s at nice 19.
-    """
-    try:
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), niceness)
-    except (AttributeError, OSError):  # not Linux, or not permitted: keep the default priority
-        log.debug("could not lower the writer thread's priority")

@@ -16,6 +16,8 @@ protocol and REST requests on fresh connections (the kernel spreads both over th
   participants); a participant deleted through the other worker is refused (4404) by both.
 - A burst of 500 REST requests (50 at a time) keeps each worker's pool within its 10
   connections (``pg_stat_activity``), every answer 200.
+- (slow) Every worker's 3D monitor is listed by either worker's ``GET /api/monitor``, each link
+  opens its own worker's monitor, and the dashboard in Chromium shows one link per worker.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ import psycopg
 import pytest
 
 from tests.pgcluster import Cluster, bin_dir
+from tests.support import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, require_chromium
 
 from websockets.asyncio.client import connect
 
@@ -285,3 +288,46 @@ def test_a_burst_of_500_requests_stays_within_each_workers_pool(workers):
         assert sum(names.values()) <= 12, f"worker {w}: {names} (its pool, its leases' and its notices' connection)"
     busiest = max(names.get(f"hsc pid {w}", 0) for w, names in per_worker.items())
     assert busiest >= 5, "the burst never needed more than a few connections: it shows nothing about the bound"
+
+
+@pytest.mark.slow
+def test_every_workers_monitor_is_listed(cluster, tmp_path):
+    require_chromium("the dashboard's monitor links")
+    from playwright.sync_api import expect, sync_playwright
+
+    w = Workers(cluster.database("monitors"), tmp_path, monitor=True)
+    try:
+        listed: dict[int, list] = {}
+        for _ in range(40):  # new connections, spread over both workers
+            sock = socket.create_connection(("127.0.0.1", w.port))
+            owner = w.owner(sock.getsockname()[1])
+            sock.close()
+            status, body, _ = w.request_on(owner, "GET", "/api/monitor", headers=AUTH)
+            assert status == 200, body
+            listed[owner] = body["workers"]
+            if len(listed) == 2:
+                break
+        assert set(listed) == set(w.pids), f"GET /api/monitor reached only {set(listed)}"
+        for owner, links in listed.items():
+            assert {int(x["worker"].rsplit(":", 1)[1]) for x in links} == set(w.pids), links
+            assert links[0]["worker"].endswith(f":{owner}")  # its own first, freshly signed
+            for x in links:  # each link is a real one: the monitor it names lets it in
+                r = httpx.get(x["url"], follow_redirects=False, timeout=10)
+                assert r.status_code == 303 and "hsc_monitor_" in r.headers["set-cookie"], (x, r.status_code)
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": 1100, "height": 500})
+            page.goto(w.http + "/dashboard")
+            page.fill("#token", AUTH["Authorization"].split()[1])
+            page.click("#login-form button[type=submit]")
+            expect(page.locator("#monitor-link")).to_contain_text("3D monitor 1/2")
+            expect(page.locator("#monitor-more a")).to_have_count(1)
+            ARTIFACTS.mkdir(exist_ok=True)
+            page.screenshot(path=str(ARTIFACTS / "dashboard-monitor-links.png"), clip={"x": 0, "y": 0, "width": 1100,
+                                                                                      "height": 60})
+            hrefs = {page.locator("#monitor-link").get_attribute("href"),
+                     page.locator("#monitor-more a").get_attribute("href")}
+            browser.close()
+        assert len({h.split("/login")[0] for h in hrefs}) == 2, hrefs  # two monitors, not one twice
+    finally:
+        w.stop()

@@ -22,14 +22,14 @@ from reliability_helpers import ADMIN
 class Workers:
     """``hsc serve --workers 2`` as a real process tree; the workers' pids from its output."""
 
-    def __init__(self, url: str, data, n: int = 2) -> None:
+    def __init__(self, url: str, data, n: int = 2, monitor: bool = False) -> None:
         self.port = free_port()
         self.http = f"http://127.0.0.1:{self.port}"
         self.db = url
         self.lines: list[str] = []
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "server.cli", "serve", "--workers", str(n), "--database", url, "--port",
-             str(self.port), "--data", str(data), "--no-monitor"], cwd=ROOT, text=True,
+             str(self.port), "--data", str(data), *(() if monitor else ("--no-monitor",))], cwd=ROOT, text=True,
             env={**os.environ, "HSC_ADMIN_TOKEN": ADMIN}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         threading.Thread(target=self._drain, daemon=True).start()
         deadline = time.monotonic() + 90
