@@ -11,7 +11,8 @@ checked at once):
   under it is run once more on a fresh one (a read is safe to repeat; a write is not);
 - a transaction (``Store.tx``), the writer's batch and the migrations take one connection for
   the whole block and bind it to the thread, so every query inside sees the same transaction;
-- a stream (an export, a trial's ticks) takes one connection for all it reads.
+- a stream (an export, a trial's ticks) takes one connection for all it reads; at most half
+  the pool streams at once, so that the writer and short requests always find a connection.
 
 When no connection can be had (PostgreSQL down, or every connection busy for ``timeout``
 seconds) the caller gets ``psycopg_pool.PoolTimeout`` (a ``psycopg.OperationalError``): the
@@ -48,6 +49,10 @@ class PgPool:
             check=self._check, reconnect_timeout=RECONNECT_S)
         self._bound = threading.local()
         self._free = _Unbound(self)
+        # Streams hold a connection for as long as a client reads: at most half the pool, so that
+        # the writer, the heartbeat and short requests always find one.
+        self.max_streams = max(1, self.size // 2)
+        self._streams = threading.BoundedSemaphore(self.max_streams)
         # psycopg_pool warns at every failed attempt while the database is down; the server says
         # it once (server.peers), and psycopg_pool's errors still show.
         logging.getLogger("psycopg.pool").setLevel(logging.ERROR)
@@ -97,8 +102,18 @@ class PgPool:
 
     def stream(self) -> "Stream":
         """A connection taken now (so that none is a 503 before a response starts), for one reader
-        that may run on several threads in turn; :meth:`Stream.close` gives it back."""
-        return Stream(self, self.pool.getconn())
+        that may run on several threads in turn; :meth:`Stream.close` gives it back. At most
+        :attr:`max_streams` at once (more wait ``timeout``, then fail like a busy pool)."""
+        from psycopg_pool import PoolTimeout
+
+        if not self._streams.acquire(timeout=self.timeout):
+            raise PoolTimeout(f"{self.max_streams} exports are being streamed already (at most half of the "
+                              f"{self.size} connections); retry once one has finished")
+        try:
+            return Stream(self, self.pool.getconn())
+        except BaseException:
+            self._streams.release()
+            raise
 
 
 class Stream:
@@ -117,7 +132,10 @@ class Stream:
     def close(self) -> None:
         raw, self._raw = self._raw, None
         if raw is not None:
-            self._owner.pool.putconn(raw)
+            try:
+                self._owner.pool.putconn(raw)
+            finally:
+                self._owner._streams.release()
 
     def __del__(self) -> None:  # a response that never started streaming must not keep it
         try:

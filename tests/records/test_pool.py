@@ -151,3 +151,21 @@ def test_a_tick_export_reads_on_one_connection(pg):
     (n1, taken1, _), (n6, taken6, opened) = export(one), export(six)
     assert (n1, n6) == (4, 24)
     assert taken6 == taken1 and opened == 0, (taken1, taken6, opened)
+
+
+def test_streams_leave_half_the_pool_to_everything_else(pg):
+    """Long exports cannot starve the writer: with max_streams streams open, another waits the
+    pool's timeout and fails (a 503), while statements and the writer's hold still get theirs."""
+    streams = [pg.stream() for _ in range(pg.pool.max_streams)]
+    try:
+        assert pg.pool.max_streams == SIZE // 2
+        with pytest.raises(pg.unreachable_errors, match="exports are being streamed already"):
+            pg.stream()
+        assert pg.get_config("anything") is None
+        with pg.holding() as c:
+            assert c.execute("SELECT 1").fetchone()[0] == 1
+    finally:
+        for st in streams:
+            st.close()
+    with pg.stream() as c:  # one finished: the next may stream
+        assert c.execute("SELECT 2").fetchone()[0] == 2

@@ -159,11 +159,10 @@ def test_postgres_down_30_s_under_10_sessions(workers, cluster):
           f"{check_announced_saved(workers, fleet)} announced, all saved")
 
 
-def connections(db: str) -> Counter:
+def connections(c: psycopg.Connection) -> Counter:
     """application_name -> connections now (pg_stat_activity)."""
-    with psycopg.connect(db) as c:
-        return Counter(name for (name,) in c.execute("SELECT application_name FROM pg_stat_activity "
-                                                     "WHERE application_name LIKE 'hsc pid %'"))
+    return Counter(name for (name,) in c.execute("SELECT application_name FROM pg_stat_activity "
+                                                 "WHERE application_name LIKE 'hsc pid %'"))
 
 
 def test_one_workers_connections_killed_mid_batch(workers):
@@ -262,23 +261,30 @@ def test_a_burst_of_500_requests_stays_within_each_workers_pool(workers):
     stop = threading.Event()
 
     def sample():
-        while not stop.is_set():
-            for name, n in connections(workers.db).items():
-                peak[name] = max(peak[name], n)
-            time.sleep(0.01)
+        with psycopg.connect(workers.db, autocommit=True) as c:
+            while not stop.is_set():
+                for name, n in connections(c).items():
+                    peak[name] = max(peak[name], n)
+                time.sleep(0.01)
 
-    def get(i: int) -> int:
-        with httpx.Client(base_url=workers.http, headers=AUTH, timeout=30) as c:
-            return c.get(paths[i % len(paths)]).status_code
+    local = threading.local()
+
+    def get(i: int) -> int:  # a new connection each (spread over the workers), a client per thread
+        if not hasattr(local, "c"):
+            local.c = httpx.Client(base_url=workers.http, headers=AUTH, timeout=30,
+                                   limits=httpx.Limits(max_keepalive_connections=0))
+        return local.c.get(paths[i % len(paths)]).status_code
 
     watcher = threading.Thread(target=sample, daemon=True)
     watcher.start()
+    t0 = time.monotonic()
     try:
         with ThreadPoolExecutor(50) as ex:
             statuses = list(ex.map(get, range(500)))
     finally:
         stop.set()
         watcher.join()
+    print(f"500 requests in {time.monotonic() - t0:.1f} s")
     per_worker = {w: {k: v for k, v in peak.items() if k.split()[2] == str(w)} for w in workers.pids}
     print(f"peak connections during the burst: {per_worker}")
     assert Counter(statuses) == Counter({200: 500})
