@@ -39,7 +39,7 @@ async def refuse_twice(ws: WebSocket) -> None:
                  "close it first, then reload", CloseCode.ALREADY_CONNECTED)
 
 
-async def refuse_for_now(ws: WebSocket, rt, exc: Exception) -> None:
+async def refuse_for_now(ws: WebSocket, exc: Exception) -> None:
     """1013: the store cannot be reached to open the session; the page reconnects after a while."""
     log.warning("a participant connection waits for the store: %s", exc)
     await refuse(ws, "storage_unavailable", "the server cannot reach its database right now; nothing is lost, "
@@ -52,7 +52,7 @@ async def participant_endpoint(ws: WebSocket, token: str, receive, send) -> None
         await _endpoint(rt, ws, token, receive, send)
     except rt.store.unreachable_errors as exc:  # PostgreSQL down or restarting: never a 500
         if ws.application_state is WebSocketState.CONNECTING:  # not accepted yet: say why
-            await refuse_for_now(ws, rt, exc)
+            await refuse_for_now(ws, exc)
         else:
             log.warning("a participant session ended: the store could not be reached (%s)", exc)
             with contextlib.suppress(Exception):

@@ -304,16 +304,10 @@ def test_every_workers_monitor_is_listed(cluster, tmp_path):
     w = Workers(cluster.database("monitors"), tmp_path, monitor=True)
     try:
         listed: dict[int, list] = {}
-        for _ in range(40):  # new connections, spread over both workers
-            sock = socket.create_connection(("127.0.0.1", w.port))
-            owner = w.owner(sock.getsockname()[1])
-            sock.close()
+        for owner in w.pids:  # asked of each worker
             status, body, _ = w.request_on(owner, "GET", "/api/monitor", headers=AUTH)
             assert status == 200, body
             listed[owner] = body["workers"]
-            if len(listed) == 2:
-                break
-        assert set(listed) == set(w.pids), f"GET /api/monitor reached only {set(listed)}"
         for owner, links in listed.items():
             assert {int(x["worker"].rsplit(":", 1)[1]) for x in links} == set(w.pids), links
             assert links[0]["worker"].endswith(f":{owner}")  # its own first, freshly signed

@@ -50,8 +50,9 @@ class Workers:
         for line in self.proc.stdout:
             self.lines.append(line.rstrip())
 
-    def owner(self, client_port: int, timeout: float = 2.0) -> int:
-        """The worker pid whose socket is the server end of the connection from ``client_port``."""
+    def owner(self, client_port: int, timeout: float = 10.0) -> int:
+        """The worker pid whose socket is the server end of the connection from ``client_port`` (its
+        inode appears once the worker has accepted it: on a loaded machine that can take seconds)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             pid = socket_owner(self.port, client_port, self.pids)
