@@ -112,6 +112,8 @@ def outage(workers, cluster, name: str, down_s: float, after_s: float):
     fleet = Fleet(workers.http, people)
     try:
         fleet.wait(lambda r: len(r.ended()) >= 1, 60, "the sessions did not end a first trial")
+        spread = Counter(workers.lease_holders().get(p["id"]) for p in people)
+        assert set(spread) == set(workers.pids), f"the sessions are not on both workers: {spread}"
         done = fleet.runs[0].ended()[0]["id"]
         poller = Poller(workers.http, [f"/api/trials/{done}/ticks", f"/api/studies/{study['id']}/participants",
                                        "/api/sessions", "/api/health"])
@@ -182,6 +184,9 @@ def test_one_workers_connections_killed_mid_batch(workers):
         t_last = time.monotonic()
         time.sleep(10.0)
         poller.stop()
+        after = workers.lease_holders()  # the victim took its leases again, none went elsewhere
+        assert {i: after.get(i) for i in before if before[i] == victim} == \
+            {i: victim for i in before if before[i] == victim}
     finally:
         fleet.stop()
     more = fleet.ends_between(t_last, t_last + 10.0)
