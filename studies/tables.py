@@ -157,6 +157,9 @@ TRIALS = Table("trials", "One row per trial attempt (a trial restarted after an 
     Column("steps", INTEGER, "step", "Ticks run (the protocol's trial_steps unless it touched down earlier)."),
     Column("duration", NUMBER, "s", "steps x dt (dt = 1/30 s).", _duration),
     Column("stale_ticks", INTEGER, "count", "Ticks that held zero input: none arrived for 0.5 s, or the page was hidden."),
+    Column("dropped_ticks", INTEGER, "count", "Ticks the server could not keep: the store was unreachable past the "
+           "writer's memory bound (64 MB); 0 in a trial with every tick stored.",
+           lambda s: s["trial"].get("dropped_ticks") or 0),
     Column("expert_model", STRING, "", "Which expert model assisted: v0:<digest> the study's initial model, vN:<digest> "
            "the N-th fitted one (digest of its gain K)."),
     Column("status", STRING, "", "created, running, interrupted, completed or aborted; only completed trials are scored.",
