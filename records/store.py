@@ -8,7 +8,7 @@ picks one by URL, :mod:`records.db`). The queries are written once for both; the
 Ticks are stored in blocks: one row of ``tick_blocks`` holds consecutive ticks of one trial
 in the layout of :mod:`records.ticks`, so a 30 Hz session costs the database one row every
 few ticks; :meth:`Store.iter_ticks` gives them back one dict per tick. The blocks are a rowid
-table written in arrival order, so its pages fill up completely (a 5-tick block is 960 bytes:
+table written in arrival order, so its pages fill up completely (a 4-tick block is 992 bytes:
 four to a 4 KiB page), and a block is stored only under a trial that exists, belongs to the
 block's participant and is still created or running (a trigger, :mod:`records.schema`, which
 also migrates the databases of earlier layouts on open).

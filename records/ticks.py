@@ -3,7 +3,8 @@
 A tick is the :data:`FIELDS` in order. Ten of them are the fields of a
 :class:`core.batch.BatchRecord` row (what the plant and the arbiter did, the guard's evidence);
 the session adds ``t`` (s since the trial's first tick), ``lateness`` (s after the deadline),
-``stale`` and the participant's path: ``rtt_ms`` and ``input_age_ms``.
+``stale``, the participant's path: ``rtt_ms`` and ``input_age_ms``, and ``levelled`` (the
+keyboard's levelling on release set the torque).
 A stored block holds consecutive ticks of one trial as little-endian float64, row-major,
 :data:`WIDTH` values per tick (the columns without ``trial_id``).
 
@@ -80,21 +81,26 @@ FIELDS = (
     Field("input_age_ms", ("input_age_ms",), ("input_age_ms",), unit="ms",
           description="Age of the input this tick applied: server receipt -> this tick (server clock); empty "
                       "when the tick held no input."),
+    Field("levelled", ("levelled",), ("levelled",), unit="0/1",
+          description="1 if the keyboard's levelling on release set u_h's torque this tick: the participant's "
+                      "left/right keys were released, and u_h_x = clip(-(kp psi + kd psidot)) from x with "
+                      "web/keyboard.json's gains (docs/participant.md, Keyboard); 0 if not; empty where not "
+                      "recorded (simulations, ticks stored before it existed)."),
 )
 #: The fields the session (not the batch) supplies.
-SESSION_FIELDS = ("t", "lateness", "stale", "rtt_ms", "input_age_ms")
+SESSION_FIELDS = ("t", "lateness", "stale", "rtt_ms", "input_age_ms", "levelled")
 #: Stored columns of a tick, trial_id first (a block stores them without trial_id).
 COLUMNS = ("trial_id", *(c for f in FIELDS for c in f.columns))
 WIDTH = len(COLUMNS) - 1
 DTYPE = "<f8"  # on every machine
 BYTES = 8 * WIDTH  # one tick in a block
 #: Values a tick of each earlier layout stored (a block of those is read with the later fields
-#: empty): 24 before the guard's evidence and the participant's latency.
-LAYOUT_WIDTHS = (24, WIDTH)
-#: Ticks per stored block by default: a 4-tick block (960 bytes) takes a quarter of a 4 KiB
-#: page, so the pages of a table written in arrival order hold the data with ~7 % to spare
-#: (5-tick blocks, 1.2 KB since a tick has 30 values, fit three to a page: ~12 %; 8-tick
-#: blocks of the first layout, 1.5 KB, fit only two: 33 %).
+#: empty): 24 before the guard's evidence and the participant's latency, 30 before ``levelled``.
+LAYOUT_WIDTHS = (24, 30, WIDTH)
+#: Ticks per stored block by default: a 4-tick block (992 bytes, 31 values a tick) takes a
+#: quarter of a 4 KiB page, so the pages of a table written in arrival order hold the data with
+#: ~3 % to spare (960-byte blocks of 30 values: ~7 %; 5-tick blocks of 30 values, 1.2 KB, fit
+#: three to a page: ~12 %; 8-tick blocks of the first layout, 1.5 KB, fit only two: 33 %).
 BLOCK = 4
 #: Tick columns of the long-format export (after trial_id, participant_id and condition).
 EXPORT_COLUMNS = tuple(c for f in FIELDS for c in f.export)
@@ -124,13 +130,15 @@ _DECODE = tuple((f.name, _getter(f, a, b)) for f, a, b in _SPANS)
 _EXPORTED = tuple((f.name, len(f.columns) > 1, f.kind is bool) for f in FIELDS if f.export)
 
 
-def encode_batch(batch, t, lateness, stale, rtt_ms=np.nan, input_age_ms=np.nan) -> np.ndarray:
+def encode_batch(batch, t, lateness, stale, rtt_ms=np.nan, input_age_ms=np.nan, levelled=np.nan) -> np.ndarray:
     """Stored rows of one batched tick of S trials, shape (S, WIDTH), little-endian float64.
 
     ``batch`` is a :class:`core.batch.BatchRecord`; the session fields ``t``, ``lateness``,
-    ``stale``, ``rtt_ms``, ``input_age_ms`` are (S,) (or scalars, the same for every row).
+    ``stale``, ``rtt_ms``, ``input_age_ms``, ``levelled`` are (S,) (or scalars, the same for
+    every row).
     """
-    given = {"t": t, "lateness": lateness, "stale": stale, "rtt_ms": rtt_ms, "input_age_ms": input_age_ms}
+    given = {"t": t, "lateness": lateness, "stale": stale, "rtt_ms": rtt_ms, "input_age_ms": input_age_ms,
+             "levelled": levelled}
     out = np.empty((len(batch), WIDTH), dtype=DTYPE)
     for f, a, b in _SPANS:
         value = given[f.name] if f.name in given else getattr(batch, f.name)

@@ -29,7 +29,7 @@ DEFAULT_PROTOCOL = "paper"
 
 TOP_KEYS = ("name", "description", "conditions", "condition_params", "trials_per_condition",
             "practice_trials", "trial_steps", "countdown", "feedback", "ordering",
-            "same_x0_across_conditions", "expert_trials", "abandon_after", "invert_x",
+            "same_x0_across_conditions", "expert_trials", "abandon_after", "invert_x", "keyboard_levelling",
             "consent", "panel", "completion", "questionnaires")
 #: The study pages' keys (:mod:`studies.pages`), kept out of the scalar keys.
 PAGE_KEYS = ("consent", "panel", "completion", "questionnaires")
@@ -89,6 +89,7 @@ class Protocol:
     expert_trials: int = 10
     abandon_after: float = 3600.0  # s enrolled without ever connecting -> abandoned
     invert_x: bool = False  # True: stick right = +u_x (raw torque, the craft moves left)
+    keyboard_levelling: bool = True  # a released keyboard's torque levels the craft (docs/participant.md)
     pages: Pages = Pages()  # consent, panel IDs, completion, questionnaires (studies.pages)
 
     @property
@@ -112,7 +113,7 @@ class Protocol:
                              "show_j_ratio": self.feedback.show_j_ratio},
                 "ordering": self.ordering, "same_x0_across_conditions": self.same_x0_across_conditions,
                 "expert_trials": self.expert_trials, "abandon_after": self.abandon_after,
-                "invert_x": self.invert_x, **self.pages.to_dict()}
+                "invert_x": self.invert_x, "keyboard_levelling": self.keyboard_levelling, **self.pages.to_dict()}
 
     @classmethod
     def from_dict(cls, data: Mapping, source: str = "protocol") -> "Protocol":
@@ -284,7 +285,8 @@ def _parse(data: Mapping, source: str) -> Protocol:
         same_x0_across_conditions=_bool(full, "same_x0_across_conditions", source),
         expert_trials=_int(full, "expert_trials", source, 1),
         abandon_after=_num(full, "abandon_after", source, 0.0, 1e9),
-        invert_x=_bool(full, "invert_x", source), pages=pages,
+        invert_x=_bool(full, "invert_x", source), keyboard_levelling=_bool(full, "keyboard_levelling", source),
+        pages=pages,
     )
 
 
@@ -331,4 +333,6 @@ def listing(directory: Path | None = None) -> list[dict]:
 
 def coerce(protocol: "Protocol | Mapping") -> Protocol:
     """A :class:`Protocol` from itself or its stored dict form."""
+    if not isinstance(protocol, Protocol) and "keyboard_levelling" not in protocol:
+        protocol = {**protocol, "keyboard_levelling": False}  # stored before the key: its keys flew unlevelled
     return protocol if isinstance(protocol, Protocol) else _parse(protocol, "stored protocol")

@@ -193,7 +193,7 @@ export class ScreenFlow {
     }
     this.hello = msg;
     this.task = msg.task;
-    this.controls = inputMapping({ invertX: Boolean(msg.task.invert_x) });
+    this.controls = inputMapping({ invertX: Boolean(msg.task.invert_x), levelling: Boolean(msg.task.keyboard_levelling) });
     this.trial = null;
     this.questionnaire = null;
     this.doneReceived = false;

@@ -10,22 +10,11 @@
 
 export const DEFAULT_DEADZONE = 0.12;
 
-// Keyboard ramp: time (s) for a held key to take an axis from 0 to full deflection, and
-// for a released axis to return to 0. Lag is what makes this task hard, so the ramp is short:
-// it only softens the shortest taps (a 25 ms tap reaches 0.5). Measured with core/pilots.py's
-// naive keyboard pilot (taps judged from what it sees, 0.25 s reaction delay, timing errors;
-// 300 seeded manual trials): the former 0.2 / 0.1 s landed 26 % (34 % crashed), 0.1 / 0.05 s
-// 46 %, 0.05 / 0.025 s 63 % (13 % crashed), a step 71 %. core/pilots.py reproduces this ramp;
-// tests/web/test_controls.py checks it against this module, tests/core/test_pilots.py the figures.
-export const KEY_RISE_S = 0.05;
-export const KEY_FALL_S = 0.025;
-
-const KEYS = {
-  ArrowLeft: ["x", -1], KeyA: ["x", -1],
-  ArrowRight: ["x", 1], KeyD: ["x", 1],
-  ArrowUp: ["y", 1], KeyW: ["y", 1],
-  ArrowDown: ["y", -1], KeyS: ["y", -1],
-};
+// The keyboard (keys -> axes, each axis's ramp) is web/keyboard.json (keyboard.js loads it),
+// the one definition core/keyboard.py reproduces for the simulated keyboard pilots;
+// tests/web/test_controls.py checks this module against that reproduction.
+export const AXES = ["x", "y"];
+const SNAP = 1e-9; // an axis this close to 0 on its way back is 0 (as core/keyboard.py)
 
 const CALIBRATION_KEY = "hsc.calibration.v1";
 
@@ -39,14 +28,18 @@ export function radialDeadzone(x, y, dz = DEFAULT_DEADZONE) {
 
 const clamp1 = (v) => Math.max(-1, Math.min(1, v));
 
-/** Approach `target` from `value`: 0 -> 1 in `riseS`, back to 0 in `fallS` (per frame of `dt` s). */
-export function approach(value, target, dt, riseS, fallS) {
-  // Back toward 0 (released, or reversed while still on the other side): the fall rate.
-  const toward0 = Math.abs(target) < Math.abs(value) || (value !== 0 && Math.sign(target) !== Math.sign(value));
-  const s = toward0 ? fallS : riseS;
-  const step = s > 0 ? dt / s : Infinity; // 0 s: a step
-  if (Math.abs(target - value) <= step) return target;
-  return value + Math.sign(target - value) * step;
+/**
+ * One frame of `dt` s of a keyboard axis toward the held keys' `target` (-1, 0 or 1), with the
+ * axis's `ramp` {start, rise_s, cap, fall_s}: a held key jumps to `start` and grows to `cap` in
+ * `rise_s`; released (or reversed) it falls back to 0 at 1 / `fall_s` per second first.
+ */
+export function approach(value, target, dt, ramp) {
+  if (target !== 0 && (value === 0 || (value > 0) === (target > 0))) {
+    const grow = ramp.rise_s > 0 ? (dt * (ramp.cap - ramp.start)) / ramp.rise_s : Infinity;
+    return Math.sign(target) * Math.min(ramp.cap, Math.max(Math.abs(value), ramp.start) + grow);
+  }
+  const left = Math.abs(value) - (ramp.fall_s > 0 ? dt / ramp.fall_s : Infinity);
+  return left > SNAP ? Math.sign(value) * left : 0; // a rounding residue is 0: released means 0
 }
 
 /**
@@ -60,10 +53,13 @@ export function standardMapping() {
 export class InputManager {
   /**
    * @param {Window} win
-   * @param {{deadzone?: number, onPadConnected?: (pad: Gamepad) => void}} options
+   * @param {{keyboard: object|null, deadzone?: number, onPadConnected?: (pad: Gamepad) => void}} options
+   *   keyboard: web/keyboard.json's table (null: the keys do nothing)
    */
-  constructor(win, { deadzone = DEFAULT_DEADZONE, onPadConnected = () => {}, onPadDisconnected = () => {} } = {}) {
+  constructor(win, { keyboard, deadzone = DEFAULT_DEADZONE, onPadConnected = () => {}, onPadDisconnected = () => {} } = {}) {
     this.win = win;
+    this.keys = keyboard?.keys ?? {}; // code -> [axis, sign]
+    this.ramps = keyboard?.ramp ?? null;
     this.deadzone = deadzone;
     this.onPadConnected = onPadConnected;
     this.onPadDisconnected = onPadDisconnected;
@@ -78,7 +74,7 @@ export class InputManager {
     this.stick = [0, 0];
 
     win.addEventListener("keydown", (e) => {
-      if (e.code in KEYS) {
+      if (Object.hasOwn(this.keys, e.code)) {
         this.held.add(e.code);
         this.source = "keyboard";
         e.preventDefault(); // arrows must not scroll the page
@@ -175,11 +171,11 @@ export class InputManager {
     // Keyboard ramp toward the held direction.
     const target = { x: 0, y: 0 };
     for (const code of this.held) {
-      const [axis, sign] = KEYS[code];
+      const [axis, sign] = this.keys[code];
       target[axis] += sign;
     }
-    for (const axis of ["x", "y"]) {
-      this.keyAxes[axis] = approach(this.keyAxes[axis], clamp1(target[axis]), dt, KEY_RISE_S, KEY_FALL_S);
+    for (const axis of AXES) {
+      this.keyAxes[axis] = this.ramps ? approach(this.keyAxes[axis], clamp1(target[axis]), dt, this.ramps[axis]) : 0;
     }
 
     let padStick = [0, 0];

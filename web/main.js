@@ -2,6 +2,7 @@
 
 import { loadError } from "./authority.js";
 import { InputManager } from "./input.js";
+import { KEYBOARD, keyboardError } from "./keyboard.js";
 import { Renderer } from "./renderer.js";
 import { Transport, participantSocketUrl } from "./transport.js";
 import { Screen } from "./flow.js";
@@ -22,9 +23,11 @@ function start() {
   }
 
   if (loadError) console.error(loadError); // and in the status line (ParticipantPage.status)
+  if (keyboardError) console.error(keyboardError);
 
   let page = null;
   const input = new InputManager(window, {
+    keyboard: KEYBOARD,
     onPadConnected: (pad) => {
       document.getElementById("device").textContent = `Gamepad: ${pad.id} (${pad.mapping || "non-standard mapping"})`;
       // A pad plugged in after the press step (e.g. a keyboard user switching): describe it.
@@ -100,7 +103,9 @@ function start() {
     page.frame(now, polled);
     if (flow.wantsInput() && now - lastSend >= MIN_SEND_MS) {
       // The stick becomes (u_x, u_y) in one place: the study's mapping (controls.js).
-      if (transport.send({ type: "input", u: flow.inputFor(polled.stick) })) lastSend = now;
+      // `level`: a released keyboard's horizontal axis, levelled by the server (controls.js).
+      const level = flow.controls.levelField(polled, flow.device);
+      if (transport.send({ type: "input", u: flow.inputFor(polled.stick), ...level })) lastSend = now;
     }
     renderer.draw(now);
     requestAnimationFrame(loop);

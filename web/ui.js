@@ -6,6 +6,7 @@
 
 import { indicator, loadError } from "./authority.js";
 import { Demo } from "./demo.js";
+import { keyboardError } from "./keyboard.js";
 import { Close, Screen, ScreenFlow } from "./flow.js";
 import { PRACTICE_LABEL, SCREENS } from "./screens.js";
 
@@ -256,7 +257,7 @@ export class ParticipantPage {
 
   status(text) {
     // A page that could not load its authority table says so until it is reloaded.
-    this.$("status").textContent = [loadError, text].filter(Boolean).join(" · ");
+    this.$("status").textContent = [loadError, keyboardError, text].filter(Boolean).join(" · ");
   }
 
   // ---- per frame ----------------------------------------------------------------------------

@@ -385,7 +385,7 @@ def record_ticks(sessions: list[ParticipantSession], batch, rows) -> None:
     a slice each (the clock's ``record`` hook)."""
     protos = [s.protocol for s in sessions]
     stored = ticks.encode_batch(batch, [p.tick_t for p in protos], [p.tick_late for p in protos],
-                                [p.tick_stale for p in protos]).tobytes()
+                                [p.tick_stale for p in protos], levelled=[p.tick_levelled for p in protos]).tobytes()
     width = ticks.BYTES
     for i, (s, row) in enumerate(zip(sessions, rows)):
         try:

@@ -37,6 +37,7 @@ class BadMessage(ValueError):
 class ClientMessage:
     type: str
     u: tuple[float, float] | None = None  # input
+    level: bool = False  # input: a released keyboard's horizontal axis, levelled by the server
     hidden: bool | None = None  # visibility
     data: dict | None = None  # meta; answers: {"questionnaire", "block", "answers"}
 
@@ -104,7 +105,10 @@ def parse_client(text: str) -> ClientMessage:
         if abs(ux) > 1.0 or abs(uy) > 1.0:
             raise BadMessage("out_of_range", f"input.u must lie in [-1, 1] per axis, found [{ux:g}, {uy:g}]; "
                                              "scale the stick axes to [-1, 1] (the input was ignored)")
-        return ClientMessage("input", u=(ux, uy))
+        level = obj.get("level", False)
+        if not isinstance(level, bool):
+            raise BadMessage("bad_message", f"input.level must be true or false when given, found {level!r}"[:200])
+        return ClientMessage("input", u=(ux, uy), level=level)
     if kind == "ready":
         return ClientMessage("ready")
     if kind == "visibility":

@@ -32,6 +32,7 @@ import math
 
 import numpy as np
 
+from core.keyboard import level_input
 from core.trial import TrialRun, expert_reference
 from records.status import TrialStatus
 from records.store import CONNECT_EVENT
@@ -39,6 +40,7 @@ from records.trials import EVENT_ROW_BYTES
 from studies import plan, steps
 from studies.study import LoadedStudy
 
+from ..keyboard import levelling
 from ..throttle import TokenBucket
 from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, TickBlock, TrialEnd,
                       Transition)
@@ -71,6 +73,8 @@ class ParticipantProtocol:
         self._limit = settings.max_message_bytes
         self._stale_after = settings.stale_after
         self._block = settings.tick_block
+        # A released keyboard's torque levels the craft (not for experts: their demonstrations are their own).
+        self._levelling = levelling(study.protocol.keyboard_levelling and participant["role"] != "expert")
         # The current trial.
         self.planned: plan.PlannedTrial | None = None
         self.trial_row: dict | None = None
@@ -83,9 +87,9 @@ class ParticipantProtocol:
         self.stale_ticks = 0
         self._ticks: list[bytes] = []  # this trial's stored tick rows not yet handed to the writer
         self._ticks_k0 = 0
-        self.tick_t, self.tick_late, self.tick_stale = 0.0, 0.0, 0  # the current tick (its stored row)
+        self.tick_t, self.tick_late, self.tick_stale, self.tick_levelled = 0.0, 0.0, 0, 0  # the current tick
         # The input holder (client messages write it, the tick reads it).
-        self.u_latest = ZERO
+        self.u_latest, self.level_latest = ZERO, False
         self.u_at = -math.inf
         self.hidden = False
         # Flood and quota accounting.
@@ -147,7 +151,8 @@ class ParticipantProtocol:
         self.actions.append(Send(dumps({
             "type": "hello", "protocol": PROTOCOL_VERSION, "participant": self.pid, "role": self.p["role"],
             "study": {"id": st.id, "name": st.name, "show_j_ratio": fb.show_j_ratio, "show_outcome": fb.show_outcome},
-            "order": self.p["condition_order"], "task": plan.task_description(st.plant, st.protocol),
+            "order": self.p["condition_order"],
+            "task": {**plan.task_description(st.plant, st.protocol), "keyboard_levelling": self._levelling is not None},
             "progress": self._progress()})))
 
     def next_planned(self, finishing: int | None = None) -> plan.PlannedTrial | None:
@@ -256,7 +261,7 @@ class ParticipantProtocol:
             self.tell(exc.code, exc.message)
             return
         if m.type == "input":
-            self.u_latest, self.u_at = m.u, now
+            self.u_latest, self.u_at, self.level_latest = m.u, now, m.level
         elif m.type == "ready":
             self.ready()
         elif m.type == "visibility":
@@ -299,6 +304,9 @@ class ParticipantProtocol:
             return None
         fresh = (not self.hidden) and now - max(self.u_at, self.t_start) <= self._stale_after
         self.tick_t, self.tick_stale = now - self.t_start, 0 if fresh else 1  # t: when the input was sampled
+        self.tick_levelled = int(fresh and self.level_latest and self._levelling is not None)
+        if self.tick_levelled:  # the keyboard's levelling on release, on this tick's state
+            return self.run, tuple(level_input(self.u_latest, True, self.run.x, self._levelling).tolist())
         return self.run, (self.u_latest if fresh else ZERO)
 
     def end_tick(self, row, late: float) -> bytes:

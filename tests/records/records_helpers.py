@@ -35,7 +35,8 @@ def tick_rows(trial_id: int, ks, rng, first_layout: bool = False) -> list[tuple]
                *rng.uniform(-1, 1, 6).tolist(), float(rng.choice([0.0, 0.5, 1.0])), int(rng.integers(0, 3)),
                int(rng.integers(0, 2)))
         if not first_layout:
-            row += (*rng.uniform(0, 1e4, 3).tolist(), float(rng.integers(0, 2)), *rng.uniform(0, 200, 2).tolist())
+            row += (*rng.uniform(0, 1e4, 3).tolist(), float(rng.integers(0, 2)), *rng.uniform(0, 200, 2).tolist(),
+                    float(rng.integers(0, 2)))
         rows.append(row)
     return rows
 
@@ -43,11 +44,11 @@ def tick_rows(trial_id: int, ks, rng, first_layout: bool = False) -> list[tuple]
 def expected(row: tuple) -> dict:
     """A tick of the first layout as it reads back today: the fields appended since are empty (NaN)."""
     nan = float("nan")
-    later = list(row[25:]) if len(row) > 25 else [nan] * 6
+    later = list(row[25:]) if len(row) > 25 else [nan] * 7
     return {"k": row[1], "t": row[2], "lateness": row[3], "x": list(row[4:10]), "x_next": list(row[10:16]),
             "u_h": list(row[16:18]), "u_a": list(row[18:20]), "u": list(row[20:22]), "theta": row[22],
             "mode": row[23], "stale": bool(row[24]), "losses": later[:3], "recoverable": later[3],
-            "rtt_ms": later[4], "input_age_ms": later[5]}
+            "rtt_ms": later[4], "input_age_ms": later[5], "levelled": later[6]}
 
 
 def assert_ticks(got: list[dict], want: list[dict]) -> None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import threading
 
-from records import migrations
+from records import migrations, ticks
 from records.migrations import LATEST, MIGRATIONS, Migration
 from records.backends import open_store
 
@@ -79,7 +79,7 @@ def test_a_re_stored_block_replaces_the_first_on_both(store):
     pid = store.add_participant(sid, "tok", "novice", 0, ["manual"], 0)
     tid = store.create_trial(pid, 0, 0, "manual", [0.0] * 6, 1, 300, 0.033)["id"]
     store.transition_trial(tid, TrialStatus.RUNNING)
-    rows = np.zeros((5, 30))
+    rows = np.zeros((5, ticks.WIDTH))
     rows[:, 0] = range(5)
     store.insert_tick_bytes([(tid, pid, 0, 5, rows.tobytes())])
     rows[:, 1] = 7.0

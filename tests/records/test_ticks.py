@@ -33,7 +33,7 @@ def batch_ticks(n: int):
         batch = step_many(runs, rng.uniform(-1, 1, (3, 2)))
         session = {"t": k * PLANT.dt + rng.uniform(0, 1e-3, 3), "lateness": rng.uniform(0, 2e-3, 3),
                    "stale": np.array([0, 1, k % 2]), "rtt_ms": rng.uniform(5, 200, 3),
-                   "input_age_ms": rng.uniform(0, 33, 3)}
+                   "input_age_ms": rng.uniform(0, 33, 3), "levelled": np.array([k % 2, 0, 1])}
         out.append((batch, session))
     return out
 
@@ -50,7 +50,7 @@ def test_every_field_is_a_batch_field_or_a_session_field():
     names = [f.name for f in ticks.FIELDS]
     assert len(set(names)) == len(names)
     assert set(names) == batch_fields | set(ticks.SESSION_FIELDS)
-    assert ticks.COLUMNS[0] == "trial_id" and ticks.WIDTH == sum(len(f.columns) for f in ticks.FIELDS) == 30
+    assert ticks.COLUMNS[0] == "trial_id" and ticks.WIDTH == sum(len(f.columns) for f in ticks.FIELDS) == 31
     assert all(f.unit and f.description for f in ticks.FIELDS)  # the codebook reads them
     assert len(set(ticks.COLUMNS)) == len(ticks.COLUMNS) and len(set(ticks.EXPORT_COLUMNS)) == len(ticks.EXPORT_COLUMNS)
 
@@ -113,27 +113,31 @@ def test_a_block_of_the_wrong_size_or_rows_of_the_wrong_width_are_refused():
     ticks.check_block(2, b"\0" * (2 * ticks.BYTES))
     with pytest.raises(ValueError, match="bytes"):
         ticks.check_block(2, b"\0" * ticks.BYTES)
-    with pytest.raises(ValueError, match="31 values"):
+    with pytest.raises(ValueError, match="32 values"):
         ticks.encode_rows([(1, 0, 0.0)])
 
 
-def test_a_block_of_the_first_layout_reads_back_with_the_later_fields_empty(store):
-    """An old database's blocks (24 values a tick) are read as they are: the fields appended since
-    (the guard's evidence, the participant's latency) come back NaN, everything else unchanged."""
-    study = store.create_study("old-ticks", {}, seed=1)
-    pid = store.add_participant(study["id"], "tok-old", "novice", 0, ["manual"], 0)
+@pytest.mark.parametrize("width, since", [(24, {"losses", "recoverable", "rtt_ms", "input_age_ms", "levelled"}),
+                                          (30, {"levelled"})])
+def test_a_block_of_an_earlier_layout_reads_back_with_the_later_fields_empty(store, width, since):
+    """An old database's blocks (24 or 30 values a tick) are read as they are: the fields appended
+    since (the guard's evidence, the participant's latency, the keyboard's levelling) come back NaN,
+    everything else unchanged."""
+    assert width in ticks.LAYOUT_WIDTHS[:-1]
+    study = store.create_study(f"old-ticks-{width}", {}, seed=1)
+    pid = store.add_participant(study["id"], f"tok-old-{width}", "novice", 0, ["manual"], 0)
     tid = store.create_trial(pid, 0, 0, "manual", [0.0] * 6, 0, 300, PLANT.dt)["id"]
     store.transition_trial(tid, TrialStatus.RUNNING)
     made = batch_ticks(3)
     rows = np.array([ticks.encode_batch(batch, **session)[2] for batch, session in made])  # the hybrid trial's
-    old = np.ascontiguousarray(rows[:, :ticks.LAYOUT_WIDTHS[0]])  # what the first layout stored
+    old = np.ascontiguousarray(rows[:, :width])  # what that layout stored
     with store.tx() as tx:
         tx.execute("INSERT INTO tick_blocks (trial_id, participant_id, k0, n, data) VALUES (?, ?, ?, ?, ?)",
                    (tid, pid, 0, 3, old.tobytes()))
     stored = store.get_ticks(tid)
     assert [t["k"] for t in stored] == [0, 1, 2]
-    appended = [f for f in ticks.FIELDS if ticks.COLUMNS.index(f.columns[0]) > ticks.LAYOUT_WIDTHS[0]]
-    assert {f.name for f in appended} == {"losses", "recoverable", "rtt_ms", "input_age_ms"}
+    appended = [f for f in ticks.FIELDS if ticks.COLUMNS.index(f.columns[0]) > width]
+    assert {f.name for f in appended} == since
     for (batch, session), tick in zip(made, stored):
         s = 2
         for f in ticks.FIELDS:

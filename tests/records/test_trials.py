@@ -30,7 +30,7 @@ def test_ticks_round_trip_through_blocks(store):
 
 def test_a_row_of_the_wrong_width_is_refused(store):
     (a,) = make_trials(store, 1)
-    with pytest.raises(ValueError, match="31 values"):
+    with pytest.raises(ValueError, match="32 values"):
         store.insert_ticks([(a, 0, 0.0, 0.0, 1.0)])
 
 
@@ -62,7 +62,7 @@ def test_a_batched_ticks_table_reads_back_as_its_rows(store):
                                 "u_h": r.u_h.tolist(), "u_a": r.u_a.tolist(), "u": r.u.tolist(), "theta": r.theta,
                                 "mode": r.mode, "stale": bool(stale[i]), "losses": batch.losses[i].tolist(),
                                 "recoverable": float(batch.recoverable[i]), "rtt_ms": np.nan,
-                                "input_age_ms": np.nan})
+                                "input_age_ms": np.nan, "levelled": np.nan})
     pid = store.get_trial(a)["participant_id"]
     assert store.insert_tick_bytes([(tid, pid, 0, 12, b"".join(stored[tid])) for tid in (a, b)]) == 0
     assert_ticks(store.get_ticks(a), expect[a])
@@ -71,7 +71,7 @@ def test_a_batched_ticks_table_reads_back_as_its_rows(store):
         store.insert_tick_bytes([(a, pid, 12, 2, b"\0" * 8)])
 
 
-RAW_TICK_BYTES = 8 * 30  # 30 float64 per tick (TICK_COLUMNS without trial_id), as documented
+RAW_TICK_BYTES = 8 * 31  # 31 float64 per tick (TICK_COLUMNS without trial_id), as documented
 
 
 def interleaved_blocks(trials: list[int], pid: int, ticks: int, block: int, rng,

@@ -26,7 +26,7 @@ from server.health import StoreHealth
 from server.writer import StoreUnavailable, TickWriter
 from tests.support import SmallDisk, checkpoint_wal
 
-TICK_BYTES = 8 * 30  # 30 float64 a tick, as documented (docs/protocol.md)
+TICK_BYTES = 8 * 31  # 31 float64 a tick, as documented (docs/protocol.md)
 
 
 class FullDisk:
@@ -107,7 +107,7 @@ def running_trials(store: Store, n: int) -> tuple[int, list[int]]:
 
 
 def block(k0: int, n: int = 5) -> bytes:
-    rows = np.zeros((n, 30))
+    rows = np.zeros((n, TICK_BYTES // 8))
     rows[:, 0] = np.arange(k0, k0 + n)
     return rows.astype("<f8").tobytes()
 

@@ -18,6 +18,19 @@ def test_paper_is_the_papers_study():
     assert P.Protocol.from_dict(p.to_dict()) == p  # stored form round-trips
 
 
+def test_keyboard_levelling_is_on_for_new_studies_and_off_for_studies_stored_before_it():
+    """A study stored before the key existed flew its keyboards unlevelled: it stays so (no change of
+    what "manual" means in the middle of a study); new ones level a released keyboard."""
+    assert P.load("paper").keyboard_levelling is True and P.load("online").keyboard_levelling is True
+    p = P.load().with_overrides({"keyboard_levelling": False})
+    assert p.keyboard_levelling is False and P.coerce(p.to_dict()).keyboard_levelling is False
+    stored = {k: v for k, v in P.load().to_dict().items() if k != "keyboard_levelling"}
+    assert P.coerce(stored).keyboard_levelling is False
+    assert P.coerce(P.load().to_dict()).keyboard_levelling is True
+    with pytest.raises(P.ProtocolError, match="keyboard_levelling must be true or false, found 1"):
+        P.load().with_overrides({"keyboard_levelling": 1})
+
+
 def test_invert_x_is_a_checked_protocol_option():
     p = P.load().with_overrides({"invert_x": True})
     assert p.invert_x is True and p.to_dict()["invert_x"] is True

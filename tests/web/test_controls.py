@@ -15,13 +15,16 @@ import numpy as np
 import pytest
 from web_flow import completed_trial, module_page, open_and_pass_press_step, run_until_feedback
 
-from core.pilots import KeyRamp, stick_to_u
+from core.keyboard import Keyboard, KeyRamp, releases, stick_to_u
 from core.plant import PlanarQuadrotor
+from tests.support import ROOT
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 STEPS = 45  # 1.5 s of ticks
 PLANT = PlanarQuadrotor()
+KEYBOARD_TABLE = json.loads((ROOT / "web" / "keyboard.json").read_text())
+KEYBOARD = Keyboard.from_dict(KEYBOARD_TABLE)
 # (device, direction): the fake pad's stick x or the arrow key
 CASES = [("gamepad", 1), ("gamepad", -1), ("keyboard", 1), ("keyboard", -1)]
 
@@ -96,47 +99,107 @@ def test_free_fall_of_the_torque_matches_the_plant_from_rest(live_server, probe)
 
 def test_page_ramp_and_mapping_equal_the_pilots_reproduction(live_server, probe):
     """web/input.js's InputManager fed key events at frame times, then web/controls.js, against
-    core.pilots.KeyRamp + stick_to_u on the same timeline (the naive pilot's keyboard)."""
+    core.keyboard's KeyRamp + stick_to_u + releases on the same timeline (the simulated pilots'
+    keyboard), both from web/keyboard.json; and a ramp with a jump and a cap, the same way."""
     page = probe.page
     module_page(probe, live_server)
     frame = 1000 / 60
     # (frame index, key, down): right held 2 frames, released, left held 9, right while left held, ...
     events = [(3, "ArrowRight", True), (5, "ArrowRight", False), (8, "ArrowLeft", True), (12, "ArrowUp", True),
               (14, "ArrowRight", True), (17, "ArrowLeft", False), (20, "ArrowRight", False), (21, "ArrowUp", False),
-              (22, "ArrowDown", True), (30, "ArrowDown", False)]
-    n = 36
-    page_out = page.evaluate("""async ([events, n, frame]) => {
-        const inp = await import('/static/input.js');
-        const ctl = await import('/static/controls.js');
-        const win = new EventTarget();
-        win.navigator = {};
-        const im = new inp.InputManager(win);
-        const maps = [ctl.inputMapping(), ctl.inputMapping({invertX: true})];
-        const out = [];
-        for (let f = 0; f < n; f++) {
-            for (const [at, code, down] of events) {
-                if (at === f) win.dispatchEvent(new KeyboardEvent(down ? 'keydown' : 'keyup', {code}));
+              (22, "ArrowDown", True), (30, "ArrowDown", False), (33, "KeyD", True), (50, "KeyD", False)]
+    n = 60
+    other = {**KEYBOARD_TABLE, "ramp": {"x": {"start": 0.3, "rise_s": 0.4, "cap": 0.8, "fall_s": 0.1},
+                                        "y": {"start": 0.0, "rise_s": 0.0, "cap": 1.0, "fall_s": 0.0}}}
+    for table in (KEYBOARD_TABLE, other):
+        page_out = page.evaluate("""async ([events, n, frame, table]) => {
+            const inp = await import('/static/input.js');
+            const ctl = await import('/static/controls.js');
+            const win = new EventTarget();
+            win.navigator = {};
+            const im = new inp.InputManager(win, {keyboard: table});
+            const maps = [ctl.inputMapping({levelling: true}), ctl.inputMapping({invertX: true})];
+            const out = [];
+            for (let f = 0; f < n; f++) {
+                for (const [at, code, down] of events) {
+                    if (at === f) win.dispatchEvent(new KeyboardEvent(down ? 'keydown' : 'keyup', {code}));
+                }
+                const p = im.poll(1000 + f * frame);
+                out.push([p.stick, maps[0].toInput(p.stick), maps[1].toInput(p.stick),
+                          Boolean(maps[0].levelField(p, 'keyboard').level), Boolean(maps[1].levelField(p, 'keyboard').level)]);
             }
-            const p = im.poll(1000 + f * frame);
-            out.push([p.stick, maps[0].toInput(p.stick), maps[1].toInput(p.stick)]);
-        }
-        return out;
-    }""", [events, n, frame])
-    ramp = KeyRamp()
-    held: set[str] = set()
-    axis = {"ArrowRight": (0, 1), "ArrowLeft": (0, -1), "ArrowUp": (1, 1), "ArrowDown": (1, -1)}
-    for f in range(n):
-        for at, code, down in events:
-            if at == f:
-                (held.add if down else held.discard)(code)
-        target = np.zeros(2)
-        for code in held:
-            target[axis[code][0]] += axis[code][1]
-        stick = ramp.frame(np.clip(target, -1, 1), 0.0 if f == 0 else frame / 1000)
-        page_stick, page_u, page_u_inv = page_out[f]
-        np.testing.assert_allclose(page_stick, stick, atol=1e-12, err_msg=f"frame {f}")
-        np.testing.assert_allclose(page_u, stick_to_u(stick), atol=1e-12)
-        np.testing.assert_allclose(page_u_inv, stick_to_u(stick, invert_x=True), atol=1e-12)
-    partial = [round(v[0][0], 3) for v in page_out if 0 < abs(v[0][0]) < 1]
-    assert partial, "the ramp passes through partial values"
-    print(f"page ramp, partial stick x values at 60 Hz: {partial}")
+            return out;
+        }""", [events, n, frame, table])
+        keyboard = Keyboard.from_dict(table)
+        ramp = KeyRamp(keyboard)
+        held: set[str] = set()
+        for f in range(n):
+            for at, code, down in events:
+                if at == f:
+                    (held.add if down else held.discard)(code)
+            target = np.zeros(2)
+            for code in held:
+                axis, sign = keyboard.keys[code]
+                target[axis] += sign
+            stick = ramp.frame(np.clip(target, -1, 1), 0.0 if f == 0 else frame / 1000)
+            page_stick, page_u, page_u_inv, page_level, page_level_off = page_out[f]
+            np.testing.assert_allclose(page_stick, stick, atol=1e-12, err_msg=f"frame {f}")
+            np.testing.assert_allclose(page_u, stick_to_u(stick), atol=1e-12)
+            np.testing.assert_allclose(page_u_inv, stick_to_u(stick, invert_x=True), atol=1e-12)
+            assert page_level == releases(stick, keyboard), f"frame {f}"
+            assert page_level_off is False  # a study without levelling never flags it
+        pad = page.evaluate("""async () => (await import('/static/controls.js')).inputMapping({levelling: true})
+            .levelField({source: 'gamepad', stick: [0, 0]}, 'keyboard')""")
+        assert pad == {}, "a pad at rest is never levelled"
+        partial = [round(v[0][0], 3) for v in page_out if 0 < abs(v[0][0]) < 1]
+        assert partial, "the ramp passes through partial values"
+        print(f"page ramp {table['ramp']['x']}, partial stick x values at 60 Hz: {partial}")
+
+
+def fly_a_right_tap(probe, hold_ms: int = 300) -> None:
+    """Start the trial on the card, hold the Right arrow for ``hold_ms`` once it runs, let go."""
+    page = probe.page
+    page.keyboard.press("Enter")
+    probe.wait_screen("running", timeout=10)
+    page.keyboard.down("ArrowRight")
+    page.wait_for_timeout(hold_ms)
+    page.keyboard.up("ArrowRight")
+    probe.wait_screen("feedback", timeout=20)
+
+
+@pytest.mark.parametrize("levelling", [True, False], ids=["levelled", "keyboard_levelling-false"])
+def test_a_released_keyboard_is_levelled_by_the_server_and_stored_as_such(live_server, probe, levelling):
+    """Right held 0.3 s, then released: while held the stored u_h_x is the ramp's (-1 at full, not
+    levelled); released, every tick is `levelled = 1` with u_h_x = clip(-(kp psi + kd psidot)) of the
+    stored x (web/keyboard.json's gains) and the turning dies out. With keyboard_levelling = false
+    no tick is levelled and the craft keeps turning at the release rate."""
+    srv, page = live_server, probe.page
+    study = srv.new_study(f"levelled-{levelling}", conditions=["manual"], trials_per_block=1, T=75, countdown=0.3,
+                          keyboard_levelling=levelling)
+    part = srv.enroll(study["id"])
+    open_and_pass_press_step(probe, part["url"], "keyboard")
+    assert probe.messages("hello")[-1]["task"]["keyboard_levelling"] is levelling
+    fly_a_right_tap(probe)
+    ticks = srv.ticks(completed_trial(srv, study["id"], part["id"], 0)["id"])
+    held = [i for i, t in enumerate(ticks) if t["u_h"][0] < -0.5]
+    assert held, "the held key reached the server"
+    after = ticks[held[-1] + 4:]  # the ramp has fallen (25 ms) and the release has arrived
+    assert len(after) > 20 and all(ticks[i]["levelled"] == 0 for i in held)
+    lev = KEYBOARD.levelling
+    if levelling:
+        assert all(t["levelled"] == 1 for t in after), [t["levelled"] for t in after]
+        for t in after:
+            want = float(np.clip(-(lev.kp * t["x"][4] + lev.kd * t["x"][5]), -lev.limit, lev.limit))
+            assert t["u_h"][0] == pytest.approx(want, abs=1e-12)
+        tilt = [abs(t["x"][4]) for t in after]
+        print(f"levelled: turning {after[0]['x'][5]:.2f} -> {after[-1]['x'][5]:.2f} rad/s, tilt at most "
+              f"{max(tilt):.2f} rad, at the end {tilt[-1]:.3f} rad")
+        assert abs(after[0]["x"][5]) > 0.3 and abs(after[-1]["x"][5]) < 0.25 * abs(after[0]["x"][5])
+        assert tilt[-1] < 0.25 * max(tilt)
+    else:
+        assert all(t["levelled"] == 0 and t["u_h"][0] == 0 for t in after)
+        assert after[-1]["x"][5] == pytest.approx(after[0]["x"][5], rel=1e-9)  # turning on, undamped
+    metas = [json.loads(e["data"]) if isinstance(e["data"], str) else e["data"]
+             for e in srv.app.state.runtime.store.list_events(part["id"]) if e["kind"] == "meta"]
+    assert metas[-1]["controls"]["keyboard_levelling"] == (KEYBOARD_TABLE["level_on_release"] if levelling else None)
+    assert metas[-1]["controls"]["keyboard_ramp"] == KEYBOARD_TABLE["ramp"]
