@@ -56,7 +56,7 @@ def task_description(plant: PlanarQuadrotor, protocol: Mapping | Protocol) -> di
     p, proto = plant.params, coerce(protocol)
     return {"px_per_m": p.g / 9.81, "pad_half_width": p.pad_half_width, "x_bounds": list(p.x_bounds),
             "soft_landing_speed": p.soft_landing_speed, "max_landing_speed": p.max_landing_speed,
-            "max_landing_tilt": p.max_landing_tilt, "g": p.g, "a_y": p.a_y, "b_psi": p.b_psi,
+            "max_landing_tilt": p.max_landing_tilt, "g": p.g, "a_y": p.a_y, "b_psi": p.b_psi, "dt": plant.dt,
             "trial_seconds": proto.trial_steps * plant.dt, "practice_trials": proto.practice_trials,
             "invert_x": proto.invert_x, "keyboard_levelling": proto.keyboard_levelling}
 

@@ -5,7 +5,12 @@
 // keys shown for them come from the study's input mapping (controls.js), so with
 // invert_x = true the animation honestly shows "tap <- to lean right". The motion is the
 // plant's (xddot = -g psi, psiddot = b u_x, yddot = a u_y, gains from hello.task), integrated
-// exactly for piecewise-constant input: what the participant sees is what the keys do.
+// exactly for piecewise-constant input: what the participant sees is what the keys do. On a
+// keyboard the server levels the craft while left/right is released (web/keyboard.json; the
+// study's hello.task.keyboard_levelling): the animation applies that levelling at the server's
+// ticks and flies the two-tap script it makes possible.
+
+import { KEYBOARD } from "./keyboard.js";
 
 const STEP_S = 1 / 240;
 const TAP = 0.1;
@@ -19,6 +24,10 @@ const SCRIPT = [
   [5.4, 5.8, 0, -1], [9.7, 9.9, 0, 1], // 1.6 m/s down, slowed to 0.8 m/s before the ground
 ];
 const START = [-220, 380, 0, 0, 0, 0];
+// With the levelling: tap to lean right, it levels itself and drifts; tap left to stop; descend.
+const SCRIPT_LEVELLED = [
+  [1.2, 1.375, 1, 0], [4.2, 4.375, -1, 0], [5.4, 5.8, 0, -1], [9.7, 9.9, 0, 1],
+];
 
 /** Words for the keys of a device, and which key leans which way under the study's mapping. */
 export function keyNames(device, controls) {
@@ -28,8 +37,19 @@ export function keyNames(device, controls) {
   return { leanRight, leanLeft, down: pad ? "stick down" : "↓", up: pad ? "stick up" : "↑", pad };
 }
 
-function captionsFor(k, task) {
+function captionsFor(k, task, levelled) {
   const fast = (task.max_landing_speed / task.px_per_m).toFixed(0);
+  if (levelled) {
+    return [
+      [0, "No key pressed: it hovers in place."],
+      [1.2, `Tap ${k.leanRight}: it leans right. Let go and it levels itself.`],
+      [1.6, "The lean pushed it to the right: level again, it keeps drifting."],
+      [4.2, `To stop, tap ${k.leanLeft}: it leans the other way for a moment, then levels.`],
+      [5.4, `Hold ${k.down} to descend. It keeps falling at the same speed.`],
+      [9.7, `Press ${k.up} to slow down before the ground.`],
+      [10.9, `Landed softly on the pad: slower than ${fast} m/s and nearly level.`],
+    ];
+  }
   return [
     [0, "No key pressed: it hovers in place."],
     [1.2, `Tap ${k.leanRight}: it starts to lean right, and keeps turning.`],
@@ -65,23 +85,32 @@ export class Demo {
     this.task = task;
     this.keys = keyNames(device, controls);
     this.rightMoves = controls.rightMoves;
-    this.captions = captionsFor(this.keys, task);
+    const level = device === "keyboard" && controls.levelling ? KEYBOARD.level_on_release : null;
+    this.script = level ? SCRIPT_LEVELLED : SCRIPT;
+    this.captions = captionsFor(this.keys, task, Boolean(level));
     this.t0 = null;
     // The whole loop, precomputed: the animation does not depend on the frame rate.
     this.path = [];
     let s = START.slice();
+    const tick = Number(task.dt) > 0 ? Number(task.dt) : 0.033; // hello.task.dt, the server's tick
+    let nextTick = 0, levelled = 0;
     for (let t = 0; t < LOOP_S; t += STEP_S) {
       const [lean, vertical] = this.inputAt(t);
       this.path.push(s);
+      if (level && t >= nextTick) { // the server's levelling, once a tick, from the tick's state
+        levelled = Math.max(-level.limit, Math.min(level.limit, -(level.kp * s[4] + level.kd * s[5])));
+        nextTick += tick;
+      }
       // stick [lean right] -> u_x through the mapping's sign: lean right is always u_x < 0.
-      s = s[1] > 0 ? advance(s, -lean, vertical, STEP_S, task) : s;
+      const ux = lean !== 0 || !level ? -lean : levelled;
+      s = s[1] > 0 ? advance(s, ux, vertical, STEP_S, task) : s;
     }
   }
 
   /** [lean, vertical] held at script time t. */
   inputAt(t) {
     let lean = 0, vertical = 0;
-    for (const [a, b, l, v] of SCRIPT) if (t >= a && t < b) { lean += l; vertical += v; }
+    for (const [a, b, l, v] of this.script) if (t >= a && t < b) { lean += l; vertical += v; }
     return [lean, vertical];
   }
 

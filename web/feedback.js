@@ -87,3 +87,10 @@ export function scoreLine(end) {
     explain: "1.0× flies like the expert from the same start; lower is better.",
   };
 }
+
+/** The walls touched during the trial ("left", "right"), in words; null when none. */
+export function wallLine(walls = []) {
+  if (!walls.length) return null;
+  const which = walls.length > 1 ? "both walls" : `the ${walls[0]} wall`;
+  return `It touched ${which} on the way: a wall stops the craft. Steer back toward the middle sooner.`;
+}

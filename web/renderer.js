@@ -26,6 +26,7 @@ export class Renderer {
     this.tickMs = 1000 / 30;
     this.trail = [];
     this.padHalfWidth = 64; // px; the study's from hello.task
+    this.xBounds = [-FIELD_W / 2, FIELD_W / 2]; // px: the walls, hello.task.x_bounds
     this.lastFrame = null;
     this.rotor = 0; // propeller animation phase
     this.thrust = 0;
@@ -107,6 +108,7 @@ export class Renderer {
     this._ground(ctx);
     this._trail(ctx, now);
     const x = this.stateAt(now);
+    this._walls(ctx, this.cur?.x);
     if (x) this._quad(ctx, x[0], x[1], x[4]);
 
     ctx.setTransform(1, 0, 0, 1, 0, 0);
@@ -167,6 +169,16 @@ export class Renderer {
     for (let px = -w; px < w; px += 16) ctx.fillRect(px, 12, 8, 3);
     ctx.fillStyle = "#1f2a36";
     ctx.fillRect(-3, 0, 6, 15);
+  }
+
+  /** The walls at the field's sides: a faint band, red while the craft touches it (newest state). */
+  _walls(ctx, x) {
+    const [lo, hi] = this.xBounds;
+    for (const [at, side] of [[lo, -1], [hi, 1]]) {
+      const touching = Array.isArray(x) && side * x[0] >= side * at - 0.5;
+      ctx.fillStyle = touching ? "rgba(255, 107, 94, 0.85)" : "rgba(255, 255, 255, 0.12)";
+      ctx.fillRect(side < 0 ? at : at - (touching ? 10 : 5), 0, touching ? 10 : 5, FIELD_H);
+    }
   }
 
   _trail(ctx, now) {

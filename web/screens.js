@@ -6,7 +6,7 @@
 
 import { conditionEntry } from "./authority.js";
 import { keyNames } from "./demo.js";
-import { landingRule, outcome, scoreLine } from "./feedback.js";
+import { landingRule, outcome, scoreLine, wallLine } from "./feedback.js";
 import { Close, Screen } from "./flow.js";
 
 function el(tag, attrs = {}, ...children) {
@@ -98,11 +98,9 @@ export const SCREENS = {
     out.body(el("ul", { class: "instructions" },
       el("li", {}, `${cap(k.leanRight)} leans the quadrotor right; leaning makes it drift right, faster and faster.`,
         k.pad ? "" : " (W A S D work too.)"),
-      el("li", {}, `It keeps turning after you let go: tap ${k.leanLeft} to stop the turning. Short taps work best.`),
-      el("li", {}, "To stop drifting, lean the other way for a moment, then level out."),
-      el("li", {}, `With nothing pressed it hovers. Hold ${k.down} to descend: it keeps falling until you press ${k.up}.`),
+      ...deviceTips(f, k).map((tip) => el("li", {}, tip)),
       el("li", {}, `Land on the striped pad (${rule.padWidth} wide) slower than ${rule.fast} (best under ${rule.soft}) `,
-        `and within ${rule.tilt} of level, or it crashes.`),
+        `and within ${rule.tilt} of level, or it crashes. The gauges at the top right show both while you fly.`),
       el("li", {}, `A trial lasts ${t.trial_seconds.toFixed(1)} s.`, {
         0: "", 1: " The first is practice: not scored, so try things out.",
       }[f.practiceTotal()] ?? ` The first ${f.practiceTotal()} are practice: not scored, so try things out.`),
@@ -145,6 +143,8 @@ export const SCREENS = {
       const o = outcome(end, f.task, f.lastSeen());
       out.body(el("p", { class: `big-result result-${o.kind}`, "data-result": o.kind }, el("strong", {}, o.headline)),
         el("p", { class: "result-detail" }, o.detail));
+      const wall = wallLine(env.walls);
+      if (wall) out.body(el("p", { class: "result-wall", "data-wall": env.walls.join(" ") }, wall));
     } else {
       out.body(el("p", { class: "big-result result-hidden", "data-result": "hidden" }, el("strong", {}, "Trial complete")));
     }
@@ -206,6 +206,32 @@ export const SCREENS = {
 };
 
 const cap = (s) => s.charAt(0).toUpperCase() + s.slice(1);
+
+/** What works on this device (docs/participant.md): the stick's turning goes on after it is
+ * centred; keys are taps, and a study's levelling (hello.task.keyboard_levelling) levels a
+ * released keyboard. */
+function deviceTips(f, k) {
+  const down = `${k.pad ? "Push" : "Hold"} ${k.down} to descend: it keeps falling until you ${k.pad ? "push" : "press"} ${k.up}.`;
+  if (k.pad) {
+    return [
+      "Push gently: a small push is a gentle lean. It keeps turning after the stick is back in the middle: push the other way briefly to stop the turning.",
+      "To stop drifting, lean the other way for a moment, then level out.",
+      `With the stick in the middle it hovers. ${down}`,
+    ];
+  }
+  if (f.controls.levelling) {
+    return [
+      `Tap, do not hold: a short tap is a small lean. Let go and it levels itself (the keys get this help; it does not steer for you).`,
+      `To stop drifting, tap ${k.leanLeft} for a moment.`,
+      `With nothing pressed it hovers. ${down}`,
+    ];
+  }
+  return [
+    `It keeps turning after you let go: tap ${k.leanLeft} to stop the turning. Short taps work best.`,
+    "To stop drifting, lean the other way for a moment, then level out.",
+    `With nothing pressed it hovers. ${down}`,
+  ];
+}
 
 /** One questionnaire item: a 0-100 slider, a Likert scale (radio buttons) or a text box. Every
  * answer control carries data-item; a slider counts as answered once moved (data-touched). */

@@ -8,6 +8,7 @@ import { indicator, loadError } from "./authority.js";
 import { Demo } from "./demo.js";
 import { keyboardError } from "./keyboard.js";
 import { Close, Screen, ScreenFlow } from "./flow.js";
+import { Hud } from "./hud.js";
 import { PRACTICE_LABEL, SCREENS } from "./screens.js";
 
 // The feedback screen ignores "continue" this long, so a button still pressed from the
@@ -40,6 +41,7 @@ export class ParticipantPage {
     this.redirectTimer = null; // the end screen's way back to the panel
     this.padStick = { at: 0, dir: null }; // the questionnaire's stick steps (edge + repeat)
     this.$ = (id) => doc.getElementById(id);
+    this.hud = new Hud(this.$("hud"));
     this.flow = new ScreenFlow({
       send,
       needsCalibration: () => input.needsCalibration(),
@@ -51,7 +53,7 @@ export class ParticipantPage {
         describe: () => this.sendMeta(),
         tick: (msg) => this.tick(msg),
         trialEnded: () => {
-          this.$("hud").textContent = "";
+          this.hud.clear();
           this.renderer.banner = null;
         },
       },
@@ -189,6 +191,7 @@ export class ParticipantPage {
 
   entered(prev, next) {
     if (next === Screen.READY) this.showTrialOnCanvas(); // the next x0 appears with its card
+    if (next === Screen.COUNTDOWN) this.hud.startTrial();
     if (prev === Screen.INSTRUCTIONS || next === Screen.INSTRUCTIONS) {
       const f = this.flow;
       this.renderer.demo = next === Screen.INSTRUCTIONS ? new Demo(f.task, f.controls, f.device) : null;
@@ -226,6 +229,7 @@ export class ParticipantPage {
 
   onHello(msg) {
     if (Number.isFinite(msg.task?.pad_half_width)) this.renderer.padHalfWidth = msg.task.pad_half_width;
+    if (Array.isArray(msg.task?.x_bounds)) this.renderer.xBounds = msg.task.x_bounds.map(Number);
     this.flow.onHello(msg);
   }
 
@@ -306,19 +310,7 @@ export class ParticipantPage {
 
   setHud(msg) {
     const f = this.flow;
-    const hud = this.$("hud");
-    const practice = f.isPractice(f.lastTrialAnnounced);
-    const parts = practice ? [PRACTICE_LABEL] : [];
-    if (msg) {
-      const seconds = Number(f.task?.trial_seconds);
-      const t = Number(msg.t);
-      if (Number.isFinite(seconds) && Number.isFinite(t)) parts.push(`Time left ${Math.max(0, seconds - t).toFixed(1)} s`);
-      // The server held zero input for this tick (none arrived in time, or the tab was hidden).
-      if (msg.stale) parts.push("no input received");
-    }
-    hud.textContent = parts.join(" · ");
-    hud.dataset.stale = String(Boolean(msg?.stale));
-    hud.dataset.practice = String(practice);
+    this.hud.show({ practice: f.isPractice(f.lastTrialAnnounced), label: PRACTICE_LABEL, task: f.task, msg });
   }
 
   updateProgress() {
@@ -360,9 +352,10 @@ export class ParticipantPage {
       hidePanel: () => { panel.hidden = true; },
       guard: () => this.guard(action),
     };
-    SCREENS[f.screen](f, out, { padInfo: this.input.padInfo });
+    SCREENS[f.screen](f, out, { padInfo: this.input.padInfo, walls: [...this.hud.walls] });
     for (const input of body.querySelectorAll('input[type="range"]')) {
-      input.addEventListener("input", () => this.touched(input));
+      // A click where the value already is (the middle) changes nothing, so no "input": pointerup too.
+      for (const kind of ["input", "pointerup"]) input.addEventListener(kind, () => this.touched(input));
     }
     // Keys inside the questionnaire's form are the form's (arrows move a slider or a radio
     // button, letters type): they stop here, before the page's flight keys (which cancel them).

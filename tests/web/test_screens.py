@@ -56,6 +56,9 @@ def test_buttons_work_exactly_when_the_hint_names_a_key(live_server, probe):
     page.keyboard.press("k")
     probe.wait_screen("instructions")
     page.wait_for_timeout(2200)  # the animation at its first lean
+    text = page.inner_text("#panel")
+    assert "Let go and it levels itself" in text and "Tap, do not hold" in text  # the study levels released keys
+    assert "keeps turning after" not in text and "gauges at the top right" in text
     shot(page, "instructions_keyboard")
     page.keyboard.press("Enter")
     for i in range(3):
@@ -173,8 +176,9 @@ def test_other_screens(live_server, probe, browser):
     pad.evaluate("window.__pad.axes[1] = 0")
     pad.wait_for_selector("body[data-screen=instructions]", state="attached")
     text = pad.inner_text("#panel")
-    assert "Stick right leans the quadrotor right" in text and "tap stick left to stop" in text
+    assert "Stick right leans the quadrotor right" in text and "push the other way briefly to stop the turning" in text
     assert "gamepad is easier" not in text  # the keyboard note is for keyboard users only
+    assert "tap" not in text.lower() and "levels itself" not in text  # the keys' tips are not the stick's
     pad.wait_for_timeout(6000)  # the animation's descent
     shot(pad, "instructions_gamepad")
     pad.context.close()

@@ -94,11 +94,11 @@ def next_trial(probe) -> None:
 SCREENSHOTS = (
     "welcome", "welcome_back", "press", "calibrate", "instructions_keyboard", "instructions_gamepad",
     "card_practice", "card_scored", "card_mda", "countdown", "running_practice", "running_manual",
-    "running_mda_accepted", "running_mda_blocked", "running_hybrid",
+    "running_mda_accepted", "running_mda_blocked", "running_hybrid", "running_gauges_red", "running_wall",
     "feedback_landed", "feedback_hard", "feedback_beside", "feedback_crashed_fast", "feedback_crashed_tilted",
-    "feedback_time", "feedback_guard", "done", "already_completed", "reconnecting",
+    "feedback_time", "feedback_wall", "feedback_guard", "done", "already_completed", "reconnecting",
     "refused_second_tab", "refused_unknown_link", "refused_withdrawn",
-    "consent", "declined", "questionnaire_tlx", "questionnaire_end", "done_completion", "link_closed",
+    "consent", "declined", "questionnaire_tlx", "questionnaire_tlx_partly", "questionnaire_end", "done_completion", "link_closed",
 )
 
 
