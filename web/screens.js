@@ -6,6 +6,7 @@
 
 import { conditionEntry } from "./authority.js";
 import { keyNames } from "./demo.js";
+import { touchOnly } from "./device_gate.js";
 import { landingRule, outcome, scoreLine, wallLine } from "./feedback.js";
 import { Close, Screen } from "./flow.js";
 
@@ -74,6 +75,10 @@ export const SCREENS = {
   [Screen.PRESS](f, out, env) {
     out.title("Connect your controller");
     out.body(para("Press any button on your gamepad, or any key on the keyboard if you have no gamepad."));
+    if (touchOnly()) {
+      out.body(el("p", { class: "keyboard-note", id: "touch-only" }, "This device seems to have only a touch screen: "
+        + "this study needs a keyboard or a gamepad. Please open this link on a computer with a keyboard."));
+    }
     out.note("A gamepad only appears to the browser after you press one of its buttons.");
   },
 

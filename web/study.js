@@ -2,7 +2,10 @@
 // checkbox, start and decline (docs/participant.md). The panel's URL parameters (e.g.
 // PROLIFIC_PID) are forwarded to the server with the consent; the server enrolls and the page
 // goes on to the participant page. Text formatting: paragraphs (blank lines), "- " list
-// items, **bold** — built as DOM nodes, never as HTML.
+// items, **bold** — built as DOM nodes, never as HTML. A touch-only device sees the device
+// gate instead of the consent (device_gate.js) and is not enrolled.
+
+import { GATE, keyOrPad, touchOnly } from "./device_gate.js";
 
 const $ = (id) => document.getElementById(id);
 const base = location.pathname.replace(/\/+$/, "");
@@ -74,6 +77,10 @@ async function start() {
   } catch (err) {
     show("error", "This link does not work", `The study could not be loaded: ${err.message}`);
     return;
+  }
+  if (touchOnly()) {
+    show("unsupported", GATE.title, GATE.text);
+    await keyOrPad(); // a keyboard or a pad after all: on to the consent
   }
   const params = new URLSearchParams(location.search);
   const panel = {};

@@ -98,7 +98,8 @@ SCREENSHOTS = (
     "feedback_landed", "feedback_hard", "feedback_beside", "feedback_crashed_fast", "feedback_crashed_tilted",
     "feedback_time", "feedback_wall", "feedback_guard", "done", "already_completed", "reconnecting",
     "refused_second_tab", "refused_unknown_link", "refused_withdrawn",
-    "consent", "declined", "questionnaire_tlx", "questionnaire_tlx_partly", "questionnaire_end", "done_completion", "link_closed",
+    "consent", "declined", "questionnaire_tlx", "questionnaire_tlx_partly", "questionnaire_end",
+    "device_gate_phone", "done_completion", "link_closed",
 )
 
 
