@@ -268,6 +268,7 @@ def closed_loop(srv: Server, page, n: int, levelling: bool, seed: int, timing: s
     m = [r.get("metrics") or {} for r in rows]
     return {"landed": sum(bool(r.get("landed")) for r in m), "crashed": sum(bool(r.get("crashed")) for r in m),
             "time_up": sum(not r.get("touched_down") for r in m), "n": len(m),
+            "stale": sum(int(r.get("stale_ticks") or 0) for r in m),
             "loop_ms": (float(np.median(loops)), float(np.percentile(loops, 95))), "x0": [r["x0"] for r in rows]}
 
 
@@ -305,7 +306,8 @@ def main() -> None:
                 bare = bare or predicted(r["x0"], levelling, args.seed, PagePath(drawn=False))
                 model = predicted(r["x0"], levelling, args.seed, PagePath(latency_s=extra / 2))
                 print(f"{'levelled' if levelling else 'bare keys'}, taps timed by the {timing}: browser landed "
-                      f"{r['landed']}/{r['n']} (crashed {r['crashed']}, time up {r['time_up']}); pilot loop median "
+                      f"{r['landed']}/{r['n']} (crashed {r['crashed']}, time up {r['time_up']}, stale ticks {r['stale']}); "
+                      f"pilot loop median "
                       f"{r['loop_ms'][0]:.1f} ms, p95 {r['loop_ms'][1]:.1f} ms | offline without the page {bare[0]}/"
                       f"{r['n']} (crashed {bare[1]}) | core.flight with the renderer and {extra * 500:.1f} ms each "
                       f"way {model[0]}/{r['n']} (crashed {model[1]})", flush=True)

@@ -24,7 +24,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from core.flight import PagePath, fly  # noqa: E402
-from core.keyboard import Keyboard  # noqa: E402
+from core.keyboard import Keyboard, Ramp  # noqa: E402
 from core.pilots import SKILLS, Pilot, skill  # noqa: E402
 from core.plant import PlanarQuadrotor  # noqa: E402
 
@@ -51,17 +51,24 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2022)
     ap.add_argument("--rtt-ms", type=float, nargs="+", default=[0.0, 50.0, 100.0, 200.0],
                     help="network round trips to model (the page adds its frame and the renderer's tick)")
+    ap.add_argument("--ramp", type=float, nargs=4, metavar=("START", "RISE_S", "CAP", "FALL_S"),
+                    help="fly the keys with this ramp on both axes instead of web/keyboard.json's")
+    ap.add_argument("--level-on", choices=["server", "page"], default="server",
+                    help="where the levelling reads the state (page: the newest state the page has received)")
+    ap.add_argument("--skills", nargs="+", default=list(SKILLS), choices=list(SKILLS))
     args = ap.parse_args()
     levelled = Keyboard.from_dict(json.loads((ROOT / "web" / "keyboard.json").read_text()))
+    if args.ramp:
+        levelled = Keyboard(levelled.keys, (Ramp(*args.ramp),) * 2, levelled.levelling)
     devices = {"keys (before)": Keyboard(levelled.keys, levelled.ramps, None), "keys levelled (after)": levelled,
                "gamepad": None}
     print(f"landed / crashed / reached a wall, of {args.trials} manual trials a cell (seed {args.seed}); "
-          f"levelling {vars(levelled.levelling)}")
+          f"levelling {vars(levelled.levelling)} on the {args.level_on}; ramps {[vars(r) for r in levelled.ramps]}")
     print("| skill | round trip | " + " | ".join(devices) + " |")
     print("|---|---|" + "---|" * len(devices))
-    for name in SKILLS:
+    for name in args.skills:
         for rtt in args.rtt_ms:
-            path = PagePath(latency_s=rtt / 2000.0)
+            path = PagePath(latency_s=rtt / 2000.0, level_on=args.level_on)
             cells = [cell(name, kb, path, args.trials, args.seed) for kb in devices.values()]
             print(f"| {name} | {rtt:.0f} ms | " + " | ".join(f"{a} / {b} / {c}" for a, b, c in cells) + " |", flush=True)
         if name == "practiced":  # the offline figure: no renderer, no network

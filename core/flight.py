@@ -34,11 +34,15 @@ class PagePath:
     frame_s: float = FRAME_S  # animation frame
     latency_s: float = 0.0  # one way, page <-> server (half the round trip)
     drawn: bool = True  # the pilot sees the renderer's interpolated state (False: the newest state)
+    level_on: str = "server"  # where the levelling reads the state: the tick's ("server"), or the
+    #                           newest the page has received ("page", the design measured against)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.frame_s <= 0.1 or not 0.0 <= self.latency_s <= 1.0:
             raise ValueError(f"need 0 < frame_s <= 0.1 s and 0 <= latency_s <= 1 s, found {self.frame_s}, "
                              f"{self.latency_s}")
+        if self.level_on not in ("server", "page"):
+            raise ValueError(f"level_on must be 'server' or 'page', found {self.level_on!r}")
 
 
 def drawn_state(now: float, prev: tuple[float, np.ndarray] | None, cur: tuple[float, np.ndarray],
@@ -90,6 +94,8 @@ def fly(plant: PlanarQuadrotor, pilot: Pilot, x0: np.ndarray, T: int = 300, keyb
             else:
                 stick = ramp.frame(pilot.keys_at(t, shown), 0.0 if f == 0 else path.frame_s)
                 sent = (stick_to_u(stick, invert_x), releases(stick, keyboard))
+                if path.level_on == "page":  # levelled here, from the newest state received
+                    sent = (level_input(sent[0], sent[1], states[-1][1], keyboard.levelling), False)
             inputs.append((t + L, sent))
             f += 1
         while inputs and inputs[0][0] <= tick_at + 1e-12:

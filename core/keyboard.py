@@ -9,6 +9,8 @@ in Chromium.
 * **Ramp** (:func:`approach`, per animation frame): a held key's axis jumps to ``start``, then
   grows by ``(cap - start) / rise_s`` per second up to ``cap`` (the longer the hold, the larger
   the input); a released (or reversed) axis returns to 0 at ``1 / fall_s`` per second.
+  A key pressed and let go between two frames counts as held for one frame (a quick tap on a
+  30 fps page is not lost); the simulated pilots act once a frame, so they never need that.
 * **Mapping** (:func:`stick_to_u`, as ``web/controls.js``): stick right -> ``u_x = -right``
   (``xddot = -g psi``: the input that moves the craft right), ``invert_x`` keeps the raw
   torque; up -> ``u_y = +up``.

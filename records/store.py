@@ -101,8 +101,10 @@ class Store(TrialQueries, OnlineQueries, LiveQueries):
         return contextlib.nullcontext()
 
     def stream_conn(self):
-        """A connection of its own, for a reader that streams across threads (closed by it)."""
-        return sqlite3.connect(self.path, timeout=30.0)
+        """A connection of its own, for a reader that streams across threads (closed by it): a
+        streamed response advances its generator on whichever worker thread is free, so the
+        connection must not be tied to the thread that opened it (one reader at a time uses it)."""
+        return sqlite3.connect(self.path, timeout=30.0, check_same_thread=False)
 
     def close(self) -> None:
         self.leases.close()

@@ -67,6 +67,7 @@ export class InputManager {
     this.padInfo = null; // {id, mapping, timestamp} of the pad in use
     this.mapping = standardMapping();
     this.held = new Set(); // keyboard codes held
+    this.tapped = new Set(); // codes pressed since the last poll: a tap between two frames still counts
     this.keyAxes = { x: 0, y: 0 };
     this.prevButtons = [];
     this.lastNow = null;
@@ -76,13 +77,17 @@ export class InputManager {
     win.addEventListener("keydown", (e) => {
       if (Object.hasOwn(this.keys, e.code)) {
         this.held.add(e.code);
+        this.tapped.add(e.code);
         this.source = "keyboard";
         e.preventDefault(); // arrows must not scroll the page
       }
     });
     win.addEventListener("keyup", (e) => this.held.delete(e.code));
     // A key released while the window has no focus never sends keyup: drop all keys.
-    win.addEventListener("blur", () => this.held.clear());
+    win.addEventListener("blur", () => {
+      this.held.clear();
+      this.tapped.clear();
+    });
     win.addEventListener("gamepadconnected", (e) => this._adopt(e.gamepad));
     win.addEventListener("gamepaddisconnected", (e) => {
       if (e.gamepad && e.gamepad.index === this.padIndex) {
@@ -170,10 +175,13 @@ export class InputManager {
 
     // Keyboard ramp toward the held direction.
     const target = { x: 0, y: 0 };
-    for (const code of this.held) {
+    // A key pressed and let go between two frames (a quick tap on a 30 fps page) is held for
+    // this one frame, so no tap is lost; after the poll only the keys still down count.
+    for (const code of new Set([...this.held, ...this.tapped])) {
       const [axis, sign] = this.keys[code];
       target[axis] += sign;
     }
+    this.tapped.clear();
     for (const axis of AXES) {
       this.keyAxes[axis] = this.ramps ? approach(this.keyAxes[axis], clamp1(target[axis]), dt, this.ramps[axis]) : 0;
     }

@@ -107,8 +107,10 @@ def test_page_ramp_and_mapping_equal_the_pilots_reproduction(live_server, probe)
     # (frame index, key, down): right held 2 frames, released, left held 9, right while left held, ...
     events = [(3, "ArrowRight", True), (5, "ArrowRight", False), (8, "ArrowLeft", True), (12, "ArrowUp", True),
               (14, "ArrowRight", True), (17, "ArrowLeft", False), (20, "ArrowRight", False), (21, "ArrowUp", False),
-              (22, "ArrowDown", True), (30, "ArrowDown", False), (33, "KeyD", True), (50, "KeyD", False)]
+              (22, "ArrowDown", True), (30, "ArrowDown", False), (33, "KeyD", True), (50, "KeyD", False),
+              (54, "ArrowLeft", True), (54, "ArrowLeft", False)]  # a tap between two frames: held for one
     n = 60
+    assert any(a == b and c == d and e != f for (a, c, e), (b, d, f) in zip(events, events[1:]))  # the quick tap
     other = {**KEYBOARD_TABLE, "ramp": {"x": {"start": 0.3, "rise_s": 0.4, "cap": 0.8, "fall_s": 0.1},
                                         "y": {"start": 0.0, "rise_s": 0.0, "cap": 1.0, "fall_s": 0.0}}}
     for table in (KEYBOARD_TABLE, other):
@@ -134,11 +136,14 @@ def test_page_ramp_and_mapping_equal_the_pilots_reproduction(live_server, probe)
         ramp = KeyRamp(keyboard)
         held: set[str] = set()
         for f in range(n):
+            tapped = set()
             for at, code, down in events:
                 if at == f:
                     (held.add if down else held.discard)(code)
+                    if down:
+                        tapped.add(code)
             target = np.zeros(2)
-            for code in held:
+            for code in held | tapped:
                 axis, sign = keyboard.keys[code]
                 target[axis] += sign
             stick = ramp.frame(np.clip(target, -1, 1), 0.0 if f == 0 else frame / 1000)
