@@ -49,7 +49,7 @@ def test_simulation_writes_the_live_schema(simulated):
     # without trial_id per tick; decoded here with numpy, independently of Store.iter_ticks.
     cols = ["k", "t", "lateness", *[f"x{i}" for i in range(6)], *[f"xn{i}" for i in range(6)],
             "uh0", "uh1", "ua0", "ua1", "u0", "u1", "theta", "mode", "stale",
-            "loss_1", "loss_half", "loss_0", "recoverable", "rtt_ms", "input_age_ms"]
+            "loss_1", "loss_half", "loss_0", "recoverable", "rtt_ms", "input_age_ms", "levelled"]
     blocks = db.execute("SELECT n, data FROM tick_blocks JOIN trials ON trials.id = trial_id "
                         "WHERE condition = 'hybrid' LIMIT 300").fetchall()
     ticks = np.concatenate([np.frombuffer(data, dtype="<f8").reshape(n, len(cols)) for n, data in blocks])
