@@ -16,11 +16,14 @@ from core.plant import PlanarQuadrotor
 from core.trial import TrialRun
 from studies import plan
 from server.monitor.live import Monitor
+from records import ticks
 from records.status import TrialStatus
 from records.store import Store
 from studies.enrollment import enroll
 
 from monitor_helpers import SEED
+
+LATER = (float("nan"),) * (len(ticks.COLUMNS) - 25)  # the fields after the first 25 columns: not recorded here
 
 
 @dataclass
@@ -42,7 +45,8 @@ def play_and_store(store: Store, participant: dict, idx: int, condition: str, pl
     while not run.done:
         rec = run.step(human.act(run.x))
         rows.append((row["id"], rec.k, rec.k * plant.dt, 0.0, *rec.x.tolist(), *rec.x_next.tolist(),
-                     *rec.u_h.tolist(), *rec.u_a.tolist(), *rec.u.tolist(), rec.theta, rec.mode, 0))
+                     *rec.u_h.tolist(), *rec.u_a.tolist(), *rec.u.tolist(), rec.theta, rec.mode, 0,
+                     *LATER))
     with store.tx() as c:
         store.insert_ticks(rows, conn=c)
     store.transition_trial(row["id"], TrialStatus.COMPLETED, reason="touchdown" if run.touchdown else "time",
