@@ -50,11 +50,12 @@ function captionsFor(k, task, levelled) {
       [10.9, `Landed softly on the pad: slower than ${fast} m/s and nearly level.`],
     ];
   }
+  const tap = k.pad ? "Nudge" : "Tap"; // a pad is pushed briefly, keys are tapped
   return [
-    [0, "No key pressed: it hovers in place."],
-    [1.2, `Tap ${k.leanRight}: it starts to lean right, and keeps turning.`],
-    [1.55, `Tap ${k.leanLeft} to stop the turning. Leaning right, it speeds up to the right.`],
-    [2.4, `Tap ${k.leanLeft}, then ${k.leanRight}, to level out. Level, it keeps drifting.`],
+    [0, k.pad ? "Stick in the middle: it hovers in place." : "No key pressed: it hovers in place."],
+    [1.2, `${tap} ${k.leanRight}: it starts to lean right, and keeps turning.`],
+    [1.55, `${tap} ${k.leanLeft} to stop the turning. Leaning right, it speeds up to the right.`],
+    [2.4, `${tap} ${k.leanLeft}, then ${k.leanRight}, to level out. Level, it keeps drifting.`],
     [3.35, "To stop, lean the other way for a moment, then level out."],
     [5.4, `Hold ${k.down} to descend. It keeps falling at the same speed.`],
     [9.7, `Press ${k.up} to slow down before the ground.`],
