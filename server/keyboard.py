@@ -12,7 +12,7 @@ import json
 from functools import lru_cache
 from pathlib import Path
 
-from core.keyboard import Keyboard, Levelling
+from core.keyboard import Keyboard, Levelling, level_input
 
 TABLE_PATH = Path(__file__).resolve().parent.parent / "web" / "keyboard.json"  # beside server/, as the page
 
@@ -27,5 +27,13 @@ def keyboard() -> Keyboard:
 
 
 def levelling(enabled: bool) -> Levelling | None:
-    """The levelling a study applies: the table's, or None when the study turns it off."""
+    """The levelling a session applies: the table's, or None (``studies.plan.keyboard_levelled``)."""
     return keyboard().levelling if enabled else None
+
+
+def tick_input(lev: Levelling | None, u: tuple, level: bool, x) -> tuple[tuple, int]:
+    """The input a tick applies and its stored ``levelled``: ``u`` levelled on this tick's state
+    ``x`` when the page flagged ``level`` and the session levels, else ``u`` as it is."""
+    if lev is None or not level:
+        return u, 0
+    return tuple(level_input(u, True, x, lev).tolist()), 1

@@ -44,21 +44,27 @@ def validate_protocol(protocol: Mapping | None, base: str = "paper", directory: 
     return load(base, directory).with_overrides(protocol or {}).to_dict()
 
 
-def task_description(plant: PlanarQuadrotor, protocol: Mapping | Protocol) -> dict:
+def keyboard_levelled(protocol: Mapping | Protocol, role: str) -> bool:
+    """Whether a released keyboard is levelled for a participant of ``role`` (the protocol's
+    ``keyboard_levelling``; never for an expert: their demonstrations are their own)."""
+    return coerce(protocol).keyboard_levelling and role != "expert"
+
+
+def task_description(plant: PlanarQuadrotor, protocol: Mapping | Protocol, role: str = "novice") -> dict:
     """What the participant page tells about the task (``hello.task``, docs/protocol.md).
 
     The touchdown thresholds are the plant's (px, px/s, rad), with the scale that makes them
     plain units on the page (``px_per_m``: the plant's g is 9.81 m/s^2); the plant's gains let
     the instruction screen animate the real dynamics; ``x_bounds`` are the walls (px; the HUD
-    names a wall contact); ``invert_x`` is the study's mapping and
-    ``keyboard_levelling`` whether a released keyboard is levelled (docs/participant.md).
+    names a wall contact); ``invert_x`` is the study's mapping and ``keyboard_levelling``
+    whether a released keyboard is levelled for this ``role`` (:func:`keyboard_levelled`).
     """
     p, proto = plant.params, coerce(protocol)
     return {"px_per_m": p.g / 9.81, "pad_half_width": p.pad_half_width, "x_bounds": list(p.x_bounds),
             "soft_landing_speed": p.soft_landing_speed, "max_landing_speed": p.max_landing_speed,
             "max_landing_tilt": p.max_landing_tilt, "g": p.g, "a_y": p.a_y, "b_psi": p.b_psi, "dt": plant.dt,
             "trial_seconds": proto.trial_steps * plant.dt, "practice_trials": proto.practice_trials,
-            "invert_x": proto.invert_x, "keyboard_levelling": proto.keyboard_levelling}
+            "invert_x": proto.invert_x, "keyboard_levelling": keyboard_levelled(proto, role)}
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,6 @@ import math
 
 import numpy as np
 
-from core.keyboard import level_input
 from core.trial import TrialRun, expert_reference
 from records.status import TrialStatus
 from records.store import CONNECT_EVENT
@@ -40,7 +39,7 @@ from records.trials import EVENT_ROW_BYTES
 from studies import plan, steps
 from studies.study import LoadedStudy
 
-from ..keyboard import levelling
+from .. import keyboard
 from ..throttle import TokenBucket
 from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, TickBlock, TrialEnd,
                       Transition)
@@ -73,8 +72,7 @@ class ParticipantProtocol:
         self._limit = settings.max_message_bytes
         self._stale_after = settings.stale_after
         self._block = settings.tick_block
-        # A released keyboard's torque levels the craft (not for experts: their demonstrations are their own).
-        self._levelling = levelling(study.protocol.keyboard_levelling and participant["role"] != "expert")
+        self._levelling = keyboard.levelling(plan.keyboard_levelled(study.protocol, participant["role"]))
         # The current trial.
         self.planned: plan.PlannedTrial | None = None
         self.trial_row: dict | None = None
@@ -151,8 +149,7 @@ class ParticipantProtocol:
         self.actions.append(Send(dumps({
             "type": "hello", "protocol": PROTOCOL_VERSION, "participant": self.pid, "role": self.p["role"],
             "study": {"id": st.id, "name": st.name, "show_j_ratio": fb.show_j_ratio, "show_outcome": fb.show_outcome},
-            "order": self.p["condition_order"],
-            "task": {**plan.task_description(st.plant, st.protocol), "keyboard_levelling": self._levelling is not None},
+            "order": self.p["condition_order"], "task": plan.task_description(st.plant, st.protocol, self.p["role"]),
             "progress": self._progress()})))
 
     def next_planned(self, finishing: int | None = None) -> plan.PlannedTrial | None:
@@ -304,10 +301,9 @@ class ParticipantProtocol:
             return None
         fresh = (not self.hidden) and now - max(self.u_at, self.t_start) <= self._stale_after
         self.tick_t, self.tick_stale = now - self.t_start, 0 if fresh else 1  # t: when the input was sampled
-        self.tick_levelled = int(fresh and self.level_latest and self._levelling is not None)
-        if self.tick_levelled:  # the keyboard's levelling on release, on this tick's state
-            return self.run, tuple(level_input(self.u_latest, True, self.run.x, self._levelling).tolist())
-        return self.run, (self.u_latest if fresh else ZERO)
+        u, self.tick_levelled = keyboard.tick_input(self._levelling, self.u_latest if fresh else ZERO,
+                                                    fresh and self.level_latest, self.run.x)
+        return self.run, u
 
     def end_tick(self, row, late: float) -> bytes:
         """The output half, ``late`` s after the deadline: the ``state`` frame (UTF-8 JSON).

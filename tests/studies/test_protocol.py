@@ -27,6 +27,10 @@ def test_keyboard_levelling_is_on_for_new_studies_and_off_for_studies_stored_bef
     stored = {k: v for k, v in P.load().to_dict().items() if k != "keyboard_levelling"}
     assert P.coerce(stored).keyboard_levelling is False
     assert P.coerce(P.load().to_dict()).keyboard_levelling is True
+    from studies.plan import keyboard_levelled
+    assert keyboard_levelled(P.load(), "novice") and keyboard_levelled(P.load(), "pilot")
+    assert not keyboard_levelled(P.load(), "expert")  # an expert's demonstrations are their own
+    assert not keyboard_levelled(p, "novice")
     with pytest.raises(P.ProtocolError, match="keyboard_levelling must be true or false, found 1"):
         P.load().with_overrides({"keyboard_levelling": 1})
 

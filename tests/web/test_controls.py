@@ -176,10 +176,10 @@ def fly_a_right_tap(probe, hold_ms: int = 300) -> None:
 def test_a_released_keyboard_is_levelled_by_the_server_and_stored_as_such(live_server, probe, levelling):
     """Right held 0.3 s, then released: while held the stored u_h_x is the ramp's (-1 at full, not
     levelled); released, every tick is `levelled = 1` with u_h_x = clip(-(kp psi + kd psidot)) of the
-    stored x (web/keyboard.json's gains) and the turning dies out. With keyboard_levelling = false
+    stored x (web/keyboard.json's gains) and the craft is level and still 3 s later. With keyboard_levelling = false
     no tick is levelled and the craft keeps turning at the release rate."""
     srv, page = live_server, probe.page
-    study = srv.new_study(f"levelled-{levelling}", conditions=["manual"], trials_per_block=1, T=75, countdown=0.3,
+    study = srv.new_study(f"levelled-{levelling}", conditions=["manual"], trials_per_block=1, T=120, countdown=0.3,
                           keyboard_levelling=levelling)
     part = srv.enroll(study["id"])
     open_and_pass_press_step(probe, part["url"], "keyboard")
@@ -199,8 +199,10 @@ def test_a_released_keyboard_is_levelled_by_the_server_and_stored_as_such(live_s
         tilt = [abs(t["x"][4]) for t in after]
         print(f"levelled: turning {after[0]['x'][5]:.2f} -> {after[-1]['x'][5]:.2f} rad/s, tilt at most "
               f"{max(tilt):.2f} rad, at the end {tilt[-1]:.3f} rad")
-        assert abs(after[0]["x"][5]) > 0.3 and abs(after[-1]["x"][5]) < 0.25 * abs(after[0]["x"][5])
-        assert tilt[-1] < 0.25 * max(tilt)
+        # Premise: the tap left it tilted and turning; ~3 s of levelling later it is level and still
+        # (the closed loop psi'' = -b (kp psi + kd psidot) settles in ~1.5 s from any tap of <= 0.5 s).
+        assert abs(after[0]["x"][5]) > 0.3 and max(tilt) > 0.1 and len(after) > 90
+        assert tilt[-1] < 0.03 and abs(after[-1]["x"][5]) < 0.05
     else:
         assert all(t["levelled"] == 0 and t["u_h"][0] == 0 for t in after)
         assert after[-1]["x"][5] == pytest.approx(after[0]["x"][5], rel=1e-9)  # turning on, undamped
