@@ -212,7 +212,7 @@ class ParticipantProtocol:
         self.planned, self.trial_row = pt, row
         self.monitor_label = f"P{self.pid} · trial {pt.index + 1}/{len(self.plan)} · {pt.condition}"
         self.theta, self.stale_ticks = None, 0
-        self.u_latest, self.u_at = ZERO, -math.inf  # no input carries over from the last trial
+        self.u_latest, self.u_at, self.level_latest = ZERO, -math.inf, False  # no input carries over
         self._to(SessionState.AWAITING_READY)
         self.actions.append(Send(dumps({"type": "trial", "trial": {
             "id": row["id"], "index": pt.index, "total": len(self.plan), "attempt": row["attempt"],
