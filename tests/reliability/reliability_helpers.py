@@ -81,7 +81,7 @@ def stored_ticks(db: Path) -> dict[int, np.ndarray]:
     try:
         rows: dict[int, list[np.ndarray]] = {}
         for tid, data in c.execute("SELECT trial_id, data FROM tick_blocks ORDER BY trial_id, k0"):
-            rows.setdefault(tid, []).append(np.frombuffer(data, dtype="<f8").reshape(-1, 30))
+            rows.setdefault(tid, []).append(np.frombuffer(data, dtype="<f8").reshape(-1, 31))  # 31 a tick (docs)
         return {t: np.concatenate(v) for t, v in rows.items()}
     finally:
         c.close()
