@@ -40,6 +40,7 @@ from studies import plan, steps, texts
 from studies.ordering import FLOW_ROLES
 from studies.study import LoadedStudy
 
+from .. import keyboard
 from ..throttle import TokenBucket
 from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, TickBlock, TrialEnd,
                       Transition)
@@ -72,6 +73,7 @@ class ParticipantProtocol:
         self._limit = settings.max_message_bytes
         self._stale_after = settings.stale_after
         self._block = settings.tick_block
+        self._levelling = keyboard.levelling(plan.keyboard_levelled(study.protocol, participant["role"]))
         # The current trial.
         self.planned: plan.PlannedTrial | None = None
         self.trial_row: dict | None = None
@@ -84,9 +86,9 @@ class ParticipantProtocol:
         self.stale_ticks = 0
         self._ticks: list[bytes] = []  # this trial's stored tick rows not yet handed to the writer
         self._ticks_k0 = 0
-        self.tick_t, self.tick_late, self.tick_stale = 0.0, 0.0, 0  # the current tick (its stored row)
+        self.tick_t, self.tick_late, self.tick_stale, self.tick_levelled = 0.0, 0.0, 0, 0  # the current tick
         # The input holder (client messages write it, the tick reads it).
-        self.u_latest = ZERO
+        self.u_latest, self.level_latest = ZERO, False
         self.u_at = -math.inf
         self.hidden = False
         # Flood and quota accounting.
@@ -148,7 +150,7 @@ class ParticipantProtocol:
         self.actions.append(Send(dumps({
             "type": "hello", "protocol": PROTOCOL_VERSION, "participant": self.pid, "role": self.p["role"],
             "study": {"id": st.id, "name": st.name, "show_j_ratio": fb.show_j_ratio, "show_outcome": fb.show_outcome},
-            "order": self.p["condition_order"], "task": plan.task_description(st.plant, st.protocol),
+            "order": self.p["condition_order"], "task": plan.task_description(st.plant, st.protocol, self.p["role"]),
             "progress": self._progress()})))
 
     def next_planned(self, finishing: int | None = None) -> plan.PlannedTrial | None:
@@ -211,7 +213,7 @@ class ParticipantProtocol:
         self.planned, self.trial_row = pt, row
         self.monitor_label = f"P{self.pid} · trial {pt.index + 1}/{len(self.plan)} · {pt.condition}"
         self.theta, self.stale_ticks = None, 0
-        self.u_latest, self.u_at = ZERO, -math.inf  # no input carries over from the last trial
+        self.u_latest, self.u_at, self.level_latest = ZERO, -math.inf, False  # no input carries over
         self._to(SessionState.AWAITING_READY)
         self.actions.append(Send(dumps({"type": "trial", "trial": {
             "id": row["id"], "index": pt.index, "total": len(self.plan), "attempt": row["attempt"],
@@ -257,7 +259,7 @@ class ParticipantProtocol:
             self.tell(exc.code, exc.message)
             return
         if m.type == "input":
-            self.u_latest, self.u_at = m.u, now
+            self.u_latest, self.u_at, self.level_latest = m.u, now, m.level
         elif m.type == "ready":
             self.ready()
         elif m.type == "visibility":
@@ -300,7 +302,9 @@ class ParticipantProtocol:
             return None
         fresh = (not self.hidden) and now - max(self.u_at, self.t_start) <= self._stale_after
         self.tick_t, self.tick_stale = now - self.t_start, 0 if fresh else 1  # t: when the input was sampled
-        return self.run, (self.u_latest if fresh else ZERO)
+        u, self.tick_levelled = keyboard.tick_input(self._levelling, self.u_latest if fresh else ZERO,
+                                                    fresh and self.level_latest, self.run.x)
+        return self.run, u
 
     def end_tick(self, row, late: float) -> bytes:
         """The output half, ``late`` s after the deadline: the ``state`` frame (UTF-8 JSON).
