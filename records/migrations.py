@@ -34,6 +34,28 @@ CREATE TABLE IF NOT EXISTS schema_migrations (
 """
 
 
+#: Version 6 (issue 24): the device check's attempts and the columns it and the latency summary add.
+SCREENINGS = """
+CREATE TABLE IF NOT EXISTS screenings (
+    id {id}, participant_id {int} NOT NULL REFERENCES participants(id),
+    study_id {int} NOT NULL REFERENCES studies(id), attempt {int} NOT NULL, passed {int} NOT NULL,
+    reasons TEXT NOT NULL, figures TEXT NOT NULL, t_wall {real} NOT NULL);
+CREATE INDEX IF NOT EXISTS screenings_by_participant ON screenings (participant_id, attempt);
+"""
+LATENCY_COLUMNS = (("participants", "screened_out_at", "{real}"), ("participants", "screened_out_reason", "TEXT"),
+                   ("trials", "latency", "TEXT"))
+
+
+def _sqlite_add(store, ddl: str, columns) -> None:
+    """SQLite has no ADD COLUMN IF NOT EXISTS: ``ddl`` (idempotent), then the columns not there yet."""
+    with store.tx(immediate=True) as tx:
+        for statement in _statements(store.dialect.ddl(ddl)):
+            tx.execute(statement)
+        for table, col, decl in columns:
+            if col not in {r[1] for r in tx.execute(f"PRAGMA table_info({table})")}:
+                tx.execute(f"ALTER TABLE {table} ADD COLUMN {col} {store.dialect.ddl(decl)}")
+
+
 @dataclass(frozen=True)
 class Migration:
     version: int
@@ -66,6 +88,10 @@ CREATE TABLE IF NOT EXISTS enrollment_counters (
 INSERT INTO enrollment_counters (study_id, role, next_index)
     SELECT study_id, role, MAX(enrollment_index) + 1 FROM participants GROUP BY study_id, role;
 """),
+    Migration(6, "latency: the device and connection check (screenings, screened out) and the page's latency "
+                 "summary of each trial", ddl=SCREENINGS + "".join(
+                     f"ALTER TABLE {t} ADD COLUMN IF NOT EXISTS {c} {d};\n" for t, c, d in LATENCY_COLUMNS),
+              sqlite=lambda store: _sqlite_add(store, SCREENINGS, LATENCY_COLUMNS)),
 )
 LATEST = MIGRATIONS[-1].version
 

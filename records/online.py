@@ -14,7 +14,7 @@ import time
 from .rows import NotFound, check_id, decode
 
 #: Tables a participant's rows live in, in the order they are erased (children first).
-PARTICIPANT_TABLES = ("tick_blocks", "events", "answers", "trials")
+PARTICIPANT_TABLES = ("tick_blocks", "events", "answers", "screenings", "trials")
 ANSWER_COLUMNS = ("participant_id", "study_id", "questionnaire", "block", "condition", "item", "value", "text",
                   "t_wall")
 

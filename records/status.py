@@ -35,3 +35,11 @@ TRIAL_TRANSITIONS: dict[TrialStatus, frozenset[TrialStatus]] = {
 def sources_of(target: TrialStatus) -> tuple[str, ...]:
     """Statuses from which ``target`` may be reached (for a guarded SQL UPDATE)."""
     return tuple(s.value for s, ok in TRIAL_TRANSITIONS.items() if target in ok)
+
+
+#: A participant's statuses (derived from the stored rows by ``studies.lifecycle.status``;
+#: docs/studies.md, *Participant lifecycle*). ``screened_out``: failed the protocol's device and
+#: connection check (``participants.screened_out_at``; out of the balancing, runs no trial).
+PARTICIPANT_STATUSES = ("enrolled", "consented", "in progress", "completed", "withdrawn", "abandoned", "declined",
+                        "screened_out")
+SCREENED_OUT = "screened_out"

@@ -33,6 +33,7 @@ from .leases import LocalLeases
 from .live import LiveQueries
 from .rows import NotFound, check_id, decode
 from .online import OnlineQueries
+from .screening import ScreeningQueries
 from .status import TrialStatus
 from .trials import TrialQueries
 
@@ -52,7 +53,7 @@ def db_path(folder: Path | str) -> Path:
     return Path(folder) / DB_NAME
 
 
-class Store(TrialQueries, OnlineQueries, LiveQueries):
+class Store(TrialQueries, OnlineQueries, LiveQueries, ScreeningQueries):
     """The platform database at ``path`` (created with its schema if missing)."""
 
     dialect = SQLITE_DIALECT
@@ -198,10 +199,10 @@ class Store(TrialQueries, OnlineQueries, LiveQueries):
 
     def participant_starts(self, study_id: int) -> list[dict]:
         """Every participant of the study with what a balancing rule looks at: ``role``,
-        ``condition_order``, ``created_at``, ``withdrawn_at`` and ``started`` (a trial row or a
-        connect event exists)."""
+        ``condition_order``, ``created_at``, ``withdrawn_at``, ``screened_out_at`` and ``started`` (a
+        trial row or a connect event exists)."""
         rows = self.conn().execute(
-            "SELECT role, condition_order, created_at, withdrawn_at, (EXISTS (SELECT 1 FROM trials t WHERE "
+            "SELECT role, condition_order, created_at, withdrawn_at, screened_out_at, (EXISTS (SELECT 1 FROM trials t WHERE "
             "t.participant_id = p.id) OR EXISTS (SELECT 1 FROM events e WHERE e.participant_id = p.id AND e.kind = ?))"
             " AS started FROM participants p WHERE study_id = ? ORDER BY id", (CONNECT_EVENT, study_id)).fetchall()
         return [{**decode(r, ("condition_order",)), "started": bool(r["started"])} for r in rows]

@@ -47,14 +47,14 @@ class TrialQueries:
             " seed, \"T\", dt, created_at) VALUES (?,?,?,?,?,?,?,?,?,?,?,?) RETURNING id",
             (participant_id, p[0], idx, attempt, block, condition, TrialStatus.CREATED.value,
              json.dumps([float(v) for v in x0]), int(seed), int(T), float(dt), time.time())).fetchone()[0]
-        return decode(c.execute("SELECT * FROM trials WHERE id = ?", (tid,)).fetchone(), ("x0", "metrics"))
+        return decode(c.execute("SELECT * FROM trials WHERE id = ?", (tid,)).fetchone(), ("x0", "metrics", "latency"))
 
     def get_trial(self, trial_id: int) -> dict:
         check_id("trial", trial_id)
         row = self.conn().execute("SELECT * FROM trials WHERE id = ?", (trial_id,)).fetchone()
         if row is None:
             raise NotFound(f"no trial with id {trial_id}")
-        return decode(row, ("x0", "metrics"))
+        return decode(row, ("x0", "metrics", "latency"))
 
     def list_trials(self, study_id: int | None = None, participant_id: int | None = None) -> list[dict]:
         q, args = "SELECT * FROM trials WHERE 1=1", []
@@ -66,7 +66,7 @@ class TrialQueries:
             q += " AND participant_id = ?"
             args.append(participant_id)
         rows = self.conn().execute(q + " ORDER BY participant_id, idx, attempt", args).fetchall()
-        return [decode(r, ("x0", "metrics")) for r in rows]
+        return [decode(r, ("x0", "metrics", "latency")) for r in rows]
 
     def transition_trial(self, trial_id: int, status: TrialStatus, *, reason: str | None = None,
                          metrics: dict | None = None, conn: sqlite3.Connection | None = None) -> None:

@@ -6,7 +6,8 @@ planned trial is completed in a protocol without questionnaires or completion), 
 ``abandon_after`` and never started: the balancing rule of :mod:`studies.ordering`),
 ``consented`` (agreed at the public link, not started yet), ``enrolled`` otherwise.
 ``declined``: a participant enrolled by hand who declined the consent page (also withdrawn: out of
-the balancing). A visitor of the public link who declines is not a participant: the decline
+the balancing). ``screened_out``: failed the protocol's device and connection check
+(:mod:`studies.requirements`; out of the balancing, no trial ran). A visitor of the public link who declines is not a participant: the decline
 stores one row of its own (``records.online``), counted per study.
 """
 
@@ -14,12 +15,12 @@ from __future__ import annotations
 
 import time
 
-from records.status import TrialStatus
+from records.status import PARTICIPANT_STATUSES, SCREENED_OUT, TrialStatus
 from records.store import CONNECT_EVENT, Store
 
 from .protocol import Protocol, coerce
 
-STATUSES = ("enrolled", "consented", "in progress", "completed", "withdrawn", "abandoned", "declined")
+STATUSES = PARTICIPANT_STATUSES
 
 
 def planned_trials(protocol: Protocol, role: str) -> int:
@@ -31,6 +32,8 @@ def planned_trials(protocol: Protocol, role: str) -> int:
 def status(p: dict, protocol: Protocol, completed: int, started: bool, now: float) -> str:
     if p.get("declined_at") is not None:
         return "declined"
+    if p.get("screened_out_at") is not None:
+        return SCREENED_OUT
     if p.get("withdrawn_at") is not None:
         return "withdrawn"
     pages = protocol.pages

@@ -66,15 +66,17 @@ def assign_order(protocol: Protocol, enrollment_index: int, study_seed: int,
 
 
 def is_active(participant: Mapping, cutoff: float) -> bool:
-    """Whether a participant counts for the balancing: a counterbalanced role, not withdrawn, and
-    not abandoned - abandoned means enrolled before ``cutoff`` (now minus the protocol's
-    ``abandon_after``) and never started (no trial, never connected).
+    """Whether a participant counts for the balancing: a counterbalanced role, not withdrawn, not
+    screened out by the device check, and not abandoned - abandoned means enrolled before
+    ``cutoff`` (now minus the protocol's ``abandon_after``) and never started (no trial, never
+    connected).
 
-    ``participant``: ``role``, ``withdrawn_at``, ``created_at`` and ``started``
-    (``records.store.Store.participant_starts``).
+    ``participant``: ``role``, ``withdrawn_at``, ``screened_out_at`` (optional), ``created_at`` and
+    ``started`` (``records.store.Store.participant_starts``).
     """
     abandoned = participant["created_at"] < cutoff and not participant["started"]
-    return participant["role"] in BALANCED_ROLES and participant["withdrawn_at"] is None and not abandoned
+    return (participant["role"] in BALANCED_ROLES and participant["withdrawn_at"] is None
+            and participant.get("screened_out_at") is None and not abandoned)
 
 
 def active_order_counts(participants, abandon_after: float, now: float) -> dict[tuple[str, ...], int]:

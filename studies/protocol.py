@@ -20,7 +20,9 @@ from typing import Any, Mapping
 from core.arbiter import HybridParams, MaxwellsDemon
 
 from . import pages as study_pages
-from .pages import Pages
+from . import requirements as study_requirements
+from .pages import Completion, Pages
+from .requirements import Requirements
 
 STUDIES_DIR = Path(__file__).resolve().parent
 CONDITIONS = ("manual", "mda", "hybrid")
@@ -30,9 +32,11 @@ DEFAULT_PROTOCOL = "paper"
 TOP_KEYS = ("name", "description", "conditions", "condition_params", "trials_per_condition",
             "practice_trials", "trial_steps", "countdown", "feedback", "ordering",
             "same_x0_across_conditions", "expert_trials", "abandon_after", "invert_x",
-            "consent", "panel", "completion", "questionnaires")
+            "consent", "panel", "completion", "questionnaires", "requirements", "screened_out")
 #: The study pages' keys (:mod:`studies.pages`), kept out of the scalar keys.
 PAGE_KEYS = ("consent", "panel", "completion", "questionnaires")
+#: The device and connection check's keys (:mod:`studies.requirements`).
+CHECK_KEYS = ("requirements", "screened_out")
 FEEDBACK_KEYS = ("show_outcome", "show_j_ratio")
 #: Older spellings (server issue's dict protocol) accepted in overrides.
 ALIASES = {"trials_per_block": "trials_per_condition", "T": "trial_steps"}
@@ -90,6 +94,8 @@ class Protocol:
     abandon_after: float = 3600.0  # s enrolled without ever connecting -> abandoned
     invert_x: bool = False  # True: stick right = +u_x (raw torque, the craft moves left)
     pages: Pages = Pages()  # consent, panel IDs, completion, questionnaires (studies.pages)
+    requirements: Requirements | None = None  # the device and connection check (None: none)
+    screened_out: Completion = Completion()  # what a participant who fails the check gets
 
     @property
     def condition_names(self) -> tuple[str, ...]:
@@ -112,7 +118,8 @@ class Protocol:
                              "show_j_ratio": self.feedback.show_j_ratio},
                 "ordering": self.ordering, "same_x0_across_conditions": self.same_x0_across_conditions,
                 "expert_trials": self.expert_trials, "abandon_after": self.abandon_after,
-                "invert_x": self.invert_x, **self.pages.to_dict()}
+                "invert_x": self.invert_x, **self.pages.to_dict(),
+                **study_requirements.to_dict(self.requirements, self.screened_out)}
 
     @classmethod
     def from_dict(cls, data: Mapping, source: str = "protocol") -> "Protocol":
@@ -261,7 +268,8 @@ def _parse(data: Mapping, source: str) -> Protocol:
         raise ProtocolError(f"{source}: condition_params must be a table, found {cparams!r}")
     conds = _conditions(d["conditions"], cparams, source)
     full = {k: d.get(k, getattr(defaults, k)) for k in TOP_KEYS
-            if k not in ("name", "description", "conditions", "condition_params", "feedback", *PAGE_KEYS)}
+            if k not in ("name", "description", "conditions", "condition_params", "feedback", *PAGE_KEYS,
+                         *CHECK_KEYS)}
     fb = d.get("feedback", {})
     if not isinstance(fb, Mapping):
         raise ProtocolError(f"{source}: feedback must be a table, found {fb!r}")
@@ -270,6 +278,7 @@ def _parse(data: Mapping, source: str) -> Protocol:
     feedback = Feedback(**{k: _bool(fbd, k, f"{source}: [feedback]") for k in FEEDBACK_KEYS})
     try:
         pages = study_pages.parse(d, source)
+        req, screened_out = study_requirements.parse(d, pages.panel, source)
     except study_pages.PagesError as exc:
         raise ProtocolError(str(exc)) from None
     if full["ordering"] not in ORDERINGS:
@@ -284,7 +293,7 @@ def _parse(data: Mapping, source: str) -> Protocol:
         same_x0_across_conditions=_bool(full, "same_x0_across_conditions", source),
         expert_trials=_int(full, "expert_trials", source, 1),
         abandon_after=_num(full, "abandon_after", source, 0.0, 1e9),
-        invert_x=_bool(full, "invert_x", source), pages=pages,
+        invert_x=_bool(full, "invert_x", source), pages=pages, requirements=req, screened_out=screened_out,
     )
 
 

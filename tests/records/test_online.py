@@ -22,6 +22,7 @@ def populated(tmp_path) -> tuple[Store, int, int, int]:
         store.transition_trial(t["id"], TrialStatus.RUNNING)
         store.insert_events([(pid, t["id"], 1.0, "connect", None)])
         store.save_answers([(pid, store.get_participant(pid)["study_id"], *ANSWER[1:])])
+        store.save_screening(pid, 1, [], {"fps": 60.0})  # a device check passed (issue 24)
     store.add_expert_model(sid, {"K": [[0.0]]})
     store.add_decline(sid, "d" * 64)
     return store, sid, other, pids
@@ -30,7 +31,8 @@ def populated(tmp_path) -> tuple[Store, int, int, int]:
 def counts(store: Store) -> dict[str, int]:
     c = store.conn()
     return {t: c.execute(f"SELECT COUNT(*) FROM {t}").fetchone()[0]
-            for t in ("studies", "participants", "trials", "events", "answers", "declines", "expert_models", "audit")}
+            for t in ("studies", "participants", "trials", "events", "answers", "declines", "expert_models", "audit",
+                      "screenings")}
 
 
 def test_delete_a_participant_and_a_study_leave_only_audit_rows(tmp_path):
@@ -39,8 +41,8 @@ def test_delete_a_participant_and_a_study_leave_only_audit_rows(tmp_path):
     assert store.participant_by_external(sid, "abc")["id"] == pids[0]
     audit = store.delete_participant(pids[0], "asked to")
     assert audit["action"] == "delete_participant" and audit["participant_id"] == pids[0]
-    assert audit["detail"] == {"tick_blocks": 0, "events": 1, "answers": 1, "trials": 1, "participants": 1,
-                               "reason": "asked to"}
+    assert audit["detail"] == {"tick_blocks": 0, "events": 1, "answers": 1, "screenings": 1, "trials": 1,
+                               "participants": 1, "reason": "asked to"}
     assert "abc" not in str(audit) and "tok" not in str(audit)
     assert store.participant_by_external(sid, "abc") is None
     with pytest.raises(NotFound):
@@ -50,7 +52,8 @@ def test_delete_a_participant_and_a_study_leave_only_audit_rows(tmp_path):
     after = counts(store)
     assert audit["detail"]["participants"] == 1 and audit["detail"]["declines"] == 1
     assert {k: before[k] - after[k] for k in before} == {"studies": 1, "participants": 1, "trials": 1, "events": 1,
-                                                         "answers": 1, "declines": 1, "expert_models": 1, "audit": -1}
+                                                         "answers": 1, "declines": 1, "expert_models": 1, "audit": -1,
+                                                         "screenings": 1}
     assert [p["id"] for p in store.list_participants(other)] == pids[2:]  # the other study untouched
     assert [a["action"] for a in store.list_audit()] == ["delete_participant", "delete_study"]
 
