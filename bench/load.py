@@ -121,6 +121,7 @@ async def client_main(url: str, tokens: list[str], duration: float, warmup: floa
     async def one(token: str, offset: float):
         arrivals, gaps, last_k = [], 0, None
         first = True
+        seq, rtt, rtts = 0, "null", []  # protocol 2: each input's sequence, send time and round trip
         ended_at = None  # trial_end arrival: the pause until the next trial's first state
         try:
             async with connect(f"{url}/ws/participant/{token}", compression=None, open_timeout=60) as ws:
@@ -130,7 +131,7 @@ async def client_main(url: str, tokens: list[str], duration: float, warmup: floa
                         break
                     m = json.loads(raw)
                     if m["type"] == "trial":
-                        last_k = None
+                        last_k, trial_id = None, m["trial"]["id"]
                         if first:  # participants do not all start at the same instant
                             first = False
                             await asyncio.sleep(offset)
@@ -146,7 +147,18 @@ async def client_main(url: str, tokens: list[str], duration: float, warmup: floa
                             if last_k is not None and m["k"] != last_k + 1:
                                 gaps += m["k"] - last_k - 1
                         last_k = m["k"]
-                        await ws.send('{"type":"input","u":[0.0,0.0]}')
+                        if m["last"]:  # the trial's last tick: the page's latency summary
+                            r, n, rtts = sorted(rtts) or [None], len(rtts), []
+                            await ws.send(json.dumps({"type": "latency", "trial": trial_id, "samples": n,
+                                                      "rtt_ms_median": r[len(r) // 2],
+                                                      "rtt_ms_p95": r[int(len(r) * 0.95)]}))
+                            continue
+                        if m.get("echo") is not None:
+                            rtts.append(max(0.0, now * 1e3 - m["echo"] - m["held"]))
+                            rtt = f"{rtts[-1]:.3f}"
+                        seq += 1
+                        await ws.send(f'{{"type":"input","u":[0.0,0.0],"seq":{seq},"t":{time.monotonic() * 1e3:.3f},'
+                                      f'"rtt":{rtt}}}')
         except Exception as exc:  # counted as not held
             results.append({"ok": False, "error": repr(exc)})
             return

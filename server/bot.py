@@ -1,6 +1,10 @@
 """Headless participant: plays a whole protocol over the real WebSocket with a core human.
 
-``await play(url, token, ...)`` is used by ``hsc bot``, the tests and bench/load.py.
+``await play(url, token, ...)`` is used by ``hsc bot``, the tests and bench/load.py. It speaks
+protocol 2 as the page does: each input carries a sequence number, its send time and the
+newest round trip (:class:`PathClock`); each trial's end is answered with a ``latency`` summary
+(round trip only: a bot draws nothing); a device check is answered with real pings and a
+nominal display (a gamepad, 60 frames a second, 1280 x 720, no drift).
 """
 
 from __future__ import annotations
@@ -54,6 +58,54 @@ class BotResult:
     errors: list[dict] = field(default_factory=list)
     done: bool = False
     close_code: int | None = None
+    checks: list[dict] = field(default_factory=list)  # check_result messages
+    screened_out: dict | None = None
+    path: "PathClock | None" = None
+
+
+class PathClock:
+    """The bot's side of the latency figures (docs/latency.md), on its own monotonic clock, ms."""
+
+    def __init__(self) -> None:
+        self.seq, self.rtt, self.rtts = 0, None, []
+        self.sent: dict[int, float] = {}  # seq -> the send time it carried
+
+    @staticmethod
+    def now() -> float:
+        return time.monotonic() * 1e3
+
+    def input(self, u) -> dict:
+        self.seq += 1
+        self.sent[self.seq] = t = round(self.now(), 3)
+        return {"type": "input", "u": [float(u[0]), float(u[1])], "seq": self.seq, "t": t,
+                "rtt": None if self.rtt is None else round(self.rtt, 3)}
+
+    def state(self, msg: dict, received: float) -> None:
+        """A state frame received at ``received`` (ms): the round trip of the input it applied."""
+        if msg.get("echo") is not None:
+            self.rtt = max(0.0, received - msg["echo"] - msg["held"])
+            self.rtts.append(self.rtt)
+
+    def summary(self, trial_id: int) -> dict:
+        r = np.array(self.rtts)
+        self.rtts = []
+        q = (lambda p: round(float(np.quantile(r, p)), 3)) if r.size else (lambda p: None)
+        return {"type": "latency", "trial": trial_id, "rtt_ms_median": q(0.5), "rtt_ms_p95": q(0.95),
+                "display_ms_median": None, "display_ms_p95": None, "fps_median": None, "frames_dropped": None,
+                "samples": int(r.size)}
+
+
+async def device_check(ws, pongs: asyncio.Queue, n: int = 10) -> dict:
+    """The page's check, as a bot can do it: ``n`` real pings, a nominal display."""
+    rtts = []
+    for i in range(n):
+        await ws.send(json.dumps({"type": "ping", "id": i, "t": PathClock.now()}))
+        pong = await asyncio.wait_for(pongs.get(), 10)
+        rtts.append(PathClock.now() - pong["t"])
+    r = np.array(rtts)
+    return {"type": "device_check", "input": "gamepad", "gamepad": {"id": "hsc bot", "mapping": "standard"},
+            "drift": 0.0, "rtt_ms_median": float(np.median(r)), "rtt_ms_p95": float(np.quantile(r, 0.95)),
+            "pings": n, "fps": 60.0, "width": 1280, "height": 720}
 
 
 def make_human(role: str, skill: float, seed: int, learning: float = 0.0):
@@ -77,6 +129,9 @@ async def play(url: str, token: str, skill: float = 0.5, seed: int = 0, learning
     res = BotResult()
     human = None
     current: TrialLog | None = None
+    path, pongs = PathClock(), asyncio.Queue()
+    res.path = path
+    checking: asyncio.Task | None = None
     async with connect(ws_url(url, token), compression=None, max_size=2**20) as ws:
 
         async def send(msg: dict) -> None:
@@ -105,15 +160,18 @@ async def play(url: str, token: str, skill: float = 0.5, seed: int = 0, learning
                     x0 = np.array(tr["x0"])
                     human.reset(x0)
                     await send({"type": "ready"})
-                    await send({"type": "input", "u": [float(v) for v in act(x0)]})
+                    await send(path.input(act(x0)))
                 elif kind == "state":
+                    path.state(msg, now * 1e3)
                     current.ks.append(msg["k"])
                     current.ts.append(msg["t"])
                     current.arrivals.append(now)
                     if keep_states:
                         current.states.append(msg)
-                    u = act(np.array(msg["x"]))
-                    await send({"type": "input", "u": [float(u[0]), float(u[1])]})
+                    if msg.get("last"):  # the trial's last tick: its latency summary, then trial_end
+                        await send(path.summary(current.trial["id"]))
+                        continue
+                    await send(path.input(act(np.array(msg["x"]))))
                 elif kind == "trial_end":
                     current.end = msg["trial"]
                     human.end_trial()
@@ -131,6 +189,16 @@ async def play(url: str, token: str, skill: float = 0.5, seed: int = 0, learning
                         else None for i in q["items"]}})
                 elif kind == "done":
                     res.done = True
+                elif kind == "check":  # measured beside the receive loop (the pongs come through it)
+                    checking = asyncio.create_task(_answer_check(ws, pongs, send))
+                elif kind == "pong":
+                    pongs.put_nowait(msg)
+                elif kind == "check_result":
+                    res.checks.append(msg["result"])
+                    if not msg["result"]["passed"] and msg["result"]["retries_left"]:  # try again, as a page may
+                        checking = asyncio.create_task(_answer_check(ws, pongs, send))
+                elif kind == "screened_out":
+                    res.screened_out = msg["screened_out"]
                 elif kind == "error":
                     res.errors.append(msg)
                     if progress:
@@ -139,8 +207,15 @@ async def play(url: str, token: str, skill: float = 0.5, seed: int = 0, learning
                     raise ValueError(f"unknown server message type {kind!r}")
         except ConnectionClosed:
             pass
+        finally:
+            if checking is not None:
+                checking.cancel()
     res.close_code = ws.close_code
     return res
+
+
+async def _answer_check(ws, pongs: asyncio.Queue, send) -> None:
+    await send(await device_check(ws, pongs))
 
 
 def run(url: str, token: str, **kwargs) -> BotResult:

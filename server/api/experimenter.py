@@ -56,7 +56,8 @@ def _participant_out(rt: Runtime, p: dict, request: Request) -> dict:
             "withdrawn_at": p.get("withdrawn_at"), "status": p.get("status", "enrolled"),
             "external_id": p.get("external_id"), "panel": p.get("panel"), "consented_at": p.get("consented_at"),
             "completion_shown_at": p.get("completion_shown_at"), "completed_trials": p.get("completed_trials"),
-            "planned_trials": p.get("planned_trials")}
+            "planned_trials": p.get("planned_trials"),
+            "screened_out_at": p.get("screened_out_at"), "screened_out_reason": p.get("screened_out_reason")}
 
 
 def _trial_out(t: dict) -> dict:
@@ -67,7 +68,7 @@ def _trial_out(t: dict) -> dict:
             "landed": m.get("landed"), "crashed": m.get("crashed"), "steps": m.get("steps"),
             "seed": t["seed"], "x0": t["x0"], "T": t["T"], "end_reason": t["end_reason"],
             "created_at": t["created_at"], "started_at": t["started_at"], "ended_at": t["ended_at"],
-            "metrics": t.get("metrics")}
+            "metrics": t.get("metrics"), "latency": t.get("latency")}
 
 
 def events_json(rows) -> bytes:

@@ -70,3 +70,12 @@ class TrialEnd(NamedTuple):
 
     complete: Transition
     next: "plan.PlannedTrial | steps.Ask | None"
+
+
+class StoreCall(NamedTuple):
+    """A store method to run in the writer's order: ``Store.<method>(*args)``; ``then_next``: once
+    it is committed (retried like a trial's end) the next step follows."""
+
+    method: str
+    args: tuple
+    then_next: bool = False

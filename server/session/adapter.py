@@ -28,16 +28,19 @@ import time
 
 from records import ticks
 from studies import plan, steps
+from studies.requirements import Check, ScreenedOut
 
 from ..writer import MAX_BACKOFF, StoreUnavailable
 from .context import SessionContext
 from .frames import FrameSender
-from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, TickBlock, TrialEnd,
-                      Transition)
+from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, StoreCall, TickBlock,
+                      TrialEnd, Transition)
 from .protocol import CLIENT_EVENTS, ParticipantProtocol
 from .states import CloseCode, SessionState
 
 log = logging.getLogger("hsc.session")
+#: How long ``done`` waits for the page's latency summary of the last trial (docs/protocol.md).
+LATENCY_GRACE = 2.0
 
 
 class ParticipantSession:
@@ -52,6 +55,7 @@ class ParticipantSession:
         self._announcing: asyncio.Task | None = None
         self._ready_waiter: asyncio.Task | None = None
         self._saving: asyncio.Task | None = None  # a questionnaire's answers being stored
+        self._summary: asyncio.Event | None = None  # set when the last trial's latency summary is in
         self._gone = asyncio.Event()  # set when the connection closes: every wait ends
         self.ended = asyncio.Event()  # set when everything the connection started has been handed to the writer
 
@@ -82,6 +86,13 @@ class ParticipantSession:
             elif kind is CompletionShown:
                 self._writer.call(self.ctx.store.mark_completion_shown, a.participant_id,
                                   durable=True).add_done_callback(_log_failure)
+            elif kind is StoreCall:  # then_next: committed (retried), then the next step
+                call = lambda a=a: self._writer.call(getattr(self.ctx.store, a.method), *a.args)  # noqa: E731
+                if a.then_next:
+                    self._saving = asyncio.get_running_loop().create_task(self._save_then_next(call))
+                else:  # kept and retried if its batch fails
+                    self._writer.call(getattr(self.ctx.store, a.method), *a.args,
+                                      durable=True).add_done_callback(_log_failure)
             elif kind is ReadyWhenOk:
                 if self._ready_waiter is None:
                     self._ready_waiter = asyncio.get_running_loop().create_task(self._ready_when_ok())
@@ -103,8 +114,8 @@ class ParticipantSession:
         ws, p = self.ws, self.protocol
         p.connected(ws.client.host if ws.client else None, ws.headers.get("user-agent"))
         self._act()
-        trials, used, answered = await asyncio.to_thread(self._stored)
-        p.loaded(trials, used, answered)
+        trials, used, answered, screenings = await asyncio.to_thread(self._stored)
+        p.loaded(trials, used, answered, screenings)
         self._act()
         sender = asyncio.create_task(self.frames.run())
         self._clock.add(self)
@@ -115,11 +126,12 @@ class ParticipantSession:
         finally:
             await self._close(sender)
 
-    def _stored(self) -> tuple[list[dict], int, set]:
+    def _stored(self) -> tuple[list[dict], int, set, list[dict]]:
         """(worker thread) This participant's trials, the bytes of events its messages stored,
-        the questionnaires answered."""
+        the questionnaires answered, the device checks."""
         store, pid = self.ctx.store, self.protocol.pid
-        return store.list_trials(participant_id=pid), store.event_bytes(pid, CLIENT_EVENTS), store.answered(pid)
+        return (store.list_trials(participant_id=pid), store.event_bytes(pid, CLIENT_EVENTS), store.answered(pid),
+                store.screenings(pid))
 
     async def _close(self, sender: asyncio.Task) -> None:
         self._gone.set()
@@ -175,12 +187,20 @@ class ParticipantSession:
         p = self.protocol
         pt = pt or p.next_step()
         if pt is None:
+            await self._last_summary()
+            if p.state is SessionState.CLOSED:
+                return
             p.done()
             self._act()
             return
-        if isinstance(pt, steps.Ask):
+        if isinstance(pt, (steps.Ask, Check, ScreenedOut)):  # a questionnaire, the device check, screened out
             if p.state is not SessionState.CLOSED:
-                p.ask(pt)
+                if isinstance(pt, steps.Ask):
+                    p.ask(pt)
+                elif isinstance(pt, Check):
+                    p.ask_check()
+                else:
+                    p.screened_out()
                 self._act()
             return
         row = p.reusable(pt, trials)
@@ -201,6 +221,21 @@ class ParticipantSession:
             return
         p.announce(pt, row)
         self._act()
+
+    async def _last_summary(self) -> None:
+        """Before ``done`` closes: the page's latency summary of the last trial, if a page that
+        sends them (protocol 2) has not yet (it follows the last state by half a round trip)."""
+        p = self.protocol
+        if p.latency_for is None or p.input.seq is None:
+            return
+        self._summary = asyncio.Event()
+        waits = {asyncio.ensure_future(self._summary.wait()), asyncio.ensure_future(self._gone.wait())}
+        try:
+            await asyncio.wait(waits, timeout=LATENCY_GRACE, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for w in waits:
+                w.cancel()
+            self._summary = None
 
     async def _ready_when_ok(self) -> None:
         try:
@@ -246,6 +281,18 @@ class ParticipantSession:
         self._act()
         if p.state is SessionState.FINISHING:
             await self._next_trial(created=created, pt=end.next)
+
+    async def _save_then_next(self, save) -> None:
+        """A write the next step waits for (a device check): committed, retried as the answers are."""
+        try:
+            await self._commit(save(), save, "saving_failed", lambda: "your check could not be saved yet; please "
+                               "wait: the server keeps trying", limit=self.ctx.settings.save_retry_seconds)
+        except StoreUnavailable:
+            self.protocol.not_saved()
+            self._act()
+            return
+        if self.protocol.state is SessionState.FINISHING:
+            await self._next_trial()
 
     async def _save_answers(self, rows: list) -> None:
         """A questionnaire's answers: committed (retried like a trial's end), then the next step."""
@@ -378,6 +425,8 @@ class ParticipantSession:
         p.client_text(text, time.monotonic())
         if p.actions:
             self._act()
+        if self._summary is not None and p.latency_for is None:
+            self._summary.set()
 
 
 def record_ticks(sessions: list[ParticipantSession], batch, rows) -> None:
@@ -385,7 +434,8 @@ def record_ticks(sessions: list[ParticipantSession], batch, rows) -> None:
     a slice each (the clock's ``record`` hook)."""
     protos = [s.protocol for s in sessions]
     stored = ticks.encode_batch(batch, [p.tick_t for p in protos], [p.tick_late for p in protos],
-                                [p.tick_stale for p in protos]).tobytes()
+                                [p.tick_stale for p in protos], [p.tick_rtt for p in protos],
+                                [p.tick_age for p in protos]).tobytes()
     width = ticks.BYTES
     for i, (s, row) in enumerate(zip(sessions, rows)):
         try:

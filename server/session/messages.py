@@ -5,7 +5,8 @@ Parsing never lets a non-finite or out-of-range number through: every problem be
 
 Nothing here recurses over client data: orjson parses (natively, nesting capped at 1024),
 and the shape checks walk with an explicit stack. ``meta`` frames are at most
-``META_MAX_BYTES`` and ``META_MAX_DEPTH`` deep; ``visibility`` takes only its two fields.
+``META_MAX_BYTES`` and ``META_MAX_DEPTH`` deep; ``visibility`` takes only its two fields; the
+latency messages (``ping``, ``device_check``, ``latency``) take only theirs, each number bounded.
 """
 
 from __future__ import annotations
@@ -16,15 +17,30 @@ from dataclasses import dataclass
 
 import orjson
 
-#: Version of the participant WebSocket protocol (docs/protocol.md).
-PROTOCOL_VERSION = 1
-CLIENT_TYPES = ("input", "ready", "meta", "visibility", "answers")
+#: Version of the participant WebSocket protocol (docs/protocol.md). 2: input sequence numbers
+#: and the page's clock, state acknowledgements, ping/pong, the device check, latency summaries.
+PROTOCOL_VERSION = 2
+CLIENT_TYPES = ("input", "ready", "meta", "visibility", "answers", "ping", "device_check", "latency")
 META_MAX_BYTES = 4096  # a whole meta frame, as sent
 META_MAX_DEPTH = 8  # nesting of objects and arrays, the frame itself counting as 1
 VISIBILITY_FIELDS = frozenset({"type", "hidden", "reason"})
 ANSWERS_FIELDS = frozenset({"type", "questionnaire", "block", "answers"})
 ANSWERS_MAX_BYTES = 16384  # a whole answers frame, as sent (a free-text item holds at most 2000 characters)
 ANSWERS_MAX_ITEMS = 30
+LATENCY_MAX_BYTES = 1024  # a whole ping, device_check or latency frame, as sent
+PAGE_CLOCK_MAX = 1e12  # ms: performance.now() of a page open for 30 years
+#: An input's optional path fields: name -> (lo, hi); ``seq`` an integer (docs/protocol.md).
+INPUT_PATH = {"seq": (0, 2**53), "t": (0.0, PAGE_CLOCK_MAX), "rtt": (0.0, 60_000.0), "fps": (0.0, 1000.0)}
+#: The fields of the latency messages: name -> (lo, hi, integer); every one may be null.
+PING_FIELDS = {"id": (0, 2**31, True), "t": (0.0, PAGE_CLOCK_MAX, False)}
+CHECK_FIGURES = {"rtt_ms_median": (0.0, 60_000.0, False), "rtt_ms_p95": (0.0, 60_000.0, False),
+                 "pings": (0, 1000, True), "fps": (0.0, 1000.0, False), "width": (0, 100_000, True),
+                 "height": (0, 100_000, True), "drift": (0.0, 2.0, False)}
+LATENCY_FIELDS = {"trial": (0, 2**63 - 1, True), "rtt_ms_median": (0.0, 60_000.0, False),
+                  "rtt_ms_p95": (0.0, 60_000.0, False), "display_ms_median": (0.0, 60_000.0, False),
+                  "display_ms_p95": (0.0, 60_000.0, False), "fps_median": (0.0, 1000.0, False),
+                  "frames_dropped": (0, 10**7, True), "samples": (0, 10**7, True)}
+DEVICES = ("gamepad", "keyboard")
 
 
 class BadMessage(ValueError):
@@ -38,7 +54,11 @@ class ClientMessage:
     type: str
     u: tuple[float, float] | None = None  # input
     hidden: bool | None = None  # visibility
-    data: dict | None = None  # meta; answers: {"questionnaire", "block", "answers"}
+    data: dict | None = None  # meta; answers: {"questionnaire", "block", "answers"}; ping, device_check, latency
+    seq: int | None = None  # input: the page's sequence number
+    sent: float | None = None  # input: the page's clock when it sent it, ms
+    rtt: float | None = None  # input: the page's newest round trip, ms
+    fps: float | None = None  # input: the page's frame rate, Hz
 
 
 def _number(v, what: str) -> float:
@@ -104,7 +124,10 @@ def parse_client(text: str) -> ClientMessage:
         if abs(ux) > 1.0 or abs(uy) > 1.0:
             raise BadMessage("out_of_range", f"input.u must lie in [-1, 1] per axis, found [{ux:g}, {uy:g}]; "
                                              "scale the stick axes to [-1, 1] (the input was ignored)")
-        return ClientMessage("input", u=(ux, uy))
+        if len(obj) == 2:  # no path fields (a client of protocol 1)
+            return ClientMessage("input", u=(ux, uy))
+        return ClientMessage("input", (ux, uy), None, None, *(_bounded(obj.get(k), f"input.{k}", lo, hi, k == "seq")
+                                                           for k, (lo, hi) in INPUT_PATH.items()))
     if kind == "ready":
         return ClientMessage("ready")
     if kind == "visibility":
@@ -129,6 +152,8 @@ def parse_client(text: str) -> ClientMessage:
         return ClientMessage("meta", data={k: v for k, v in obj.items() if k != "type"})
     if kind == "answers":
         return _answers(text, obj)
+    if kind in LATENCY_SPECS:
+        return _latency_message(text, obj, kind)
     raise BadMessage("unknown_type", f"unknown message type {kind!r}"[:120] + f"; expected one of {list(CLIENT_TYPES)}")
 
 
@@ -154,6 +179,54 @@ def _answers(text: str, obj: dict) -> ClientMessage:
         if len(k) > 40 or not (v is None or isinstance(v, (str, int, float)) and not isinstance(v, bool)):
             raise BadMessage("bad_message", f"answers.answers[{k[:40]!r}] must be a number, a text or null")
     return ClientMessage("answers", data={"questionnaire": qid, "block": block, "answers": answers})
+
+
+def _bounded(v, what: str, lo: float, hi: float, integer: bool = False):
+    """An optional number (None when absent or null) in [lo, hi]."""
+    if v is None:
+        return None
+    if integer and (isinstance(v, bool) or not isinstance(v, int)):
+        raise BadMessage("bad_message", f"{what} must be an integer or null, found {v!r}"[:200])
+    v = _number(v, what)
+    if not lo <= v <= hi:
+        raise BadMessage("out_of_range", f"{what} must lie in [{lo:g}, {hi:g}], found {v:g}")
+    return int(v) if integer else v
+
+
+def _device(v) -> dict | None:
+    if v is None:
+        return None
+    if not isinstance(v, dict) or set(v) - {"id", "mapping"} or not all(
+            isinstance(x, str) and len(x) <= 200 for x in v.values()):
+        raise BadMessage("bad_message", "device_check.gamepad must be null or {\"id\": text, \"mapping\": text} "
+                                        "(at most 200 characters each)")
+    return dict(v)
+
+
+#: message type -> its numeric fields, and its other fields with their checks.
+LATENCY_SPECS = {"ping": (PING_FIELDS, {}),
+                 "device_check": (CHECK_FIGURES, {"input": lambda v: v if v in DEVICES else _bad_device(v),
+                                                  "gamepad": _device}),
+                 "latency": (LATENCY_FIELDS, {})}
+
+
+def _bad_device(v):
+    raise BadMessage("bad_message", f"device_check.input must be one of {list(DEVICES)}, found {v!r}"[:200])
+
+
+def _latency_message(text: str, obj: dict, kind: str) -> ClientMessage:
+    """``ping``, ``device_check`` or ``latency``: small, their own fields only, each bounded."""
+    if len(text) > LATENCY_MAX_BYTES:
+        raise BadMessage("too_large", f"a {kind} message may have at most {LATENCY_MAX_BYTES} characters, "
+                                      f"found {len(text)}")
+    numbers, others = LATENCY_SPECS[kind]
+    extra = sorted(set(obj) - set(numbers) - set(others) - {"type"})
+    if extra:
+        raise BadMessage("bad_message", f"{kind} takes only {', '.join(map(repr, [*numbers, *others]))}; found "
+                                        f"{', '.join(map(repr, extra))}"[:300])
+    data = {k: _bounded(obj.get(k), f"{kind}.{k}", lo, hi, integer) for k, (lo, hi, integer) in numbers.items()}
+    data.update({k: check(obj.get(k)) for k, check in others.items()})
+    return ClientMessage(kind, data=data)
 
 
 def dumps(msg: dict) -> str:

@@ -37,21 +37,23 @@ from records.status import TrialStatus
 from records.store import CONNECT_EVENT
 from records.trials import EVENT_ROW_BYTES
 from studies import plan, steps
+from studies.requirements import Check, ScreenedOut
 from studies.study import LoadedStudy
 
 from ..throttle import TokenBucket
 from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, TickBlock, TrialEnd,
                       Transition)
+from .latency import PATH_MESSAGES, ZERO, InputHolder, LatencyMessages
 from .messages import PROTOCOL_VERSION, BadMessage, dumps, dumps_state, error, parse_client
+from .screening import CheckSteps, DeviceCheck
 from .states import CloseCode, SessionState, check_session_transition
 
 log = logging.getLogger("hsc.session")
-ZERO = (0.0, 0.0)
 #: Events a client's messages cause; they count against the participant's storage quota.
 CLIENT_EVENTS = ("meta", "visibility", "error")
 
 
-class ParticipantProtocol:
+class ParticipantProtocol(CheckSteps, LatencyMessages):
     """The protocol of one connection of ``participant`` in ``study``.
 
     ``settings``: the limits (:class:`server.settings.Settings`); ``health``: whether the
@@ -84,10 +86,15 @@ class ParticipantProtocol:
         self._ticks: list[bytes] = []  # this trial's stored tick rows not yet handed to the writer
         self._ticks_k0 = 0
         self.tick_t, self.tick_late, self.tick_stale = 0.0, 0.0, 0  # the current tick (its stored row)
-        # The input holder (client messages write it, the tick reads it).
-        self.u_latest = ZERO
-        self.u_at = -math.inf
+        self.tick_age = self.tick_rtt = math.nan  # its input's age and the page's round trip, ms
+        self._deadline, self._fresh = 0.0, False
+        self.input = InputHolder()  # client messages write it, the tick reads it
         self.hidden = False
+        # The device and connection check (studies.requirements); a screened-out participant's
+        # sessions store no events. The trial whose latency summary the page may send.
+        self.check = DeviceCheck(study.protocol.requirements, participant)
+        self.quiet = self.check.screened_out
+        self.latency_for: int | None = None
         # Flood and quota accounting.
         self.suppressed = 0
         self._last_limit_error = -math.inf
@@ -107,12 +114,15 @@ class ParticipantProtocol:
         return {"participant_id": self.pid, "study_id": self.p["study_id"], "role": self.p["role"],
                 "state": self.state.value, "trial_index": pt.index if pt else None,
                 "total": len(self.plan), "condition": pt.condition if pt else None,
-                "k": self.run.k if self.run else None, "theta": self.theta, "stale": self.stale_ticks}
+                "k": self.run.k if self.run else None, "theta": self.theta, "stale": self.stale_ticks,
+                "rtt_ms": self.input.rtt, "fps": self.input.fps}
 
     def _progress(self) -> dict:
         return {"done": len(self.completed), "total": len(self.plan)}
 
     def _event(self, kind: str, data: dict | None = None) -> None:
+        if self.quiet:
+            return
         tid = self.trial_row["id"] if self.trial_row else None
         text = None if data is None else json.dumps(data, ensure_ascii=False, separators=(",", ":"))
         if kind in CLIENT_EVENTS:
@@ -137,9 +147,10 @@ class ParticipantProtocol:
     def connected(self, client: str | None, user_agent: str | None) -> None:
         self._event(CONNECT_EVENT, {"client": client, "user_agent": (user_agent or "")[:512] or None})
 
-    def loaded(self, trials: list[dict], event_bytes: int, answered=()) -> None:
-        """The participant's stored trials, the bytes its messages' events use and the
-        questionnaires answered (``(id, block)``): hello."""
+    def loaded(self, trials: list[dict], event_bytes: int, answered=(), screenings=()) -> None:
+        """The participant's stored trials, the bytes its messages' events use, the
+        questionnaires answered (``(id, block)``) and the device checks: hello."""
+        self.check.load(list(screenings))
         self._event_budget = self.settings.event_quota_bytes - event_bytes
         self.completed = {t["idx"] for t in trials if t["status"] == TrialStatus.COMPLETED.value}
         self.answered = set(answered)
@@ -154,8 +165,13 @@ class ParticipantProtocol:
         """The first planned trial not completed (nor ``finishing``, the trial being committed)."""
         return next((t for t in self.plan if t.index not in self.completed and t.index != finishing), None)
 
-    def next_step(self, finishing: int | None = None) -> "plan.PlannedTrial | steps.Ask | None":
-        """The next trial, questionnaire or None (done), ``finishing`` counted as completed."""
+    def next_step(self, finishing: int | None = None) -> "plan.PlannedTrial | steps.Ask | Check | ScreenedOut | None":
+        """The next trial, questionnaire, device check, screened-out end or None (done),
+        ``finishing`` counted as completed."""
+        if self.check.screened_out:
+            return ScreenedOut(self.check.reasons)
+        if self.check.due:
+            return Check(self.check.requirements, self.check.attempt)
         done = self.completed if finishing is None else self.completed | {finishing}
         return steps.next_step(self.plan, self.study.protocol.pages, done, self.answered, self.p["role"])
 
@@ -210,7 +226,7 @@ class ParticipantProtocol:
         self.planned, self.trial_row = pt, row
         self.monitor_label = f"P{self.pid} · trial {pt.index + 1}/{len(self.plan)} · {pt.condition}"
         self.theta, self.stale_ticks = None, 0
-        self.u_latest, self.u_at = ZERO, -math.inf  # no input carries over from the last trial
+        self.input.reset()  # no input carries over from the last trial
         self._to(SessionState.AWAITING_READY)
         self.actions.append(Send(dumps({"type": "trial", "trial": {
             "id": row["id"], "index": pt.index, "total": len(self.plan), "attempt": row["attempt"],
@@ -256,7 +272,9 @@ class ParticipantProtocol:
             self.tell(exc.code, exc.message)
             return
         if m.type == "input":
-            self.u_latest, self.u_at = m.u, now
+            self.input.receive(m, now)
+        elif m.type in PATH_MESSAGES:  # ping, latency (.latency), device_check (.screening)
+            getattr(self, m.type)(m.data)
         elif m.type == "ready":
             self.ready()
         elif m.type == "visibility":
@@ -297,9 +315,12 @@ class ParticipantProtocol:
             self.actions.append(Transition(self.trial_row["id"], TrialStatus.RUNNING, durable=True))
         elif self.state is not SessionState.RUNNING:
             return None
-        fresh = (not self.hidden) and now - max(self.u_at, self.t_start) <= self._stale_after
+        inp = self.input
+        self._fresh = fresh = inp.fresh(now, self.t_start, self._stale_after, self.hidden)
         self.tick_t, self.tick_stale = now - self.t_start, 0 if fresh else 1  # t: when the input was sampled
-        return self.run, (self.u_latest if fresh else ZERO)
+        self.tick_age, self.tick_rtt = inp.tick_figures(now, fresh)
+        self._deadline = deadline
+        return self.run, (inp.u if fresh else ZERO)
 
     def end_tick(self, row, late: float) -> bytes:
         """The output half, ``late`` s after the deadline: the ``state`` frame (UTF-8 JSON).
@@ -310,10 +331,13 @@ class ParticipantProtocol:
         self.theta = theta = row.theta
         stale = self.tick_stale
         self.stale_ticks += stale
+        seq, echo, held = self.input.ack(self._fresh, self._deadline + late)
         payload = dumps_state({"type": "state", "k": row.k, "t": round(self.tick_t, 5), "x": row.x_next, "u": row.u,
-                               "u_h": row.u_h, "u_a": row.u_a, "theta": theta, "mode": row.mode, "stale": stale == 1})
+                               "u_h": row.u_h, "u_a": row.u_a, "theta": theta, "mode": row.mode, "stale": stale == 1,
+                               "seq": seq, "echo": echo, "held": held, "last": self.run.done})
         if self.run.done:
             self._to(SessionState.FINISHING)
+            self.latency_for = self.trial_row["id"]  # the page's summary comes after this last state
         return payload
 
     def store_tick(self, k: int, record: bytes) -> None:

@@ -17,6 +17,7 @@ class SessionState(enum.Enum):
     CONNECTED = "connected"  # accepted, hello not yet sent
     AWAITING_READY = "awaiting_ready"  # trial announced, waiting for {"type": "ready"}
     AWAITING_ANSWERS = "awaiting_answers"  # questionnaire sent, waiting for {"type": "answers"}
+    AWAITING_CHECK = "awaiting_check"  # device check sent, waiting for {"type": "device_check"}
     COUNTDOWN = "countdown"  # ready received, counting down on the clock
     RUNNING = "running"  # ticking at 30 Hz
     FINISHING = "finishing"  # trial over (or answers in): storing them, then the next step
@@ -26,7 +27,8 @@ class SessionState(enum.Enum):
 
 SESSION_TRANSITIONS: dict[SessionState, frozenset[SessionState]] = {
     SessionState.CONNECTED: frozenset({SessionState.AWAITING_READY, SessionState.AWAITING_ANSWERS, SessionState.DONE,
-                                       SessionState.CLOSED}),
+                                       SessionState.AWAITING_CHECK, SessionState.CLOSED}),
+    SessionState.AWAITING_CHECK: frozenset({SessionState.FINISHING, SessionState.CLOSED}),
     SessionState.AWAITING_ANSWERS: frozenset({SessionState.FINISHING, SessionState.CLOSED}),
     SessionState.AWAITING_READY: frozenset({SessionState.COUNTDOWN, SessionState.CLOSED}),
     SessionState.COUNTDOWN: frozenset({SessionState.RUNNING, SessionState.CLOSED}),
