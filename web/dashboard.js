@@ -148,6 +148,8 @@ async function refreshStudy() {
   if (studyId === null) return;
   const [people, trials] = await Promise.all([api(`/api/studies/${studyId}/participants`), api(`/api/studies/${studyId}/trials`)]);
   showLink(studies.find((s) => s.id === studyId));
+  const screened = people.filter((p) => p.status === "screened_out").length; // failed the device check
+  $("screened-out").textContent = screened ? `${screened} screened out by the device check` : "";
   fill("participants", people, (tr, p) => {
     cell(tr, p.id); cell(tr, p.role);
     cell(tr, p.status).dataset.status = p.status;
@@ -177,6 +179,8 @@ async function refreshLive() {
     cell(tr, s.participant_id); cell(tr, s.state);
     cell(tr, s.trial_index === null ? "–" : `${s.trial_index + 1} / ${s.total}`); cell(tr, s.condition); cell(tr, num(s.theta, 2));
     indicatorCell(tr, s);
+    cell(tr, num(s.rtt_ms, 0)).dataset.rtt = String(s.rtt_ms ?? ""); // the page's path (docs/latency.md)
+    cell(tr, num(s.fps, 0));
     tr.dataset.participant = s.participant_id;
   });
   await refreshStudy();

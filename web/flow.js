@@ -1,11 +1,12 @@
 // The participant page's screen state machine, pure: no DOM, no `document`, no `window`.
 //
-//   connecting -> welcome -> press -> [calibrate] -> instructions -> ready -> countdown -> running
+//   connecting -> welcome -> press -> [calibrate] -> [check] -> instructions -> ready -> countdown -> running
 //        ^   \                                                        ^                      |
 //        |    elsewhere (link open in another tab: retrying)          +-- feedback <---------+
 //        |  (reconnect: hello again, resume at ready)                 |       |
 //        |                                                            +-- questionnaire (after a block)
-//        +------------------------------------------------------------------ done / refused
+//        +------------------------------------------------------------------ done / refused / screened_out
+//   (check: the device and connection check, when the server asks for it; check.js)
 //
 // What moves it: the server's messages (hello, trial, state, trial_end, questionnaire, done,
 // error), the
@@ -27,6 +28,7 @@ export const Screen = Object.freeze({
   WELCOME: "welcome",
   PRESS: "press",
   CALIBRATE: "calibrate",
+  CHECK: "check",
   INSTRUCTIONS: "instructions",
   READY: "ready",
   COUNTDOWN: "countdown",
@@ -35,28 +37,31 @@ export const Screen = Object.freeze({
   QUESTIONNAIRE: "questionnaire",
   DONE: "done",
   REFUSED: "refused",
+  SCREENED_OUT: "screened_out",
 });
 
 /** The server's close codes after which the page shows a refusal (docs/protocol.md). */
 export const Close = Object.freeze({ WITHDRAWN: 4403, UNKNOWN: 4404, ELSEWHERE: 4409 });
 
 const S = Screen;
-const LEAVE = [S.DONE, S.REFUSED, S.CONNECTING, S.ELSEWHERE]; // reachable from (almost) anywhere
+const LEAVE = [S.DONE, S.REFUSED, S.CONNECTING, S.ELSEWHERE, S.SCREENED_OUT]; // reachable from (almost) anywhere
 /** Screen -> the screens it may go to. */
 export const ALLOWED = Object.freeze({
   [S.CONNECTING]: [S.WELCOME, S.READY, ...LEAVE],
   [S.ELSEWHERE]: [S.WELCOME, S.READY, ...LEAVE],
   [S.WELCOME]: [S.PRESS, S.WELCOME, ...LEAVE],
-  [S.PRESS]: [S.CALIBRATE, S.INSTRUCTIONS, ...LEAVE],
-  [S.CALIBRATE]: [S.INSTRUCTIONS, ...LEAVE],
-  [S.INSTRUCTIONS]: [S.READY, S.QUESTIONNAIRE, ...LEAVE],
-  [S.READY]: [S.COUNTDOWN, S.READY, S.FEEDBACK, S.QUESTIONNAIRE, ...LEAVE],
+  [S.PRESS]: [S.CALIBRATE, S.CHECK, S.INSTRUCTIONS, ...LEAVE],
+  [S.CALIBRATE]: [S.CHECK, S.INSTRUCTIONS, ...LEAVE],
+  [S.CHECK]: [S.CHECK, S.INSTRUCTIONS, ...LEAVE],
+  [S.INSTRUCTIONS]: [S.READY, S.QUESTIONNAIRE, S.CHECK, ...LEAVE],
+  [S.READY]: [S.COUNTDOWN, S.READY, S.FEEDBACK, S.QUESTIONNAIRE, S.CHECK, ...LEAVE],
   [S.COUNTDOWN]: [S.RUNNING, S.FEEDBACK, S.READY, ...LEAVE],
   [S.RUNNING]: [S.FEEDBACK, S.READY, ...LEAVE],
   [S.FEEDBACK]: [S.READY, S.QUESTIONNAIRE, ...LEAVE],
   [S.QUESTIONNAIRE]: [S.READY, ...LEAVE],
   [S.DONE]: [S.DONE],
   [S.REFUSED]: [S.REFUSED, S.CONNECTING],
+  [S.SCREENED_OUT]: [S.SCREENED_OUT],
 });
 
 /** Error codes whose message is the refusal screen's text, not a status-line problem. */
@@ -101,6 +106,8 @@ export class ScreenFlow {
     this.completion = null; // done.completion: {code, redirect, redirect_after, text}
     this.device = null; // "gamepad" | "keyboard" once the press step has passed
     this.calibration = null; // a StickCalibration on the calibrate screen
+    this.check = null; // the server's device check while it is due: {request, result, measuring} (check.js)
+    this.screenedOut = null; // screened_out: {reasons, completion}
     this.readySentAt = null;
     this.retryText = ""; // " (next try in 2 s)" while reconnecting
     this.refusal = null; // {code, message} on the refused screen
@@ -128,6 +135,11 @@ export class ScreenFlow {
     switch (this.screen) {
       case S.WELCOME:
         this.go(S.PRESS);
+        return true;
+      case S.CHECK: // "Try again" after a failed check (check.js measures again)
+        if (!this.check?.result || this.check.measuring) return false;
+        this.check.result = null;
+        this.view.render();
         return true;
       case S.INSTRUCTIONS:
         this.go(this.doneReceived ? S.DONE : this.questionnaire ? S.QUESTIONNAIRE : S.READY);
@@ -159,7 +171,7 @@ export class ScreenFlow {
       this.go(S.CALIBRATE);
     } else {
       this.view.describe();
-      this.go(S.INSTRUCTIONS);
+      this.go(this.check ? S.CHECK : S.INSTRUCTIONS);
     }
     return true;
   }
@@ -176,7 +188,7 @@ export class ScreenFlow {
   /** The stick calibration finished (the page has applied its mapping). */
   calibrated() {
     this.view.describe(); // now with the calibrated mapping
-    this.go(S.INSTRUCTIONS);
+    this.go(this.check ? S.CHECK : S.INSTRUCTIONS);
   }
 
   // ---- server messages -------------------------------------------------------------------
@@ -196,6 +208,7 @@ export class ScreenFlow {
     this.controls = inputMapping({ invertX: Boolean(msg.task.invert_x) });
     this.trial = null;
     this.questionnaire = null;
+    this.check = null; // asked again by this connection if still due
     this.doneReceived = false;
     // Whether J_ratio / the outcome are shown after a trial are study settings (hello.study).
     this.showJRatio = Boolean(msg.study?.show_j_ratio ?? false);
@@ -275,6 +288,7 @@ export class ScreenFlow {
 
   /** Connection status from the transport: {state, code?, reason?, delay?}. */
   onConnection(st) {
+    if (this.screen === S.SCREENED_OUT) return; // closed for good
     if (st.state === "reconnecting" && this.screen !== S.DONE) {
       this.retryText = ` (next try in ${Math.ceil((st.delay || 0) / 1000)} s)`;
       const next = st.code === Close.ELSEWHERE ? S.ELSEWHERE : S.CONNECTING;

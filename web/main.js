@@ -1,7 +1,9 @@
 // Wiring: input manager + renderer + flow + transport, one animation-frame loop.
 
 import { loadError } from "./authority.js";
+import { DeviceCheck, onCheck, onCheckResult, onScreenedOut } from "./check.js";
 import { InputManager } from "./input.js";
+import { LatencyMeter } from "./latency.js";
 import { Renderer } from "./renderer.js";
 import { Transport, participantSocketUrl } from "./transport.js";
 import { Screen } from "./flow.js";
@@ -41,6 +43,10 @@ function start() {
   let lastHidden = null; // last visibility reported to the server
   page = new ParticipantPage({ send: (msg) => transport.send(msg), renderer, input });
   const flow = page.flow;
+  const latency = new LatencyMeter(); // round trip, display latency, frame rate (docs/latency.md)
+  const check = new DeviceCheck({ flow, input, send: (msg) => transport.send(msg),
+    size: () => [window.innerWidth, window.innerHeight] });
+  let summaryFor = null; // the trial whose last state arrived: its latency summary goes after one more frame
   transport = new Transport(target.url, {
     handlers: {
       hello: (m) => {
@@ -51,7 +57,18 @@ function start() {
         if (hidden) sendVisibility(true, "reconnect");
       },
       trial: (m) => page.onTrial(m),
-      state: (m) => flow.onState(m),
+      state: (m) => {
+        latency.state(m, performance.now());
+        flow.onState(m);
+        if (m.last) summaryFor = flow.trial?.id ?? flow.lastTrialAnnounced?.id ?? null;
+      },
+      check: (m) => onCheck(flow, m),
+      check_result: (m) => onCheckResult(flow, m),
+      screened_out: (m) => {
+        onScreenedOut(flow, m);
+        transport.close();
+      },
+      pong: (m) => check.pong(m, performance.now()),
       trial_end: (m) => flow.onTrialEnd(m),
       questionnaire: (m) => flow.onQuestionnaire(m),
       done: (m) => {
@@ -88,6 +105,7 @@ function start() {
     lastHidden = hidden;
     transport.send({ type: "visibility", hidden, reason });
     if (!hidden) renderer.snap();
+    latency.pause(); // the gap is not a frame interval
   };
   document.addEventListener("visibilitychange", () => sendVisibility(document.hidden, "visibilitychange"));
   window.addEventListener("blur", () => sendVisibility(true, "blur"));
@@ -98,11 +116,17 @@ function start() {
   const loop = (now) => {
     const polled = input.poll(now);
     page.frame(now, polled);
+    check.frame(now);
     if (flow.wantsInput() && now - lastSend >= MIN_SEND_MS) {
       // The stick becomes (u_x, u_y) in one place: the study's mapping (controls.js).
-      if (transport.send({ type: "input", u: flow.inputFor(polled.stick) })) lastSend = now;
+      if (transport.send(latency.input(flow.inputFor(polled.stick), performance.now()))) lastSend = now;
     }
     renderer.draw(now);
+    latency.frame(now, performance.now(), flow.screen === Screen.RUNNING || summaryFor !== null);
+    if (summaryFor !== null) {
+      transport.send(latency.summary(summaryFor));
+      summaryFor = null;
+    }
     requestAnimationFrame(loop);
   };
   requestAnimationFrame(loop);
@@ -110,7 +134,7 @@ function start() {
   page.render();
   transport.connect();
   // Diagnostics hook (read-only use: tests and the experimenter's console).
-  window.hsc = { flow, page, input, renderer, transport };
+  window.hsc = { flow, page, input, renderer, transport, latency, check };
 }
 
 start();

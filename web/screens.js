@@ -5,6 +5,7 @@
 // names a key only when the button is enabled, so the key it names always works.
 
 import { conditionEntry } from "./authority.js";
+import { renderCheck, renderScreenedOut } from "./check.js";
 import { keyNames } from "./demo.js";
 import { landingRule, outcome, scoreLine } from "./feedback.js";
 import { Close, Screen } from "./flow.js";
@@ -88,6 +89,14 @@ export const SCREENS = {
       release: "Release the stick.",
     }[step] || "";
     out.body(el("p", { class: "big-instruction" }, el("strong", {}, ask)));
+  },
+
+  [Screen.CHECK](f, out, env) {
+    renderCheck(f, out, env, continueHint); // check.js: measuring, or why it failed and "Try again"
+  },
+
+  [Screen.SCREENED_OUT](f, out, env) {
+    renderScreenedOut(f, out, env);
   },
 
   [Screen.INSTRUCTIONS](f, out, env) {

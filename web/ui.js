@@ -195,7 +195,7 @@ export class ParticipantPage {
     if (next === Screen.RUNNING || next === Screen.CONNECTING || next === Screen.ELSEWHERE) this.renderer.banner = null;
     if (next !== Screen.RUNNING && next !== Screen.COUNTDOWN) this.hideAuthority();
     const c = this.flow.completion;
-    if (next === Screen.DONE && c?.redirect && this.redirectTimer === null) {
+    if ((next === Screen.DONE || next === Screen.SCREENED_OUT) && c?.redirect && this.redirectTimer === null) {
       const go = () => this.doc.defaultView.location.assign(c.redirect);
       this.redirectTimer = setTimeout(go, Math.max(0, Number(c.redirect_after) || 0) * 1000);
     }

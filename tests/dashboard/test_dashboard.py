@@ -71,6 +71,9 @@ def test_dashboard_flow(server, tmp_path):
             theta = live.locator("td").nth(4)
             expect(theta).not_to_have_text("–", timeout=10000)
             assert 0.0 <= float(theta.inner_text()) <= 1.0
+            rtt = live.locator("td").nth(6)  # the round trip the bot's inputs report (issue 24)
+            expect(rtt).not_to_have_text("–", timeout=10000)
+            assert 0 <= float(rtt.inner_text()) < 1000
             done = page.locator("#trials tbody tr[data-status='completed']")
             expect(done).to_have_count(1, timeout=30000)
             bot.join(timeout=30)
@@ -81,7 +84,7 @@ def test_dashboard_flow(server, tmp_path):
             dl.value.save_as(path)
             rows = list(csv.DictReader(io.StringIO(path.read_text())))
             assert [r["status"] for r in rows if r["status"] == "completed"] == ["completed"]
-            assert {"participant_id", "condition", "block", "j_ratio", "theta_avg", "x0_x"} <= set(rows[0])
+            assert {"participant_id", "condition", "block", "j_ratio", "theta_avg", "x0_x", "rtt_ms_median"} <= set(rows[0])
             assert rows[0]["participant_id"] == pid
         except Exception:
             ARTIFACTS.mkdir(exist_ok=True)

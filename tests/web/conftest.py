@@ -29,7 +29,7 @@ def _require_chromium() -> None:
 class LiveServer:
     """The real app served by uvicorn in a background thread."""
 
-    def __init__(self, data_dir: Path, database_url: str | None = None) -> None:
+    def __init__(self, data_dir: Path, database_url: str | None = None, **settings) -> None:
         import uvicorn
 
         from server.app import create_app
@@ -44,7 +44,7 @@ class LiveServer:
         # tests bring their own short protocols.
         settings = Settings.build(environ={}, data_dir=data_dir, host="127.0.0.1", port=self.port,
                                   admin_token=ADMIN_TOKEN, expert_demos=3, trials_per_block=1,
-                                  trial_steps=30, countdown=0.0, database_url=database_url)
+                                  trial_steps=30, countdown=0.0, database_url=database_url, **settings)
         self.app = create_app(settings)
         self.server = uvicorn.Server(uvicorn_config(self.app, settings))
         self.thread = threading.Thread(target=self.server.run, name="uvicorn-web-tests", daemon=True)

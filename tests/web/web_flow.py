@@ -99,6 +99,7 @@ SCREENSHOTS = (
     "feedback_time", "feedback_guard", "done", "already_completed", "reconnecting",
     "refused_second_tab", "refused_unknown_link", "refused_withdrawn",
     "consent", "declined", "questionnaire_tlx", "questionnaire_end", "done_completion", "link_closed",
+    "check", "check_failed", "screened_out",
 )
 
 
