@@ -4,6 +4,9 @@ A human sees the (shared) state and returns ``u_h``; it never sees the arbiter. 
 human is a linear-feedback pilot ``u = clip(K x(t - delay) + tremor)``:
 
 * **reaction delay** - it acts on the state it saw ``delay`` seconds ago (people: 0.1-0.25 s);
+* **transport delay** - online, the state reaches the page half a round trip late and the
+  input the server another half later: for a memoryless pilot that is the same as seeing the
+  state ``transport`` (the round trip, s) later still, so it adds to the reaction delay;
 * **tremor** - AR(1) motor noise of a given stationary std and per-step correlation;
 * **gain** - how it reacts to each state. A novice's gain at skill ``s`` is
   ``K_e * F^(1 - s) + (1 - s) C`` (:meth:`NoviceProfile.gain`): per-state factors ``F`` on the
@@ -41,6 +44,7 @@ FAST_DESCENT_FACTORS = (0.3, 0.6, 0.5, 0.3, 0.6, 0.4)
 POPULATION_KINDS = ("scaled", "fast-descent", "over-steer", "mixed")
 
 MAX_DELAY = 0.5  # s
+MAX_TRANSPORT = 1.0  # s: a round trip
 
 
 def novice_gain(K_e: np.ndarray, skill: float, factors: np.ndarray = POOR_FACTORS) -> np.ndarray:
@@ -163,6 +167,15 @@ def mixed_population(n: int, rng: np.random.Generator) -> list[NoviceProfile]:
     return out
 
 
+def delay_steps(delay, transport, dt: float):
+    """Ticks between the state a human acts on and the tick its input is applied: the reaction
+    ``delay`` plus the ``transport`` delay (a round trip, s), rounded to ticks; scalars or (S,)."""
+    transport = np.asarray(transport, float)
+    if np.any(transport < 0) or np.any(transport > MAX_TRANSPORT):
+        raise ValueError(f"transport delay must be in [0, {MAX_TRANSPORT}] s (a round trip), found {transport}")
+    return np.rint((np.asarray(delay, float) + transport) / dt).astype(int)
+
+
 def _check_motor(delay: float, noise_std: float, noise_corr: float) -> None:
     if not 0.0 <= delay <= MAX_DELAY:
         raise ValueError(f"delay must be in [0, {MAX_DELAY}] s, found {delay}")
@@ -190,15 +203,17 @@ class SimulatedHuman:
         Stationary standard deviation of the motor noise (stick units).
     noise_corr : float
         AR(1) coefficient of the motor noise per step, in [0, 1).
+    transport : float
+        Transport delay, s: the round trip of an online participant's path, in [0, 1].
     """
 
     def __init__(self, plant: PlanarQuadrotor, K: np.ndarray, rng: np.random.Generator,
-                 delay: float = 0.1, noise_std: float = 0.05, noise_corr: float = 0.9) -> None:
+                 delay: float = 0.1, noise_std: float = 0.05, noise_corr: float = 0.9, transport: float = 0.0) -> None:
         if not isinstance(rng, np.random.Generator):
             raise TypeError("rng must be a numpy.random.Generator (seed it for reproducibility)")
         _check_motor(delay, noise_std, noise_corr)
         self.plant, self.K, self.rng = plant, np.asarray(K, float), rng
-        self.delay_steps = int(round(delay / plant.dt))
+        self.delay_steps = int(delay_steps(delay, transport, plant.dt))
         self.noise_std, self.noise_corr = float(noise_std), float(noise_corr)
         self.trials_done = 0
         self.reset()
@@ -285,8 +300,8 @@ class SimulatedHumans:
     """S simulated humans acting together in stacked arrays (one trial each).
 
     Human s behaves exactly as ``SimulatedHuman(plant, gains[s], rngs[s], delays[s],
-    noise_std[s], noise_corr[s])`` then ``reset(x0s[s])``: same delay rule, same AR(1) tremor
-    and the same random stream (the innovations of ``steps`` acts are drawn up front).
+    noise_std[s], noise_corr[s], transport[s])`` then ``reset(x0s[s])``: same delay rule, same
+    AR(1) tremor and the same random stream (the innovations of ``steps`` acts are drawn up front).
 
     Parameters
     ----------
@@ -298,10 +313,12 @@ class SimulatedHumans:
         The trials' initial states.
     steps : int
         Most acts any of them will make (the trial length).
+    transport : float or array_like, shape (S,)
+        Transport delay (round trip), s.
     """
 
     def __init__(self, plant: PlanarQuadrotor, gains: np.ndarray, rngs, delays, noise_std, noise_corr,
-                 x0s: np.ndarray, steps: int) -> None:
+                 x0s: np.ndarray, steps: int, transport=0.0) -> None:
         self.plant = plant
         self.gains = np.asarray(gains, float)
         S = self.gains.shape[0]
@@ -310,7 +327,7 @@ class SimulatedHumans:
             _check_motor(d, s_, c)
         if len(rngs) != S or not all(isinstance(r, np.random.Generator) for r in rngs):
             raise TypeError(f"need {S} numpy.random.Generator, one per human")
-        self.delay_steps = np.rint(delays / plant.dt).astype(int)
+        self.delay_steps = np.broadcast_to(delay_steps(delays, transport, plant.dt), (S,)).copy()
         self.noise_std, self.noise_corr = std.copy(), corr.copy()
         # A SimulatedHuman draws at construction (its reset), again at reset(x0), then once per act.
         draws = np.stack([r.standard_normal((steps + 2, 2)) for r in rngs])

@@ -44,6 +44,8 @@ def simulate(args: argparse.Namespace) -> int:
     from .simulate import simulate_study, skills, text_progress
 
     skills(args.participants, tuple(args.skills))  # a bad range fails before the data folder is touched
+    if args.rtt_ms is not None:
+        return _simulate_rtts(args)
     protocol = load(args.protocol)
     if args.trials is not None:
         protocol = protocol.with_overrides({"trials_per_condition": args.trials})
@@ -57,6 +59,30 @@ def simulate(args: argparse.Namespace) -> int:
     print(f"study {res.study['id']} {res.study['name']!r}: {res.participants} participants, {res.trials} trials, "
           f"{res.ticks} ticks ({res.simulated_s:.0f} s of trials) in {res.wall_s:.1f} s = "
           f"{res.speedup:.0f}x real time; data in {args.data}", flush=True)
+    return 0
+
+
+def _simulate_rtts(args: argparse.Namespace) -> int:
+    """``hsc simulate --rtt-ms 0,100,200``: one study a round trip, then the table (studies.rtt_sweep)."""
+    from .protocol import load
+    from .rtt_sweep import parse_rtts, sweep, table_lines
+    from .simulate import text_progress
+
+    rtts = parse_rtts(args.rtt_ms)
+    protocol = load(args.protocol)
+    if args.trials is not None:
+        protocol = protocol.with_overrides({"trials_per_condition": args.trials})
+    store = _store(args.data, must_exist=False, database=args.database, env=False)
+    try:
+        rows = sweep(store, protocol, rtts, name=args.name, participants=args.participants, seed=args.seed,
+                     learning=args.learning, skill_range=tuple(args.skills), population_kind=args.population,
+                     progress=None if args.quiet else text_progress(participants=args.participants))
+    finally:
+        store.close()
+    print(f"{args.participants} simulated participants of protocol {protocol.name!r} (seed {args.seed}) behind "
+          f"each round trip, added to their reaction delays; studies {sorted({r['study'] for r in rows})} in "
+          f"{args.data}:")
+    print("\n".join(table_lines(rows)), flush=True)
     return 0
 
 
@@ -92,7 +118,7 @@ def analyze(args: argparse.Namespace) -> int:
 
     store = _store(args.data, database=args.database)
     try:
-        res = analyze_study(store, _pick_study(store, args.study))
+        res = analyze_study(store, _pick_study(store, args.study), exclude_latency=args.exclude_latency)
     finally:
         store.close()
     if args.json:
@@ -120,6 +146,10 @@ def add_study_commands(sub) -> None:
                          "and the original family, with reaction delays and tremor) or scaled (the original family)")
     sm.add_argument("--skills", type=float, nargs=2, default=(0.0, 0.6), metavar=("LO", "HI"),
                     help="initial skills spread evenly over [LO, HI] (1 = the expert); default 0 0.6")
+    sm.add_argument("--rtt-ms", default=None, metavar="MS,MS,...",
+                    help="simulate the study once per round trip (ms, e.g. 0,100,200: the participants' path, added "
+                         "to their reaction delays) and print J_ratio, theta_avg, crashes and the hybrid's advantage "
+                         "per condition and round trip (docs/latency.md)")
     sm.add_argument("--quiet", action="store_true", help="no progress bar")
     sm.set_defaults(func=simulate)
     ex = sub.add_parser("export", help="write a study's table (trials, ticks, questionnaires, participants) as "
@@ -139,4 +169,7 @@ def add_study_commands(sub) -> None:
     an.add_argument("--database", default=None, metavar="URL", help="a store URL instead of the data folder's file (also HSC_DATABASE_URL)")
     an.add_argument("--study", type=int, default=None, help="study id (default: the latest with data)")
     an.add_argument("--json", action="store_true", help="print the full result as JSON")
+    an.add_argument("--exclude-latency", action="store_true",
+                    help="leave out the participants whose round trip or frame rate was above the protocol's "
+                         "[requirements] limits during the study (docs/latency.md)")
     an.set_defaults(func=analyze)

@@ -9,6 +9,9 @@ one sentence per claim saying which test supports it at which level.
 
 from __future__ import annotations
 
+from .latency import report_lines as latency_lines
+from .latency import sentence as latency_sentence
+
 ALPHA = 0.05
 
 
@@ -76,8 +79,11 @@ def report(res: dict) -> list[str]:
         else:
             out.append(f"  raw NASA-TLX: {tlx.get('error', 'n/a')}; means {means or 'none'}")
         out.append("")
+    out += latency_lines(res.get("latency"))
     out.append("What the tests support:")
     out += sentences(res)
+    if res.get("latency"):
+        out.append(latency_sentence(res["latency"]))
     return out
 
 

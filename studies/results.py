@@ -22,17 +22,31 @@ from records import ticks
 from records.status import TrialStatus
 from records.store import Store
 
-from . import analysis, figures
+from . import analysis, figures, latency
 from .ordering import PRACTICE
 
 X0_NAMES = ticks.STATE_NAMES
+#: Issue 24 - the page's latency summary of each trial (the ``latency`` message, stored in
+#: ``trials.latency``; docs/latency.md): column -> (type, unit, meaning). Empty where the page
+#: sent none (a bot sends no display figures; a trial interrupted before its last tick).
+LATENCY_COLUMNS = {
+    "rtt_ms_median": ("number", "ms", "median round trip over the trial: input sent -> the state that applied it "
+                                      "received (page clock), minus the server's hold of that input (server clock)"),
+    "rtt_ms_p95": ("number", "ms", "95th percentile of the same round trips"),
+    "display_ms_median": ("number", "ms", "median input-to-display latency: stick read -> the first frame drawn "
+                                          "after the state that applied it arrived (page clock)"),
+    "display_ms_p95": ("number", "ms", "95th percentile of the same input-to-display latencies"),
+    "fps_median": ("number", "Hz", "the page's frame rate during the trial: 1000 / median frame interval"),
+    "frames_dropped": ("integer", "frames", "frames skipped: each interval over 1.5 median intervals counts the "
+                                            "frames it spans minus one"),
+}
 TRIAL_COLUMNS = (
     "trial_id", "study_id", "participant_id", "external_id", "role", "enrollment_index", "withdrawn", "condition",
     "block", "trial_index", "attempt", "practice", *(f"x0_{n}" for n in X0_NAMES), "seed",
     "j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
     "touchdown_speed", "landing_error", "steps", "duration", "stale_ticks", "expert_model", "status",
     "end_reason",
-    "started_at", "ended_at")
+    "started_at", "ended_at", *LATENCY_COLUMNS)
 #: The long-format tick export: the trial's ids and condition, then the tick (:mod:`records.ticks`).
 TICK_COLUMNS = ("trial_id", "participant_id", "condition", *ticks.EXPORT_COLUMNS)
 #: The questionnaire table: one row per answered item (tidy), the participant's panel ID beside.
@@ -60,7 +74,8 @@ def _trial_rows(store: Store, study_id: int) -> Iterator[dict]:
                **{k: m.get(k) for k in METRICS},
                "duration": (m["steps"] * t["dt"]) if m.get("steps") is not None else None,
                "status": t["status"], "end_reason": t["end_reason"],
-               "started_at": t["started_at"], "ended_at": t["ended_at"]}
+               "started_at": t["started_at"], "ended_at": t["ended_at"],
+               **{k: (t.get("latency") or {}).get(k) for k in LATENCY_COLUMNS}}
         yield row
 
 
@@ -198,16 +213,24 @@ def export(store: Store, study_id: int, fmt: str = "csv", ticks: bool = False, t
     return EXPORTS[(fmt, table)](store, study_id)
 
 
-def analyze_study(store: Store, study_id: int) -> dict:
-    """:func:`studies.analysis.analyze` of the study's analysis table, with what it covers."""
+def analyze_study(store: Store, study_id: int, exclude_latency: bool = False) -> dict:
+    """:func:`studies.analysis.analyze` of the study's analysis table, with what it covers;
+    ``exclude_latency``: without the participants above the latency limits (:mod:`studies.latency`)."""
+    from .protocol import coerce
+
     study = store.get_study(study_id)
     table = analysis_table(trial_table(store, study_id))
+    lat = latency.analyze(table, coerce(study["protocol"]).requirements, excluded=exclude_latency)  # issue 24
+    if exclude_latency:
+        table = latency.exclude(table, lat)
     out = {"study": {"id": study["id"], "name": study["name"],
                      "ordering": study["protocol"].get("ordering"),
                      "participants": int(table["participant_id"].nunique()),
                      "completed_trials": int((table["status"] == TrialStatus.COMPLETED.value).sum())}}
     out.update(analysis.analyze(table))
+    out["latency"] = lat
     answers = analysis_answers(questionnaire_table(store, study_id), trial_table(store, study_id))
+    answers = answers[answers["participant_id"].isin(set(table["participant_id"]))]  # after any exclusion
     if not answers.empty:
         out["tlx_rm_anova"] = analysis.tlx_anova(answers)
     return out

@@ -13,7 +13,9 @@ written to the same tables as a live session's (the ticks of a trial in one bloc
 Participants: :func:`core.humans.mixed_population` (``population="mixed"``, the default:
 novices who come down too fast, over-steer, have gain shapes of their own, and the original
 family), or the original family alone (``population="scaled"``); skills evenly spread over
-``skill_range``, closing ``learning`` of their gap after each trial.
+``skill_range``, closing ``learning`` of their gap after each trial. ``transport``: an online
+path's round trip (s), added to every human's reaction delay (:func:`core.humans.delay_steps`)
+and stored as the ticks' ``rtt_ms`` (``hsc simulate --rtt-ms``, :mod:`studies.rtt_sweep`).
 """
 
 from __future__ import annotations
@@ -129,8 +131,9 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
                    name: str | None = None, skill_range: tuple[float, float] = (0.0, 0.6),
                    learning: float = 0.003, expert: dict | None = None,
                    progress: Progress | None = None,
-                   population_kind: str = "mixed") -> SimulationResult:
-    """Create a study in ``store`` and run ``participants`` simulated novices through it."""
+                   population_kind: str = "mixed", transport: float = 0.0) -> SimulationResult:
+    """Create a study in ``store`` and run ``participants`` simulated novices through it
+    (behind a path of round trip ``transport`` s)."""
     if participants < 1:
         raise ValueError(f"participants must be >= 1, found {participants}")
     if not 0.0 <= learning < 1.0:
@@ -166,7 +169,7 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
 
     for start in range(0, len(planned), WAVE):
         n, t_step = _simulate_wave(store, plant, model, K_true, protocol, planned[start:start + WAVE], seed, label,
-                                   lambda j: stored(start + j))
+                                   lambda j: stored(start + j), transport)
         n_ticks += n
         step_s += t_step
     done = len(planned)
@@ -176,7 +179,7 @@ def simulate_study(store: Store, protocol: Protocol, participants: int = 6, seed
 
 def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_true: np.ndarray,
                    protocol: Protocol, wave: list[_PlannedRun], seed: int, label: str,
-                   stored: Callable[[int], None]) -> tuple[int, float]:
+                   stored: Callable[[int], None], transport: float = 0.0) -> tuple[int, float]:
     """Step the trials of ``wave`` together to their ends and store them; (ticks, stepping seconds)."""
     t0 = time.perf_counter()
     T = protocol.trial_steps
@@ -187,13 +190,13 @@ def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_t
         plant, np.array([w.profile.gain(K_true, w.skill) for w in wave]),
         [np.random.default_rng(derive_seed(seed, HUMAN_STREAM, w.participant, w.trial.index)) for w in wave],
         [w.profile.delay for w in wave], [w.profile.tremor_std for w in wave],
-        [w.profile.tremor_corr for w in wave], x0s, T)
+        [w.profile.tremor_corr for w in wave], x0s, T, transport=transport)
     rows = np.empty((len(wave), T, ticks.WIDTH), dtype=ticks.DTYPE)
     active, X = np.arange(len(wave)), x0s
     while active.size:
         live = [runs[s] for s in active]
         rec = step_many(live, humans.act(X, active))
-        rows[active, rec.k] = ticks.encode_batch(rec, rec.k * plant.dt, 0.0, 0.0)
+        rows[active, rec.k] = ticks.encode_batch(rec, rec.k * plant.dt, 0.0, 0.0, rtt_ms=transport * 1e3)
         going = np.array([not r.done for r in live])
         active, X = active[going], rec.x_next[going]
     references = expert_references(plant, model, x0s, T)
@@ -201,7 +204,8 @@ def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_t
     step_s = time.perf_counter() - t0
     total = 0
     for j, (w, run, table, metrics) in enumerate(zip(wave, runs, rows, summaries)):
-        metrics.update(stale_ticks=0, simulated=True, skill=w.skill, human=w.profile.kind, expert_model=label)
+        metrics.update(stale_ticks=0, simulated=True, skill=w.skill, human=w.profile.kind, expert_model=label,
+                       transport_ms=transport * 1e3)
         with store.tx() as c:
             store.transition_trial(w.trial_id, TrialStatus.RUNNING, conn=c)
             refused = store.insert_tick_bytes([(w.trial_id, w.participant_id, 0, run.k, table[:run.k].tobytes())], conn=c)

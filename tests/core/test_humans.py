@@ -139,3 +139,25 @@ def test_stacked_humans_equal_one_by_one(delays):
         for r, s in enumerate(rows):
             np.testing.assert_array_equal(got[r], one[s].act(X[s]))
         X = X + rng.standard_normal(X.shape) * [5, 5, 3, 3, 0.02, 0.05]
+
+
+@pytest.mark.parametrize("delay, transport", [(0.1, 0.0), (0.1, 0.1), (0.0, 0.2), (0.25, 0.3)])
+def test_a_transport_delay_adds_its_round_trip_to_the_reaction_delay(delay, transport):
+    """Online, the human acts on a state half a round trip old, and the input arrives half a round
+    trip later: u_k = clip(K x_(k - d)) with d = round((delay + transport) / dt), in both the
+    scalar and the stacked human."""
+    from core.humans import SimulatedHumans
+
+    d = int(round((delay + transport) / PLANT.dt))
+    rng = np.random.default_rng(3)
+    xs = [rng.standard_normal(6) * [20, 20, 10, 10, 0.05, 0.1] for _ in range(40)]
+    one = SimulatedHuman(PLANT, EXPERT.K, np.random.default_rng(1), delay=delay, noise_std=0.0, transport=transport)
+    one.reset(xs[0])
+    many = SimulatedHumans(PLANT, EXPERT.K[None], [np.random.default_rng(1)], [delay], [0.0], [0.0],
+                           xs[0][None], len(xs), transport=transport)
+    for k, x in enumerate(xs):
+        want = np.clip(EXPERT.K @ xs[max(k - d, 0)], -1, 1)
+        np.testing.assert_allclose(one.act(x), want, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(many.act(x[None], np.array([0]))[0], want, rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="transport delay must be in"):
+        SimulatedHuman(PLANT, EXPERT.K, np.random.default_rng(1), transport=-0.01)
