@@ -75,8 +75,9 @@ FIELDS = (
           description="1 if the hybrid guard's recoverability test passed for the chosen mode this tick, 0 if "
                       "not; empty where it was not evaluated."),
     Field("rtt_ms", ("rtt_ms",), ("rtt_ms",), unit="ms",
-          description="Round trip of the newest acknowledged input: page sent it -> page received the state "
-                      "that applied it (page clock), as the page last reported it; empty until known."),
+          description="The page's newest round trip, as its input applied this tick reported it: input sent -> "
+                      "the state that applied it received (page clock), minus how long the server held that input "
+                      "(server clock; docs/latency.md); empty until known. Simulated studies: the simulated path."),
     Field("input_age_ms", ("input_age_ms",), ("input_age_ms",), unit="ms",
           description="Age of the input this tick applied: server receipt -> this tick (server clock); empty "
                       "when the tick held no input."),

@@ -82,14 +82,12 @@ def report(res: dict) -> list[str]:
     out += latency_lines(res.get("latency"))
     out.append("What the tests support:")
     out += sentences(res)
-    if res.get("latency"):
-        out.append(latency_sentence(res["latency"]))
     return out
 
 
 def sentences(res: dict) -> list[str]:
-    """One sentence per claim, saying which test supports it at which level."""
-    return _sentences(res)
+    """One sentence per claim, saying which test supports it at which level (and the latency's)."""
+    return _sentences(res) + ([latency_sentence(res["latency"])] if res.get("latency") else [])
 
 
 def _sentences(res: dict) -> list[str]:

@@ -55,7 +55,8 @@ QUESTIONNAIRE_COLUMNS = ("study_id", "participant_id", "external_id", "questionn
 #: The participant table: one row per participant, with status, panel IDs and consent.
 PARTICIPANT_COLUMNS = ("participant_id", "study_id", "external_id", "panel", "role", "enrollment_index",
                        "condition_order", "status", "completed_trials", "planned_trials", "consented_at",
-                       "consent_digest", "completion_shown_at", "withdrawn_at", "created_at")
+                       "consent_digest", "completion_shown_at", "withdrawn_at", "created_at",
+                       "screened_out_at", "screened_out_reason")  # issue 24: failed the device check (why: codes)
 METRICS = ("j_e", "j_expert", "j_ratio", "theta_avg", "mode_switches", "touched_down", "landed", "crashed",
            "touchdown_speed", "landing_error", "steps", "stale_ticks", "expert_model")
 

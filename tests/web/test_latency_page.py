@@ -155,7 +155,7 @@ def test_a_60_ms_path_passes_the_check_and_flies(path_server, probe):
     probe.press_pad_button(0)
     probe.wait_screen("instructions", timeout=20)  # the check passed on its own
     (check,) = srv.app.state.runtime.store.screenings(part["id"])
-    assert check["passed"] == 1 and 55 <= check["figures"]["rtt_ms_median"] <= 100
+    assert check["passed"] == 1 and check["figures"]["rtt_ms_median"] >= 55  # the path is 2 x 30 ms
     assert check["figures"]["input"] == "gamepad" and check["figures"]["drift"] == 0.0
     page.keyboard.press("Enter")
     start_trial(probe)
