@@ -59,10 +59,11 @@ export class LatencyMeter {
     return m ? round(1000 / m, 2) : null;
   }
 
-  /** The `input` message for stick input `u`, sent at `now` (ms, page clock). */
+  /** The `input` message for stick input `u`, sent at `now` (ms, page clock; 0.1 ms is finer than
+   * the browser's clock: short numbers parse faster, 60 times a second per session). */
   input(u, now) {
     this.seq += 1;
-    return { type: "input", u, seq: this.seq, t: round(now), rtt: round(this.rtt), fps: this.fps };
+    return { type: "input", u, seq: this.seq, t: round(now, 1), rtt: round(this.rtt, 1), fps: round(this.fps, 1) };
   }
 
   /** A state frame received at `now`: the round trip of the input it applied. */

@@ -56,7 +56,10 @@ function start() {
         lastHidden = null;
         if (hidden) sendVisibility(true, "reconnect");
       },
-      trial: (m) => page.onTrial(m),
+      trial: (m) => {
+        latency.reset(); // a trial's summary has its own samples (also after an interrupted one)
+        page.onTrial(m);
+      },
       state: (m) => {
         latency.state(m, performance.now());
         flow.onState(m);

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import orjson
 
@@ -29,8 +29,9 @@ ANSWERS_MAX_BYTES = 16384  # a whole answers frame, as sent (a free-text item ho
 ANSWERS_MAX_ITEMS = 30
 LATENCY_MAX_BYTES = 1024  # a whole ping, device_check or latency frame, as sent
 PAGE_CLOCK_MAX = 1e12  # ms: performance.now() of a page open for 30 years
+SEQ_MAX, RTT_MAX, FPS_MAX = 2**53, 60_000.0, 1000.0
 #: An input's optional path fields: name -> (lo, hi); ``seq`` an integer (docs/protocol.md).
-INPUT_PATH = {"seq": (0, 2**53), "t": (0.0, PAGE_CLOCK_MAX), "rtt": (0.0, 60_000.0), "fps": (0.0, 1000.0)}
+INPUT_PATH = {"seq": (0, SEQ_MAX), "t": (0.0, PAGE_CLOCK_MAX), "rtt": (0.0, RTT_MAX), "fps": (0.0, FPS_MAX)}
 #: The fields of the latency messages: name -> (lo, hi, integer); every one may be null.
 PING_FIELDS = {"id": (0, 2**31, True), "t": (0.0, PAGE_CLOCK_MAX, False)}
 CHECK_FIGURES = {"rtt_ms_median": (0.0, 60_000.0, False), "rtt_ms_p95": (0.0, 60_000.0, False),
@@ -49,8 +50,10 @@ class BadMessage(ValueError):
         self.code, self.message = code, message
 
 
-@dataclass(frozen=True)
-class ClientMessage:
+class ClientMessage(NamedTuple):
+    """One parsed client message (a tuple: built ~3x faster than a frozen dataclass, 60 times a
+    second per session)."""
+
     type: str
     u: tuple[float, float] | None = None  # input
     hidden: bool | None = None  # visibility
@@ -125,7 +128,12 @@ def parse_client(text: str) -> ClientMessage:
             raise BadMessage("out_of_range", f"input.u must lie in [-1, 1] per axis, found [{ux:g}, {uy:g}]; "
                                              "scale the stick axes to [-1, 1] (the input was ignored)")
         if len(obj) == 2:  # no path fields (a client of protocol 1)
-            return ClientMessage("input", u=(ux, uy))
+            return ClientMessage("input", (ux, uy))
+        seq, t, rtt, fps = obj.get("seq"), obj.get("t"), obj.get("rtt"), obj.get("fps")
+        if (type(seq) is int and 0 <= seq <= SEQ_MAX and type(t) is float and 0.0 <= t <= PAGE_CLOCK_MAX
+                and (rtt is None or type(rtt) is float and 0.0 <= rtt <= RTT_MAX)
+                and (fps is None or type(fps) is float and 0.0 <= fps <= FPS_MAX)):  # the page's own frames
+            return ClientMessage("input", (ux, uy), None, None, seq, t, rtt, fps)
         return ClientMessage("input", (ux, uy), None, None, *(_bounded(obj.get(k), f"input.{k}", lo, hi, k == "seq")
                                                            for k, (lo, hi) in INPUT_PATH.items()))
     if kind == "ready":
