@@ -28,7 +28,6 @@ import time
 
 from records import ticks
 from studies import plan, steps
-from studies.requirements import Check, ScreenedOut
 
 from ..writer import MAX_BACKOFF, StoreUnavailable
 from .context import SessionContext
@@ -82,17 +81,19 @@ class ParticipantSession:
                     self.ctx.live.release(self.token, self)
                 self.frames.close(a.code)
             elif kind is SaveAnswers:
-                self._saving = asyncio.get_running_loop().create_task(self._save_answers(a.rows))
+                save = lambda durable=False, rows=a.rows: self._writer.call(  # noqa: E731
+                    self.ctx.store.save_answers, rows, durable=durable)
+                self._saving = asyncio.get_running_loop().create_task(self._save_then_next(save, "your answers"))
             elif kind is CompletionShown:
                 self._writer.call(self.ctx.store.mark_completion_shown, a.participant_id,
                                   durable=True).add_done_callback(_log_failure)
             elif kind is StoreCall:  # then_next: committed (retried), then the next step
-                call = lambda a=a: self._writer.call(getattr(self.ctx.store, a.method), *a.args)  # noqa: E731
+                call = lambda durable=False, a=a: self._writer.call(  # noqa: E731
+                    getattr(self.ctx.store, a.method), *a.args, durable=durable)
                 if a.then_next:
-                    self._saving = asyncio.get_running_loop().create_task(self._save_then_next(call))
+                    self._saving = asyncio.get_running_loop().create_task(self._save_then_next(call, "your check"))
                 else:  # kept and retried if its batch fails
-                    self._writer.call(getattr(self.ctx.store, a.method), *a.args,
-                                      durable=True).add_done_callback(_log_failure)
+                    call(durable=True).add_done_callback(_log_failure)
             elif kind is ReadyWhenOk:
                 if self._ready_waiter is None:
                     self._ready_waiter = asyncio.get_running_loop().create_task(self._ready_when_ok())
@@ -193,14 +194,9 @@ class ParticipantSession:
             p.done()
             self._act()
             return
-        if isinstance(pt, (steps.Ask, Check, ScreenedOut)):  # a questionnaire, the device check, screened out
+        if not isinstance(pt, plan.PlannedTrial):  # a questionnaire, the device check, screened out
             if p.state is not SessionState.CLOSED:
-                if isinstance(pt, steps.Ask):
-                    p.ask(pt)
-                elif isinstance(pt, Check):
-                    p.ask_check()
-                else:
-                    p.screened_out()
+                p.take_step(pt)
                 self._act()
             return
         row = p.reusable(pt, trials)
@@ -282,27 +278,16 @@ class ParticipantSession:
         if p.state is SessionState.FINISHING:
             await self._next_trial(created=created, pt=end.next)
 
-    async def _save_then_next(self, save) -> None:
-        """A write the next step waits for (a device check): committed, retried as the answers are."""
-        try:
-            await self._commit(save(), save, "saving_failed", lambda: "your check could not be saved yet; please "
-                               "wait: the server keeps trying", limit=self.ctx.settings.save_retry_seconds)
-        except StoreUnavailable:
-            self.protocol.not_saved()
-            self._act()
-            return
-        if self.protocol.state is SessionState.FINISHING:
-            await self._next_trial()
-
-    async def _save_answers(self, rows: list) -> None:
-        """A questionnaire's answers: committed (retried like a trial's end), then the next step."""
+    async def _save_then_next(self, save, what: str) -> None:
+        """A write the next step waits for (a questionnaire's answers, a device check): committed
+        (retried like a trial's end), then the next step; given up: kept (durable) and said.
+        ``save(durable=False)`` queues the write."""
         p = self.protocol
-        save = lambda: self._writer.call(self.ctx.store.save_answers, rows)  # noqa: E731
         try:
-            await self._commit(save(), save, "saving_failed", lambda: "your answers could not be saved yet; please "
+            await self._commit(save(), save, "saving_failed", lambda: f"{what} could not be saved yet; please "
                                "wait: the server keeps trying", limit=self.ctx.settings.save_retry_seconds)
         except StoreUnavailable:
-            self._writer.call(self.ctx.store.save_answers, rows, durable=True).add_done_callback(_log_failure)
+            save(durable=True).add_done_callback(_log_failure)
             p.not_saved()
             self._act()
             return

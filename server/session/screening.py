@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import asdict
 
-from studies.requirements import Requirements
+from studies.requirements import Check, Requirements, ScreenedOut
 
 from .actions import Close, Send, StoreCall
 from .messages import dumps
@@ -78,6 +78,15 @@ class DeviceCheck:
 class CheckSteps:
     """The check's steps of :class:`server.session.protocol.ParticipantProtocol` (mixed in: its
     ``check``, ``state``, ``_to``, ``actions``, ``tell``, ``quiet``, ``pid``, ``p``, ``study``)."""
+
+    def take_step(self, step) -> None:
+        """A step that is not a trial: the device check, the screened-out end, or a questionnaire."""
+        if isinstance(step, Check):
+            self.ask_check()
+        elif isinstance(step, ScreenedOut):
+            self.screened_out()
+        else:
+            self.ask(step)
 
     def ask_check(self) -> None:
         """The device and connection check is due: send ``check`` and wait for ``device_check``."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import time
 
 import numpy as np
 import pytest
@@ -18,6 +19,17 @@ DT = 0.033
 
 def hover(x):
     return np.zeros(2)
+
+
+def trial_with_summary(live, study_id: int, timeout: float = 10.0) -> dict:
+    """The study's one trial once the writer has stored the page's summary in it."""
+    deadline = time.monotonic() + timeout
+    with live.api() as c:
+        while True:
+            (row,) = c.get(f"/api/studies/{study_id}/trials").json()
+            if row["latency"] is not None or time.monotonic() > deadline:
+                return row
+            time.sleep(0.05)
 
 
 def ticks_of(c, trial_id: int) -> list[dict]:
@@ -35,8 +47,8 @@ def test_states_acknowledge_inputs_and_the_ticks_store_round_trip_and_input_age(
         "a state echoes the send time of the input it applied, as the bot sent it"
     assert len(acked) >= 55 and acked == sorted(acked), "each tick applies the newest input received"
     assert all(0 <= s["held"] <= 1e3 * 0.5 for s in states if s["held"] is not None)
+    row = trial_with_summary(live, study["id"])
     with live.api() as c:
-        (row,) = c.get(f"/api/studies/{study['id']}/trials").json()
         ticks = ticks_of(c, row["id"])
     age = np.array([t["input_age_ms"] for t in ticks if t["input_age_ms"] is not None])
     rtt = np.array([t["rtt_ms"] for t in ticks if t["rtt_ms"] is not None])
@@ -78,8 +90,7 @@ def test_a_latency_summary_for_another_trial_or_twice_is_refused(live):
 
     codes = asyncio.run(scenario())
     assert codes == ["unexpected_latency", "out_of_range", "unexpected_latency"]
-    with live.api() as c:
-        (row,) = c.get(f"/api/studies/{study['id']}/trials").json()
+    row = trial_with_summary(live, study["id"])  # written by the writer after the trial's end
     assert row["latency"]["rtt_ms_median"] == 12.5 and row["latency"]["frames_dropped"] == 1
 
 
