@@ -102,8 +102,10 @@ class Store(TrialQueries, OnlineQueries, LiveQueries, ScreeningQueries):
         return contextlib.nullcontext()
 
     def stream_conn(self):
-        """A connection of its own, for a reader that streams across threads (closed by it)."""
-        return sqlite3.connect(self.path, timeout=30.0)
+        """A connection of its own, for a reader that streams across threads (closed by it): a
+        streamed response advances its generator in whichever worker thread is free, one at a
+        time, so the connection may not insist on the thread that opened it."""
+        return sqlite3.connect(self.path, timeout=30.0, check_same_thread=False)
 
     def close(self) -> None:
         self.leases.close()
