@@ -15,7 +15,8 @@ types are in :mod:`server.session.actions`):
 
 Events in, in the order of a session: :meth:`connected`, :meth:`loaded` (the stored trials),
 :meth:`announce` (a trial's row, created or reused), :meth:`client_text` /
-:meth:`binary_frame` (client messages), :meth:`begin_tick` / :meth:`end_tick` /
+:meth:`binary_frame` (client messages; the device check's and the latency messages' halves are
+:mod:`server.session.screening` and :mod:`server.session.latency`), :meth:`begin_tick` / :meth:`end_tick` /
 :meth:`store_tick` (the clock), :meth:`trial_over` then :meth:`saved` or :meth:`not_saved`
 (the trial's commit), :meth:`done`, :meth:`failed`, :meth:`closed` / :meth:`disconnected`.
 
@@ -37,7 +38,7 @@ from records.status import TrialStatus
 from records.store import CONNECT_EVENT
 from records.trials import EVENT_ROW_BYTES
 from studies import plan, steps
-from studies.requirements import Check, ScreenedOut
+from studies.requirements import Check, ScreenedOut  # noqa: F401 (the steps next_step returns)
 from studies.study import LoadedStudy
 
 from ..throttle import TokenBucket
@@ -168,10 +169,8 @@ class ParticipantProtocol(CheckSteps, LatencyMessages):
     def next_step(self, finishing: int | None = None) -> "plan.PlannedTrial | steps.Ask | Check | ScreenedOut | None":
         """The next trial, questionnaire, device check, screened-out end or None (done),
         ``finishing`` counted as completed."""
-        if self.check.screened_out:
-            return ScreenedOut(self.check.reasons)
-        if self.check.due:
-            return Check(self.check.requirements, self.check.attempt)
+        if (first := self.check.step()) is not None:  # the device check while it is due, or screened out
+            return first
         done = self.completed if finishing is None else self.completed | {finishing}
         return steps.next_step(self.plan, self.study.protocol.pages, done, self.answered, self.p["role"])
 

@@ -41,6 +41,12 @@ class DeviceCheck:
         """The check is the next step."""
         return self.requirements is not None and not self.passed and not self.screened_out
 
+    def step(self) -> "Check | ScreenedOut | None":
+        """The participant's first step while the check is due (or they were screened out)."""
+        if self.screened_out:
+            return ScreenedOut(self.reasons)
+        return Check(self.requirements, self.attempt) if self.due else None
+
     @property
     def attempt(self) -> int:
         return self.failed + 1
