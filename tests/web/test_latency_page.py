@@ -96,6 +96,8 @@ def test_on_loopback_the_round_trip_is_a_few_ms(path_server, probe):
     assert row["latency"]["rtt_ms_median"] == pytest.approx(np.median(rtt), abs=5.0)
 
 
+# max_rtt_ms is the limit under test; the frame rate's is lowered: headless Chromium on a loaded
+# 2-core machine drew 30 frames a second, which is not what these tests are about.
 CHECKED = {"requirements": {"max_rtt_ms": 150, "input": "any", "min_fps": 20},
            "screened_out": {"code": "SCREEN-OUT-7", "text": "Thank you for your time."}}
 
@@ -137,8 +139,10 @@ def test_a_240_ms_path_is_screened_out_after_two_retries_and_runs_no_trial(path_
     assert srv.trials(study["id"]) == [], "no trial ran"
     checks = srv.app.state.runtime.store.screenings(part["id"])
     assert [c["passed"] for c in checks] == [0, 0, 0]
-    # The page measured the proxy's 2 x 120 ms: the reference is the proxy, not the page.
-    assert all(215 <= c["figures"]["rtt_ms_median"] <= 300 for c in checks), [c["figures"] for c in checks]
+    # The page measured the proxy's 2 x 120 ms (the reference is the proxy, not the page); a busy
+    # machine only adds to it.
+    assert all(c["figures"]["rtt_ms_median"] >= 215 and c["figures"]["rtt_ms_p95"] > 150 for c in checks), \
+        [c["figures"] for c in checks]
     assert srv.app.state.runtime.store.list_events(part["id"]) == []
 
 
