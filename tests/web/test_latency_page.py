@@ -26,12 +26,10 @@ def path_server(tmp_path_factory):
     from conftest import LiveServer, _require_chromium
 
     _require_chromium()
-    proxies = {name: DelayProxy(0, d).__enter__() for name, d in DELAYS.items()}
+    ports = {name: free_port() for name in DELAYS}  # the proxies' origins must be allowed from the start
     srv = LiveServer(tmp_path_factory.mktemp("hsc-latency"), None,
-                     allowed_origins=tuple(f"http://127.0.0.1:{p.port}" for p in proxies.values())).start()
-    for p in proxies.values():
-        p.target = srv.port
-    srv.proxies = proxies
+                     allowed_origins=tuple(f"http://127.0.0.1:{p}" for p in ports.values())).start()
+    srv.proxies = proxies = {name: DelayProxy(srv.port, d, ports[name]).__enter__() for name, d in DELAYS.items()}
     yield srv
     srv.stop()
     for p in proxies.values():
