@@ -20,8 +20,10 @@ from typing import Any, Mapping
 from core.arbiter import HybridParams, MaxwellsDemon
 
 from . import pages as study_pages
+from . import requirements as study_requirements
 from . import texts
-from .pages import Pages
+from .pages import Completion, Pages
+from .requirements import Requirements
 
 STUDIES_DIR = Path(__file__).resolve().parent
 CONDITIONS = ("manual", "mda", "hybrid")
@@ -31,9 +33,11 @@ DEFAULT_PROTOCOL = "paper"
 TOP_KEYS = ("name", "description", "conditions", "condition_params", "trials_per_condition",
             "practice_trials", "trial_steps", "countdown", "feedback", "ordering",
             "same_x0_across_conditions", "expert_trials", "abandon_after", "invert_x", "keyboard_levelling",
-            "target_participants", "consent", "panel", "completion", "questionnaires")
+            "target_participants", "consent", "panel", "completion", "questionnaires", "requirements", "screened_out")
 #: The study pages' keys (:mod:`studies.pages`), kept out of the scalar keys.
 PAGE_KEYS = ("consent", "panel", "completion", "questionnaires")
+#: The device and connection check's keys (:mod:`studies.requirements`).
+CHECK_KEYS = ("requirements", "screened_out")
 FEEDBACK_KEYS = ("show_outcome", "show_j_ratio")
 #: Older spellings (server issue's dict protocol) accepted in overrides.
 ALIASES = {"trials_per_block": "trials_per_condition", "T": "trial_steps"}
@@ -93,6 +97,8 @@ class Protocol:
     target_participants: int = 0  # novices the study aims for (0: not set): progress panel, preflight
     keyboard_levelling: bool = True  # a released keyboard's torque levels the craft (docs/participant.md)
     pages: Pages = Pages()  # consent, panel IDs, completion, questionnaires (studies.pages)
+    requirements: Requirements | None = None  # the device and connection check (None: none)
+    screened_out: Completion = Completion()  # what a participant who fails the check gets
 
     @property
     def condition_names(self) -> tuple[str, ...]:
@@ -116,7 +122,8 @@ class Protocol:
                 "ordering": self.ordering, "same_x0_across_conditions": self.same_x0_across_conditions,
                 "expert_trials": self.expert_trials, "abandon_after": self.abandon_after,
                 "invert_x": self.invert_x, "keyboard_levelling": self.keyboard_levelling,
-                "target_participants": self.target_participants, **self.pages.to_dict()}
+                "target_participants": self.target_participants, **self.pages.to_dict(),
+                **study_requirements.to_dict(self.requirements, self.screened_out)}
 
     @classmethod
     def from_dict(cls, data: Mapping, source: str = "protocol") -> "Protocol":
@@ -265,7 +272,8 @@ def _parse(data: Mapping, source: str) -> Protocol:
         raise ProtocolError(f"{source}: condition_params must be a table, found {cparams!r}")
     conds = _conditions(d["conditions"], cparams, source)
     full = {k: d.get(k, getattr(defaults, k)) for k in TOP_KEYS
-            if k not in ("name", "description", "conditions", "condition_params", "feedback", *PAGE_KEYS)}
+            if k not in ("name", "description", "conditions", "condition_params", "feedback", *PAGE_KEYS,
+                         *CHECK_KEYS)}
     fb = d.get("feedback", {})
     if not isinstance(fb, Mapping):
         raise ProtocolError(f"{source}: feedback must be a table, found {fb!r}")
@@ -275,6 +283,7 @@ def _parse(data: Mapping, source: str) -> Protocol:
     try:
         pages = study_pages.parse(d, source)
         texts.check(pages, source, desc)
+        req, screened_out = study_requirements.parse(d, pages.panel, source)
     except (study_pages.PagesError, texts.TextError) as exc:
         raise ProtocolError(str(exc)) from None
     if full["ordering"] not in ORDERINGS:
@@ -290,7 +299,8 @@ def _parse(data: Mapping, source: str) -> Protocol:
         expert_trials=_int(full, "expert_trials", source, 1),
         abandon_after=_num(full, "abandon_after", source, 0.0, 1e9),
         invert_x=_bool(full, "invert_x", source), keyboard_levelling=_bool(full, "keyboard_levelling", source),
-        pages=pages, target_participants=_int(full, "target_participants", source, 0),
+        pages=pages, target_participants=_int(full, "target_participants", source, 0), requirements=req,
+        screened_out=screened_out,
     )
 
 

@@ -10,6 +10,8 @@ one sentence per claim saying which test supports it at which level.
 from __future__ import annotations
 
 from .analysis import ALPHA
+from .latency import report_lines as latency_lines
+from .latency import sentence as latency_sentence
 
 
 def _p(p) -> str:
@@ -92,14 +94,15 @@ def report(res: dict) -> list[str]:
         else:
             out.append(f"  raw NASA-TLX: {tlx.get('error', 'n/a')}; means {means or 'none'}")
         out.append("")
+    out += latency_lines(res.get("latency"))
     out.append("What the tests support:")
     out += sentences(res)
     return out
 
 
 def sentences(res: dict) -> list[str]:
-    """One sentence per claim, saying which test supports it at which level."""
-    return _sentences(res)
+    """One sentence per claim, saying which test supports it at which level (and the latency's)."""
+    return _sentences(res) + ([latency_sentence(res["latency"])] if res.get("latency") else [])
 
 
 def _sentences(res: dict) -> list[str]:

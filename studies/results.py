@@ -23,7 +23,7 @@ from records import ticks
 from records.status import TrialStatus
 from records.store import Store
 
-from . import analysis, figures, tables
+from . import analysis, figures, latency, tables
 
 #: The exported tables' columns, defined once in :mod:`studies.tables` (the codebook's source).
 TRIAL_COLUMNS = tables.TRIALS.names
@@ -31,6 +31,8 @@ TRIAL_COLUMNS = tables.TRIALS.names
 TICK_COLUMNS = tables.TICKS.names
 QUESTIONNAIRE_COLUMNS = tables.QUESTIONNAIRES.names
 PARTICIPANT_COLUMNS = tables.PARTICIPANTS.names
+#: The page's latency summary of each trial (issue 24), among the trial columns.
+LATENCY_COLUMNS = tuple(c.name for c in tables.LATENCY_COLUMNS)
 if TICK_COLUMNS != ("trial_id", "participant_id", "condition", *ticks.EXPORT_COLUMNS):  # the fast path below
     raise RuntimeError("studies.tables.TICKS must be the trial's ids and condition, then records.ticks.EXPORT_COLUMNS")
 
@@ -182,26 +184,36 @@ def export(store: Store, study_id: int, fmt: str = "csv", ticks: bool = False, t
     return EXPORTS[(fmt, table)](store, study_id)
 
 
-def analyze_study(store: Store, study_id: int) -> dict:
-    """:func:`studies.analysis.analyze` of the study's analysis table, with what it covers."""
+def analyze_study(store: Store, study_id: int, exclude_latency: bool = False) -> dict:
+    """:func:`studies.analysis.analyze` of the study's analysis table, with what it covers;
+    ``exclude_latency``: without the participants above the latency limits (:mod:`studies.latency`)."""
+    from .protocol import coerce
+
     study = store.get_study(study_id)
     table = analysis_table(trial_table(store, study_id))
+    requirements = coerce(study["protocol"]).requirements
+    lat = analysis.computed("latency", lambda: latency.analyze(table, requirements, excluded=exclude_latency))
+    if exclude_latency and "error" not in lat:
+        table = latency.exclude(table, lat)
     out = {"study": {"id": study["id"], "name": study["name"],
                      "ordering": study["protocol"].get("ordering"),
                      "participants": int(table["participant_id"].nunique()),
                      "completed_trials": int((table["status"] == TrialStatus.COMPLETED.value).sum())}}
     out.update(analysis.analyze(table))
-    out["tlx_rm_anova"] = analysis.computed("tlx_rm_anova", _tlx_part, store, study)
+    out["latency"] = lat
+    out["tlx_rm_anova"] = analysis.computed("tlx_rm_anova", _tlx_part, store, study, set(table["participant_id"]))
     return out
 
 
-def _tlx_part(store: Store, study: dict) -> dict:
-    """The raw NASA-TLX rm-ANOVA, or why there is none (no TLX in the protocol, no answers yet)."""
+def _tlx_part(store: Store, study: dict, analysed: set) -> dict:
+    """The raw NASA-TLX rm-ANOVA of the ``analysed`` participants (after any exclusion), or why
+    there is none (no TLX in the protocol, no answers yet)."""
     from .protocol import coerce
 
     if not any(q.preset == "nasa-tlx" for q in coerce(study["protocol"]).pages.questionnaires):
         return {"error": "the protocol has no NASA-TLX questionnaire", "conditions": {}}
     answers = analysis_answers(questionnaire_table(store, study["id"]), trial_table(store, study["id"]))
+    answers = answers[answers["participant_id"].isin(analysed)]
     if answers.empty:
         return {"error": "no analysed participant has answered a NASA-TLX yet", "conditions": {}}
     return analysis.tlx_anova(answers)

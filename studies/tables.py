@@ -116,6 +116,25 @@ CONDITION_VALUES = (*CONDITIONS, PRACTICE)
 ID = ""
 WHEN = "ISO 8601, UTC"
 
+def _latency(key: str):
+    return lambda s: (s["trial"].get("latency") or {}).get(key)
+
+
+#: The page's latency summary of each trial (the ``latency`` message, stored in ``trials.latency``;
+#: docs/latency.md). Empty where the page sent none (a bot sends no display figures; a trial
+#: interrupted before its last tick).
+LATENCY_COLUMNS = tuple(Column(name, kind, unit, what, _latency(name)) for name, kind, unit, what in (
+    ("rtt_ms_median", NUMBER, "ms", "Median round trip over the trial: input sent -> the state that applied it "
+                                    "received (page clock), minus the server's hold of that input (server clock)."),
+    ("rtt_ms_p95", NUMBER, "ms", "95th percentile of the same round trips."),
+    ("display_ms_median", NUMBER, "ms", "Median input-to-display latency: stick read -> the first frame drawn after "
+                                        "the state that applied it arrived (page clock)."),
+    ("display_ms_p95", NUMBER, "ms", "95th percentile of the same input-to-display latencies."),
+    ("fps_median", NUMBER, "Hz", "The page's frame rate during the trial: 1000 / median frame interval."),
+    ("frames_dropped", INTEGER, "frames", "Frames skipped: each interval over 1.5 median intervals counts the "
+                                          "frames it spans minus one."),
+))
+
 TRIALS = Table("trials", "One row per trial attempt (a trial restarted after an interruption has attempts 1, 2, ...).", (
     Column("trial_id", INTEGER, ID, "The trial attempt's id (ticks.csv's trial_id).", _trial("id")),
     Column("study_id", INTEGER, ID, "The study's id.", _trial("study_id")),
@@ -168,6 +187,7 @@ TRIALS = Table("trials", "One row per trial attempt (a trial restarted after an 
            _trial("end_reason")),
     Column("started_at", DATETIME, WHEN, "When its first tick ran.", _trial("started_at")),
     Column("ended_at", DATETIME, WHEN, "When it ended.", _trial("ended_at")),
+    *LATENCY_COLUMNS,
 ))
 
 
@@ -224,7 +244,7 @@ PARTICIPANTS = Table("participants", "One row per participant (deleted ones are 
            _person("enrollment_index")),
     Column("condition_order", STRING, "", "The condition blocks in the order assigned, space-separated.",
            lambda s: " ".join(s["participant"]["condition_order"])),
-    Column("status", STRING, "", "enrolled, consented, in progress, completed, withdrawn, abandoned or declined "
+    Column("status", STRING, "", "enrolled, consented, in progress, completed, withdrawn, abandoned, declined or screened_out "
            "(docs/studies.md, Participant lifecycle).", _person("status"), STATUSES),
     Column("completed_trials", INTEGER, "count", "Distinct trials completed.", _person("completed_trials")),
     Column("planned_trials", INTEGER, "count", "Trials the protocol plans for the role (practice included).",
@@ -237,6 +257,10 @@ PARTICIPANTS = Table("participants", "One row per participant (deleted ones are 
            _person("completion_shown_at")),
     Column("withdrawn_at", DATETIME, WHEN, "When the experimenter withdrew them.", _person("withdrawn_at")),
     Column("created_at", DATETIME, WHEN, "When they were enrolled.", _person("created_at")),
+    Column("screened_out_at", DATETIME, WHEN, "When the device and connection check screened them out (empty: "
+           "not screened out).", _person("screened_out_at")),
+    Column("screened_out_reason", STRING, "", "Why the check screened them out: its reasons' codes (no_gamepad, rtt_high, fps_low, "
+           "window_small, stick_drift), comma-separated (docs/latency.md).", _person("screened_out_reason")),
 ))
 
 TABLES = {t.name: t for t in (TRIALS, TICKS, QUESTIONNAIRES, PARTICIPANTS)}

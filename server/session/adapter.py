@@ -32,12 +32,14 @@ from studies import plan, steps
 from ..writer import MAX_BACKOFF, StoreUnavailable
 from .context import SessionContext
 from .frames import FrameSender
-from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, TickBlock, TrialEnd,
-                      Transition)
+from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, StoreCall, TickBlock,
+                      TrialEnd, Transition)
 from .protocol import CLIENT_EVENTS, ParticipantProtocol
 from .states import CloseCode, SessionState
 
 log = logging.getLogger("hsc.session")
+#: How long ``done`` waits for the page's latency summary of the last trial (docs/protocol.md).
+LATENCY_GRACE = 2.0
 
 
 class ParticipantSession:
@@ -52,6 +54,7 @@ class ParticipantSession:
         self._announcing: asyncio.Task | None = None
         self._ready_waiter: asyncio.Task | None = None
         self._saving: asyncio.Task | None = None  # a questionnaire's answers being stored
+        self._summary: asyncio.Event | None = None  # set when the last trial's latency summary is in
         self._gone = asyncio.Event()  # set when the connection closes: every wait ends
         self.ended = asyncio.Event()  # set when everything the connection started has been handed to the writer
         self.withdrawn = False  # ended by a withdrawal or a deletion (end_participation)
@@ -79,10 +82,19 @@ class ParticipantSession:
                     self.ctx.live.release(self.token, self)
                 self.frames.close(a.code)
             elif kind is SaveAnswers:
-                self._saving = asyncio.get_running_loop().create_task(self._save_answers(a.rows))
+                save = lambda durable=False, rows=a.rows: self._writer.call(  # noqa: E731
+                    self.ctx.store.save_answers, rows, durable=durable)
+                self._saving = asyncio.get_running_loop().create_task(self._save_then_next(save, "your answers"))
             elif kind is CompletionShown:
                 self._writer.call(self.ctx.store.mark_completion_shown, a.participant_id,
                                   durable=True).add_done_callback(_log_failure)
+            elif kind is StoreCall:  # then_next: committed (retried), then the next step
+                call = lambda durable=False, a=a: self._writer.call(  # noqa: E731
+                    getattr(self.ctx.store, a.method), *a.args, durable=durable)
+                if a.then_next:
+                    self._saving = asyncio.get_running_loop().create_task(self._save_then_next(call, "your check"))
+                else:  # kept and retried if its batch fails
+                    call(durable=True).add_done_callback(_log_failure)
             elif kind is ReadyWhenOk:
                 if self._ready_waiter is None:
                     self._ready_waiter = asyncio.get_running_loop().create_task(self._ready_when_ok())
@@ -104,8 +116,8 @@ class ParticipantSession:
         ws, p = self.ws, self.protocol
         p.connected(ws.client.host if ws.client else None, ws.headers.get("user-agent"))
         self._act()
-        trials, used, answered = await asyncio.to_thread(self._stored)
-        p.loaded(trials, used, answered)
+        trials, used, answered, screenings = await asyncio.to_thread(self._stored)
+        p.loaded(trials, used, answered, screenings)
         self._act()
         sender = asyncio.create_task(self.frames.run())
         self._clock.add(self)
@@ -116,11 +128,12 @@ class ParticipantSession:
         finally:
             await self._close(sender)
 
-    def _stored(self) -> tuple[list[dict], int, set]:
+    def _stored(self) -> tuple[list[dict], int, set, list[dict]]:
         """(worker thread) This participant's trials, the bytes of events its messages stored,
-        the questionnaires answered."""
+        the questionnaires answered, the device checks."""
         store, pid = self.ctx.store, self.protocol.pid
-        return store.list_trials(participant_id=pid), store.event_bytes(pid, CLIENT_EVENTS), store.answered(pid)
+        return (store.list_trials(participant_id=pid), store.event_bytes(pid, CLIENT_EVENTS), store.answered(pid),
+                store.screenings(pid))
 
     async def _close(self, sender: asyncio.Task) -> None:
         self._gone.set()
@@ -178,12 +191,15 @@ class ParticipantSession:
         p = self.protocol
         pt = pt or p.next_step()
         if pt is None:
+            await self._last_summary()
+            if p.state is SessionState.CLOSED:
+                return
             p.done()
             self._act()
             return
-        if isinstance(pt, steps.Ask):
+        if not isinstance(pt, plan.PlannedTrial):  # a questionnaire, the device check, screened out
             if p.state is not SessionState.CLOSED:
-                p.ask(pt)
+                p.take_step(pt)
                 self._act()
             return
         row = p.reusable(pt, trials)
@@ -204,6 +220,21 @@ class ParticipantSession:
             return
         p.announce(pt, row)
         self._act()
+
+    async def _last_summary(self) -> None:
+        """Before ``done`` closes: the page's latency summary of the last trial, if a page that
+        sends them (protocol 2) has not yet (it follows the last state by half a round trip)."""
+        p = self.protocol
+        if p.latency_for is None or p.input.seq is None:
+            return
+        self._summary = asyncio.Event()
+        waits = {asyncio.ensure_future(self._summary.wait()), asyncio.ensure_future(self._gone.wait())}
+        try:
+            await asyncio.wait(waits, timeout=LATENCY_GRACE, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for w in waits:
+                w.cancel()
+            self._summary = None
 
     async def _ready_when_ok(self) -> None:
         try:
@@ -250,15 +281,16 @@ class ParticipantSession:
         if p.state is SessionState.FINISHING:
             await self._next_trial(created=created, pt=end.next)
 
-    async def _save_answers(self, rows: list) -> None:
-        """A questionnaire's answers: committed (retried like a trial's end), then the next step."""
+    async def _save_then_next(self, save, what: str) -> None:
+        """A write the next step waits for (a questionnaire's answers, a device check): committed
+        (retried like a trial's end), then the next step; given up: kept (durable) and said.
+        ``save(durable=False)`` queues the write."""
         p = self.protocol
-        save = lambda: self._writer.call(self.ctx.store.save_answers, rows)  # noqa: E731
         try:
-            await self._commit(save(), save, "saving_failed", lambda: "your answers could not be saved yet; please "
+            await self._commit(save(), save, "saving_failed", lambda: f"{what} could not be saved yet; please "
                                "wait: the server keeps trying", limit=self.ctx.settings.save_retry_seconds)
         except StoreUnavailable:
-            self._writer.call(self.ctx.store.save_answers, rows, durable=True).add_done_callback(_log_failure)
+            save(durable=True).add_done_callback(_log_failure)
             p.not_saved()
             self._act()
             return
@@ -381,6 +413,8 @@ class ParticipantSession:
         p.client_text(text, time.monotonic())
         if p.actions:
             self._act()
+        if self._summary is not None and p.latency_for is None:
+            self._summary.set()
 
 
 def record_ticks(sessions: list[ParticipantSession], batch, rows) -> None:
@@ -388,7 +422,8 @@ def record_ticks(sessions: list[ParticipantSession], batch, rows) -> None:
     a slice each (the clock's ``record`` hook)."""
     protos = [s.protocol for s in sessions]
     stored = ticks.encode_batch(batch, [p.tick_t for p in protos], [p.tick_late for p in protos],
-                                [p.tick_stale for p in protos], levelled=[p.tick_levelled for p in protos]).tobytes()
+                                [p.tick_stale for p in protos], [p.tick_rtt for p in protos],
+                                [p.tick_age for p in protos], [p.tick_levelled for p in protos]).tobytes()
     width = ticks.BYTES
     for i, (s, row) in enumerate(zip(sessions, rows)):
         try:

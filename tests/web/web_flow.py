@@ -99,7 +99,7 @@ SCREENSHOTS = (
     "feedback_time", "feedback_wall", "feedback_guard", "done", "already_completed", "reconnecting",
     "refused_second_tab", "refused_unknown_link", "refused_withdrawn",
     "consent", "declined", "questionnaire_tlx", "questionnaire_tlx_partly", "questionnaire_end",
-    "device_gate_phone", "done_completion", "link_closed",
+    "device_gate_phone", "done_completion", "link_closed", "check", "check_failed", "screened_out",
 )
 
 
