@@ -12,15 +12,18 @@ def columns(store, table: str) -> set[str]:
     return {d[0] for d in store.conn().execute(f"SELECT * FROM {table} LIMIT 0").description}
 
 
-def test_version_6_adds_the_checks_and_the_latency_columns_to_a_store_of_version_5(store):
+LATENCY = next(m.version for m in MIGRATIONS if m.name.startswith("latency"))
+
+
+def test_the_latency_version_adds_the_checks_and_the_latency_columns_to_a_store_before_it(store):
     c = store.conn()
     c.execute("DROP TABLE screenings")
     for table, col in (("participants", "screened_out_at"), ("participants", "screened_out_reason"),
                        ("trials", "latency")):
         c.execute(f"ALTER TABLE {table} DROP COLUMN {col}")
-    c.execute("DELETE FROM schema_migrations WHERE version = 6")
-    assert "latency" not in columns(store, "trials")  # the premise: a store before version 6
-    assert migrations.apply(store, MIGRATIONS) == [6]
+    c.execute("DELETE FROM schema_migrations WHERE version = ?", (LATENCY,))
+    assert "latency" not in columns(store, "trials")  # the premise: a store before that version
+    assert migrations.apply(store, MIGRATIONS) == [LATENCY]
     assert {"screened_out_at", "screened_out_reason"} <= columns(store, "participants")
     assert "latency" in columns(store, "trials") and "figures" in columns(store, "screenings")
     assert migrations.apply(store, MIGRATIONS) == []

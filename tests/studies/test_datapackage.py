@@ -45,7 +45,7 @@ def package(tmp_path_factory):
         for k in range(3):
             losses = (math.inf, 2.5, 0.5) if k else (math.nan,) * 3
             rows.append((trial["id"], k, k / 30, 0.001, *[0.0] * 12, *[0.1] * 6, 1.0, 0, 0.0, *losses,
-                         1.0 if k else math.nan, 42.0, math.nan))
+                         1.0 if k else math.nan, 42.0, math.nan, float(k == 2)))  # ..., rtt_ms, input_age_ms, levelled
         assert len(rows[0]) == len(ticks.COLUMNS)
         store.insert_ticks(rows)
     finally:
