@@ -1,16 +1,21 @@
 """The hybrid guard's cost against the literal per-session rollout loop, measured in one run.
 
-Ours: the estimator update, the loss of every mode (stacked doubling, closed-form prefix,
-cached theta = 0 term) and the guard. The literal reference: the same estimator and guard,
-with each mode's loss rolled out step by step as it is written - a plain Python loop over
-the N + 1 predicted states with numpy matrix-vector products (per step x^T Q x + u^T R u +
-alpha (1 - theta)^2 u_a^T R u_a, then x <- (A + B K_s) x; the task-aware loss stops at the
-first y <= 0 and charges the rest of the horizon by the trial's touchdown rule).
+Ours: the estimator update, the evaluation of every mode (the compiled saturated prediction
+and recoverability test of the default guard; the compiled task-aware kernel; the stacked
+doubling of the quadratic loss) and the guard. The literal reference: the same estimator and
+guard, with each mode's loss rolled out step by step as it is written - a plain Python loop
+over the N + 1 predicted states with numpy matrix-vector products. For the default
+(``saturated``): ``u = clip(theta clip(K_n x) + (1 - theta) clip(K_e x))``, per step
+x^T Q x + u^T R u + alpha (1 - theta)^2 u_a^T R u_a, then the plant's own step (walls,
+ceiling), stopping at the first y <= 0 and charging the rest of the horizon by the trial's
+touchdown rule; then the expert alone from the state after the mode's commitment, step by
+step, until it touches down (the recoverability test). For the task-aware and quadratic
+losses the linear prediction ``x <- (A + B K_s) x`` (the task-aware one stops at y <= 0).
 
-Two measurements, each for the task-aware loss (the default) and the quadratic loss (16):
+Two measurements, each for the three losses:
 
 1. one session: ``HybridSharedController.step`` (median per step);
-2. a phase group of 48 hybrid sessions whose guards all need losses:
+2. a phase group of 48 hybrid sessions whose guards all evaluate their modes:
    ``HybridSharedController.decide_many`` (CPU time per session).
 
 Usage: python bench/arbiter.py [--steps 2000] [--group 48] [--seed 0]
@@ -59,14 +64,77 @@ def literal_losses(x, c_start, plant, Q, R, K_e, K_n, thetas, alpha, N, task):
     return np.array(out)
 
 
+def literal_saturated(x, c_start, plant, Q, R, K_e, K_n, thetas, alpha, N, look, budget):
+    """Each mode's saturated loss and recoverability, rolled out step by step (the plant's own
+    ``step``; see the module docstring)."""
+    losses, recoverable = [], []
+    for theta in thetas:
+        xi, total, x_look, landed = np.array(x, float), 0.0, None, None
+        for i in range(N + 1):
+            if i == look:
+                x_look = xi.copy()
+            u_a = plant.clip_input(K_e @ xi)
+            u = plant.clip_input(theta * plant.clip_input(K_n @ xi) + (1.0 - theta) * u_a)
+            total += xi @ Q @ xi + u @ R @ u + alpha * (1.0 - theta) ** 2 * (u_a @ R @ u_a)
+            res = plant.step(xi, u)
+            xi = res.x
+            if res.touchdown is not None and i + 1 <= N:  # the trial's rule for the rest
+                c, f = i + 1, res.touchdown.forfeit
+                c_td = xi @ Q @ xi
+                total += c_td + (N - c) * ((1.0 - f) * c_td + f * c_start)
+                if c <= look:
+                    landed = res.touchdown.landed
+                break
+        if landed is None:  # the expert alone after the commitment
+            landed, w = False, x_look
+            for _ in range(budget):
+                res = plant.step(w, K_e @ w)
+                w = res.x
+                if res.touchdown is not None:
+                    landed = res.touchdown.landed
+                    break
+        losses.append(total)
+        recoverable.append(landed)
+    return np.array(losses), np.array(recoverable)
+
+
+class _LiteralLosses:
+    """The interface of ``HybridSharedController.losses`` (``evaluate``), computed literally."""
+
+    def __init__(self, ctrl, plant, expert):
+        self.ctrl, self.plant, self.expert = ctrl, plant, expert
+        self.key = ("literal", id(self))
+
+    def __call__(self, x, K_n, c_start):
+        p = self.ctrl.params
+        if p.loss == "saturated":
+            return literal_saturated(x, c_start, self.plant, self.expert.Q, self.expert.R, self.expert.K, K_n,
+                                     self.ctrl.thetas, p.alpha, p.horizon, 1, p.recovery_steps)[0]
+        return literal_losses(x, c_start, self.plant, self.expert.Q, self.expert.R, self.expert.K, K_n,
+                              self.ctrl.thetas, p.alpha, p.horizon, p.loss == "task")
+
+    def evaluate(self, xs, K_ns, c_starts, looks=None, left=None):
+        p, out, rec = self.ctrl.params, [], []
+        for s, (x, K_n, c) in enumerate(zip(xs, K_ns, c_starts)):
+            if p.loss == "saturated":
+                look = 1 if looks is None else int(looks[s][0])
+                budget = p.recovery_steps if left is None else int(min(max(left[s] - look, 0), p.recovery_steps))
+                L, r = literal_saturated(x, c, self.plant, self.expert.Q, self.expert.R, self.expert.K, K_n,
+                                         self.ctrl.thetas, p.alpha, p.horizon, look, budget)
+                out.append(L)
+                rec.append(r)
+            else:
+                out.append(self(x, K_n, c))
+        return np.array(out), (np.array(rec) if rec else None)
+
+
 class LiteralController(HybridSharedController):
-    """The same controller with each loss computed by :func:`literal_losses`."""
+    """The same controller with each mode evaluated literally (:func:`literal_saturated`,
+    :func:`literal_losses`)."""
 
     def __init__(self, plant, expert, **params):
         super().__init__(plant, expert, **params)
-        p, thetas, task = self.params, self.thetas, self.params.loss == "task"
-        self.losses = lambda x, K_n, c_start: literal_losses(
-            x, c_start, plant, expert.Q, expert.R, expert.K, K_n, thetas, p.alpha, p.horizon, task)
+        self.losses = _LiteralLosses(self, plant, expert)
 
 
 def inputs(plant, expert, steps, seed):
@@ -102,7 +170,7 @@ def time_steps(ctrl, xs, us, warm):
 
 def group_decide(plant, expert, size, xs, us, loss, ticks=60):
     """CPU us per session of ``decide_many`` over a group whose guards all need losses."""
-    group = [HybridSharedController(plant, expert, loss=loss, min_dwell=0.0) for _ in range(size)]
+    group = [HybridSharedController(plant, expert, loss=loss, min_dwell=0.0, recovery_after=0.5) for _ in range(size)]
     starts = np.arange(size) * 7 % (len(xs) - ticks - 20)
     for a, s in zip(group, starts):
         a.reset(xs[s])
@@ -121,7 +189,7 @@ def group_decide(plant, expert, size, xs, us, loss, ticks=60):
 
 def group_literal(plant, expert, xs, us, loss, count=40):
     """us per session of the literal loop deciding for the same kind of sessions (one by one)."""
-    ctrl = LiteralController(plant, expert, loss=loss, min_dwell=0.0)
+    ctrl = LiteralController(plant, expert, loss=loss, min_dwell=0.0, recovery_after=0.5)
     ctrl.reset(xs[0])
     ctrl.k = ctrl._warmup_steps
     t0 = time.process_time()
@@ -143,14 +211,16 @@ def main() -> None:
     xs, us = inputs(plant, expert, args.steps + warm, args.seed)
     literal_steps = max(100, args.steps // 20)
     print(f"hybrid guard, N = {probe.params.horizon}, modes = {list(probe.params.modes)}")
-    for loss in ("task", "quadratic"):
+    for loss in ("saturated", "task", "quadratic"):
         ours = HybridSharedController(plant, expert, loss=loss)
         literal = LiteralController(plant, expert, loss=loss)
-        # Same numbers: the two loss computations agree on the replay (checked, not assumed).
+        # Same numbers: the two evaluations agree on the replay (checked, not assumed).
         c_start = float(xs[0] @ expert.Q @ xs[0])
         for x in xs[warm:warm + 50]:
-            a, b = ours.losses(x, ours.estimator.K, c_start), literal.losses(x, ours.estimator.K, c_start)
+            given = (x[None], ours.estimator.K[None], np.array([c_start]), np.full((1, ours.thetas.size), ours._recovery_after), np.array([200]))
+            (a, ra), (b, rb) = ours.losses.evaluate(*given), literal.losses.evaluate(*given)
             assert np.allclose(a, b, rtol=1e-9), (loss, a, b)
+            assert (ra is None and rb is None) or np.array_equal(ra, rb), (loss, ra, rb)
         t_ours = time_steps(ours, xs, us, warm)
         t_lit = time_steps(literal, xs[: warm + literal_steps], us[: warm + literal_steps], warm)
         g_ours = group_decide(plant, expert, args.group, xs, us, loss)
@@ -159,7 +229,7 @@ def main() -> None:
         print(f"  one session, step (median)        ours {t_ours:8.1f} us   literal loop {t_lit:8.1f} us"
               f"   {t_lit / t_ours:6.1f}x  (target >= 50x)")
         print(f"  group of {args.group}, decide_many per session  ours {g_ours:8.1f} us   literal loop "
-              f"{g_lit:8.1f} us   {g_lit / g_ours:6.1f}x  (target >= 150x; 500x = {g_lit / 500:.1f} us)")
+              f"{g_lit:8.1f} us   {g_lit / g_ours:6.1f}x  (target <= 10 us a session)")
         print(f"  sessions a core decides at 30 Hz: one by one {1e6 / t_ours / 30:.0f}, "
               f"in groups {1e6 / g_ours / 30:.0f}, literal {1e6 / g_lit / 30:.0f}")
 

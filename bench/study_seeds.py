@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from records.store import Store  # noqa: E402
 from studies.protocol import Protocol, load  # noqa: E402
-from studies.results import analyze_study  # noqa: E402
+from studies.results import analysis_table, analyze_study, trial_table  # noqa: E402
 from studies.simulate import simulate_study  # noqa: E402
 
 
@@ -41,13 +41,24 @@ def one(job: tuple[dict, int]) -> dict:
         try:
             study = simulate_study(store, protocol_with(overrides), participants=6, seed=seed).study
             a = analyze_study(store, study["id"])
+            t = analysis_table(trial_table(store, study["id"]))
+            human = {tr["id"]: (tr.get("metrics") or {}).get("human") for tr in store.list_trials(study_id=study["id"])}
         finally:
             store.close()
     c = a["conditions"]
     holm = next(r["p_holm"] for r in a["pairwise"] if {r["a"], r["b"]} == {"hybrid", "manual"})
+    crashes = t.groupby(["participant_id", "condition"])["crashed"].sum().unstack()
+    hybrid = t[t.condition == "hybrid"]
+    by_kind = {}
+    for trial_id, landed in zip(hybrid.trial_id, hybrid.landed):
+        kind = human.get(trial_id)
+        n, k = by_kind.get(kind, (0, 0))
+        by_kind[kind] = (n + 1, k + bool(landed))
     return dict(seed=seed, anova=a["one_way_anova"]["p"] < 1e-3 and min(c, key=lambda k: c[k]["j_ratio_mean"]) == "hybrid",
                 holm=holm < 0.05, rho=a["authority_vs_skill"]["spearman_rho"],
-                j=c["hybrid"]["j_ratio_mean"], landed=c["hybrid"]["landed_rate"])
+                j=c["hybrid"]["j_ratio_mean"], landed=c["hybrid"]["landed_rate"],
+                hybrid_trials=len(hybrid), hybrid_landed=int(hybrid.landed.sum()), by_kind=by_kind,
+                worse=int((crashes["hybrid"] > crashes["manual"]).sum()))
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -56,7 +67,10 @@ def parse_overrides(items: list[str]) -> dict:
         key, sep, value = item.partition("=")
         if not sep:
             raise SystemExit(f"--baseline takes KEY=VALUE items (HybridParams keys), found {item!r}")
-        out[key] = None if value == "none" else float(value)
+        try:
+            out[key] = None if value == "none" else float(value)
+        except ValueError:  # a word (loss=task)
+            out[key] = value
     return out
 
 
@@ -86,6 +100,20 @@ def main() -> None:
                   f"{statistics.mean(r['j'] for r in rows):.3f}, landed {statistics.mean(r['landed'] for r in rows):.3f}")
             failed = [r["seed"] for r in rows if not (r["anova"] and r["holm"] and r["rho"] < -0.5)]
             print(f"{'':<40} seeds where not all four hold: {failed}")
+            n, k = sum(r["hybrid_trials"] for r in rows), sum(r["hybrid_landed"] for r in rows)
+            rates = sorted(r["hybrid_landed"] / r["hybrid_trials"] for r in rows)
+            q = [rates[int(f * (len(rates) - 1))] for f in (0.0, 0.1, 0.5, 0.9, 1.0)]
+            print(f"{'':<40} hybrid trials landed {k}/{n} = {k / n:.2%}; per seed min / 10 % / median / 90 % / max "
+                  f"{' / '.join(f'{v:.3f}' for v in q)}; seeds with every hybrid trial landed "
+                  f"{sum(v == 1.0 for v in rates)}/{len(rates)}")
+            kinds: dict = {}
+            for r in rows:
+                for kind, (a, b) in r["by_kind"].items():
+                    kinds[kind] = (kinds.get(kind, (0, 0))[0] + a, kinds.get(kind, (0, 0))[1] + b)
+            print(f"{'':<40} landed by kind: " + ", ".join(f"{kind} {b}/{a}" for kind, (a, b) in sorted(kinds.items())))
+            worse = [(r["seed"], r["worse"]) for r in rows if r["worse"]]
+            print(f"{'':<40} participants crashing more often under hybrid than manual: "
+                  f"{sum(w for _, w in worse)} (seed, count: {worse})")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
 All arbiters share one interface::
 
-    arbiter.reset(x0=None)
+    arbiter.reset(x0=None, steps=None)   # a trial from x0 of `steps` steps
     decision = arbiter.step(x, u_h)   # Decision(u, theta, u_a, u_h, mode, losses)
 
 * :class:`Manual` - the human alone.
@@ -32,7 +32,7 @@ class Manual:
     def __init__(self, plant: PlanarQuadrotor | None = None) -> None:
         self.plant = plant or PlanarQuadrotor()
 
-    def reset(self, x0: np.ndarray | None = None) -> None:
+    def reset(self, x0: np.ndarray | None = None, steps: int | None = None) -> None:
         pass
 
     def step(self, x: np.ndarray, u_h: np.ndarray) -> Decision:
@@ -80,7 +80,7 @@ class MaxwellsDemon:
             raise ValueError(f"unknown MDA rule {rule!r}; choose one of {self.RULES}")
         self.plant, self.expert, self.rule = plant, expert, rule
 
-    def reset(self, x0: np.ndarray | None = None) -> None:
+    def reset(self, x0: np.ndarray | None = None, steps: int | None = None) -> None:
         pass
 
     def step(self, x: np.ndarray, u_h: np.ndarray) -> Decision:

@@ -24,8 +24,12 @@ class Decision:
     mode : int
         Index of the discrete mode (0 for single-mode arbiters).
     losses : ndarray or None
-        Loss (16) of every mode in the order of the arbiter's ``modes`` (hybrid
-        controller, after warm-up), else None.
+        Loss of every mode in the order of the arbiter's ``modes`` where the hybrid
+        controller evaluated them this step (as computed, before the recoverability test),
+        else None.
+    recoverable : float or None
+        1.0 / 0.0 whether the chosen mode passed the hybrid guard's recoverability test this
+        step; None where it was not evaluated.
     """
 
     u: np.ndarray
@@ -34,6 +38,7 @@ class Decision:
     u_h: np.ndarray
     mode: int = 0
     losses: np.ndarray | None = None
+    recoverable: float | None = None
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ human is a linear-feedback pilot ``u = clip(K x(t - delay) + tremor)``:
   so novices need not be scaled copies of the expert. The factors carry the failures people
   show: weak vertical damping (a small ``ydot`` factor: comes down too fast), over-steering
   of the attitude (``psi`` factor > 1 with little ``psidot`` damping), sluggishness toward the
-  pad (small ``x`` factor).
+  pad (small ``x`` factor), over-reaction (factors above 1: :mod:`core.over_reaction`).
 
 :func:`mixed_population` draws participants that mix these kinds (seeded);
 :class:`SimulatedHumans` steps many humans at once in stacked arrays (offline simulation),
@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from . import over_reaction
 from .plant import PlanarQuadrotor
 from .scaling import STATE_SCALE
 
@@ -38,7 +39,7 @@ POOR_FACTORS = np.array([0.15, 0.22, 0.4, 0.28, 0.5, 0.3])
 FAST_DESCENT_FACTORS = (0.3, 0.6, 0.5, 0.3, 0.6, 0.4)
 
 #: The kinds of novice :func:`mixed_population` draws, in the order it cycles through them.
-POPULATION_KINDS = ("scaled", "fast-descent", "over-steer", "mixed")
+POPULATION_KINDS = ("scaled", "fast-descent", "over-steer", "mixed", "over-react")
 
 MAX_DELAY = 0.5  # s
 
@@ -137,6 +138,7 @@ def mixed_population(n: int, rng: np.random.Generator) -> list[NoviceProfile]:
       0.12-0.25 s: late, large corrections that make the tilt oscillate.
     * ``mixed``: each factor log-uniform in [0.15, 1], cross-couplings N(0, 0.1) between the
       vertical and horizontal axes, delay 0.05-0.25 s, tremor 0.03-0.1.
+    * ``over-react``: above the expert's toward the pad and in height (:func:`core.over_reaction.draw`).
     """
     if not isinstance(rng, np.random.Generator):
         raise TypeError("rng must be a numpy.random.Generator (seed it for reproducibility)")
@@ -153,6 +155,8 @@ def mixed_population(n: int, rng: np.random.Generator) -> list[NoviceProfile]:
             out.append(NoviceProfile(kind=kind, attitude_gain=float(rng.uniform(1.6, 2.4)),
                                      attitude_damping=float(rng.uniform(0.3, 0.5)),
                                      delay=float(rng.uniform(0.12, 0.25)), tremor_std=float(rng.uniform(0.04, 0.08))))
+        elif kind == "over-react":
+            out.append(NoviceProfile(kind=kind, **over_reaction.draw(rng)))
         else:
             shape = np.exp(rng.uniform(np.log(0.15), 0.0, 6))
             coupling = np.zeros((2, 6))

@@ -68,6 +68,11 @@ class _Modes:
         self.key = (type(self).__name__, self.A.tobytes(), self.B.tobytes(), self.Q.tobytes(),
                     self.R.tobytes(), self.K_e.tobytes(), self.thetas.tobytes(), self.alpha, self.N)
 
+    def evaluate(self, xs: np.ndarray, K_ns: np.ndarray, c_starts: np.ndarray, looks=None, left=None):
+        """``(many(xs, K_ns, c_starts), None)``: these losses have no recoverability test (the
+        interface of :meth:`core.saturated_loss.SaturatedModeLosses.evaluate`)."""
+        return self.many(xs, K_ns, c_starts), None
+
     def __call__(self, x: np.ndarray, K_n: np.ndarray, c_start: float = 0.0) -> np.ndarray:
         """Losses of every mode, shape (modes,), in the order of ``thetas`` (:meth:`many` with S = 1)."""
         return self.many(np.asarray(x, float)[None], np.asarray(K_n, float)[None],

@@ -131,6 +131,36 @@ def touchdown_rule(speed: float, tilt: float, offset: float, max_speed: float, s
     return crashed, landed, forfeit
 
 
+def domain_rule(px: float, vx: float, py: float, vy: float, x_lo: float, x_hi: float,
+                y_hi: float) -> tuple[float, float, float, float]:
+    """The one definition of the walls and the ceiling (the ground is :func:`touchdown_rule`'s).
+
+    A state past a wall is put back on it with no horizontal speed; past the ceiling, on it
+    with no upward speed. Plain scalar arithmetic, so that the saturated prediction of the
+    hybrid guard compiles this same function into its kernel (:mod:`core.saturated_kernel`).
+
+    Parameters
+    ----------
+    px, vx : float
+        Horizontal position (px) and speed (px/s) after the step.
+    py, vy : float
+        Height (px) and vertical speed (px/s) after the step.
+    x_lo, x_hi, y_hi : float
+        ``PlantParams.x_bounds`` and the ceiling ``PlantParams.y_bounds[1]``.
+
+    Returns
+    -------
+    (px, vx, py, vy) : tuple of float
+    """
+    if px < x_lo or px > x_hi:
+        px = min(max(px, x_lo), x_hi)
+        vx = 0.0
+    if py > y_hi:
+        py = y_hi
+        vy = min(vy, 0.0)
+    return px, vx, py, vy
+
+
 @dataclass(frozen=True)
 class PlantStep:
     """Result of one :meth:`PlanarQuadrotor.step`."""
@@ -204,13 +234,8 @@ class PlanarQuadrotor:
         p = self.params
         u = self.clip_input(u)
         xn = self.A @ np.asarray(x, dtype=float) + self.B @ u
-        lo, hi = p.x_bounds
-        if xn[0] < lo or xn[0] > hi:
-            xn[0] = min(max(xn[0], lo), hi)
-            xn[2] = 0.0
-        if xn[1] > p.y_bounds[1]:
-            xn[1] = p.y_bounds[1]
-            xn[3] = min(xn[3], 0.0)
+        xn[0], xn[2], xn[1], xn[3] = domain_rule(float(xn[0]), float(xn[2]), float(xn[1]), float(xn[3]),
+                                                 p.x_bounds[0], p.x_bounds[1], p.y_bounds[1])
         touchdown = None
         if xn[1] <= p.y_bounds[0]:
             xn[1] = p.y_bounds[0]

@@ -69,7 +69,7 @@ class TrialRun:
     ----------
     plant : PlanarQuadrotor
     arbiter : Manual, MaxwellsDemon or HybridSharedController
-        Reset here with x0.
+        Reset here with x0 and T.
     x0 : ndarray, shape (6,)
     T : int
         Number of steps (states x_0 .. x_T).
@@ -89,7 +89,7 @@ class TrialRun:
         self.xs = [x0.copy()]
         self.us: list[np.ndarray] = []
         self.thetas: list[float] = []
-        arbiter.reset(x0)
+        arbiter.reset(x0, steps=self.T)
 
     @property
     def done(self) -> bool:

@@ -92,10 +92,13 @@ def test_unknown_parameters_are_named():
         ("dmd", 0.9, 10.0, 0.0, 0.0, 200, 1.7, (1.0, 0.5, 0.0))
 
 
-@pytest.mark.parametrize("preset,extra,warmup", [("default", {}, None), ("default", {"warmup": 1.7}, 1.7),
-                                                  ("paper", {}, 1.7)])
+@pytest.mark.parametrize("preset,extra,warmup", [("default", {"recovery_steps": 0}, None),
+                                                  ("default", {"recovery_steps": 0, "warmup": 1.7}, 1.7),
+                                                  ("default", {"loss": "task"}, None), ("paper", {}, 1.7)])
 def test_warmup_and_shared_input(preset, extra, warmup):
-    """Warm-up keeps theta = 1 for round(warmup / dt) steps; u = clip(theta u_h + (1 - theta) u_a) always."""
+    """Warm-up keeps theta = 1 for round(warmup / dt) steps (the guard's losses; the
+    recoverability test, off here, may override it: test_the_recoverability_veto_overrides_*);
+    u = clip(theta u_h + (1 - theta) u_a) always."""
     ctrl = HybridSharedController(PLANT, EXPERT, preset=preset, **extra)
     warmup = ctrl.params.warmup if warmup is None else warmup
     assert ctrl.params.warmup == warmup
@@ -167,39 +170,51 @@ def test_ties_break_toward_human_with_cached_theta0_mode():
     assert _tie_thetas((1.0, 0.5, 0.0), range(10)) == [1.0] * 10
 
 
-def test_hybrid_reset_restarts_warmup():
-    ctrl = HybridSharedController(PLANT, EXPERT)
+@pytest.mark.parametrize("estimator", ["censored", "robust"])
+def test_hybrid_reset_restarts_warmup(estimator):
+    ctrl = HybridSharedController(PLANT, EXPERT, estimator=estimator)
     x = np.array([100.0, 600, 0, 0, 0, 0])
     for _ in range(80):
         ctrl.step(x, -EXPERT.K @ x)
+    assert np.linalg.norm(ctrl.K_n - EXPERT.K) > 1e-3 * np.linalg.norm(EXPERT.K)  # the premise: it had moved
     ctrl.reset(x)
     assert ctrl.k == 0 and ctrl.mode == 0
-    np.testing.assert_allclose(ctrl.K_n, EXPERT.K)  # robust estimator back at its prior
-    assert ctrl.step(x, -EXPERT.K @ x).losses is None
+    np.testing.assert_allclose(ctrl.K_n, EXPERT.K, rtol=1e-12, atol=1e-15)  # estimator back at its prior
+    d = ctrl.step(x, np.zeros(2))
+    # The estimate is the prior again: theta = 1 predicts the expert's own flight, which lands.
+    assert d.theta == 1.0 and d.recoverable == 1.0
+    plain = HybridSharedController(PLANT, EXPERT, estimator=estimator, recovery_steps=0)
+    for _ in range(80):
+        plain.step(x, -EXPERT.K @ x)
+    plain.reset(x)
+    assert plain.step(x, -EXPERT.K @ x).losses is None  # the guard's losses wait for the warm-up
 
 
-def _replay_guard(decisions, margin_take, margin_return, dwell_steps):
+def _replay_guard(decisions, margin_take, margin_return, dwell_steps, floor):
     """The documented guard rule, written out independently: after warm-up, outside the dwell,
     switch to the least-loss mode (ties to more authority) if it beats the current mode's loss
-    by ``margin_take`` (toward less human authority) or ``margin_return`` (toward more)."""
+    by ``margin_take`` (toward less human authority) or ``margin_return`` (toward more) of it,
+    and by ``floor`` (switch_floor times the trial's initial step cost)."""
     mode, since, modes, counts = 0, 0, [], {"take": 0, "return": 0, "held by the return margin": 0}
     for d in decisions:
         if d.losses is not None and since >= dwell_steps:
             best = int(np.flatnonzero(d.losses <= d.losses.min() * (1 + 1e-12))[0])
             if best != mode:
                 margin = margin_return if best < mode else margin_take
-                if d.losses[best] < d.losses[mode] * (1 - margin):
+                gain = d.losses[mode] - d.losses[best]
+                if gain > max(margin * d.losses[mode], floor):
                     counts["take" if best > mode else "return"] += 1
                     mode, since = best, 0
-                elif best < mode and d.losses[best] < d.losses[mode] * (1 - margin_take):
+                elif best < mode and gain > max(margin_take * d.losses[mode], floor):
                     counts["held by the return margin"] += 1
         modes.append(mode)
         since += 1
     return modes, counts
 
 
-@pytest.mark.parametrize("take,give_back", [(0.05, 0.15), (0.0, 0.1), (0.1, None)])
-def test_guard_takes_authority_at_hysteresis_and_gives_it_back_at_return_hysteresis(take, give_back):
+@pytest.mark.parametrize("take,give_back,floor", [(0.05, 0.15, 0.01), (0.05, 0.15, 0.0), (0.0, 0.1, 0.0),
+                                                   (0.1, None, 0.01)])
+def test_guard_takes_authority_at_hysteresis_and_gives_it_back_at_return_hysteresis(take, give_back, floor):
     from core.humans import FAST_DESCENT_FACTORS, NoviceProfile, SimulatedNovice
     from core.trial import TrialRun
 
@@ -210,14 +225,18 @@ def test_guard_takes_authority_at_hysteresis_and_gives_it_back_at_return_hystere
     for seed in range(8):
         rng = np.random.default_rng(300 + seed)
         x0 = PLANT.sample_initial_state(rng)
-        ctrl = HybridSharedController(PLANT, EXPERT, hysteresis=take, return_hysteresis=give_back)
+        # the margins alone: no recoverability test (its vetoes: test_the_recoverability_veto_*);
+        # the robust estimator's estimates of these novices cross the margins both ways often
+        ctrl = HybridSharedController(PLANT, EXPERT, hysteresis=take, return_hysteresis=give_back, recovery_steps=0,
+                                      switch_floor=floor, estimator="robust")
         human = SimulatedNovice(PLANT, EXPERT.K, (0.5, 0.9)[seed % 2], rng, profile=profile)
         run = TrialRun(PLANT, _Recorder(ctrl), x0)
         human.reset(x0)
         while not run.done:
             run.step(human.act(run.x))
         decisions = run.arbiter.decisions
-        modes, counts = _replay_guard(decisions, take, margin_return, ctrl._dwell_steps)
+        floor = ctrl.params.switch_floor * float(x0 @ EXPERT.Q @ x0)
+        modes, counts = _replay_guard(decisions, take, margin_return, ctrl._dwell_steps, floor)
         assert [d.mode for d in decisions] == modes
         for key in totals:
             totals[key] += counts[key]
@@ -232,8 +251,8 @@ class _Recorder:
     def __init__(self, arbiter):
         self.arbiter, self.decisions = arbiter, []
 
-    def reset(self, x0):
-        self.arbiter.reset(x0)
+    def reset(self, x0, steps=None):
+        self.arbiter.reset(x0, steps)
 
     def step(self, x, u_h):
         d = self.arbiter.step(x, u_h)

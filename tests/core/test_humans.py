@@ -99,7 +99,8 @@ def test_mixed_population_cycles_kinds_seeded_and_in_range():
     a = mixed_population(12, np.random.default_rng(3))
     assert a == mixed_population(12, np.random.default_rng(3))
     assert a != mixed_population(12, np.random.default_rng(4))
-    assert [p.kind for p in a] == [POPULATION_KINDS[i % 4] for i in range(12)]
+    assert [p.kind for p in a] == [POPULATION_KINDS[i % 5] for i in range(12)]
+    assert "over-react" in POPULATION_KINDS
     for p in a:
         assert 0.0 <= p.delay <= 0.25
         f = p.factors()
@@ -107,6 +108,10 @@ def test_mixed_population_cycles_kinds_seeded_and_in_range():
             assert 0.2 <= f[3] <= 0.35
         if p.kind == "over-steer":
             assert f[4] > 1.5 and f[5] <= 0.5
+        if p.kind == "over-react":  # above the expert's toward the pad and in height, weak attitude damping
+            assert f[0] >= 2.0 and f[1] >= 1.5 and f[5] <= 0.5 and 0.1 <= p.delay <= 0.2
+            g = p.gain(EXPERT.K, 0.0)
+            assert np.all(np.abs(g[0, [0]]) >= 2 * np.abs(EXPERT.K[0, [0]]))
         if p.kind == "mixed":
             assert np.any(np.array(p.coupling) != 0)  # not a scaled copy of the expert's gain
             g = p.gain(EXPERT.K, 0.0)
