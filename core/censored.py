@@ -261,3 +261,10 @@ class CensoredSkillEstimator(RobustSkillEstimator):
         """Absorb one sample (:meth:`update_many` of this estimator alone): x (6,), u_h (2,)."""
         _, commit = self.update_many([self], np.asarray(x, float)[None], np.asarray(u_h, float)[None])
         commit()
+
+
+def compile_censored() -> None:
+    """Compile (or load from numba's cache) the censored update now, on a tiny problem (see
+    :func:`core.loss.compile_task_loss`)."""
+    est = CensoredSkillEstimator(PlanarQuadrotor(), np.zeros((2, 6)), window=2)
+    est.update(np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0]), np.array([1.0, 0.5]))

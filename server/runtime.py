@@ -17,7 +17,9 @@ import sys
 from typing import TYPE_CHECKING
 
 from core.expert import ExpertModel
+from core.censored import compile_censored
 from core.loss import compile_task_loss
+from core.saturated_loss import compile_saturated_loss
 from core.plant import PlanarQuadrotor
 from records.backends import open_store
 from studies import plan
@@ -224,9 +226,12 @@ class Runtime:
         # Worker threads (trial preparation, summaries, the writer) hold the GIL in slices;
         # a short switch interval keeps the tick loop's wake-ups within ~1 ms of the deadline.
         sys.setswitchinterval(0.001)
-        # The task-aware loss is a compiled kernel: compile (or load) it now, not inside the
-        # first hybrid tick (a cold compile takes ~2 s, a cached load ~0.15 s).
+        # The hybrid guard's kernels (the saturated prediction, the task-aware loss, the
+        # censored estimate): compile (or load) them now, not inside the first hybrid tick (a
+        # cold compile takes seconds, a cached load ~0.15 s each).
+        compile_saturated_loss()
         compile_task_loss()
+        compile_censored()
         # Start-up objects (numpy, FastAPI, pydantic models) never die: keep them out of the
         # cyclic GC, whose full passes over them otherwise stall every session for ~100 ms.
         gc.collect()

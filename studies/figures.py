@@ -1,8 +1,9 @@
 """The paper's figures from a study's data (matplotlib, no display needed).
 
 * :func:`fig5` - top: J_ratio per participant and condition (mean with SD error bars),
-  participants sorted by their J_ratio under the hybrid condition; bottom: theta_avg under
-  the hybrid condition per participant.
+  participants sorted by their J_ratio under the hybrid condition; middle: theta_avg under
+  the hybrid condition per participant; bottom: one hybrid trial's mode losses under theta,
+  the guard's evidence (:mod:`studies.evidence`).
 * :func:`fig6` - every recorded trajectory (x, y), one panel per condition.
 """
 
@@ -17,6 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from . import evidence  # noqa: E402
 from .analysis import completed  # noqa: E402
 
 COLOURS = {"manual": "#d62728", "mda": "#1f77b4", "hybrid": "#2ca02c"}
@@ -32,15 +34,18 @@ def _render(fig, fmt: str) -> bytes:
     return buf.getvalue()
 
 
-def fig5(table: pd.DataFrame, fmt: str = "png") -> bytes:
-    """J_ratio per participant and condition, and theta_avg under hybrid (Fig. 5)."""
+def fig5(table: pd.DataFrame, fmt: str = "png", trial: evidence.Evidence | None = None) -> bytes:
+    """J_ratio per participant and condition, theta_avg under hybrid (Fig. 5), and the mode
+    losses under theta of one hybrid trial (``trial``; none: a note that there is none)."""
     t = completed(table)
     stats = t.groupby(["participant_id", "condition"])["j_ratio"].agg(["mean", "std"]).reset_index()
     order_key = stats[stats.condition == "hybrid"].set_index("participant_id")["mean"]
     pids = sorted(stats.participant_id.unique(), key=lambda p: order_key.get(p, np.inf))
     pos = {p: i for i, p in enumerate(pids)}
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
-                                      gridspec_kw={"height_ratios": [2, 1]})
+    fig = plt.figure(figsize=(7, 8.6))
+    grid = fig.add_gridspec(3, 1, height_ratios=[2, 1, 1.5], hspace=0.45)
+    top = fig.add_subplot(grid[0])
+    bottom = fig.add_subplot(grid[1], sharex=top)
     conds = [c for c in ("manual", "mda", "hybrid") if c in set(stats.condition)]
     conds += sorted(set(stats.condition) - set(conds))
     width = 0.8 / max(len(conds), 1)
@@ -58,6 +63,7 @@ def fig5(table: pd.DataFrame, fmt: str = "png") -> bytes:
     bottom.set_ylabel("θ_avg (hybrid)")
     bottom.set_xticks(range(len(pids)), [str(p) for p in pids])
     bottom.set_xlabel("participant (sorted by J_ratio with the hybrid controller)")
+    evidence.draw(fig.add_subplot(grid[2]), trial)
     return _render(fig, fmt)
 
 

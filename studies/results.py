@@ -22,7 +22,7 @@ from records import ticks
 from records.status import TrialStatus
 from records.store import Store
 
-from . import analysis, figures
+from . import analysis, evidence, figures
 from .ordering import PRACTICE
 
 X0_NAMES = ticks.STATE_NAMES
@@ -230,10 +230,15 @@ def trajectories(store: Store, study_id: int) -> dict[str, list[np.ndarray]]:
     return out
 
 
-def figure(store: Store, study_id: int, name: str, fmt: str = "png") -> bytes:
-    """``fig5`` or ``fig6`` of the study as PNG or SVG bytes."""
+def figure(store: Store, study_id: int, name: str, fmt: str = "png", trial: int | None = None) -> bytes:
+    """``fig5`` or ``fig6`` of the study as PNG or SVG bytes. Fig. 5's evidence panel shows
+    ``trial`` (one of the study's), by default the hybrid trial of most mode switches."""
     if name == "fig5":
-        return figures.fig5(analysis_table(trial_table(store, study_id)), fmt)
+        table = analysis_table(trial_table(store, study_id))
+        if trial is not None and trial not in set(trial_table(store, study_id)["trial_id"]):
+            raise ValueError(f"trial {trial} is not a trial of study {study_id}; pick one from its trials")
+        chosen = trial if trial is not None else evidence.pick_trial(table)
+        return figures.fig5(table, fmt, None if chosen is None else evidence.trial_evidence(store, chosen))
     if name == "fig6":
         return figures.fig6(trajectories(store, study_id), fmt)
     raise ValueError(f"unknown figure {name!r}; choose fig5 or fig6")

@@ -3,6 +3,7 @@
 
 import { indicator } from "./authority.js";
 import { analysisTables } from "./dashboard_analysis.js";
+import { showTrial } from "./dashboard_trial.js";
 
 const TOKEN_KEY = "hsc.admin";
 const $ = (id) => document.getElementById(id);
@@ -167,7 +168,16 @@ async function refreshStudy() {
     cell(tr, t.id); cell(tr, t.participant_id); cell(tr, t.index + 1); cell(tr, t.condition); cell(tr, t.status);
     cell(tr, num(t.j_ratio)); cell(tr, num(t.theta_avg, 2)); cell(tr, t.landed === null ? "–" : t.landed ? "yes" : "no");
     tr.dataset.status = t.status;
+    tr.dataset.id = t.id;
+    tr.dataset.condition = t.condition;
+    tr.addEventListener("click", () => openTrial(t));
   });
+}
+
+/** The trial view: the guard's evidence of one trial (web/dashboard_trial.js). */
+async function openTrial(t) {
+  $("trial-view").classList.remove("hidden");
+  try { await showTrial($("trial-evidence"), t, token()); } catch (err) { status(err.message, true); }
 }
 
 async function refreshLive() {

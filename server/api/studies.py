@@ -107,15 +107,20 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
         return {**res, "sentences": report.sentences(res)}
 
     @r.get("/studies/{study_id}/figures/{name}.{fmt}", dependencies=admin,
-           summary="The paper's Fig. 5 or Fig. 6 (name fig5|fig6, fmt png|svg)")
-    def figure(study_id: int, name: str, fmt: str, request: Request) -> Response:
+           summary="The paper's Fig. 5 or Fig. 6 (name fig5|fig6, fmt png|svg); Fig. 5's bottom panel shows "
+                   "one hybrid trial's mode losses under theta (?trial=ID, default: the one of most mode switches)")
+    def figure(study_id: int, name: str, fmt: str, request: Request,
+               trial: int | None = Query(None, description="fig5: the trial of the losses panel")) -> Response:
         rt = runtime(request)
         rt.store.get_study(study_id)
         if fmt not in IMAGE or name not in ("fig5", "fig6"):
             raise HTTPException(404, f"unknown figure {name}.{fmt}; use fig5 or fig6 with png or svg")
         if not rt.store.list_trials(study_id=study_id):
             raise HTTPException(409, "the study has no trials yet: nothing to plot")
-        return Response(results.figure(rt.store, study_id, name, fmt), media_type=IMAGE[fmt])
+        try:
+            return Response(results.figure(rt.store, study_id, name, fmt, trial), media_type=IMAGE[fmt])
+        except ValueError as exc:  # a trial of another study
+            raise HTTPException(404, str(exc)) from None
 
     @r.post("/studies/{study_id}/expert/fit", dependencies=admin, status_code=201,
             summary="Fit the expert model from the study's completed expert trials; attach it (new version)")

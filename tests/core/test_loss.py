@@ -84,6 +84,7 @@ def test_destabilising_gain_is_inf_or_large_never_nan(N, factor):
     xs = [np.array([300.0, 600, 0, 0, 0, 0]), np.array([0.0, 0, 0, 0, 0.1, 0]),
           np.array([1e-3, 0, 0, 0, 0, 0]), np.array([-412.0, 668, 50, -30, 0.2, -1])]
     ml = ModeLosses(PLANT.A, PLANT.B, EXPERT.Q, EXPERT.R, EXPERT.K, (1.0, 0.5, 0.0), 10.0, N)
+    compared = 0
     for x in xs:
         Ls = ml(x, K_n)
         assert not np.any(np.isnan(Ls)) and np.all(Ls >= 0)
@@ -93,8 +94,9 @@ def test_destabilising_gain_is_inf_or_large_never_nan(N, factor):
             with np.errstate(over="ignore", invalid="ignore"):
                 ref = brute_force(x, PLANT.A, PLANT.B, EXPERT.Q, EXPERT.R, EXPERT.K, K_n, theta, 10.0, N)
             for got in (L, Ls[q]):
-                if np.isfinite(ref):  # finite: must agree with the loop (or be flagged inf)
-                    assert got == np.inf or abs(got - ref) <= 1e-6 * ref
+                if np.isfinite(ref):  # finite (up to 1e289 here): must agree with the loop, not be flagged inf
+                    assert abs(got - ref) <= 1e-6 * ref, (got, ref)
+                    compared += 1
                 else:  # the loop overflowed: inf or a large finite number
                     assert got == np.inf or got > 1e100
             K_s = theta * K_n + (1 - theta) * EXPERT.K
@@ -103,6 +105,8 @@ def test_destabilising_gain_is_inf_or_large_never_nan(N, factor):
         assert np.isfinite(Ls[2])  # the expert mode stays finite
         if N >= 200 and factor != -1.0:
             assert int(np.argmin(Ls)) == 2
+    if N <= 200:  # the premise: finite losses of destabilising gains were compared, not only overflows
+        assert compared >= 8
 
 
 def test_zero_state_never_nan():
@@ -269,16 +273,20 @@ def test_task_loss_never_nan_for_destabilising_gains(N, factor):
           np.array([1e-3, 5, 0, 0, 0, 0]), np.array([-412.0, 668, 50, -30, 0.2, -1]), np.zeros(6)]
     tl = TaskModeLosses(PLANT, EXPERT.Q, EXPERT.R, EXPERT.K, (1.0, 0.5, 0.0), 10.0, N)
     x0 = np.array([300.0, 600, 0, 0, 0, 0])
+    compared = 0
     for x in xs:
         got = tl(x, K_n, x0 @ EXPERT.Q @ x0)
         assert not np.any(np.isnan(got)) and np.all(got >= 0)
         assert np.isfinite(got[2])  # the expert's mode stays finite
         for q, theta in enumerate((1.0, 0.5)):
             ref, _ = task_brute_force(x, x0, K_n, theta, 10.0, N)
-            if np.isfinite(ref):
-                assert got[q] == np.inf or got[q] == pytest.approx(ref, rel=1e-9)
+            if np.isfinite(ref):  # finite: must agree with the loop, not be flagged inf
+                assert got[q] == pytest.approx(ref, rel=1e-9)
+                compared += 1
             else:
                 assert got[q] == np.inf or got[q] > 1e100
+    if N <= 200:  # the premise: finite losses of destabilising gains were compared
+        assert compared >= 4
 
 
 def test_task_loss_many_equals_one_by_one_and_checks_shapes():

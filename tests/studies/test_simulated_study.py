@@ -7,6 +7,8 @@ from __future__ import annotations
 import io
 import json
 import sqlite3
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -15,7 +17,11 @@ import pytest
 from scipy import stats
 from studies_live import serve
 
+from records.store import Store
 from server.cli import main
+from studies.protocol import load
+from studies.results import analyze_study
+from studies.simulate import simulate_study
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +64,21 @@ def test_simulation_writes_the_live_schema(simulated):
     for uh0, uh1, ua0, ua1, u0, u1, th in rows:
         for uh, ua, u in ((uh0, ua0, u0), (uh1, ua1, u1)):
             assert u == pytest.approx(min(1.0, max(-1.0, th * uh + (1 - th) * ua)), abs=1e-12)
+    # The guard's evidence (issue 21): every hybrid tick carries the three mode losses (finite, or
+    # +inf where the mode was not eligible) and whether the chosen mode passed the recoverability
+    # test; the other conditions' ticks have them empty (NaN).
+    losses = ticks[:, [cols.index(c) for c in ("loss_1", "loss_half", "loss_0")]]
+    recoverable = ticks[:, cols.index("recoverable")]
+    assert not np.isnan(losses).any() and np.all(losses > 0)
+    assert set(np.unique(recoverable)) <= {0.0, 1.0} and recoverable.mean() > 0.95
+    assert np.isinf(losses).any()  # some mode was vetoed somewhere
+    theta = ticks[:, cols.index("theta")]
+    chosen = losses[np.arange(len(ticks)), np.rint(2 * (1 - theta)).astype(int)]  # columns theta = 1, 0.5, 0
+    assert np.isfinite(chosen[recoverable == 1.0]).all()  # the guard never chose a mode it had excluded
+    other = db.execute("SELECT n, data FROM tick_blocks JOIN trials ON trials.id = trial_id "
+                       "WHERE condition = 'manual' LIMIT 20").fetchall()
+    manual = np.concatenate([np.frombuffer(data, dtype="<f8").reshape(n, len(cols)) for n, data in other])
+    assert np.isnan(manual[:, [cols.index(c) for c in ("loss_1", "loss_half", "loss_0", "recoverable")]]).all()
 
 
 def test_acceptance_paper_findings(simulated, capsys):
@@ -82,6 +103,31 @@ def test_acceptance_paper_findings(simulated, capsys):
           f"{f['more_skill_more_authority']['spearman_rho']:.3f}")
     assert "trial_level" in f["mda_vs_manual"] and "p" in f["mda_vs_manual"]["trial_level"]
     assert res["rm_anova"]["n_participants"] == 6
+
+
+def findings(seed: int) -> dict:
+    """Issue 11's four criteria of one simulated study (6 participants, the paper's protocol)."""
+    store = Store(Path(tempfile.mkdtemp()) / "hsc.sqlite3")
+    try:
+        study = simulate_study(store, load("paper"), participants=6, seed=seed).study
+        a = analyze_study(store, study["id"])
+    finally:
+        store.close()
+    c = a["conditions"]
+    holm = next(r["p_holm"] for r in a["pairwise"] if {r["a"], r["b"]} == {"hybrid", "manual"})
+    return dict(anova=a["one_way_anova"]["p"] < 1e-3 and min(c, key=lambda k: c[k]["j_ratio_mean"]) == "hybrid",
+                holm=holm < 0.05, rho=a["authority_vs_skill"]["spearman_rho"], landed=c["hybrid"]["landed_rate"])
+
+
+@pytest.mark.slow
+def test_the_paper_findings_hold_at_most_seeds():
+    """The acceptance over seeds 1-4, not one: all four criteria at 3 of 4 (measured over 128
+    held-out seeds: docs/arbitration.md), and nearly every hybrid trial lands."""
+    rows = [findings(seed) for seed in range(1, 5)]
+    print("\n" + "\n".join(f"seed {seed}: {r}" for seed, r in zip(range(1, 5), rows)))
+    assert sum(r["anova"] and r["holm"] and r["rho"] < -0.5 for r in rows) >= 3
+    assert all(r["anova"] for r in rows)
+    assert np.mean([r["landed"] for r in rows]) >= 0.98
 
 
 def test_more_skill_more_authority_over_a_range_with_near_experts(tmp_path, capsys):
