@@ -132,12 +132,9 @@ def mixed_population(n: int, rng: np.random.Generator) -> list[NoviceProfile]:
     """``n`` novice profiles cycling through :data:`POPULATION_KINDS`, parameters drawn from rng.
 
     * ``scaled``: the original family (:data:`POOR_FACTORS`, delay 0.1 s, tremor 0.08).
-    * ``fast-descent``: :data:`FAST_DESCENT_FACTORS` with vertical damping 0.2-0.35 of the
-      expert's at skill 0 (about half at skill 0.5), delay 0.1-0.2 s, tremor 0.04-0.08.
-    * ``over-steer``: attitude gain 1.6-2.4 times the expert's with damping 0.3-0.5, delay
-      0.12-0.25 s: late, large corrections that make the tilt oscillate.
-    * ``mixed``: each factor log-uniform in [0.15, 1], cross-couplings N(0, 0.1) between the
-      vertical and horizontal axes, delay 0.05-0.25 s, tremor 0.03-0.1.
+    * ``fast-descent``: :data:`FAST_DESCENT_FACTORS`, vertical damping 0.2-0.35 (skill 0), delay 0.1-0.2 s.
+    * ``over-steer``: attitude gain 1.6-2.4x, damping 0.3-0.5, delay 0.12-0.25 s: the tilt oscillates.
+    * ``mixed``: factors log-uniform in [0.15, 1], vertical/horizontal cross-couplings N(0, 0.1).
     * ``over-react``: above the expert's toward the pad and in height (:func:`core.over_reaction.draw`).
     """
     if not isinstance(rng, np.random.Generator):

@@ -12,8 +12,8 @@ from .decision import clip as _clip
 from .expert import ExpertModel
 from .hybrid_params import LOSSES, HybridParams
 from .loss import ModeLosses, TaskModeLosses
-from .saturated_loss import SaturatedModeLosses
 from .plant import PlanarQuadrotor
+from .saturated_loss import SaturatedModeLosses
 from .skill import DMDSkillEstimator, RobustSkillEstimator
 
 __all__ = ["LOSSES", "EVIDENCE_THETAS", "HybridParams", "HybridSharedController"]
@@ -25,10 +25,13 @@ EVIDENCE_THETAS = (1.0, 0.5, 0.0)
 class HybridSharedController:
     """Skill-level-based hybrid shared controller (eqs. 13-19).
 
-    Each step: update the novice-gain estimate ``K^_n`` from ``(x, u_h)``, evaluate the
-    loss (16) of every mode, pick the mode of least loss (19) - ties toward more human
-    authority, subject to the dwell time and hysteresis - and output
-    ``u = clip(theta u_h + (1 - theta) u_a)`` with ``u_a = clip(K_e x)`` (14-15).
+    Each step: update the novice-gain estimate ``K^_n`` from ``(x, u_h)``, evaluate every
+    mode (by default its saturated prediction scored by the trial's rule, and whether the
+    expert could still land after it: :mod:`core.saturated_loss`; the ``paper`` preset: loss
+    (16)), pick the eligible mode of least loss (19) - ties toward more human authority,
+    subject to the dwell time and hysteresis, a mode that is not recoverable left at once -
+    and output ``u = clip(theta u_h + (1 - theta) u_a)`` with ``u_a = clip(K_e x)`` (14-15).
+    :meth:`step` is :meth:`decide_many` of one controller.
 
     Parameters
     ----------

@@ -70,10 +70,11 @@ FIELDS = (
           description="1 if the tick held zero input because none arrived for 0.5 s or the page was hidden."),
     Field("losses", ("loss_1", "loss_half", "loss_0"), ("loss_1", "loss_half", "loss_0"), unit="1 (cost)",
           description="The hybrid guard's loss of each mode (theta = 1, 0.5, 0) this tick; inf: the mode was "
-                      "not eligible; empty: the guard did not evaluate the modes (warm-up, dwell, not hybrid)."),
+                      "not eligible (after its 0.5 s commitment the expert alone could no longer land); empty: "
+                      "not evaluated (not hybrid, or a previous guard in warm-up or dwell)."),
     Field("recoverable", ("recoverable",), ("recoverable",), unit="0/1",
-          description="1 if the hybrid guard's recoverability test passed for the chosen mode this tick, 0 if "
-                      "not; empty where it was not evaluated."),
+          description="1 if the chosen mode passed the hybrid guard's recoverability test this tick, 0 if no "
+                      "mode did (none was excluded; the losses decided alone); empty where it was not evaluated."),
     Field("rtt_ms", ("rtt_ms",), ("rtt_ms",), unit="ms",
           description="Round trip of the newest acknowledged input: page sent it -> page received the state "
                       "that applied it (page clock), as the page last reported it; empty until known."),
