@@ -201,26 +201,29 @@ class HybridSharedController:
             for e, x, u in zip(ests, X, u_h):
                 e.update(x, u)
             K_n, commit_est = None, no_commit
-        starts = np.array([a._c_start if a._c_start is not None else a._start_cost(x) for a, x in zip(arbiters, X)])
-        mode = np.array([a.mode for a in arbiters])
-        since = np.array([a._since_switch for a in arbiters])
-        k = np.array([a.k for a in arbiters])
+        # Each controller's state in one pass: mode, steps since the switch, step, verified
+        # plan, trial steps (-1: unknown), estimate ready, x0^T Q x0 (NaN: not yet known).
+        state = np.array([(a.mode, a._since_switch, a.k, a._plan, -1 if a._trial_steps is None else a._trial_steps,
+                           a.estimator.ready, np.nan if a._c_start is None else a._c_start) for a in arbiters])
+        mode, since, k, plan, steps = (state[:, i].astype(np.int64) for i in range(5))
+        starts = state[:, 6]
+        if np.isnan(starts).any():  # reset without x0: the first state seen stands for it
+            first = np.isnan(starts)
+            starts[first] = ((X[first] @ a0.expert.Q) * X[first]).sum(axis=1)
         # The modes are evaluated every step where the recoverability test runs (it may
         # override the warm-up and the dwell), else only where the guard may switch: past
         # warm-up and out of the dwell after the last switch. The estimate must exist.
-        evaluated = np.array([a.estimator.ready for a in arbiters])
+        evaluated = state[:, 5] > 0
         if not a0._vetoes:
             evaluated &= (k >= a0._warmup_steps) & (since >= a0._dwell_steps)
         V = a0.thetas.size
         D = a0._recovery_after
-        plan = np.array([a._plan for a in arbiters])
         raw, rec, evidence = None, None, np.full((S, 3), np.nan)
         continued = np.zeros(S, dtype=bool)
         if evaluated.any():
             need = np.flatnonzero(evaluated)
             K_need = K_n[need] if K_n is not None else np.array([ests[s].K for s in need])
-            left = np.array([a._trial_steps - a.k if a._trial_steps is not None else 1 << 30
-                             for a in (arbiters[s] for s in need)], dtype=np.int64)
+            left = np.where(steps[need] >= 0, steps[need] - k[need], 1 << 30)
             losses, rec_need = a0.losses.evaluate(X[need], K_need, starts[need], np.full((need.size, V), D), left)
             raw = np.full((S, V), np.nan)
             raw[need] = losses

@@ -38,8 +38,8 @@ E_STEPS, E_BUDGET, E_ROWS = 6, 7, 8
 
 
 @numba.njit(cache=True, fastmath=_FAST)
-def _predict(P, N, A, B, K_e, Q, R, bounds):  # pragma: no cover - compiled
-    """Roll the LANES lanes of block P out N + 1 steps (or to their touchdowns), in place.
+def _predict(P, n, N, A, B, K_e, Q, R, bounds):  # pragma: no cover - compiled
+    """Roll the first n (<= LANES) lanes of block P out N + 1 steps (or to their touchdowns), in place.
 
     On return rows X..X+5 hold each lane's last state (its contact state, y <= 0, if it
     touched down), COST the sum of its step costs, STEPS the steps taken (its touchdown step
@@ -58,16 +58,16 @@ def _predict(P, N, A, B, K_e, Q, R, bounds):  # pragma: no cover - compiled
     for i in range(N + 1):
         if i % 16 == 0 and i > 0:  # stop once every lane has touched down (frozen lanes keep)
             going = False
-            for l in range(Ln):
+            for l in range(n):
                 going = going or P[(X + 1) * Ln + l] > 0.0
             if not going:
                 return
-        for l in range(Ln):
+        for l in range(n):
             if P[LOOK * Ln + l] == i:  # the state after the commitment
                 for a in range(6):
                     P[(XL + a) * Ln + l] = P[(X + a) * Ln + l]
         first = i == 0
-        for l in range(Ln):
+        for l in range(n):
             x0, x1, x2 = P[X * Ln + l], P[(X + 1) * Ln + l], P[(X + 2) * Ln + l]
             x3, x4, x5 = P[(X + 3) * Ln + l], P[(X + 4) * Ln + l], P[(X + 5) * Ln + l]
             live = x1 > 0.0 or first  # touched down: frozen (the first step is always taken)
@@ -106,8 +106,8 @@ def _predict(P, N, A, B, K_e, Q, R, bounds):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, fastmath=_FAST)
-def _expert(E, H, A, B, K_e, bounds):  # pragma: no cover - compiled
-    """The expert alone, ``u = clip(K_e x)``, from each lane's state of block E for at most
+def _expert(E, n, H, A, B, K_e, bounds):  # pragma: no cover - compiled
+    """The expert alone, ``u = clip(K_e x)``, from each of the first n lanes' states of block E for at most
     its budget (<= H) steps or to its touchdown, in place; E_STEPS counts the steps taken."""
     Ln = LANES
     # The planar quadrotor's A and B are zero outside this pattern (checked by the caller).
@@ -120,11 +120,11 @@ def _expert(E, H, A, B, K_e, bounds):  # pragma: no cover - compiled
     for j in range(H):
         if j % 16 == 0:  # stop once every lane has touched down or used its budget
             going = False
-            for l in range(Ln):
+            for l in range(n):
                 going = going or (E[(X + 1) * Ln + l] > 0.0 and j < E[E_BUDGET * Ln + l])
             if not going:
                 return
-        for l in range(Ln):
+        for l in range(n):
             x0, x1, x2 = E[X * Ln + l], E[(X + 1) * Ln + l], E[(X + 2) * Ln + l]
             x3, x4, x5 = E[(X + 3) * Ln + l], E[(X + 4) * Ln + l], E[(X + 5) * Ln + l]
             live = x1 > 0.0 and j < E[E_BUDGET * Ln + l]
@@ -210,7 +210,8 @@ def saturated_losses(xs, K_ns, c_starts, looks, budgets, thetas, A, B, Q, R, K_e
             P[THETA * Ln + l] = theta
             P[PEN * Ln + l] = alpha * (1.0 - theta) ** 2
             P[LOOK * Ln + l] = looks[s, q]
-        _predict(P, N, A, B, K_e, Q, R, bounds)
+        used = min(Ln, n_lanes - first)
+        _predict(P, used, N, A, B, K_e, Q, R, bounds)
         # The expert from each lane's state after its commitment; a lane that touched down
         # within it is judged by that touchdown (budget 0).
         E[:] = 0.0
@@ -224,7 +225,7 @@ def saturated_losses(xs, K_ns, c_starts, looks, budgets, thetas, A, B, Q, R, K_e
             E[E_BUDGET * Ln + l] = b
             H = max(H, b)
         if H > 0:
-            _expert(E, H, A, B, K_e, bounds)
+            _expert(E, used, H, A, B, K_e, bounds)
         for l in range(min(Ln, n_lanes - first)):
             lane = first + l
             s, q = lane // V, lane % V
