@@ -9,7 +9,8 @@ of ``[run.step(u_h) for ...]`` on copies of the same trials, and their ratio.
 
 Then a group of 48 hybrid sessions whose guards all need losses (past warm-up, no dwell),
 stepped by ``step_many``, against the same sessions' guards evaluated by the literal
-per-session rollout loop (``bench/arbiter.py``), both losses.
+per-session rollout loop (``bench/arbiter.py``), each loss (the default saturated one, the
+task-aware and the quadratic).
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ def main() -> None:
         a = per_session_tick(alone, plant, args.ticks, 1, batched=False)
         print(f"{n:>10}{b * 1e6:>14.1f}{a * 1e6:>15.1f}{a / b:>9.1f}x", flush=True)
     print(f"\n{'48 hybrid':>10}{'step_many us':>14}{'literal us':>15}{'speed-up':>10}   (guards all need losses)")
-    for loss in ("task", "quadratic"):
+    for loss in ("saturated", "task", "quadratic"):
         b, lit = hybrid_group(plant, expert, 48, args.ticks, loss)
         print(f"{loss:>10}{b * 1e6:>14.1f}{lit * 1e6:>15.1f}{lit / b:>9.1f}x", flush=True)
 
@@ -87,7 +88,7 @@ def hybrid_group(plant, expert, n: int, ticks: int, loss: str) -> tuple[float, f
         run.arbiter.k = run.arbiter._warmup_steps  # past warm-up from the first tick
         return run
 
-    make = lambda: HybridSharedController(plant, expert, loss=loss, min_dwell=0.0)  # noqa: E731
+    make = lambda: HybridSharedController(plant, expert, loss=loss, min_dwell=0.0, recovery_after=0.5)  # noqa: E731
     runs = [fresh(make) for _ in range(n)]
     best = np.inf
     for _ in range(3):
@@ -98,11 +99,11 @@ def hybrid_group(plant, expert, n: int, ticks: int, loss: str) -> tuple[float, f
                     runs[i] = fresh(make)
             step_many(runs, rng.uniform(-1, 1, (n, 2)) * 0.3).rows()
         best = min(best, (time.process_time() - t0) / (ticks // 4 * n))
-    literal = fresh(lambda: LiteralController(plant, expert, loss=loss, min_dwell=0.0))
+    literal = fresh(lambda: LiteralController(plant, expert, loss=loss, min_dwell=0.0, recovery_after=0.5))
     t0, count = time.process_time(), 0
     while count < 30:
         if literal.done:
-            literal = fresh(lambda: LiteralController(plant, expert, loss=loss, min_dwell=0.0))
+            literal = fresh(lambda: LiteralController(plant, expert, loss=loss, min_dwell=0.0, recovery_after=0.5))
         literal.step(rng.uniform(-1, 1, 2) * 0.3)
         count += 1
     return best, (time.process_time() - t0) / count
