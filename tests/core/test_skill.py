@@ -47,7 +47,7 @@ def test_robust_saturated_samples_are_censored():
     big = [x for x in varied_states(5, 2000) * 20 if np.all(np.abs(EXPERT.K @ x) > 1.0)]
     assert len(big) > 50  # the prior itself asks for the bound on both axes here
     est = RobustSkillEstimator(PLANT, EXPERT.K, lag=0)
-    np.testing.assert_array_equal(est.K, EXPERT.K)
+    np.testing.assert_allclose(est.K, EXPERT.K, rtol=1e-15, atol=1e-30)  # K / scale * scale: 1 ulp at most
     for x in big:
         est.update(x, np.sign(EXPERT.K @ x))
     np.testing.assert_allclose(est.K, EXPERT.K, rtol=1e-10, atol=1e-14)
