@@ -1,14 +1,17 @@
 """The simulated study's findings over many seeds: the default guard against a baseline guard.
 
-    python bench/study_seeds.py [--seeds 0 32] [--baseline return_hysteresis=0.05] [--workers 2]
+    python bench/study_seeds.py [--seeds 0 32] [--baseline loss=task estimator=robust switch_floor=0] [--workers 2]
 
 For each seed, ``hsc simulate --participants 6 --seed S`` (in process: the paper's protocol,
 the mixed population) then ``hsc analyze``, once with the default hybrid parameters and once
 with the baseline's overrides; prints, per configuration, at how many seeds each of issue 11's
 acceptance-4 criteria holds (one-way ANOVA p < 0.001 with hybrid best; Holm-corrected paired
 t of hybrid vs manual on participant means p < 0.05; Spearman rho(manual J_ratio, hybrid
-theta_avg) < -0.5), the mean rho, and the hybrid condition's mean J_ratio and landing rate.
-The default baseline is the guard of the previous release (a symmetric 5 % hysteresis).
+theta_avg) < -0.5), the mean rho, the hybrid condition's mean J_ratio and landing rate, and
+issue 21's: the hybrid trials landed in all (and their distribution over seeds and by kind of
+novice) and the participants who crash more often under hybrid than under manual. The default
+baseline is the guard of the previous release (the linear task-aware prediction, the robust
+estimator, no switch floor).
 """
 
 from __future__ import annotations
@@ -77,7 +80,8 @@ def parse_overrides(items: list[str]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs=2, default=(0, 32), metavar=("FIRST", "STOP"))
-    ap.add_argument("--baseline", nargs="*", default=["return_hysteresis=0.05"], metavar="KEY=VALUE")
+    ap.add_argument("--baseline", nargs="*", default=["loss=task", "estimator=robust", "switch_floor=0"],
+                    metavar="KEY=VALUE")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     if not args.baseline:
