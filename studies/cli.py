@@ -116,8 +116,9 @@ def add_study_commands(sub) -> None:
                     help="skill gap closed per trial, [0, 1); default 0.003 (~9%% of it over 30 trials)")
     sm.add_argument("--name", default=None, help="study name (default simulated-PROTOCOL-seedN)")
     sm.add_argument("--population", choices=("mixed", "scaled"), default="mixed",
-                    help="simulated novices: mixed (default: too-fast descent, over-steering, gains of their own "
-                         "and the original family, with reaction delays and tremor) or scaled (the original family)")
+                    help="simulated novices: mixed (default: too-fast descent, over-steering, gains of their own, "
+                         "over-reaction and the original family, with reaction delays and tremor) or scaled (the "
+                         "original family)")
     sm.add_argument("--skills", type=float, nargs=2, default=(0.0, 0.6), metavar=("LO", "HI"),
                     help="initial skills spread evenly over [LO, HI] (1 = the expert); default 0 0.6")
     sm.add_argument("--quiet", action="store_true", help="no progress bar")

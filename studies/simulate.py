@@ -11,8 +11,8 @@ stream, so the trials do not depend on one another. Trials, metrics and every ti
 written to the same tables as a live session's (the ticks of a trial in one block).
 
 Participants: :func:`core.humans.mixed_population` (``population="mixed"``, the default:
-novices who come down too fast, over-steer, have gain shapes of their own, and the original
-family), or the original family alone (``population="scaled"``); skills evenly spread over
+novices who come down too fast, over-steer, have gain shapes of their own, over-react, and the
+original family), or the original family alone (``population="scaled"``); skills evenly spread over
 ``skill_range``, closing ``learning`` of their gap after each trial.
 """
 
