@@ -10,6 +10,7 @@ from .censored import CensoredSkillEstimator
 from .decision import BatchDecision, Decision, no_commit
 from .decision import clip as _clip
 from .expert import ExpertModel
+from .guard import guard
 from .hybrid_params import LOSSES, HybridParams
 from .loss import ModeLosses, TaskModeLosses
 from .plant import PlanarQuadrotor
@@ -31,7 +32,7 @@ class HybridSharedController:
     (16)), pick the eligible mode of least loss (19) - ties toward more human authority,
     subject to the dwell time and hysteresis, a mode that is not recoverable left at once -
     and output ``u = clip(theta u_h + (1 - theta) u_a)`` with ``u_a = clip(K_e x)`` (14-15).
-    :meth:`step` is :meth:`decide_many` of one controller.
+    :meth:`step` is :meth:`decide_many` of one controller; the guard's rule is :func:`core.guard.guard`.
 
     Parameters
     ----------
@@ -122,38 +123,6 @@ class HybridSharedController:
         return Decision(u=batch.u[0], theta=float(batch.theta[0]), u_a=batch.u_a[0], u_h=batch.u_h[0],
                         mode=int(batch.mode[0]), losses=losses, recoverable=None if rec != rec else rec)
 
-    @staticmethod
-    def _guard(a0: HybridSharedController, mode: np.ndarray, since: np.ndarray, k: np.ndarray,
-               evaluated: np.ndarray, losses: np.ndarray, rec: np.ndarray | None, c_start: np.ndarray):
-        """The guard (19) with dwell and hysteresis for S controllers sharing a batch key:
-        ``(mode, steps since the switch)`` after this step, arrays (S,). Changes nothing.
-
-        ``losses`` (S, modes) in authority order, read where ``evaluated``; ``rec`` whether
-        each mode is recoverable (None: all are). A mode that is not recoverable is not
-        eligible (loss +inf); when the mode in force is not, the guard leaves it at once for
-        the eligible mode of least loss (warm-up, dwell and hysteresis notwithstanding). When
-        no mode is recoverable the test cannot tell them apart and the losses decide alone.
-        Otherwise, past warm-up and out of the dwell, the least loss wins (ties toward more
-        human authority) if it beats the mode in force by the relative margin (``hysteresis``
-        to take authority, ``return_hysteresis`` to give it back) and by ``switch_floor``
-        times the trial's initial step cost ``c_start``.
-        """
-        rows = np.arange(mode.size)
-        if rec is not None:
-            some = rec.any(axis=1)
-            losses = np.where(rec | ~some[:, None], losses, np.inf)
-        current = losses[rows, mode]
-        low = losses.min(axis=1)
-        best = np.argmax(losses <= low[:, None] * (1.0 + 1e-12), axis=1)  # the first: most authority
-        veto = evaluated & ~rec[rows, mode] & some if rec is not None else np.zeros(mode.size, dtype=bool)
-        free = evaluated & ~veto & (k >= a0._warmup_steps) & (since >= a0._dwell_steps) & (best != mode)
-        margin = np.where(best < mode, a0._return_margin, a0.params.hysteresis)
-        with np.errstate(invalid="ignore"):  # inf - inf: the mode in force is unbounded, so switch
-            gain = current - losses[rows, best]
-            beats = (gain > np.maximum(margin * current, a0.params.switch_floor * c_start)) | ~(current < np.inf)
-        switch = veto | (free & beats)
-        return np.where(switch, best, mode), np.where(switch, 1, since + 1)
-
     @cached_property
     def batch_key(self) -> tuple:
         """Controllers with equal keys can decide together (:meth:`decide_many`): same plant
@@ -218,7 +187,7 @@ class HybridSharedController:
             evaluated &= (k >= a0._warmup_steps) & (since >= a0._dwell_steps)
         V = a0.thetas.size
         D = a0._recovery_after
-        raw, rec, evidence = None, None, np.full((S, 3), np.nan)
+        raw, rec = None, np.ones((S, V), dtype=bool)
         continued = np.zeros(S, dtype=bool)
         if evaluated.any():
             need = np.flatnonzero(evaluated)
@@ -227,10 +196,9 @@ class HybridSharedController:
             losses, rec_need = a0.losses.evaluate(X[need], K_need, starts[need], np.full((need.size, V), D), left)
             raw = np.full((S, V), np.nan)
             raw[need] = losses
-            shown = losses
             if rec_need is not None:
-                # No mode passes: the plan verified last step still holds (exactly, if the human
-                # acts as predicted) - the mode in force for one step less, then the expert.
+                # No mode passes: the plan verified at the last step still holds (exactly, if the
+                # human acts as predicted) - the mode in force for one step less, then the expert.
                 stuck = np.flatnonzero(~rec_need.any(axis=1) & (plan[need] >= 2))
                 if stuck.size:
                     rows, cur = need[stuck], mode[need[stuck]]
@@ -240,25 +208,17 @@ class HybridSharedController:
                     holds = again[np.arange(stuck.size), cur]
                     rec_need[stuck[holds], cur[holds]] = True
                     continued[rows[holds]] = True
-                rec = np.ones((S, V), dtype=bool)
                 rec[need] = rec_need
-                # +inf: not eligible; a session none of whose modes is recoverable excludes none.
-                shown = np.where(rec_need | ~rec_need.any(axis=1, keepdims=True), losses, np.inf)
-            evidence[need] = np.where(a0._columns >= 0, shown[:, a0._columns], np.nan)
-        new_mode, new_since = HybridSharedController._guard(
-            a0, mode, since, k, evaluated, raw if raw is not None else np.zeros((S, V)), rec, starts)
+        new_mode, new_since, new_plan = (np.empty(S, dtype=np.int64) for _ in range(3))
+        evidence, recoverable = np.empty((S, 3)), np.empty(S)
+        p = a0.params
+        guard(mode, since, k, evaluated, raw if raw is not None else np.zeros((S, V)), rec, a0._vetoes, starts,
+              continued, plan, a0._warmup_steps, a0._dwell_steps, p.hysteresis, a0._return_margin, p.switch_floor,
+              D, a0._columns, new_mode, new_since, evidence, recoverable, new_plan)
         theta = a0.thetas[new_mode]
         u_a = _clip(X @ a0.expert.K.T, m)
         t = theta[:, None]
         u = _clip(t * u_h + (1.0 - t) * u_a, m)
-        recoverable, new_plan = None, np.zeros(S, dtype=int)
-        if a0._vetoes:
-            recoverable = np.full(S, np.nan)
-            if rec is not None:
-                passed = rec[np.arange(S), new_mode] & evaluated
-                recoverable[evaluated] = passed[evaluated]
-                # The plan the chosen mode was verified with: D steps of it, or one less of the last.
-                new_plan = np.where(passed, np.where(continued, plan - 1, D), 0)
         modes, sinces, plans, c_starts = new_mode.tolist(), new_since.tolist(), new_plan.tolist(), starts.tolist()
 
         def commit() -> None:
@@ -268,7 +228,7 @@ class HybridSharedController:
                 a.k += 1
 
         return (BatchDecision(u=u, theta=theta, u_a=u_a, u_h=u_h, mode=a0._order[new_mode], losses=evidence,
-                              recoverable=recoverable), commit, raw)
+                              recoverable=recoverable if a0._vetoes else None), commit, raw)
 
     def _clip(self, u: np.ndarray) -> np.ndarray:
         return _clip(u, self._u_max)

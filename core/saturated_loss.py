@@ -129,7 +129,8 @@ class SaturatedModeLosses(_Modes):
             left = np.asarray(left, dtype=np.int64).reshape(-1)
             if left.shape != (S,):
                 raise ValueError(f"need left ({S},) for {S} states, found {left.shape}")
-            budgets = np.clip(left[:, None] - looks, 0, self.H)  # the expert acts after the commitment
+            # the expert acts after the commitment (minimum/maximum: np.clip's result, cheaper)
+            budgets = np.minimum(np.maximum(left[:, None] - looks, 0), self.H)
         out = np.empty((S, V))
         rec = np.empty((S, V))
         saturated_losses(xs, K_ns, c_starts, looks, budgets, self.thetas, self.A, self.B, self.Q, self.R,
