@@ -7,6 +7,7 @@ import { $, TOKEN_KEY, api, button, cell, fill, num, setUnauthorised, status, to
 import { loadPreflight, loadProgress, preflightNodes, progressNodes } from "./dashboard_checks.js";
 import { checkDraft, setTexts, studyBody } from "./dashboard_texts.js";
 import { showTrials } from "./dashboard_trials.js";
+import { showTrial } from "./dashboard_trial.js";
 
 let studyId = null;
 let pollTimer = null;
@@ -173,7 +174,7 @@ async function drawStudy(id) {
     api(`/api/studies/${id}/trials`), loadProgress(id)]);
   if (id !== studyId) return; // another study was selected meanwhile
   showLink(studies.find((s) => s.id === studyId));
-  if (changed("trials", trials)) showTrials(trials);
+  if (changed("trials", trials)) showTrials(trials, openTrial);
   if (changed("progress", progress)) $("progress").replaceChildren(...progressNodes(progress));
   const screened = people.filter((p) => p.status === "screened_out").length; // failed the device check
   $("screened-out").textContent = screened ? `${screened} screened out by the device check` : "";
@@ -194,6 +195,12 @@ async function drawStudy(id) {
     tr.dataset.status = p.status;
     tr.dataset.role = p.role;
   });
+}
+
+/** The trial view: the guard's evidence of one trial (web/dashboard_trial.js). */
+async function openTrial(t) {
+  $("trial-view").classList.remove("hidden");
+  try { await showTrial($("trial-evidence"), t, token()); } catch (err) { status(err.message, true); }
 }
 
 async function refreshLive() {

@@ -4,6 +4,7 @@
 import { $, cell, fill, num } from "./dashboard_api.js";
 
 let rows = [];
+let onOpen = () => {}; // a click on a trial: the trial view (dashboard_trial.js)
 
 function options(id, values, label) {
   const sel = $(id);
@@ -24,13 +25,17 @@ function render() {
     tr.dataset.status = t.status;
     tr.dataset.participant = t.participant_id;
     tr.dataset.condition = t.condition;
+    tr.dataset.id = t.id;
     if (t.practice) tr.classList.add("practice");
+    tr.addEventListener("click", () => onOpen(t));
   });
   $("trial-count").textContent = `${shown.length} of ${rows.length} trial attempts`;
 }
 
-export function showTrials(trials) {
+/** Show `trials` (GET /api/studies/{id}/trials); `open(trial)` is called when a row is clicked. */
+export function showTrials(trials, open) {
   rows = trials;
+  if (open) onOpen = open;
   options("trial-participant", [...new Set(trials.map((t) => t.participant_id))], "participant");
   options("trial-condition", [...new Set(trials.map((t) => t.condition))], "condition");
   render();
