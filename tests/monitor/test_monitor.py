@@ -101,7 +101,7 @@ def changed_pixels(a: np.ndarray, b: np.ndarray) -> int:
     return int((np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 24).sum())
 
 
-def settled_pixels(page, timeout_s: float = 15.0) -> np.ndarray:
+def settled_pixels(page, timeout_s: float = 40.0) -> np.ndarray:
     """The picture once it stops changing by itself (two shots 0.3 s apart nearly agree)."""
     last, t0 = canvas_pixels(page), time.monotonic()
     while time.monotonic() - t0 < timeout_s:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from records.status import TRIAL_TRANSITIONS, IllegalTransition, TrialStatus, sources_of
@@ -61,7 +63,10 @@ def test_a_lease_is_one_processs_until_it_dies(pg_url):
     assert one.leases.take(pid)
     assert not two.leases.take(pid) and two.recover() == []
     one.leases._conn.raw.close()  # the process holding it is gone: so is its connection
-    assert two.leases.take(pid)
+    deadline = time.monotonic() + 10  # the server frees the lock once it has seen the connection go
+    while not (taken := two.leases.take(pid)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert taken
     two.leases.release(pid)
     assert two.recover() == [tid] and two.get_trial(tid)["status"] == "interrupted"
     one.close()

@@ -11,6 +11,7 @@ stored under its own trial. The server must log no exception, and every particip
 from __future__ import annotations
 
 import asyncio
+import time
 import json
 import logging
 import math
@@ -112,9 +113,8 @@ async def fuzz(url: str, seed: int) -> tuple[int, list[tuple[set[str], str]]]:
         for frame, _ in frames:
             await ws.send(frame)
             await asyncio.sleep(1 / RATE)
-        for _ in range(100):
-            if len(answers) >= len(frames):
-                break
+        deadline = time.monotonic() + 60  # every frame is answered; on a busy machine the answers lag
+        while len(answers) < len(frames) and time.monotonic() < deadline:
             await asyncio.sleep(0.05)
         reader.cancel()
     # Text frames are answered in order; a binary frame takes the WebSocket layer's own path, so

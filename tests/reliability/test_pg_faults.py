@@ -309,10 +309,15 @@ def test_every_workers_monitor_is_listed(cluster, tmp_path):
     w = Workers(cluster.database("monitors"), tmp_path, monitor=True)
     try:
         listed: dict[int, list] = {}
-        for owner in w.pids:  # asked of each worker
-            status, body, _ = w.request_on(owner, "GET", "/api/monitor", headers=AUTH)
-            assert status == 200, body
-            listed[owner] = body["workers"]
+        deadline = time.monotonic() + 30  # a worker lists another once that one's monitor has started and published
+        while True:
+            for owner in w.pids:  # asked of each worker
+                status, body, _ = w.request_on(owner, "GET", "/api/monitor", headers=AUTH)
+                assert status == 200, body
+                listed[owner] = body["workers"]
+            if all(len(links) == len(w.pids) for links in listed.values()) or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
         for owner, links in listed.items():
             assert {int(x["worker"].rsplit(":", 1)[1]) for x in links} == set(w.pids), links
             assert links[0]["worker"].endswith(f":{owner}")  # its own first, freshly signed
