@@ -229,6 +229,3 @@ class HybridSharedController:
 
         return (BatchDecision(u=u, theta=theta, u_a=u_a, u_h=u_h, mode=a0._order[new_mode], losses=evidence,
                               recoverable=recoverable if a0._vetoes else None), commit, raw)
-
-    def _clip(self, u: np.ndarray) -> np.ndarray:
-        return _clip(u, self._u_max)

@@ -131,34 +131,31 @@ def touchdown_rule(speed: float, tilt: float, offset: float, max_speed: float, s
     return crashed, landed, forfeit
 
 
-def domain_rule(px: float, vx: float, py: float, vy: float, x_lo: float, x_hi: float,
-                y_hi: float) -> tuple[float, float, float, float]:
+def domain_rule(X: np.ndarray, x_lo: float, x_hi: float, y_hi: float) -> None:
     """The one definition of the walls and the ceiling (the ground is :func:`touchdown_rule`'s).
 
     A state past a wall is put back on it with no horizontal speed; past the ceiling, on it
-    with no upward speed. Plain scalar arithmetic, so that the saturated prediction of the
-    hybrid guard compiles this same function into its kernel (:mod:`core.saturated_kernel`).
+    with no upward speed. :meth:`PlanarQuadrotor.step_many` applies it to its stacked states
+    and :meth:`PlanarQuadrotor.step` is ``step_many`` of one state. The hybrid guard's
+    saturated prediction restates it lane by lane in its kernel (:mod:`core.saturated_kernel`;
+    ``tests/core/test_saturated_loss.py`` checks it against the plant step by step).
 
     Parameters
     ----------
-    px, vx : float
-        Horizontal position (px) and speed (px/s) after the step.
-    py, vy : float
-        Height (px) and vertical speed (px/s) after the step.
+    X : ndarray, shape (S, 6)
+        States after the step, changed in place.
     x_lo, x_hi, y_hi : float
         ``PlantParams.x_bounds`` and the ceiling ``PlantParams.y_bounds[1]``.
-
-    Returns
-    -------
-    (px, vx, py, vy) : tuple of float
     """
-    if px < x_lo or px > x_hi:
-        px = min(max(px, x_lo), x_hi)
-        vx = 0.0
-    if py > y_hi:
-        py = y_hi
-        vy = min(vy, 0.0)
-    return px, vx, py, vy
+    px = X[:, 0]
+    out = (px < x_lo) | (px > x_hi)
+    if out.any():
+        X[out, 0] = np.minimum(np.maximum(px[out], x_lo), x_hi)
+        X[out, 2] = 0.0
+    ceiling = X[:, 1] > y_hi
+    if ceiling.any():
+        X[ceiling, 1] = y_hi
+        X[ceiling, 3] = np.minimum(X[ceiling, 3], 0.0)
 
 
 @dataclass(frozen=True)
@@ -218,7 +215,7 @@ class PlanarQuadrotor:
         return np.abs(np.asarray(u, dtype=float)) >= self.params.u_max - tol
 
     def step(self, x: np.ndarray, u: np.ndarray) -> PlantStep:
-        """Advance one sample with clipped input and the state domain.
+        """Advance one sample with clipped input and the state domain (:meth:`step_many` of one).
 
         Walls at ``x_bounds`` and the ceiling stop the motion across them (the
         velocity component into the wall is zeroed). Reaching ``y <= 0`` is a
@@ -231,19 +228,12 @@ class PlanarQuadrotor:
         u : ndarray, shape (2,)
             Requested input; clipped to the bounds before use.
         """
-        p = self.params
-        u = self.clip_input(u)
-        xn = self.A @ np.asarray(x, dtype=float) + self.B @ u
-        xn[0], xn[2], xn[1], xn[3] = domain_rule(float(xn[0]), float(xn[2]), float(xn[1]), float(xn[3]),
-                                                 p.x_bounds[0], p.x_bounds[1], p.y_bounds[1])
-        touchdown = None
-        if xn[1] <= p.y_bounds[0]:
-            xn[1] = p.y_bounds[0]
-            touchdown = self.classify_touchdown(xn)
-        return PlantStep(x=xn, u=u, touchdown=touchdown)
+        X, U, touchdowns = self.step_many(np.asarray(x, dtype=float)[None], np.asarray(u, dtype=float)[None])
+        return PlantStep(x=X[0], u=U[0], touchdown=touchdowns.get(0))
 
     def step_many(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[int, Touchdown]]:
-        """:meth:`step` for S states at once (stacked rows), with the same domain rules.
+        """S plant steps at once (stacked rows): the walls and the ceiling by
+        :func:`domain_rule`, the ground by :meth:`classify_touchdown`; :meth:`step` is this of one.
 
         Parameters
         ----------
@@ -261,16 +251,7 @@ class PlanarQuadrotor:
         p = self.params
         U = self.clip_input(U)
         Xn = X @ self.A.T + U @ self.B.T
-        lo, hi = p.x_bounds
-        px = Xn[:, 0]
-        out = (px < lo) | (px > hi)
-        if out.any():
-            Xn[out, 0] = np.minimum(np.maximum(px[out], lo), hi)
-            Xn[out, 2] = 0.0
-        ceiling = Xn[:, 1] > p.y_bounds[1]
-        if ceiling.any():
-            Xn[ceiling, 1] = p.y_bounds[1]
-            Xn[ceiling, 3] = np.minimum(Xn[ceiling, 3], 0.0)
+        domain_rule(Xn, p.x_bounds[0], p.x_bounds[1], p.y_bounds[1])
         touchdowns = {}
         ground = Xn[:, 1] <= p.y_bounds[0]
         if ground.any():

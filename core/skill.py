@@ -235,23 +235,7 @@ class RobustSkillEstimator:
         return K, commit
 
     def update(self, x: np.ndarray, u_h: np.ndarray) -> None:
-        """Absorb one sample: state x (6,) now, human input u_h (2,) now."""
-        self._history.append(x * STATE_SCALE)
-        if len(self._history) <= self.lag:
-            return
-        z = self._history.popleft()
-        uh = u_h.tolist()  # two axes: plain floats are cheaper than array ops here
-        if self.skip_saturated:
-            use = [informative(u, p, self._u_limit) for u, p in zip(uh, (self._K_nd @ z).tolist())]
-        else:
-            use = [True] * len(uh)
-        self._G *= self.rho
-        self._b *= self.rho
-        if any(use):
-            zz = np.outer(z, z)
-            for j, used in enumerate(use):
-                if used:
-                    self._G[j] += zz
-                    self._b[j] += uh[j] * z
-        self._K_nd = np.linalg.solve(self._G + self._ridge, (self._b + self._prior_b)[..., None])[..., 0]
-        self.K = self._K_nd * STATE_SCALE
+        """Absorb one sample (:meth:`update_many` of this estimator alone): state x (6,) now,
+        human input u_h (2,) now (clipped)."""
+        _, commit = self.update_many([self], np.asarray(x, dtype=float)[None], np.asarray(u_h, dtype=float)[None])
+        commit()

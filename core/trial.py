@@ -5,7 +5,8 @@ arbiter to the current state, advances the plant, and returns the tick's record 
 steps many runs at once with :func:`core.batch.step_many`); the trial is over when
 ``run.done`` (T steps or touchdown). ``run.summary(expert)`` gives the
 metrics, with J_ratio against the expert reference from the same x0 (see
-:mod:`core.metrics` for the cost after an early touchdown).
+:mod:`core.metrics` for the cost after an early touchdown); :func:`trial_metrics` is what a
+finished trial stores, online and offline.
 """
 
 from __future__ import annotations
@@ -139,12 +140,10 @@ class TrialRun:
 
 def expert_reference(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray,
                      T: int = DEFAULT_STEPS) -> tuple[np.ndarray, np.ndarray]:
-    """The expert's trajectory ``u = clip(K_e x)`` from x0 through the plant (D_e of J_ratio).
+    """The expert's trajectory from x0 (D_e of J_ratio): :func:`expert_references` of one.
 
-    Where the input is unsaturated and the state stays clear of walls, ceiling and ground,
-    the closed loop is linear, ``x_{k+j} = (A + B K_e)^j x_k``: those stretches are taken
-    in one stacked product with cached powers; every other step is :meth:`plant.step`.
-    The result equals the step-by-step rollout to rounding.
+    Live sessions call this, offline simulation the stacked form: one rule, so J_ratio's
+    denominator is the same code online and offline.
 
     Returns
     -------
@@ -152,67 +151,72 @@ def expert_reference(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray
     us : ndarray, shape (k, 2)
         ``k = T`` or the touchdown step.
     """
-    K, p = expert.K, plant.params
-    powers = _closed_loop_powers(plant.A, plant.B, K, int(T))  # (T, 6, 6): M^1 .. M^T
-    lo, hi = p.x_bounds
-    x = np.asarray(x0, float)
-    xs, us = [x[None]], []
-    k = 0
-    while k < T:
-        u = K @ x
-        if np.abs(u).max() <= p.u_max:
-            ahead = powers[:T - k] @ x  # (T - k, 6): the next states if nothing intervenes
-            clear = (ahead[:, 0] >= lo) & (ahead[:, 0] <= hi) & (ahead[:, 1] <= p.y_bounds[1]) & \
-                    (ahead[:, 1] > p.y_bounds[0])
-            clear[1:] &= np.abs(ahead[:-1] @ K.T).max(axis=1) <= p.u_max  # input into step j
-            n = int(clear.argmin()) if not clear.all() else clear.size
-            if n:
-                xs.append(ahead[:n])
-                us.append(np.vstack([x, ahead[:n - 1]]) @ K.T)
-                x, k = ahead[n - 1], k + n
-                continue
-        res = plant.step(x, u)
-        xs.append(res.x[None])
-        us.append(res.u[None])
-        x, k = res.x, k + 1
-        if res.touchdown is not None:
-            break
-    return np.concatenate(xs), (np.concatenate(us) if us else np.empty((0, 2)))
+    return expert_references(plant, expert, np.asarray(x0, dtype=float)[None], T)[0]
 
 
 def expert_references(plant: PlanarQuadrotor, expert: ExpertModel, x0s: np.ndarray,
                       T: int = DEFAULT_STEPS) -> list[tuple[np.ndarray, np.ndarray]]:
-    """:func:`expert_reference` of S initial states at once: the stacked closed loops
-    ``u = clip(K_e x)`` through :meth:`PlanarQuadrotor.step_many` (offline simulation's path;
-    equal to the one-by-one references to rounding).
+    """The expert's trajectories ``u = clip(K_e x)`` through the plant from S initial states.
+
+    Where the input is unsaturated and the state stays clear of walls, ceiling and ground,
+    the closed loop is linear, ``x_{k+j} = (A + B K_e)^j x_k``: each trajectory takes those
+    stretches in one product with cached powers; every other step is one stacked
+    :meth:`PlanarQuadrotor.step_many` of the trajectories that need it. The result equals the
+    step-by-step rollout through :meth:`PlanarQuadrotor.step` to rounding.
 
     Parameters
     ----------
     x0s : ndarray, shape (S, 6)
+    T : int
+        Steps of the trial.
 
     Returns
     -------
-    list of (xs (k_s + 1, 6), us (k_s, 2)), one per initial state
+    list of (xs (k_s + 1, 6), us (k_s, 2)), one per initial state; ``k_s = T`` or its touchdown step
     """
+    K, p = expert.K, plant.params
+    T = int(T)
     X = np.array(x0s, dtype=float).reshape(-1, 6)
     S = X.shape[0]
+    powers = _closed_loop_powers(plant.A, plant.B, K, T)  # (T, 6, 6): M^1 .. M^T
+    lo, hi = p.x_bounds
     xs = np.empty((S, T + 1, 6))
     us = np.empty((S, T, 2))
     xs[:, 0] = X
+    k = np.zeros(S, dtype=np.int64)
     steps = np.full(S, T)
     active = np.arange(S)
-    for k in range(T):
-        X_next, U, touchdowns = plant.step_many(X, X @ expert.K.T)
-        xs[active, k + 1], us[active, k] = X_next, U
-        if touchdowns:
-            down = np.array(sorted(touchdowns))
-            steps[active[down]] = k + 1
-            keep = np.ones(active.size, dtype=bool)
-            keep[down] = False
-            active, X_next = active[keep], X_next[keep]
-            if not active.size:
-                break
-        X = X_next
+    while active.size:
+        x = X[active]
+        U = x @ K.T
+        linear = np.abs(U).max(axis=1) <= p.u_max
+        jumped = np.zeros(active.size, dtype=bool)
+        if linear.any():
+            rows = np.flatnonzero(linear)
+            left = T - k[active[rows]]  # (m,) steps each trajectory has left
+            ahead = np.matmul(x[rows], powers[:left.max()].transpose(0, 2, 1)).transpose(1, 0, 2)  # (m, L, 6)
+            clear = (ahead[..., 0] >= lo) & (ahead[..., 0] <= hi) & (ahead[..., 1] <= p.y_bounds[1]) & \
+                    (ahead[..., 1] > p.y_bounds[0]) & (np.arange(ahead.shape[1]) < left[:, None])
+            clear[:, 1:] &= np.abs(ahead[:, :-1] @ K.T).max(axis=2) <= p.u_max  # input into step j
+            n = np.where(clear.all(axis=1), ahead.shape[1], clear.argmin(axis=1))
+            for j, (r, n_r) in enumerate(zip(rows.tolist(), n.tolist())):
+                if n_r:
+                    s, k_s = int(active[r]), int(k[active[r]])
+                    xs[s, k_s + 1:k_s + 1 + n_r] = ahead[j, :n_r]
+                    us[s, k_s:k_s + n_r] = np.vstack([x[r], ahead[j, :n_r - 1]]) @ K.T
+                    X[s], k[s] = ahead[j, n_r - 1], k_s + n_r
+                    jumped[r] = True
+        stepping = np.flatnonzero(~jumped)
+        if stepping.size:
+            at = active[stepping]
+            X_next, U_applied, touchdowns = plant.step_many(x[stepping], U[stepping])
+            xs[at, k[at] + 1], us[at, k[at]] = X_next, U_applied
+            X[at] = X_next
+            k[at] += 1
+            for i in touchdowns:
+                steps[at[i]] = k[at[i]]
+        going = k[active] < steps[active]
+        active = active[going]
     return [(xs[s, :n + 1], us[s, :n]) for s, n in enumerate(steps.tolist())]
 
 
@@ -242,6 +246,34 @@ def reference_cost(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray, 
     if len(xs_e) <= T:  # ended by touchdown: the same rule as any other trial
         forfeit = plant.classify_touchdown(xs_e[-1]).forfeit
     return metrics.trial_cost(xs_e, us_e, expert.Q, expert.R, T, forfeit=forfeit)
+
+
+def trial_metrics(run: TrialRun, expert: ExpertModel, reference: tuple[np.ndarray, np.ndarray] | None,
+                  stale_ticks: int, expert_model: str | None) -> dict:
+    """What a finished trial stores as its metrics, for the live session and offline simulation alike.
+
+    Parameters
+    ----------
+    run : TrialRun
+        The trial, over.
+    expert : ExpertModel
+        The study's expert (Q, R of J_e and the reference's gain).
+    reference : (xs, us) or None
+        Its :func:`expert_reference` (computed here when None).
+    stale_ticks : int
+        Ticks that held zero input because none arrived in time (0 offline).
+    expert_model : str or None
+        Label of the expert model the study used.
+
+    Returns
+    -------
+    dict
+        :meth:`TrialSummary.to_record` with ``stale_ticks`` and ``expert_model``.
+    """
+    metrics = run.summary(expert, reference).to_record()
+    metrics["stale_ticks"] = int(stale_ticks)
+    metrics["expert_model"] = expert_model
+    return metrics
 
 
 def run_trial(plant: PlanarQuadrotor, arbiter, human, x0: np.ndarray, T: int = DEFAULT_STEPS) -> TrialRun:

@@ -33,7 +33,7 @@ from core.batch import step_many
 from core.expert import ExpertModel
 from core.humans import NoviceProfile, SimulatedHumans, mixed_population, skill_after
 from core.plant import PlanarQuadrotor
-from core.trial import TrialRun, expert_references
+from core.trial import TrialRun, expert_references, trial_metrics
 from records import ticks
 from records.status import TrialStatus
 from records.store import Store
@@ -200,12 +200,11 @@ def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_t
         going = np.array([not r.done for r in live])
         active, X = active[going], rec.x_next[going]
     references = expert_references(plant, model, x0s, T)
-    summaries = [run.summary(model, ref).to_record() for run, ref in zip(runs, references)]
+    summaries = [trial_metrics(run, model, ref, stale_ticks=0, expert_model=label) for run, ref in zip(runs, references)]
     step_s = time.perf_counter() - t0
     total = 0
     for j, (w, run, table, metrics) in enumerate(zip(wave, runs, rows, summaries)):
-        metrics.update(stale_ticks=0, simulated=True, skill=w.skill, human=w.profile.kind, expert_model=label,
-                       transport_ms=transport * 1e3)
+        metrics.update(simulated=True, skill=w.skill, human=w.profile.kind, transport_ms=transport * 1e3)
         with store.tx() as c:
             store.transition_trial(w.trial_id, TrialStatus.RUNNING, conn=c)
             refused = store.insert_tick_bytes([(w.trial_id, w.participant_id, 0, run.k, table[:run.k].tobytes())], conn=c)

@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from core.trial import TrialRun, expert_reference
+from core.trial import TrialRun, expert_reference, trial_metrics
 from records.status import TrialStatus
 from records.store import CONNECT_EVENT
 from records.trials import EVENT_ROW_BYTES
@@ -363,9 +363,7 @@ class ParticipantProtocol(CheckSteps, LatencyMessages):
     def trial_over(self) -> TrialEnd:
         """The finished trial's metrics (~0.1 ms) as its completion, and the next planned trial."""
         run, row, pt = self.run, self.trial_row, self.planned
-        metrics = run.summary(self.study.expert, self.reference).to_record()
-        metrics["stale_ticks"] = self.stale_ticks
-        metrics["expert_model"] = self.study.expert_label
+        metrics = trial_metrics(run, self.study.expert, self.reference, self.stale_ticks, self.study.expert_label)
         complete = Transition(row["id"], TrialStatus.COMPLETED, "touchdown" if run.touchdown else "time", metrics)
         return TrialEnd(complete, self.next_step(finishing=pt.index))
 
