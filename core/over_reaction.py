@@ -2,7 +2,7 @@
 
 Their inputs pin at the bounds and the craft swings; the expert alone, from their starts,
 lands. Factors at skill 0 on the expert's gain columns, order ``[x, y, xdot, ydot, psi,
-psidot]`` (:class:`core.humans.NoviceProfile` ``shape``; skill s takes ``F^(1 - s)``). The
+psidot]`` (:class:`core.novices.NoviceProfile` ``shape``; skill s takes ``F^(1 - s)``). The
 families the hybrid guard is measured on (tests/core/test_behaviour.py,
 docs/arbitration.md), each with a 130 ms reaction delay and AR(1) tremor of std 0.05:
 """
@@ -29,7 +29,7 @@ HIGH = (30.0, 8.0, 3.0, 1.0, 4.0, 0.5)
 
 def draw(rng: np.random.Generator) -> dict:
     """One over-reacting novice of the simulated population: keyword arguments of
-    :class:`core.humans.NoviceProfile` (``shape``, ``delay``, ``tremor_std``).
+    :class:`core.novices.NoviceProfile` (``shape``, ``delay``, ``tremor_std``).
 
     Each factor log-uniform in [:data:`LOW`, :data:`HIGH`] (toward the pad 2-30x, in height
     1.5-8x, attitude gain 1-4x with damping 0.1-0.5), delay 0.1-0.2 s, tremor 0.03-0.08.

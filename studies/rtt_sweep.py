@@ -2,7 +2,7 @@
 (``hsc simulate --rtt-ms 0,100,200``; docs/latency.md).
 
 Each round trip is a study of its own (same seed, same participants, same trials), simulated
-with the round trip added to every human's reaction delay (:func:`core.humans.delay_steps`).
+with the round trip added to every human's reaction delay (:func:`core.motor.delay_steps`).
 Per round trip and condition the table gives the mean J_ratio, the mean theta_avg, the crashes
 and the hybrid's advantage: the condition's mean J_ratio minus the hybrid's (positive: the
 hybrid did better; 0 on the hybrid's own row).

@@ -6,15 +6,15 @@ Same code path as a live session, minus the clock and the socket: enrollment thr
 ``core.trial.TrialRun``, and every trial of every participant stepped together through the
 server's batched path (``core.batch.step_many``: arbiters sharing a batch key decide in stacked
 arrays). That is possible offline because a simulated person's skill at their j-th trial is
-known in advance (:func:`core.humans.skill_after`) and each trial has its own seeded random
+known in advance (:func:`core.novices.skill_after`) and each trial has its own seeded random
 stream, so the trials do not depend on one another. Trials, metrics and every tick are
 written to the same tables as a live session's (the ticks of a trial in one block).
 
-Participants: :func:`core.humans.mixed_population` (``population="mixed"``, the default:
+Participants: :func:`core.novices.mixed_population` (``population="mixed"``, the default:
 novices who come down too fast, over-steer, have gain shapes of their own, over-react, and the
 original family), or the original family alone (``population="scaled"``); skills evenly spread over
 ``skill_range``, closing ``learning`` of their gap after each trial. ``transport``: an online
-path's round trip (s), added to every human's reaction delay (:func:`core.humans.delay_steps`)
+path's round trip (s), added to every human's reaction delay (:func:`core.motor.delay_steps`)
 and stored as the ticks' ``rtt_ms`` (``hsc simulate --rtt-ms``, :mod:`studies.rtt_sweep`).
 """
 
@@ -31,7 +31,8 @@ import numpy as np
 
 from core.batch import step_many
 from core.expert import ExpertModel
-from core.humans import NoviceProfile, SimulatedHumans, mixed_population, skill_after
+from core.humans import SimulatedHumans
+from core.novices import NoviceProfile, mixed_population, skill_after
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun, expert_references, trial_metrics
 from records import ticks

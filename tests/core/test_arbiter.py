@@ -215,7 +215,8 @@ def _replay_guard(decisions, margin_take, margin_return, dwell_steps, floor):
 @pytest.mark.parametrize("take,give_back,floor", [(0.05, 0.15, 0.01), (0.05, 0.15, 0.0), (0.0, 0.1, 0.0),
                                                    (0.1, None, 0.01)])
 def test_guard_takes_authority_at_hysteresis_and_gives_it_back_at_return_hysteresis(take, give_back, floor):
-    from core.humans import FAST_DESCENT_FACTORS, NoviceProfile, SimulatedNovice
+    from core.humans import SimulatedNovice
+    from core.novices import FAST_DESCENT_FACTORS, NoviceProfile
     from core.trial import TrialRun
 
     profile = NoviceProfile(kind="fast-descent", shape=FAST_DESCENT_FACTORS, vertical_damping=0.3, delay=0.13,

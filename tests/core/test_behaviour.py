@@ -14,7 +14,8 @@ from core import over_reaction
 from core.arbiter import HybridSharedController, Manual
 from core.batch import step_many
 from core.expert import ExpertModel
-from core.humans import FAST_DESCENT_FACTORS, NoviceProfile, SimulatedHumans
+from core.humans import SimulatedHumans
+from core.novices import FAST_DESCENT_FACTORS, NoviceProfile
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun, expert_references
 

@@ -10,7 +10,8 @@ from scipy.optimize import least_squares
 from core import over_reaction
 from core.censored import CensoredSkillEstimator
 from core.expert import ExpertModel
-from core.humans import NoviceProfile, SimulatedNovice, mixed_population
+from core.humans import SimulatedNovice
+from core.novices import NoviceProfile, mixed_population
 from core.plant import PlanarQuadrotor
 from core.scaling import STATE_SCALE
 from core.skill import RobustSkillEstimator

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from core.expert import ExpertModel
-from core.humans import POOR_FACTORS, SimulatedHuman, SimulatedNovice, novice_gain, simulated_expert
+from core.humans import SimulatedHuman, SimulatedNovice, simulated_expert
+from core.novices import POOR_FACTORS, novice_gain
 from core.plant import PlanarQuadrotor
 
 PLANT = PlanarQuadrotor()
@@ -76,7 +77,7 @@ def test_simulated_expert_no_noise_is_clipped_lqr():
 
 
 def test_profile_gain_factors_coupling_and_overrides():
-    from core.humans import NoviceProfile
+    from core.novices import NoviceProfile
     from core.scaling import STATE_SCALE
     C = np.arange(12, dtype=float).reshape(2, 6) / 100
     p = NoviceProfile(shape=(0.5, 0.5, 0.5, 0.5, 0.5, 0.5), vertical_damping=0.2, attitude_gain=2.0,
@@ -95,7 +96,7 @@ def test_profile_gain_factors_coupling_and_overrides():
 
 
 def test_mixed_population_cycles_kinds_seeded_and_in_range():
-    from core.humans import POPULATION_KINDS, mixed_population
+    from core.novices import POPULATION_KINDS, mixed_population
     a = mixed_population(12, np.random.default_rng(3))
     assert a == mixed_population(12, np.random.default_rng(3))
     assert a != mixed_population(12, np.random.default_rng(4))

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from core.expert import ExpertModel
-from core.humans import novice_gain as human_gain
+from core.novices import novice_gain as human_gain
 from core.loss import ModeLosses, TaskModeLosses, horizon_loss, task_horizon_loss
 from core.plant import PlanarQuadrotor
 

@@ -9,7 +9,7 @@ import pytest
 
 from core import over_reaction
 from core.arbiter import HybridSharedController
-from core.humans import NoviceProfile
+from core.novices import NoviceProfile
 from test_behaviour import EXPERT, PLANT, trials
 
 pytestmark = pytest.mark.slow

@@ -8,7 +8,8 @@ import pytest
 from core import over_reaction
 from core.arbiter import HybridSharedController, Manual
 from core.expert import ExpertModel
-from core.humans import NoviceProfile, SimulatedHuman
+from core.humans import SimulatedHuman
+from core.novices import NoviceProfile
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun, expert_reference, run_trial
 

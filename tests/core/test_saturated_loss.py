@@ -10,7 +10,7 @@ import pytest
 
 from core import over_reaction
 from core.expert import ExpertModel
-from core.humans import FAST_DESCENT_FACTORS, NoviceProfile
+from core.novices import FAST_DESCENT_FACTORS, NoviceProfile
 from core.loss import TaskModeLosses
 from core.plant import PlanarQuadrotor, PlantParams
 from core.saturated_loss import SaturatedModeLosses

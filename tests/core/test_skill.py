@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from core.expert import ExpertModel
-from core.humans import novice_gain
+from core.novices import novice_gain
 from core.plant import PlanarQuadrotor
 from core.skill import DMDSkillEstimator, RobustSkillEstimator
 

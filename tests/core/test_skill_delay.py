@@ -14,7 +14,8 @@ import pytest
 
 from core.arbiter import HybridSharedController
 from core.expert import ExpertModel
-from core.humans import FAST_DESCENT_FACTORS, NoviceProfile, SimulatedNovice
+from core.humans import SimulatedNovice
+from core.novices import FAST_DESCENT_FACTORS, NoviceProfile
 from core.plant import PlanarQuadrotor
 from core.skill import RobustSkillEstimator
 from core.trial import run_trial

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from core.expert import ExpertModel
-from core.humans import SimulatedNovice, skill_after
+from core.humans import SimulatedNovice
+from core.novices import skill_after
 from core.plant import PlanarQuadrotor
 from core.trial import run_trial
 from studies import plan
