@@ -6,15 +6,15 @@ Same code path as a live session, minus the clock and the socket: enrollment thr
 ``core.trial.TrialRun``, and every trial of every participant stepped together through the
 server's batched path (``core.batch.step_many``: arbiters sharing a batch key decide in stacked
 arrays). That is possible offline because a simulated person's skill at their j-th trial is
-known in advance (:func:`core.humans.skill_after`) and each trial has its own seeded random
+known in advance (:func:`core.novices.skill_after`) and each trial has its own seeded random
 stream, so the trials do not depend on one another. Trials, metrics and every tick are
 written to the same tables as a live session's (the ticks of a trial in one block).
 
-Participants: :func:`core.humans.mixed_population` (``population="mixed"``, the default:
+Participants: :func:`core.novices.mixed_population` (``population="mixed"``, the default:
 novices who come down too fast, over-steer, have gain shapes of their own, over-react, and the
 original family), or the original family alone (``population="scaled"``); skills evenly spread over
 ``skill_range``, closing ``learning`` of their gap after each trial. ``transport``: an online
-path's round trip (s), added to every human's reaction delay (:func:`core.humans.delay_steps`)
+path's round trip (s), added to every human's reaction delay (:func:`core.motor.delay_steps`)
 and stored as the ticks' ``rtt_ms`` (``hsc simulate --rtt-ms``, :mod:`studies.rtt_sweep`).
 """
 
@@ -31,9 +31,10 @@ import numpy as np
 
 from core.batch import step_many
 from core.expert import ExpertModel
-from core.humans import NoviceProfile, SimulatedHumans, mixed_population, skill_after
+from core.humans import SimulatedHumans
+from core.novices import NoviceProfile, mixed_population, skill_after
 from core.plant import PlanarQuadrotor
-from core.trial import TrialRun, expert_references
+from core.trial import TrialRun, expert_references, trial_metrics
 from records import ticks
 from records.status import TrialStatus
 from records.store import Store
@@ -200,12 +201,11 @@ def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_t
         going = np.array([not r.done for r in live])
         active, X = active[going], rec.x_next[going]
     references = expert_references(plant, model, x0s, T)
-    summaries = [run.summary(model, ref).to_record() for run, ref in zip(runs, references)]
+    summaries = [trial_metrics(run, model, ref, stale_ticks=0, expert_model=label) for run, ref in zip(runs, references)]
     step_s = time.perf_counter() - t0
     total = 0
     for j, (w, run, table, metrics) in enumerate(zip(wave, runs, rows, summaries)):
-        metrics.update(stale_ticks=0, simulated=True, skill=w.skill, human=w.profile.kind, expert_model=label,
-                       transport_ms=transport * 1e3)
+        metrics.update(simulated=True, skill=w.skill, human=w.profile.kind, transport_ms=transport * 1e3)
         with store.tx() as c:
             store.transition_trial(w.trial_id, TrialStatus.RUNNING, conn=c)
             refused = store.insert_tick_bytes([(w.trial_id, w.participant_id, 0, run.k, table[:run.k].tobytes())], conn=c)
