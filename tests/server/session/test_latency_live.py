@@ -85,10 +85,11 @@ def test_a_latency_summary_for_another_trial_or_twice_is_refused(live):
                     await ws.send(json.dumps(summary))
                 elif m["type"] == "error":
                     codes.append(m["code"])
-                elif m["type"] == "done":
-                    return codes
+                elif m["type"] == "done" and len(codes) == 3:
+                    return codes  # the answers to the summaries may come after done (the writer was quick)
+        return codes
 
-    codes = asyncio.run(scenario())
+    codes = asyncio.run(asyncio.wait_for(scenario(), 60))
     assert codes == ["unexpected_latency", "out_of_range", "unexpected_latency"]
     row = trial_with_summary(live, study["id"])  # written by the writer after the trial's end
     assert row["latency"]["rtt_ms_median"] == 12.5 and row["latency"]["frames_dropped"] == 1
