@@ -20,6 +20,7 @@ from records.rows import NotFound
 from .api import build_router
 from .api.common import not_found
 from .api.public import add_public_routes, consent_gate
+from .authority import table as authority_table
 from .http.docs import add_docs
 from .http.errors import TEXT, http_error, validation_failed, value_refused
 from .http.openapi import document, returns
@@ -115,6 +116,11 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         if not page.is_file():
             return JSONResponse({"detail": f"the dashboard is not installed ({page} is missing)"}, status_code=503)
         return FileResponse(page, media_type="text/html", headers=PAGE_HEADERS)
+
+    @app.get("/static/authority.json", tags=["pages"], include_in_schema=False)
+    def authority_json() -> JSONResponse:
+        """The page's authority table: every registered condition's indicator (studies.conditions)."""
+        return JSONResponse(authority_table(), headers={"Cache-Control": "no-cache"})
 
     add_public_routes(app, web)
     add_docs(app)

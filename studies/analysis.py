@@ -28,6 +28,8 @@ from scipy import stats
 
 from records.status import TrialStatus
 
+from . import conditions
+
 log = logging.getLogger("hsc.analysis")
 #: The level at which a sentence states a relation or a difference (studies.report); below it,
 #: "no evidence of ...".
@@ -208,10 +210,13 @@ def order_effect(table: pd.DataFrame) -> dict:
 
 
 def condition_summary(table: pd.DataFrame) -> dict:
-    """Per condition: trials, mean and SD of J_ratio, mean theta_avg, landing rate."""
+    """Per condition (in the registry's order): trials, mean and SD of J_ratio, mean theta_avg,
+    landing rate."""
     t = completed(table)
     out = {}
-    for cond, g in t.groupby("condition"):
+    groups = dict(list(t.groupby("condition")))
+    for cond in conditions.sort(groups):
+        g = groups[cond]
         out[cond] = {"trials": int(len(g)), "j_ratio_mean": float(g["j_ratio"].mean()),
                      "j_ratio_sd": _finite(g["j_ratio"].std(ddof=1)) if len(g) > 1 else None,
                      "j_ratio_median": float(g["j_ratio"].median())}

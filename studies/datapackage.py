@@ -32,8 +32,8 @@ def field(c: tables.Column) -> dict:
         f["unit"] = c.unit
     if c.type == tables.BOOLEAN:
         f |= {"trueValues": TRUE_VALUES, "falseValues": FALSE_VALUES}
-    if c.values:
-        f["constraints"] = {"enum": list(c.values)}
+    if c.allowed:
+        f["constraints"] = {"enum": list(c.allowed)}
     return f
 
 

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .conditions import PRACTICE  # noqa: F401 - the condition name of practice trials (block -1)
 from .protocol import Protocol
 
-PRACTICE = "practice"  # condition name of practice trials (manual control, block -1)
 X0_SAME_STREAM = 0x5A4E  # seed stream of the shared x0 set (same_x0_across_conditions)
 X0_PRACTICE_STREAM = 0x5052  # seed stream of the practice trials' x0
 #: Roles whose participants are counterbalanced (pilots and experts are kept out).

@@ -15,12 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from core.arbiter import HybridSharedController, Manual, MaxwellsDemon
 from core.expert import ExpertModel
 from core.humans import simulated_expert
 from core.plant import PlanarQuadrotor, PlantParams
-from . import ordering
-from .protocol import CONDITIONS, Protocol, coerce, load
+from . import conditions, ordering
+from .protocol import Protocol, coerce, load
 
 #: Demonstrations and seed of the shipped default expert model (``hsc serve``'s and ``hsc simulate``'s).
 DEFAULT_EXPERT_DEMOS = 10
@@ -90,15 +89,11 @@ def participant_plan(plant: PlanarQuadrotor, protocol: Mapping | Protocol, parti
 
 
 def make_arbiter(condition: str, plant: PlanarQuadrotor, expert: ExpertModel, protocol: Mapping | Protocol):
-    """The arbiter of ``condition`` with the protocol's parameters (practice: manual)."""
-    if condition in ("manual", ordering.PRACTICE):
-        return Manual(plant)
-    proto = coerce(protocol)
-    if condition == "mda":
-        return MaxwellsDemon(plant, expert, rule=proto.condition("mda").params.get("rule", "half-plane"))
-    if condition == "hybrid":
-        return HybridSharedController(plant, expert, **proto.condition("hybrid").hybrid_kwargs())
-    raise ValueError(f"unknown condition {condition!r}; choose one of {CONDITIONS}")
+    """The arbiter of ``condition`` (:mod:`studies.conditions`) with the protocol's parameters
+    (practice: its own, manual)."""
+    if condition == conditions.PRACTICE:
+        return conditions.build_arbiter(condition, plant, expert)
+    return conditions.build_arbiter(condition, plant, expert, coerce(protocol).condition(condition).params)
 
 
 def expert_demonstrations(plant: PlanarQuadrotor, n: int, seed: int, T: int = 300):

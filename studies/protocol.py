@@ -17,8 +17,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
-from core.arbiter import HybridParams, MaxwellsDemon
-
+from . import conditions as registry
 from . import pages as study_pages
 from . import requirements as study_requirements
 from . import texts
@@ -26,7 +25,6 @@ from .pages import Completion, Pages
 from .requirements import Requirements
 
 STUDIES_DIR = Path(__file__).resolve().parent
-CONDITIONS = ("manual", "mda", "hybrid")
 ORDERINGS = ("blocked-random", "balanced", "interleaved")
 DEFAULT_PROTOCOL = "paper"
 
@@ -63,26 +61,18 @@ class Feedback:
 
 
 @dataclass(frozen=True)
-class Condition:
-    """A condition and its arbiter parameters (validated by constructing them)."""
+class ConditionSetting:
+    """A condition of this protocol (one of :mod:`studies.conditions`) and its arbiter parameters,
+    with their defaults (validated by the condition's ``params`` rule)."""
 
     name: str
     params: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
-
-    def hybrid_kwargs(self) -> dict:
-        """The hybrid controller's keyword arguments (``preset`` and its overrides)."""
-        p = dict(self.params)
-        return {"preset": p.pop("preset", "default"), **p}
-
-    def hybrid_params(self) -> HybridParams:
-        kwargs = self.hybrid_kwargs()
-        return HybridParams.preset(kwargs.pop("preset"), **kwargs)
 
 
 @dataclass(frozen=True)
 class Protocol:
     name: str
-    conditions: tuple[Condition, ...]
+    conditions: tuple[ConditionSetting, ...]
     description: str = ""
     trials_per_condition: int = 10
     practice_trials: int = 0
@@ -104,7 +94,7 @@ class Protocol:
     def condition_names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self.conditions)
 
-    def condition(self, name: str) -> Condition:
+    def condition(self, name: str) -> ConditionSetting:
         for c in self.conditions:
             if c.name == name:
                 return c
@@ -170,7 +160,7 @@ def _dealias(d: dict, source: str) -> dict:
     for old, (cond, key) in LEGACY_PARAMS.items():
         if old in d:
             value = d.pop(old)
-            conds = d.get("conditions", CONDITIONS)
+            conds = d.get("conditions", registry.names())
             if isinstance(conds, (list, tuple)) and cond in conds:
                 cp = dict(d.get("condition_params") or {})
                 cp[cond] = {**cp.get(cond, {}), key: value}
@@ -205,34 +195,21 @@ def _num(d: Mapping, key: str, where: str, lo: float, hi: float) -> float:
     return float(v)
 
 
-def _condition(name: str, params: Any, where: str) -> Condition:
+def _condition(name: str, params: Any, where: str) -> ConditionSetting:
     w = f"{where}: [conditions.{name}]"
-    if name not in CONDITIONS:
-        raise ProtocolError(f"{where}: unknown condition {name!r}; choose from {list(CONDITIONS)}")
+    known = registry.names()
+    if name not in known:
+        raise ProtocolError(f"{where}: unknown condition {name!r}; choose from {list(known)}")
     if not isinstance(params, Mapping):
         raise ProtocolError(f"{w} must be a table of arbiter parameters, found {params!r}")
-    params = dict(params)
-    if name == "manual":
-        _unknown(params, (), w)
-    elif name == "mda":
-        _unknown(params, ("rule",), w)
-        params.setdefault("rule", "half-plane")
-        if params["rule"] not in MaxwellsDemon.RULES:
-            raise ProtocolError(f"{w}: rule must be one of {list(MaxwellsDemon.RULES)}, found {params['rule']!r}")
-    else:
-        params.setdefault("preset", "default")
-        if params["preset"] not in ("default", "paper"):
-            raise ProtocolError(f"{w}: preset must be 'default' or 'paper', found {params['preset']!r}")
-        if "modes" in params and isinstance(params["modes"], list):
-            params["modes"] = list(params["modes"])
-        try:
-            Condition(name, params).hybrid_params()
-        except (ValueError, TypeError) as exc:
-            raise ProtocolError(f"{w}: {exc}") from None
-    return Condition(name, MappingProxyType(params))
+    try:
+        params = registry.get(name).params(dict(params))
+    except ValueError as exc:
+        raise ProtocolError(f"{w}: {exc}") from None
+    return ConditionSetting(name, MappingProxyType(params))
 
 
-def _conditions(raw: Any, params: Mapping, where: str) -> tuple[Condition, ...]:
+def _conditions(raw: Any, params: Mapping, where: str) -> tuple[ConditionSetting, ...]:
     if isinstance(raw, Mapping):
         items = list(raw.items())
     elif isinstance(raw, (list, tuple)):
@@ -243,7 +220,7 @@ def _conditions(raw: Any, params: Mapping, where: str) -> tuple[Condition, ...]:
         raise ProtocolError(f"{where}: conditions must be a table ([conditions.NAME]) or a list of names, "
                             f"found {raw!r}")
     if not items:
-        raise ProtocolError(f"{where}: conditions must name at least one of {list(CONDITIONS)}")
+        raise ProtocolError(f"{where}: conditions must name at least one of {list(registry.names())}")
     names = [n for n, _ in items]
     if len(set(names)) != len(names):
         raise ProtocolError(f"{where}: conditions must be distinct, found {names}")

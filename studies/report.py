@@ -9,6 +9,7 @@ one sentence per claim saying which test supports it at which level.
 
 from __future__ import annotations
 
+from . import conditions
 from .analysis import ALPHA
 from .latency import report_lines as latency_lines
 from .latency import sentence as latency_sentence
@@ -105,17 +106,24 @@ def sentences(res: dict) -> list[str]:
     return _sentences(res) + ([latency_sentence(res["latency"])] if res.get("latency") else [])
 
 
+def phrase(condition: str) -> str:
+    """How a sentence names the condition (the registry's phrase; an unknown one by its name)."""
+    try:
+        return conditions.get(condition).phrase
+    except KeyError:
+        return condition
+
+
 def _sentences(res: dict) -> list[str]:
     lines = []
     f = res.get("findings", {})
-    names = {"hybrid": "the hybrid controller", "manual": "manual control", "mda": "MDA"}
     for key in ("hybrid_vs_manual", "hybrid_vs_mda", "mda_vs_manual"):
         v = f.get(key)
         if not v or "trial_level" not in v:
             if v and "error" in v:
                 lines.append(f"- {v['a']} against {v['b']}: not tested ({v['error']}).")
             continue
-        a, b = names.get(v["a"], v["a"]), names.get(v["b"], v["b"])
+        a, b = phrase(v["a"]), phrase(v["b"])
         tl, pl = v["trial_level"], v.get("participant_level", {})
         direction = "lower" if v["lower"] else "higher"
         tl_sig = tl["p"] is not None and tl["p"] < ALPHA

@@ -25,8 +25,8 @@ from records.status import TrialStatus
 
 from .enrollment import ROLES
 from .lifecycle import STATUSES
+from . import conditions
 from .ordering import PRACTICE, trial_number
-from .protocol import CONDITIONS
 
 INTEGER, NUMBER, BOOLEAN, STRING, DATETIME, OBJECT = "integer", "number", "boolean", "string", "datetime", "object"
 TYPES = (INTEGER, NUMBER, BOOLEAN, STRING, DATETIME, OBJECT)
@@ -42,7 +42,7 @@ class Column:
     unit: str
     description: str
     get: Callable[[dict], Any] | None = None
-    values: tuple[str, ...] = ()
+    values: tuple[str, ...] | Callable[[], tuple[str, ...]] = ()  # a callable: read when asked
 
     def __post_init__(self) -> None:
         if self.type not in TYPES:
@@ -57,9 +57,14 @@ class Column:
             return iso_utc(v)
         return v
 
+    @property
+    def allowed(self) -> tuple[str, ...]:
+        """The only values the column takes (empty: any), read now (a condition registered late counts)."""
+        return tuple(self.values()) if callable(self.values) else self.values
+
     def describe(self) -> dict:
         d = {"name": self.name, "type": self.type, "unit": self.unit, "description": self.description}
-        return {**d, "values": list(self.values)} if self.values else d
+        return {**d, "values": list(self.allowed)} if self.allowed else d
 
 
 @dataclass(frozen=True)
@@ -112,7 +117,11 @@ def _number(s: dict):
 
 
 _STATE_UNITS = ticks.FIELDS[[f.name for f in ticks.FIELDS].index("x")].unit.split(", ")
-CONDITION_VALUES = (*CONDITIONS, PRACTICE)
+def condition_values() -> tuple[str, ...]:
+    """The values of a condition column: the registered conditions (studies.conditions), practice included."""
+    return tuple(c.name for c in conditions.ordered())
+
+
 ID = ""
 WHEN = "ISO 8601, UTC"
 
@@ -147,8 +156,8 @@ TRIALS = Table("trials", "One row per trial attempt (a trial restarted after an 
            _person("enrollment_index")),
     Column("withdrawn", BOOLEAN, "", "The participant was withdrawn (their data are kept, left out of the analysis).",
            lambda s: s["participant"].get("withdrawn_at") is not None),
-    Column("condition", STRING, "", "manual, mda, hybrid, or practice (manual trials before the first block).",
-           _trial("condition"), CONDITION_VALUES),
+    Column("condition", STRING, "", "The trial's condition (studies/conditions.json: manual, mda, hybrid, ...), or "
+           "practice (manual trials before the first block).", _trial("condition"), condition_values),
     Column("block", INTEGER, "index", "Block position from 0 (-1: practice; interleaved ordering: the round).",
            _trial("block")),
     Column("trial_index", INTEGER, "index", "Position in the participant's whole sequence, practice included, from 0.",
@@ -206,7 +215,7 @@ def _tick_columns() -> tuple[Column, ...]:
 TICKS = Table("ticks", "One row per trial attempt and tick (30 Hz), in long format.", (
     Column("trial_id", INTEGER, ID, "The trial attempt (trials.csv's trial_id).", lambda s: s["trial_id"]),
     Column("participant_id", INTEGER, ID, "The participant's id.", lambda s: s["participant_id"]),
-    Column("condition", STRING, "", "The trial's condition.", lambda s: s["condition"], CONDITION_VALUES),
+    Column("condition", STRING, "", "The trial's condition.", lambda s: s["condition"], condition_values),
     *_tick_columns(),
 ))
 
@@ -224,7 +233,7 @@ QUESTIONNAIRES = Table("questionnaires", "One row per answered questionnaire ite
     Column("block", INTEGER, "index", "The block it was asked after (as trials.csv's block); empty at the end.",
            lambda s: None if s["end"] else s["answer"]["block"]),
     Column("condition", STRING, "", "The condition of that block; empty at the end or for a mixed block.",
-           _of("answer", "condition"), CONDITION_VALUES),
+           _of("answer", "condition"), condition_values),
     Column("item", STRING, "", "The item's id (NASA-TLX: mental, physical, temporal, performance, effort, frustration).",
            _of("answer", "item")),
     Column("value", NUMBER, "slider 0-100, Likert 1-points", "The answer of a slider or Likert item (NASA-TLX "

@@ -1,6 +1,7 @@
 // The authority indicator: what the participant is told about who controls the quadrotor.
 //
-// Colours and words come from web/authority.json, the one table shared with the dashboard and
+// Colours and words come from /static/authority.json, the condition registry's table (studies/conditions.py,
+// served by the server), the one table shared with the dashboard and
 // the 3D monitor (server/authority.py). Manual and practice trials show no indicator; a hybrid
 // trial shows the paper's three colours (blue = you, yellow = half, red = the automation); an
 // MDA trial shows its two modes as the paper defines them: the input is accepted, or it is
@@ -28,7 +29,7 @@ export function conditionEntry(condition) {
   const entry = TABLE.conditions[condition];
   if (!entry) {
     throw new Error(`no authority indicator is defined for condition "${condition}"; ` +
-      `web/authority.json has ${Object.keys(TABLE.conditions).join(", ")}`);
+      `the condition registry (/static/authority.json) has ${Object.keys(TABLE.conditions).join(", ")}`);
   }
   return entry;
 }

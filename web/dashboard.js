@@ -217,7 +217,7 @@ async function refreshLive() {
   await refreshStudy();
 }
 
-/** The participant's authority indicator as their page shows it (web/authority.json). */
+/** The participant's authority indicator as their page shows it (/static/authority.json, the condition registry). */
 function indicatorCell(tr, s) {
   const td = cell(tr, "–");
   if (!s.condition || s.theta === null || s.theta === undefined) return;

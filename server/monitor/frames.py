@@ -15,14 +15,15 @@ from functools import lru_cache
 
 import numpy as np
 
+from studies import conditions
+
 from .. import authority
 
 PX_PER_UNIT = 100.0
 
-#: Fig. 6 colours, one per condition (distinct from the theta colours).
-CONDITION_COLOURS = {"manual": (120, 120, 120), "mda": (230, 120, 20), "hybrid": (30, 160, 80)}
+#: The Fig. 6 colour of a condition the registry does not know (old data); the others are the
+#: registry's (studies/conditions.json), distinct from the theta colours.
 OTHER_CONDITION_COLOUR = (150, 60, 170)
-CONDITION_COLOUR_NAMES = {"manual": "grey", "mda": "orange", "hybrid": "green"}
 
 
 def to_scene(x: np.ndarray) -> np.ndarray:
@@ -55,7 +56,7 @@ def attitude_wxyz(psi: float) -> tuple[float, float, float, float]:
 
 def theta_rgb(theta: float | None) -> tuple[int, int, int]:
     """Authority colour: red (0) -> yellow (0.5) -> blue (1), linear in between, as the page's
-    hybrid indicator (both from ``web/authority.json``).
+    hybrid indicator (both from the condition registry, :mod:`studies.conditions`).
 
     ``None`` or NaN (no authority yet, e.g. during the countdown) is grey. Theta is
     quantised to steps of 1/200 (invisible) so that colours come from a small cache.
@@ -68,7 +69,7 @@ def theta_rgb(theta: float | None) -> tuple[int, int, int]:
 @lru_cache(maxsize=256)
 def _theta_rgb_q(q: int) -> tuple[int, int, int]:
     t = q / 200
-    stops = authority.theta_stops("hybrid")  # the participant page's hybrid colours (web/authority.json)
+    stops = authority.theta_stops("hybrid")  # the participant page's hybrid colours (studies/conditions.json)
     for (t0, c0), (t1, c1) in zip(stops, stops[1:]):
         if t <= t1:
             a = (t - t0) / (t1 - t0)
@@ -78,11 +79,18 @@ def _theta_rgb_q(q: int) -> tuple[int, int, int]:
 
 
 def condition_rgb(condition: str) -> tuple[int, int, int]:
-    return CONDITION_COLOURS.get(condition, OTHER_CONDITION_COLOUR)
+    """The condition's colour (the figures' too), from the registry."""
+    try:
+        return conditions.get(condition).colour
+    except KeyError:
+        return OTHER_CONDITION_COLOUR
 
 
 def condition_colour_name(condition: str) -> str:
-    return CONDITION_COLOUR_NAMES.get(condition, "purple")
+    try:
+        return conditions.get(condition).colour_name
+    except KeyError:
+        return "purple"
 
 
 def polyline_segments(points: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ from core.expert import ExpertModel
 from core.humans import SimulatedNovice
 from core.plant import PlanarQuadrotor
 from core.trial import TrialRun
-from studies import plan
+from studies import conditions, plan
 from server.monitor.live import Monitor
 from records import ticks
 from records.status import TrialStatus
@@ -65,7 +65,7 @@ def study_store(tmp_path_factory):
     participant = enroll(store, study["id"], "tok-monitor-1")
     rng = np.random.default_rng(SEED)
     trials = [play_and_store(store, participant, i, c, plant, expert, protocol, rng)
-              for i, c in enumerate(plan.CONDITIONS)]
+              for i, c in enumerate(conditions.names())]
     yield store, study, trials
     store.close()
 

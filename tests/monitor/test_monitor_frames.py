@@ -53,9 +53,10 @@ def test_attitude_tilts_thrust_toward_minus_x_for_positive_psi():
 
 
 def test_theta_colours_match_the_indicator():
-    # The participant page's hybrid indicator colours, read from the shared table by hand.
-    table = json.loads((Path(__file__).parents[2] / "web" / "authority.json").read_text())
-    colour = {s["name"]: tuple(s["color"]) for s in table["conditions"]["hybrid"]["states"]}
+    # The participant page's hybrid indicator colours, read from the condition table by hand.
+    table = json.loads((Path(__file__).parents[2] / "studies" / "conditions.json").read_text())
+    hybrid = next(c for c in table["conditions"] if c["name"] == "hybrid")
+    colour = {s["name"]: tuple(s["color"]) for s in hybrid["indicator"]["states"]}
     assert theta_rgb(1.0) == colour["blue"] == (31, 111, 214)
     assert theta_rgb(0.5) == colour["yellow"] == (242, 197, 0)
     assert theta_rgb(0.0) == colour["red"] == (214, 39, 40)

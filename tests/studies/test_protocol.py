@@ -3,6 +3,7 @@
 import pytest
 
 from core.arbiter import HybridParams
+from studies import conditions
 from studies import protocol as P
 
 
@@ -11,7 +12,7 @@ def test_paper_is_the_papers_study():
     assert p.condition_names == ("manual", "mda", "hybrid")
     assert (p.trials_per_condition, p.trial_steps, p.ordering) == (10, 300, "blocked-random")
     assert p.condition("mda").params["rule"] == "half-plane"
-    assert p.condition("hybrid").hybrid_params() == HybridParams.preset("default")
+    assert conditions.hybrid_params(p.condition("hybrid").params) == HybridParams.preset("default")
     # The paper's "exercise session before recording": a manual practice block of 3 trials;
     # stick right moves the craft right unless a study asks for the raw torque mapping.
     assert (p.practice_trials, p.invert_x) == (3, False)

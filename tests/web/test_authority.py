@@ -3,8 +3,9 @@
 Manual: no indicator. MDA: "Input blocked" on exactly the ticks whose stored theta is 0 (the
 shared input is zero there, as the paper defines MDA), "Input accepted" where it is 1, and
 never the word "automation". Hybrid: the paper's three colours, matching the stored theta on
-every tick. The expected colours and words are read here from web/authority.json by hand, and
-the same table drives the dashboard (checked live) and the 3D monitor's colours.
+every tick. The expected colours and words are read here from studies/conditions.json (the
+condition registry's table, served to the page as /static/authority.json) by hand, and the same
+table drives the dashboard (checked live) and the 3D monitor's colours.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from tests.support import ROOT
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
-TABLE = json.loads((ROOT / "web" / "authority.json").read_text())
+TABLE = {"conditions": {c["name"]: c["indicator"] for c in
+                        json.loads((ROOT / "studies" / "conditions.json").read_text())["conditions"]}}
 
 
 def expected(condition: str, theta: float) -> tuple[str, str] | None:
