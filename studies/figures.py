@@ -55,6 +55,11 @@ def label(condition: str) -> str:
 
 
 def fig5(table: pd.DataFrame, fmt: str = "png", trial: evidence.Evidence | None = None) -> bytes:
+    """Fig. 5 (:func:`fig5_figure`) as PNG or SVG bytes."""
+    return _render(fig5_figure(table, trial), fmt)
+
+
+def fig5_figure(table: pd.DataFrame, trial: evidence.Evidence | None = None):
     """J_ratio per participant and condition, theta_avg under hybrid (Fig. 5), and the mode
     losses under theta of one hybrid trial (``trial``; none: a note that there is none)."""
     t = completed(table)
@@ -83,7 +88,7 @@ def fig5(table: pd.DataFrame, fmt: str = "png", trial: evidence.Evidence | None 
     bottom.set_xticks(range(len(pids)), [str(p) for p in pids])
     bottom.set_xlabel("participant (sorted by J_ratio with the hybrid controller)")
     evidence.draw(fig.add_subplot(grid[2]), trial)
-    return _render(fig, fmt)
+    return fig
 
 
 def fig6(trajectories: dict[str, list[np.ndarray]], fmt: str = "png", params: PlantParams = PlantParams()) -> bytes:
