@@ -39,10 +39,11 @@ class Settings:
     port: int = 8000
     admin_token: str | None = None
     public_url: str | None = None  # base of participant links; default http://host:port
-    # Default study (created on first start).
-    trials_per_block: int = 10
-    trial_steps: int = 300
-    countdown: float = 3.0
+    # The default study (created on first start): the shipped default protocol (studies/paper.toml)
+    # with these overrides where given; None: the protocol's own value.
+    trials_per_block: int | None = None
+    trial_steps: int | None = None
+    countdown: float | None = None
     expert_demos: int = DEFAULT_EXPERT_DEMOS  # the default study's expert: the shipped fit
     expert_seed: int = DEFAULT_EXPERT_SEED
     # Session loop.
@@ -103,9 +104,9 @@ class Settings:
                              f"found {self.db_pool_size}")
         for name in ("trials_per_block", "trial_steps", "expert_demos", "send_queue_states", "rate_burst",
                      "clock_slots", "tick_block"):
-            if int(getattr(self, name)) < 1:
+            if getattr(self, name) is not None and int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be a positive integer, found {getattr(self, name)}")
-        if self.countdown < 0 or self.stale_after <= 0 or self.rate_limit <= 0:
+        if (self.countdown is not None and self.countdown < 0) or self.stale_after <= 0 or self.rate_limit <= 0:
             raise ValueError("countdown must be >= 0, stale_after and rate_limit > 0")
         for name in ("writer_retain_mb", "space_check_interval", "save_retry_seconds", "event_quota_bytes",
                      "max_header_bytes", "max_body_bytes", "auth_failures_burst", "auth_failures_per_s",

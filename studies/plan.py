@@ -28,10 +28,10 @@ DEFAULT_EXPERT_SEED = 20240601
 
 def default_protocol(trials_per_block: int | None = None, T: int | None = None,
                      countdown: float | None = None, **overrides) -> dict:
-    """The paper's study (``studies/paper.toml``) with overrides, in its stored dict form."""
-    ov = {k: v for k, v in {"trials_per_condition": trials_per_block, "trial_steps": T,
-                            "countdown": countdown}.items() if v is not None}
-    return load().with_overrides({**ov, **overrides}).to_dict()
+    """The paper's study (``studies/paper.toml``) with overrides (None: the file's value), in its
+    stored dict form: the one default protocol (``hsc serve``'s default study reads it too)."""
+    ov = {"trials_per_condition": trials_per_block, "trial_steps": T, "countdown": countdown, **overrides}
+    return load().with_overrides({k: v for k, v in ov.items() if v is not None}).to_dict()
 
 
 def validate_protocol(protocol: Mapping | None, base: str | Mapping = "paper", directory: Path | None = None) -> dict:
@@ -56,12 +56,14 @@ def task_description(plant: PlanarQuadrotor, protocol: Mapping | Protocol, role:
     The touchdown thresholds are the plant's (px, px/s, rad), with the scale that makes them
     plain units on the page (``px_per_m``: the plant's g is 9.81 m/s^2); the plant's gains let
     the instruction screen animate the real dynamics; ``x_bounds`` are the walls (px; the HUD
-    names a wall contact); ``invert_x`` is the study's mapping and ``keyboard_levelling``
+    names a wall contact), ``y_bounds`` the ground and the ceiling (px): with ``pad_half_width``
+    the field the page draws; ``invert_x`` is the study's mapping and ``keyboard_levelling``
     whether a released keyboard is levelled for this ``role`` (:func:`keyboard_levelled`).
     """
     p, proto = plant.params, coerce(protocol)
     return {"px_per_m": p.g / 9.81, "pad_half_width": p.pad_half_width, "x_bounds": list(p.x_bounds),
-            "soft_landing_speed": p.soft_landing_speed, "max_landing_speed": p.max_landing_speed,
+            "y_bounds": list(p.y_bounds), "soft_landing_speed": p.soft_landing_speed,
+            "max_landing_speed": p.max_landing_speed,
             "max_landing_tilt": p.max_landing_tilt, "g": p.g, "a_y": p.a_y, "b_psi": p.b_psi, "dt": plant.dt,
             "trial_seconds": proto.trial_steps * plant.dt, "practice_trials": proto.practice_trials,
             "invert_x": proto.invert_x, "keyboard_levelling": keyboard_levelled(proto, role)}

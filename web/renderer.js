@@ -1,15 +1,16 @@
-// Canvas renderer of the paper's 1024 x 768 px landing field.
+// Canvas renderer of the landing field (the paper's: 1024 x 768 px).
 //
-// World coordinates: x in [-512, 512] (pad at 0), y in [0, 768] up from the ground, the
-// same px as the server's state. The canvas keeps that aspect and is scaled to its box;
-// the backing store follows devicePixelRatio so lines stay sharp on laptop screens.
+// The field is the plant's (core.plant.PlantParams), sent in hello.task: x in x_bounds (the
+// walls; pad at 0, pad_half_width wide on each side), y in y_bounds up from the ground (the
+// ceiling at the top), the same px as the server's state. Until the hello arrives no field is
+// drawn. The canvas keeps the field's aspect and is scaled to its box; the backing store
+// follows devicePixelRatio so lines stay sharp on laptop screens.
 //
 // States arrive at 30 Hz; frames run at the display rate. The renderer draws one tick in
 // the past, interpolating between the last two states by arrival time, so motion is
 // smooth without extrapolating into states the server has not computed.
 
-export const FIELD_W = 1024;
-export const FIELD_H = 768;
+const GRID = 128; // px between the faint grid lines
 const TRAIL_S = 1.5; // seconds of trail
 const MAX_FRAME_DT = 0.1; // s: clamp after a hidden tab wakes (rAF pauses in background)
 const DEMO_CENTRE = 0.28; // the instruction animation's pad, as a fraction of the field width
@@ -25,8 +26,7 @@ export class Renderer {
     this.cur = null;
     this.tickMs = 1000 / 30;
     this.trail = [];
-    this.padHalfWidth = 64; // px; the study's from hello.task
-    this.xBounds = [-FIELD_W / 2, FIELD_W / 2]; // px: the walls, hello.task.x_bounds
+    this.field = null; // {xBounds, yBounds, padHalfWidth} (px): the plant's, from hello.task (setField)
     this.lastFrame = null;
     this.rotor = 0; // propeller animation phase
     this.thrust = 0;
@@ -45,6 +45,22 @@ export class Renderer {
       this.canvas.width = w;
       this.canvas.height = h;
     }
+  }
+
+  /** The field of the plant: `task` is hello.task (x_bounds, y_bounds, pad_half_width, px). */
+  setField(task) {
+    const pair = (v, what) => {
+      if (!Array.isArray(v) || v.length !== 2 || !v.every(Number.isFinite) || !(v[0] < v[1])) {
+        throw new Error(`hello.task.${what} must be [low, high] in px, found ${JSON.stringify(v)}: ` +
+          "the server and this page do not match; reload the page");
+      }
+      return v.map(Number);
+    };
+    const xBounds = pair(task?.x_bounds, "x_bounds");
+    const yBounds = pair(task?.y_bounds, "y_bounds");
+    const padHalfWidth = Number(task?.pad_half_width);
+    if (!(padHalfWidth >= 0)) throw new Error(`hello.task.pad_half_width must be >= 0 px, found ${task?.pad_half_width}`);
+    this.field = { xBounds, yBounds, padHalfWidth };
   }
 
   /** New trial: place the quadrotor at x0, forget the trail. */
@@ -91,14 +107,17 @@ export class Renderer {
 
     this.resize();
     const { ctx, canvas } = this;
-    const s = Math.min(canvas.width / FIELD_W, canvas.height / FIELD_H);
-    const ox = (canvas.width - FIELD_W * s) / 2;
-    const oy = (canvas.height - FIELD_H * s) / 2;
     ctx.setTransform(1, 0, 0, 1, 0, 0);
     ctx.fillStyle = "#0b1420";
     ctx.fillRect(0, 0, canvas.width, canvas.height);
+    if (!this.field) return; // before the hello: no field known yet
+    const { xBounds: [xLo, xHi], yBounds: [yLo, yHi] } = this.field;
+    const [W, H] = [xHi - xLo, yHi - yLo];
+    const s = Math.min(canvas.width / W, canvas.height / H);
+    const ox = (canvas.width - W * s) / 2;
+    const oy = (canvas.height - H * s) / 2;
     // Field transform: world (x, y up) -> canvas (x right, y down).
-    ctx.setTransform(s, 0, 0, -s, ox + (FIELD_W / 2) * s, oy + FIELD_H * s);
+    ctx.setTransform(s, 0, 0, -s, ox - xLo * s, oy + yHi * s);
 
     this._sky(ctx);
     if (this.demo) {
@@ -117,7 +136,7 @@ export class Renderer {
       ctx.font = `700 ${Math.round(120 * s)}px system-ui, sans-serif`;
       ctx.textAlign = "center";
       ctx.textBaseline = "middle";
-      ctx.fillText(this.banner, canvas.width / 2, oy + FIELD_H * s * 0.42);
+      ctx.fillText(this.banner, canvas.width / 2, oy + H * s * 0.42);
     }
   }
 
@@ -125,44 +144,47 @@ export class Renderer {
   _drawDemo(ctx, now, s, ox, oy) {
     const f = this.demo.frame(now);
     const z = s; // the trial's own scale
-    const cx = ox + FIELD_W * s * DEMO_CENTRE;
-    ctx.setTransform(z, 0, 0, -z, cx, oy + FIELD_H * s);
-    this._ground(ctx, FIELD_W);
+    const { xBounds: [xLo, xHi], yBounds: [yLo, yHi] } = this.field;
+    const W = xHi - xLo;
+    const cx = ox + W * s * DEMO_CENTRE;
+    ctx.setTransform(z, 0, 0, -z, cx, oy + yHi * s);
+    this._ground(ctx, W);
     this._quad(ctx, f.x[0], f.x[1], f.x[4]);
     ctx.setTransform(1, 0, 0, 1, 0, 0);
-    const width = FIELD_W * s * 0.52; // left of the instruction panel
+    const width = W * s * 0.52; // left of the instruction panel
     this.demo.drawOverlay(ctx, f, { left: ox, top: oy, width, unit: Math.max(10, 22 * s) });
   }
 
   _sky(ctx) {
-    const g = ctx.createLinearGradient(0, FIELD_H, 0, 0);
+    const { xBounds: [xLo, xHi], yBounds: [yLo, yHi] } = this.field;
+    const g = ctx.createLinearGradient(0, yHi, 0, yLo);
     g.addColorStop(0, "#1c3550");
     g.addColorStop(1, "#5d8fb8");
     ctx.fillStyle = g;
-    ctx.fillRect(-FIELD_W / 2, 0, FIELD_W, FIELD_H);
-    // Faint grid every 128 px helps judge height and drift.
+    ctx.fillRect(xLo, yLo, xHi - xLo, yHi - yLo);
+    // Faint grid every GRID px (lines through the pad's centre) helps judge height and drift.
     ctx.strokeStyle = "rgba(255,255,255,0.07)";
     ctx.lineWidth = 1;
     ctx.beginPath();
-    for (let gx = -512; gx <= 512; gx += 128) {
-      ctx.moveTo(gx, 0);
-      ctx.lineTo(gx, FIELD_H);
+    for (let gx = Math.ceil(xLo / GRID) * GRID; gx <= xHi; gx += GRID) {
+      ctx.moveTo(gx, yLo);
+      ctx.lineTo(gx, yHi);
     }
-    for (let gy = 128; gy < FIELD_H; gy += 128) {
-      ctx.moveTo(-FIELD_W / 2, gy);
-      ctx.lineTo(FIELD_W / 2, gy);
+    for (let gy = yLo + GRID; gy < yHi; gy += GRID) {
+      ctx.moveTo(xLo, gy);
+      ctx.lineTo(xHi, gy);
     }
     ctx.stroke();
   }
 
-  _ground(ctx, half = FIELD_W / 2) {
+  _ground(ctx, half = (this.field.xBounds[1] - this.field.xBounds[0]) / 2) {
     // Ground surface at y = 0, drawn as a band just above it so it stays inside the field.
     ctx.fillStyle = "#3b4a2f";
     ctx.fillRect(-half, 0, 2 * half, 14);
     ctx.fillStyle = "#56693f";
     ctx.fillRect(-half, 12, 2 * half, 3);
     // Landing pad centred on the origin.
-    const w = this.padHalfWidth;
+    const w = this.field.padHalfWidth;
     ctx.fillStyle = "#e9edf2";
     ctx.fillRect(-w, 0, 2 * w, 15);
     ctx.fillStyle = "#f2c500";
@@ -173,11 +195,12 @@ export class Renderer {
 
   /** The walls at the field's sides: a faint band, red while the craft touches it (newest state). */
   _walls(ctx, x) {
-    const [lo, hi] = this.xBounds;
+    const [lo, hi] = this.field.xBounds;
+    const [yLo, yHi] = this.field.yBounds;
     for (const [at, side] of [[lo, -1], [hi, 1]]) {
       const touching = Array.isArray(x) && side * x[0] >= side * at - 0.5;
       ctx.fillStyle = touching ? "rgba(255, 107, 94, 0.85)" : "rgba(255, 255, 255, 0.12)";
-      ctx.fillRect(side < 0 ? at : at - (touching ? 10 : 5), 0, touching ? 10 : 5, FIELD_H);
+      ctx.fillRect(side < 0 ? at : at - (touching ? 10 : 5), yLo, touching ? 10 : 5, yHi - yLo);
     }
   }
 

@@ -228,8 +228,7 @@ export class ParticipantPage {
   // ---- server messages and connection status ------------------------------------------
 
   onHello(msg) {
-    if (Number.isFinite(msg.task?.pad_half_width)) this.renderer.padHalfWidth = msg.task.pad_half_width;
-    if (Array.isArray(msg.task?.x_bounds)) this.renderer.xBounds = msg.task.x_bounds.map(Number);
+    this.renderer.setField(msg.task); // the plant's walls, ground, ceiling and pad
     this.flow.onHello(msg);
   }
 

@@ -40,6 +40,27 @@ def test_the_default_study_is_created_once(tmp_path):
         asyncio.run(again.stop())
 
 
+def test_the_default_study_is_the_shipped_protocol_unless_overridden(tmp_path):
+    """Settings hold no second copy of the default protocol: without overrides the default study
+    is studies/paper.toml's (read here by hand); an override changes that value only."""
+    import tomllib
+    from pathlib import Path
+
+    paper = tomllib.loads((Path(__file__).parents[2] / "studies" / "paper.toml").read_text())
+    keys = ("trials_per_condition", "trial_steps", "countdown", "expert_trials")
+    assert settings(tmp_path).trials_per_block is None
+    for folder, over, want in ((tmp_path / "a", {}, {k: paper[k] for k in keys}),
+                               (tmp_path / "b", {"trials_per_block": 2, "countdown": 0.5},
+                                {**{k: paper[k] for k in keys}, "trials_per_condition": 2, "countdown": 0.5,
+                                 "expert_trials": 2})):
+        rt = Runtime(Settings.build(environ={}, data_dir=folder, admin_token=TOKEN, expert_demos=3, **over))
+        try:
+            proto = rt.store.get_study(rt.default_study_id)["protocol"]
+            assert {k: proto[k] for k in keys} == want
+        finally:
+            asyncio.run(rt.stop())
+
+
 def test_only_the_experimenter_token_opens(rt):
     participant = rt.enroll(rt.default_study_id)
     assert rt.check_admin(TOKEN)
