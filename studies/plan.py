@@ -91,11 +91,12 @@ def participant_plan(plant: PlanarQuadrotor, protocol: Mapping | Protocol, parti
 
 
 def make_arbiter(condition: str, plant: PlanarQuadrotor, expert: ExpertModel, protocol: Mapping | Protocol):
-    """The arbiter of ``condition`` (:mod:`studies.conditions`) with the protocol's parameters
-    (practice: its own, manual)."""
-    if condition == conditions.PRACTICE:
-        return conditions.build_arbiter(condition, plant, expert)
-    return conditions.build_arbiter(condition, plant, expert, coerce(protocol).condition(condition).params)
+    """The arbiter of ``condition`` (:mod:`studies.conditions`) with the protocol's parameters, or
+    the condition's defaults where the protocol does not list it (practice; an expert's
+    demonstrations, which fly ``manual`` whatever the protocol's conditions)."""
+    proto = coerce(protocol)
+    params = proto.condition(condition).params if condition in proto.condition_names else {}
+    return conditions.build_arbiter(condition, plant, expert, params)
 
 
 def expert_demonstrations(plant: PlanarQuadrotor, n: int, seed: int, T: int = 300):

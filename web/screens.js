@@ -67,7 +67,7 @@ export const SCREENS = {
     );
     if (f.isExpert()) {
       out.body(para("Expert demonstration: you fly every trial on your own, without assistance. Your flights are recorded as demonstrations."));
-    } else if ((f.hello?.order || []).some((c) => c !== "manual")) {
+    } else if ((f.hello?.order || []).some((c) => conditionEntry(c).indicator)) { // an automation takes part
       out.body(para("In some trials the computer takes part in the control; the screen before each trial says how."));
     }
     out.action("Continue", ...continueHint(f, "to continue"));

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from core.expert import ExpertModel
 from core.ioc import STATE_SCALE, fit_gain
@@ -51,3 +52,22 @@ def test_other_settings_are_fitted_not_read():
     assert other["w"] != plan.fit_default_expert(plant, 10, 20240601)["w"]
     heavier = PlanarQuadrotor(PlantParams(a_y=150.0))
     assert plan.fit_default_expert(heavier, 10, 20240601)["K"] != plan.fit_default_expert(plant, 10, 20240601)["K"]
+
+
+def test_every_condition_builds_its_arbiter_from_the_registry():
+    """The protocol's parameters where it lists the condition, else the condition's defaults (an
+    expert's demonstrations fly manual in a protocol without it); unknown names say the known ones."""
+    from core.arbiter import HybridSharedController, Manual, MaxwellsDemon
+
+    plant = PlanarQuadrotor()
+    expert = ExpertModel.default(plant)
+    proto = plan.validate_protocol({"conditions": ["hybrid", "mda"], "condition_params": {"mda": {"rule": "per-axis"}}})
+    assert type(plan.make_arbiter("manual", plant, expert, proto)) is Manual
+    assert type(plan.make_arbiter("practice", plant, expert, proto)) is Manual
+    assert plan.make_arbiter("mda", plant, expert, proto).rule == "per-axis"
+    assert isinstance(plan.make_arbiter("hybrid", plant, expert, proto), HybridSharedController)
+    assert plan.make_arbiter("mda", plant, expert, plan.validate_protocol({"conditions": ["manual"]})).rule == \
+        "half-plane"
+    assert isinstance(plan.make_arbiter("mda", plant, expert, proto), MaxwellsDemon)
+    with pytest.raises(KeyError, match="unknown condition 'autopilot'.*'manual', 'mda', 'hybrid'"):
+        plan.make_arbiter("autopilot", plant, expert, proto)
