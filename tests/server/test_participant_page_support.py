@@ -33,6 +33,7 @@ def test_hello_describes_the_task_in_the_plants_terms(live):
     p = PlantParams()
     assert hello["type"] == "hello" and trial["type"] == "trial"
     assert hello["task"] == {"px_per_m": 50.0, "pad_half_width": p.pad_half_width, "x_bounds": list(p.x_bounds),
+                             "y_bounds": list(p.y_bounds),
                              "soft_landing_speed": p.soft_landing_speed, "max_landing_speed": p.max_landing_speed,
                              "max_landing_tilt": p.max_landing_tilt, "g": p.g, "a_y": p.a_y, "b_psi": p.b_psi, "dt": p.dt,
                              "trial_seconds": 90 * p.dt, "practice_trials": 2, "invert_x": True,
