@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -50,7 +50,8 @@ class Condition:
     ``indicator`` is the page's entry: ``{"indicator": bool, "summary": str}`` and, where an
     indicator is shown, ``"states"`` (``{"theta", "color", "name", "label"}`` each, by theta) and
     ``"between"`` (the words between two states; ``{you}`` and ``{automation}`` in %).
-    ``order``: the position in figures and tables (lower first; ties by name).
+    ``order``: the position in figures and tables (lower first; ties by name); None: after every
+    condition registered before it.
     """
 
     name: str
@@ -61,7 +62,7 @@ class Condition:
     indicator: Mapping[str, Any]
     build: Builder
     params: ParamsRule = no_params
-    order: float = 0.0
+    order: float | None = None
     studied: bool = True  # False: not a protocol's condition (practice)
 
     def __post_init__(self) -> None:
@@ -166,6 +167,8 @@ class Registry:
         if condition.name in self.entries:
             raise ValueError(f"condition {condition.name!r} is already registered; pick another name "
                              f"(registered: {sorted(self.entries)})")
+        if condition.order is None:
+            condition = replace(condition, order=max((c.order for c in self.entries.values()), default=-1.0) + 1)
         self.entries[condition.name] = condition
         return condition
 
@@ -197,9 +200,9 @@ def unregister(name: str) -> None:
 @contextmanager
 def registered(condition: Condition) -> Iterator[Condition]:
     """``condition`` registered inside the ``with`` block only (tests, one-off scripts)."""
-    register(condition)
+    entry = register(condition)
     try:
-        yield condition
+        yield entry
     finally:
         unregister(condition.name)
 

@@ -48,6 +48,8 @@ def test_a_registered_condition_is_a_protocols_while_registered():
         with pytest.raises(P.ProtocolError, match=r"\[conditions.autopilot\]: unknown key\(s\) \['gain'\]"):
             P.load().with_overrides({"conditions": {"autopilot": {"gain": 2}}})
     assert "autopilot" not in conditions.names() and "autopilot" not in page_table()["conditions"]
+    with conditions.registered(entry()) as late:  # no order given: after the others
+        assert conditions.names() == ("manual", "mda", "hybrid", "autopilot") and late.order == 4.0
 
 
 def test_registering_checks_the_entry():

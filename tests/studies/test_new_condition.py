@@ -62,7 +62,7 @@ class AlwaysExpert:
 
 
 EXPERT = conditions.Condition(
-    name=NAME, label=LABEL, phrase="the automation alone", colour=COLOUR, colour_name="deep blue", order=10.0,
+    name=NAME, label=LABEL, phrase="the automation alone", colour=COLOUR, colour_name="deep blue",
     indicator={"indicator": True, "summary": "The automation flies; your input is not applied.",
                "states": [{"theta": 0, "color": [20, 40, 200], "name": "deep blue", "label": "Automation 100 %"},
                           {"theta": 1, "color": [31, 111, 214], "name": "blue", "label": "You 100 %"}],
