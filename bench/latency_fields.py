@@ -73,8 +73,8 @@ def main() -> None:
             p.client_text(text, now())
             t = now()
             p.begin_tick(t, t)
-            frame = p.end_tick(row, 0.001)
-            ticks.encode_batch(batch, [p.tick_t], [p.tick_late], [p.tick_stale], [p.tick_rtt], [p.tick_age])
+            frame, kept = p.end_tick(row, 0.001)
+            ticks.encode_batch(batch, *([f] for f in kept))
             p.actions.clear()
             return frame
         return go

@@ -35,17 +35,13 @@ from .rows import NotFound, check_id, decode
 from .online import OnlineQueries
 from .screening import ScreeningQueries
 from .status import TrialStatus
-from .trials import TrialQueries
+from .trials import CONNECT_EVENT, TrialQueries
 
 
 #: The database file in a data folder.
 DB_NAME = "hsc.sqlite3"
 
 UPSERT_CONFIG = "INSERT INTO config (key, value) VALUES (?, ?) ON CONFLICT (key) DO UPDATE SET value = excluded.value"
-
-#: The event a session stores when a participant connects (a participant who never did has
-#: never started).
-CONNECT_EVENT = "connect"
 
 
 def db_path(folder: Path | str) -> Path:

@@ -18,6 +18,9 @@ from .status import IllegalTransition, TrialStatus, sources_of
 
 INSERT_EVENT = "INSERT INTO events (participant_id, trial_id, t_wall, kind, data) VALUES (?, ?, ?, ?, ?)"
 EVENT_ROW_BYTES = 48  # what an event row costs the database besides its data (ids, time, kind, b-tree)
+#: The event a session stores when a participant connects (a participant who never did has
+#: never started).
+CONNECT_EVENT = "connect"
 
 
 class TrialQueries:

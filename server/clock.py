@@ -33,14 +33,15 @@ class Tickable(Protocol):
 
     def begin_tick(self, deadline: float): ...  # -> (TrialRun, u_h) or None
 
-    def end_tick(self, row: TickRow, deadline: float) -> None: ...  # streams the tick's row
+    def end_tick(self, row: TickRow, deadline: float): ...  # streams the tick's row; -> what record keeps
 
     def tick_failed(self) -> None: ...  # its step raised: end the session, keep its data
 
 
-#: ``record(sessions, batch, rows)``: after the sessions of a batched tick have streamed their
-#: rows, what is kept of it (the sessions' stored ticks).
-Record = Callable[[list, BatchRecord, list[TickRow]], None]
+#: ``record(sessions, batch, rows, kept)``: after the sessions of a batched tick have streamed their
+#: rows, what is kept of it (the sessions' stored ticks); ``kept``: what each ``end_tick`` returned
+#: (None where it raised).
+Record = Callable[[list, BatchRecord, list[TickRow], list], None]
 
 
 class LatenessStats:
@@ -121,13 +122,15 @@ def _step_group(sessions: list, deadline: float, record: Record | None) -> None:
 def _emit(sessions: list, batch: BatchRecord, deadline: float, record: Record | None) -> None:
     """Each session streams its row of ``batch``; then the tick is recorded (for all at once)."""
     rows = batch.rows()
+    kept = []
     for s, row in zip(sessions, rows):
         try:
-            s.end_tick(row, deadline)
+            kept.append(s.end_tick(row, deadline))
         except Exception:
             log.exception("session tick failed")
+            kept.append(None)
     if record is not None:
-        record(sessions, batch, rows)
+        record(sessions, batch, rows, kept)
 
 
 class SharedClock:

@@ -17,7 +17,8 @@ from __future__ import annotations
 import time
 
 from records.status import PARTICIPANT_STATUSES, SCREENED_OUT, TrialStatus
-from records.store import CONNECT_EVENT, Store
+from records.store import Store
+from records.trials import CONNECT_EVENT
 
 from .ordering import FLOW_ROLES
 from .protocol import Protocol, coerce

@@ -2,7 +2,9 @@
 
 The protocol appends these to ``ParticipantProtocol.actions``; the asyncio adapter
 (:mod:`server.session.adapter`) carries them out in order: frames to send, a close, rows for
-the store's writer, a wait for the store.
+the store's writer, a wait for the store, a trial's insert or end to commit, a timer. Every
+decision (which step comes next, what is committed in which order) is the protocol's; an
+action says what to do and which protocol event to call when it is done.
 """
 
 from __future__ import annotations
@@ -66,10 +68,50 @@ class CompletionShown(NamedTuple):
 
 
 class TrialEnd(NamedTuple):
-    """A trial just over: its completion to commit, and the trial that comes next (or None)."""
+    """A trial just over (:meth:`~server.session.protocol.ParticipantProtocol.trial_over`): its
+    completion to commit, and the step that comes next (or None).
+
+    The commit order: ``complete`` first, then (``create`` not None) the next trial's insert
+    ``Store.create_trial(*create)`` in the same writer transaction, one round trip between
+    trials. Once ``complete`` is committed: ``saved(end)``; given up: ``not_saved()``.
+    """
 
     complete: Transition
     next: "plan.PlannedTrial | steps.Ask | None"
+    create: tuple | None = None
+
+
+class FinishTrial(NamedTuple):
+    """The trial's last state is out: off the tick, call ``trial_over()`` and commit its :class:`TrialEnd`."""
+
+
+class CreateTrial(NamedTuple):
+    """Trial ``step`` needs a stored attempt: ``Store.create_trial(*args)`` (retried while the store
+    is degraded, the participant told), then ``announce(step, row)``. ``queued``: the insert went
+    with the last trial's completion (:attr:`TrialEnd.create`): its result is used if it committed."""
+
+    step: "plan.PlannedTrial"
+    args: tuple
+    queued: bool = False
+
+
+class After(NamedTuple):
+    """Call the protocol's ``event()`` after ``seconds``, unless the connection is gone first."""
+
+    seconds: float
+    event: str
+
+
+class TickFields(NamedTuple):
+    """What the protocol adds to a tick's stored row (:func:`records.ticks.encode_batch`'s session
+    fields, in its order): returned by ``end_tick`` for the clock's ``record`` hook."""
+
+    t: float  # s since the trial start, when the input was sampled
+    lateness: float  # s after the deadline, when the state went out
+    stale: int
+    rtt_ms: float
+    input_age_ms: float
+    levelled: int
 
 
 class StoreCall(NamedTuple):

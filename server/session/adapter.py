@@ -8,8 +8,9 @@ Three concurrent parts per connection, none awaiting another session:
   frame), then :func:`record_ticks` (the tick's stored row, handed to the writer in blocks);
 * the send task (:class:`FrameSender`) drains the control frames.
 
-The protocol decides; this adapter carries its actions out (frames, writes, close) and owns
-time: the worker-thread read at the start, the writes' futures, retries and waits.
+The protocol decides (which step comes next, what is committed in which order); this adapter
+carries its actions out (frames, writes, close, timers) and owns time: the worker-thread read
+at the start, the writes' futures, retries and waits (:mod:`server.session.store_waits`).
 
 Storage failures (docs/protocol.md, *When the server cannot save*): a trial's end is
 announced only after its commit. When a commit fails the participant gets one error
@@ -27,22 +28,20 @@ import math
 import time
 
 from records import ticks
-from studies import plan, steps
 
-from ..writer import MAX_BACKOFF, StoreUnavailable
+from ..writer import StoreUnavailable
+from .actions import (After, Close, CompletionShown, CreateTrial, EventRow, FinishTrial, ReadyWhenOk, SaveAnswers,
+                      Send, StoreCall, TickBlock, TickFields, TrialEnd, Transition)
 from .context import SessionContext
 from .frames import FrameSender
-from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, StoreCall, TickBlock,
-                      TrialEnd, Transition)
 from .protocol import CLIENT_EVENTS, ParticipantProtocol
-from .states import CloseCode, SessionState
+from .states import CloseCode
+from .store_waits import StoreWaits, log_failure
 
 log = logging.getLogger("hsc.session")
-#: How long ``done`` waits for the page's latency summary of the last trial (docs/protocol.md).
-LATENCY_GRACE = 2.0
 
 
-class ParticipantSession:
+class ParticipantSession(StoreWaits):
     def __init__(self, ctx: SessionContext, ws, participant: dict, receive, send) -> None:
         self.ctx, self.ws, self.token = ctx, ws, participant["token"]
         self._receive = receive  # the server's own ASGI callables (see endpoint.ParticipantSockets)
@@ -54,7 +53,8 @@ class ParticipantSession:
         self._announcing: asyncio.Task | None = None
         self._ready_waiter: asyncio.Task | None = None
         self._saving: asyncio.Task | None = None  # a questionnaire's answers being stored
-        self._summary: asyncio.Event | None = None  # set when the last trial's latency summary is in
+        self._timer: asyncio.Task | None = None  # an After action
+        self._queued: asyncio.Future | None = None  # the next trial's insert, queued with a completion
         self._gone = asyncio.Event()  # set when the connection closes: every wait ends
         self.ended = asyncio.Event()  # set when everything the connection started has been handed to the writer
         self.withdrawn = False  # ended by a withdrawal or a deletion (end_participation)
@@ -76,39 +76,49 @@ class ParticipantSession:
             elif kind is EventRow:
                 self._writer.event((a.participant_id, a.trial_id, time.time(), a.kind, a.data))
             elif kind is Transition:
-                self._write(a).add_done_callback(_log_failure)
+                self._write(a).add_done_callback(log_failure)
             elif kind is Close:
                 if a.code is CloseCode.NORMAL:  # done: a reconnect must not see this session
                     self.ctx.live.release(self.token, self)
                 self.frames.close(a.code)
+            elif kind is FinishTrial:
+                self._finishing = self._task(self._finish())
+            elif kind is CreateTrial:
+                self._announcing = self._task(self._create_then_announce(a))
             elif kind is SaveAnswers:
                 save = lambda durable=False, rows=a.rows: self._writer.call(  # noqa: E731
                     self.ctx.store.save_answers, rows, durable=durable)
-                self._saving = asyncio.get_running_loop().create_task(self._save_then_next(save, "your answers"))
+                self._saving = self._task(self._save_then_next(save, "your answers"))
             elif kind is CompletionShown:
                 self._writer.call(self.ctx.store.mark_completion_shown, a.participant_id,
-                                  durable=True).add_done_callback(_log_failure)
+                                  durable=True).add_done_callback(log_failure)
             elif kind is StoreCall:  # then_next: committed (retried), then the next step
                 call = lambda durable=False, a=a: self._writer.call(  # noqa: E731
                     getattr(self.ctx.store, a.method), *a.args, durable=durable)
                 if a.then_next:
-                    self._saving = asyncio.get_running_loop().create_task(self._save_then_next(call, "your check"))
+                    self._saving = self._task(self._save_then_next(call, "your check"))
                 else:  # kept and retried if its batch fails
-                    call(durable=True).add_done_callback(_log_failure)
+                    call(durable=True).add_done_callback(log_failure)
             elif kind is ReadyWhenOk:
                 if self._ready_waiter is None:
-                    self._ready_waiter = asyncio.get_running_loop().create_task(self._ready_when_ok())
+                    self._ready_waiter = self._task(self._ready_when_ok())
+            elif kind is After:
+                self._timer = self._task(self._after(a))
             else:
                 raise TypeError(f"unknown session action {a!r}")
+
+    @staticmethod
+    def _task(coro) -> asyncio.Task:
+        return asyncio.get_running_loop().create_task(coro)
 
     def _write(self, t: Transition, durable: bool | None = None) -> asyncio.Future:
         return self._writer.call(self.ctx.store.transition_trial, t.trial_id, t.status, reason=t.reason,
                                  metrics=t.metrics, durable=t.durable if durable is None else durable)
 
-    def _create(self, pt: plan.PlannedTrial) -> asyncio.Future:
-        """Queue the insert of a new attempt of ``pt`` (through the writer: no second thread
+    def _insert(self, args: tuple) -> asyncio.Future:
+        """Queue the insert of a new trial attempt (through the writer: no second thread
         contending for the database)."""
-        return self._writer.call(self.ctx.store.create_trial, *self.protocol.create_args(pt))
+        return self._writer.call(self.ctx.store.create_trial, *args)
 
     # -- connection lifecycle ------------------------------------------------------------------
     async def serve(self) -> None:
@@ -122,8 +132,10 @@ class ParticipantSession:
         sender = asyncio.create_task(self.frames.run())
         self._clock.add(self)
         try:
-            # Announced while frames are received: the wait for a degraded store ends on a disconnect.
-            self._announcing = asyncio.get_running_loop().create_task(self._next_trial(trials))
+            # A trial to create is created while frames are received: a wait for a degraded store
+            # ends on a disconnect.
+            p.advance(trials=trials)
+            self._act()
             await self._receive_loop()
         finally:
             await self._close(sender)
@@ -138,7 +150,7 @@ class ParticipantSession:
     async def _close(self, sender: asyncio.Task) -> None:
         self._gone.set()
         self._clock.discard(self)
-        for task in (self._announcing, self._ready_waiter):
+        for task in (self._announcing, self._ready_waiter, self._timer):
             if task is not None and not task.done():
                 task.cancel()
         if self._monitor is not None:
@@ -148,10 +160,10 @@ class ParticipantSession:
         if interrupted is not None:
             # Durable: written when the store takes writes again, if it does not now.
             fut = self._write(interrupted)
-            fut.add_done_callback(_log_failure)
+            fut.add_done_callback(log_failure)
             if self.ctx.health.ok:
                 await asyncio.wait({fut}, timeout=5.0)
-        for task in (self._announcing, self._ready_waiter, self._finishing, self._saving):
+        for task in (self._announcing, self._ready_waiter, self._timer, self._finishing, self._saving):
             if task is not None:
                 await asyncio.gather(task, return_exceptions=True)
         self.protocol.disconnected(self.frames.outbox.dropped_states)
@@ -181,72 +193,46 @@ class ParticipantSession:
             pass
 
     # -- trials ------------------------------------------------------------------------------------
-    async def _next_trial(self, trials: list[dict] | None = None, created: asyncio.Future | None = None,
-                          pt: "plan.PlannedTrial | steps.Ask | None" = None) -> None:
-        """Announce the next step (``pt``, else the first not done): a trial, a questionnaire, or done.
-
-        A trial's attempt is a never-started one among ``trials`` (at hello), else ``created`` (its
-        row, queued with the last trial's commit, see :meth:`_finish`), else created here.
-        """
-        p = self.protocol
-        pt = pt or p.next_step()
-        if pt is None:
-            await self._last_summary()
-            if p.state is SessionState.CLOSED:
-                return
-            p.done()
-            self._act()
-            return
-        if not isinstance(pt, plan.PlannedTrial):  # a questionnaire, the device check, screened out
-            if p.state is not SessionState.CLOSED:
-                p.take_step(pt)
-                self._act()
-            return
-        row = p.reusable(pt, trials)
-        if row is None and created is not None:
+    async def _create_then_announce(self, a: CreateTrial) -> None:
+        """A new attempt of ``a.step``: its insert's row (the one queued with the last trial's
+        completion, if it committed), else inserted here, retried while the store is degraded;
+        then announced."""
+        row = None
+        if a.queued and self._queued is not None:
+            queued, self._queued = self._queued, None
             try:
-                row = await created
+                row = await queued
             except StoreUnavailable:
                 pass
         try:
             while row is None:  # no new trial while the store is degraded; retried until it is created
                 if not await self._until_ok():
                     return
-                row = await self._commit(self._create(pt), lambda: self._create(pt), "storage_unavailable",
+                row = await self._commit(self._insert(a.args), lambda: self._insert(a.args), "storage_unavailable",
                                          self.ctx.health.message, limit=math.inf)
         except StoreUnavailable:  # the connection closed while retrying
             return
-        if p.state is SessionState.CLOSED:
-            return
-        p.announce(pt, row)
+        self.protocol.announce(a.step, row)
         self._act()
 
-    async def _last_summary(self) -> None:
-        """Before ``done`` closes: the page's latency summary of the last trial, if a page that
-        sends them (protocol 2) has not yet (it follows the last state by half a round trip)."""
-        p = self.protocol
-        if p.latency_for is None or p.input.seq is None:
-            return
-        self._summary = asyncio.Event()
-        waits = {asyncio.ensure_future(self._summary.wait()), asyncio.ensure_future(self._gone.wait())}
-        try:
-            await asyncio.wait(waits, timeout=LATENCY_GRACE, return_when=asyncio.FIRST_COMPLETED)
-        finally:
-            for w in waits:
-                w.cancel()
-            self._summary = None
+    async def _after(self, a: After) -> None:
+        try:  # sleep, unless the connection goes
+            await asyncio.wait_for(self._gone.wait(), a.seconds)
+        except TimeoutError:
+            getattr(self.protocol, a.event)()
+            self._act()
 
     async def _ready_when_ok(self) -> None:
         try:
             ok = await self._until_ok()
         finally:
             self._ready_waiter = None
-        if ok and self.protocol.state is SessionState.AWAITING_READY:
-            self.protocol.ready()
+        if ok:
+            self.protocol.store_ok()
             self._act()
 
     async def _finish(self) -> None:
-        """Trial over: metrics, commit (after all its ticks), trial_end, then the next trial.
+        """Trial over: its end committed in the protocol's order (:class:`TrialEnd`), then saved.
 
         The next trial's row is queued with the commit, so both are written in one writer
         transaction: one round trip between trials instead of two (the pause between trials
@@ -257,15 +243,14 @@ class ParticipantSession:
         p = self.protocol
         end: TrialEnd = p.trial_over()  # ~0.1 ms, on the loop (see ParticipantProtocol.announce)
         completed = self._write(end.complete)
-        created = (self._create(end.next) if isinstance(end.next, plan.PlannedTrial) and self.ctx.health.ok
-                   else None)
+        created = self._queued = self._insert(end.create) if end.create is not None else None
         try:
             await self._commit(completed, lambda: self._write(end.complete), "saving_failed", p.saving_failed_message,
                                limit=self.ctx.settings.save_retry_seconds)
         except StoreUnavailable:
             # Given up (or the participant left): the end stays queued and is written when the store
             # recovers; the participant is not told it ended, and resumes after it when reconnecting.
-            self._write(end.complete, durable=True).add_done_callback(_log_failure)
+            self._write(end.complete, durable=True).add_done_callback(log_failure)
             p.not_saved()
             self._act()
             return
@@ -275,11 +260,9 @@ class ParticipantSession:
             return
         finally:
             if created is not None:
-                created.add_done_callback(_log_failure)
-        p.saved(end)
+                created.add_done_callback(log_failure)
+        p.saved(end)  # trial_end, then the next step
         self._act()
-        if p.state is SessionState.FINISHING:
-            await self._next_trial(created=created, pt=end.next)
 
     async def _save_then_next(self, save, what: str) -> None:
         """A write the next step waits for (a questionnaire's answers, a device check): committed
@@ -290,52 +273,12 @@ class ParticipantSession:
             await self._commit(save(), save, "saving_failed", lambda: f"{what} could not be saved yet; please "
                                "wait: the server keeps trying", limit=self.ctx.settings.save_retry_seconds)
         except StoreUnavailable:
-            save(durable=True).add_done_callback(_log_failure)
+            save(durable=True).add_done_callback(log_failure)
             p.not_saved()
             self._act()
             return
-        if p.state is SessionState.FINISHING:
-            await self._next_trial()
-
-    # -- storage failures --------------------------------------------------------------------------
-    async def _until_ok(self) -> bool:
-        """Wait until the store is ok (True) or the connection is gone (False); the participant is
-        told why (``storage_unavailable``) when it has to wait."""
-        health = self.ctx.health
-        if health.ok:
-            return self.protocol.state is not SessionState.CLOSED
-        self.protocol.tell("storage_unavailable", health.message())
+        p.committed()
         self._act()
-        waits = {asyncio.ensure_future(health.wait_ok()), asyncio.ensure_future(self._gone.wait())}
-        try:
-            await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
-        finally:
-            for w in waits:
-                w.cancel()
-        return self.protocol.state is not SessionState.CLOSED and health.ok
-
-    async def _commit(self, fut: asyncio.Future, again, code: str, message, limit: float):
-        """The result of the writer call ``fut`` once it commits. After a failed batch the call is
-        queued again (``again()``) with back-off, 0.25 s doubling to 2 s; the participant is told
-        once (error ``code``, ``message()``). Raises StoreUnavailable after ``limit`` seconds,
-        or at once when the connection is gone."""
-        delay, told, give_up = 0.25, False, time.monotonic() + limit
-        while True:
-            try:
-                return await fut
-            except StoreUnavailable:
-                if self.protocol.state is SessionState.CLOSED or time.monotonic() + delay > give_up:
-                    raise
-                if not told:
-                    told = True
-                    self.protocol.tell(code, message())
-                    self._act()
-            try:  # sleep, unless the connection goes
-                await asyncio.wait_for(self._gone.wait(), delay)
-            except TimeoutError:
-                pass
-            delay = min(2 * delay, MAX_BACKOFF)
-            fut = again()
 
     # -- ticks (the clock: server.clock.Tickable) --------------------------------------------------
     def begin_tick(self, deadline: float):
@@ -350,17 +293,17 @@ class ParticipantSession:
             self._act()
         return b
 
-    def end_tick(self, row, deadline: float) -> None:
-        """The output half: stream the tick (the clock then stores it, :func:`record_ticks`)."""
+    def end_tick(self, row, deadline: float) -> TickFields:
+        """The output half: stream the tick; what its stored row adds goes to the clock's record
+        hook (:func:`record_ticks`)."""
         late = time.monotonic() - deadline  # when the state is out, after the (batched) step
         self._lateness.add(late)
         p = self.protocol
-        payload = p.end_tick(row, late)
+        frame, kept = p.end_tick(row, late)
         if (mon := self._monitor) is not None:  # O(1): stores the newest sample only
             mon.publish(self._key, p.monitor_label, row.x_next, row.theta, row.k)
-        self.frames.state(payload)
-        if p.state is SessionState.FINISHING:
-            self._finishing = asyncio.get_running_loop().create_task(self._finish())
+        self.frames.state(frame)
+        return kept
 
     def store_tick(self, k: int, record: bytes) -> None:
         p = self.protocol
@@ -413,27 +356,24 @@ class ParticipantSession:
         p.client_text(text, time.monotonic())
         if p.actions:
             self._act()
-        if self._summary is not None and p.latency_for is None:
-            self._summary.set()
 
 
-def record_ticks(sessions: list[ParticipantSession], batch, rows) -> None:
-    """Each session's stored row of a batched tick: the group encoded at once (:mod:`records.ticks`),
+#: The fields of a session whose end_tick raised (its row is not stored; the batch is encoded whole).
+MISSING = TickFields(math.nan, math.nan, 0, math.nan, math.nan, 0)
+
+
+def record_ticks(sessions: list[ParticipantSession], batch, rows, kept: list[TickFields | None]) -> None:
+    """Each session's stored row of a batched tick: the group encoded at once (:mod:`records.ticks`)
+    with what each session's ``end_tick`` returned (``kept``; None: it raised, nothing is stored),
     a slice each (the clock's ``record`` hook)."""
-    protos = [s.protocol for s in sessions]
-    stored = ticks.encode_batch(batch, [p.tick_t for p in protos], [p.tick_late for p in protos],
-                                [p.tick_stale for p in protos], [p.tick_rtt for p in protos],
-                                [p.tick_age for p in protos], [p.tick_levelled for p in protos]).tobytes()
+    fields = [k if k is not None else MISSING for k in kept]
+    stored = ticks.encode_batch(batch, *map(list, zip(*fields))).tobytes()
     width = ticks.BYTES
     for i, (s, row) in enumerate(zip(sessions, rows)):
+        if kept[i] is None:
+            continue
         try:
             s.store_tick(row.k, stored[i * width:(i + 1) * width])
         except Exception:
             log.exception("session tick could not be stored")
-
-
-def _log_failure(fut: asyncio.Future) -> None:
-    """For writes nobody awaits: a bug is logged (a failed batch is logged by the writer)."""
-    if not fut.cancelled() and fut.exception() is not None and not isinstance(fut.exception(), StoreUnavailable):
-        log.error("trial transition failed: %s", fut.exception())
 

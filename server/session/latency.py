@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 
 from .actions import Send, StoreCall
-from .messages import dumps
+from .messages import pong
 
 ZERO = (0.0, 0.0)
 NAN = math.nan
@@ -75,11 +75,11 @@ class InputHolder:
 
 class LatencyMessages:
     """Mixed into :class:`server.session.protocol.ParticipantProtocol` (its ``actions``, ``tell``,
-    ``pid`` and ``latency_for``: the trial that ended last, whose summary may come once)."""
+    ``pid``, ``summary_in`` and ``latency_for``: the trial that ended last, whose summary may come once)."""
 
     def ping(self, data: dict) -> None:
         """Answered at once with the same ``id`` and ``t``: the page times the round trip on its clock."""
-        self.actions.append(Send(dumps({"type": "pong", **data})))
+        self.actions.append(Send(pong(data)))
 
     def latency(self, summary: dict) -> None:
         """The page's latency summary of the trial that just ended: stored in its row (once)."""
@@ -90,3 +90,4 @@ class LatencyMessages:
             return
         self.latency_for = None
         self.actions.append(StoreCall("set_trial_latency", (tid, self.pid, summary)))
+        self.summary_in()  # done, if it waited for this

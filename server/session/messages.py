@@ -1,5 +1,8 @@
 """Wire messages of the participant protocol (docs/protocol.md): parse, validate, build.
 
+The server's messages are built here (the ``server messages`` section at the end): the
+protocol decides what to say and hands the values; the shape of each frame lives in one place.
+
 Parsing never lets a non-finite or out-of-range number through: every problem becomes a
 :class:`BadMessage` with a stable ``code`` and a message saying what was expected.
 
@@ -258,3 +261,59 @@ def dumps_state(msg: dict) -> bytes:
 
 def error(code: str, message: str, **extra) -> str:
     return dumps({"type": "error", "code": code, "message": message, **extra})
+
+
+# -- server messages -----------------------------------------------------------------------------
+def hello(pid: int, role: str, study: dict, order: list, task: dict, progress: dict) -> str:
+    """``hello``: the participant, the study's feedback settings, the condition order and task."""
+    return dumps({"type": "hello", "protocol": PROTOCOL_VERSION, "participant": pid, "role": role, "study": study,
+                  "order": order, "task": task, "progress": progress})
+
+
+def trial(trial: dict) -> str:
+    """``trial``: an announced trial (its stored id, index, condition, x0, length, countdown)."""
+    return dumps({"type": "trial", "trial": trial})
+
+
+def state(k: int, t: float, row, stale: bool, ack: tuple, last: bool) -> bytes:
+    """The 30 Hz ``state`` frame of tick ``k`` (``row``: its :class:`core.batch.TickRow`; ``x``
+    is the state after the step, ``x_next``); ``ack``: ``(seq, echo, held)`` of the applied input."""
+    seq, echo, held = ack
+    return dumps_state({"type": "state", "k": k, "t": round(t, 5), "x": row.x_next, "u": row.u, "u_h": row.u_h,
+                        "u_a": row.u_a, "theta": row.theta, "mode": row.mode, "stale": stale, "seq": seq,
+                        "echo": echo, "held": held, "last": last})
+
+
+def trial_end(trial: dict, metrics: dict, progress: dict) -> str:
+    """``trial_end``: the committed trial with its metrics and the participant's progress."""
+    return dumps({"type": "trial_end", "trial": {**trial, **metrics, "progress": progress}})
+
+
+def questionnaire(description: dict) -> str:
+    return dumps({"type": "questionnaire", "questionnaire": description})
+
+
+def done(progress: dict, completion: dict | None = None) -> str:
+    """``done``, with the completion code or redirect when the participant gets one."""
+    msg = {"type": "done", "progress": progress}
+    if completion is not None:
+        msg["completion"] = completion
+    return dumps(msg)
+
+
+def pong(data: dict) -> str:
+    return dumps({"type": "pong", **data})
+
+
+def check(requirements: dict, attempt: int, attempts: int) -> str:
+    """``check``: what the page measures against, and which attempt this is."""
+    return dumps({"type": "check", "check": {"requirements": requirements, "attempt": attempt, "attempts": attempts}})
+
+
+def check_result(passed: bool, attempt: int, retries_left: int, reasons: list[dict]) -> str:
+    return dumps({"type": "check_result", "result": {"passed": passed, "attempt": attempt,
+                                                     "retries_left": retries_left, "reasons": reasons}})
+
+
+def screened_out(reasons: list[dict], completion: dict | None) -> str:
+    return dumps({"type": "screened_out", "screened_out": {"reasons": reasons, "completion": completion}})

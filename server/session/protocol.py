@@ -1,28 +1,23 @@
 """One participant's protocol, sans I/O: events in, actions out (docs/protocol.md).
 
 :class:`ParticipantProtocol` is the session's state machine, its flood and storage-quota
-rules, the trial lifecycle and the tick rows. It reads no clock, touches no socket and awaits
-nothing: every method takes what it needs (``now`` in monotonic seconds, a stored row, a
-tick's row) and either returns a value or appends *actions* to :attr:`~ParticipantProtocol.actions`,
-which the asyncio adapter (:mod:`server.session.adapter`) carries out in order (the action
-types are in :mod:`server.session.actions`):
-
-* :class:`Send` - a control frame (queued in order; the state frames go out at once);
-* :class:`Close` - close with a code once everything queued before it is sent;
-* :class:`EventRow`, :class:`TickBlock`, :class:`Transition` - writes for the store's writer;
-* :class:`ReadyWhenOk` - the store is degraded: call :meth:`~ParticipantProtocol.ready` again
-  once it is ok (the participant has been told).
+rules, its flow (which step comes next, what is committed in which order) and the trial
+lifecycle. It reads no clock, touches no socket and awaits nothing: every method takes what it
+needs (``now`` in monotonic seconds, a stored row, a tick's row) and either returns a value or
+appends *actions* to :attr:`~ParticipantProtocol.actions`, which the asyncio adapter
+(:mod:`server.session.adapter`) carries out in order (the action types are in
+:mod:`server.session.actions`, the frames are built in :mod:`server.session.messages`).
 
 Events in, in the order of a session: :meth:`connected`, :meth:`loaded` (the stored trials),
-:meth:`announce` (a trial's row, created or reused), :meth:`client_text` /
-:meth:`binary_frame` (client messages; the device check's and the latency messages' halves are
-:mod:`server.session.screening` and :mod:`server.session.latency`), :meth:`begin_tick` / :meth:`end_tick` /
-:meth:`store_tick` (the clock), :meth:`trial_over` then :meth:`saved` or :meth:`not_saved`
-(the trial's commit), :meth:`done`, :meth:`failed`, :meth:`closed` / :meth:`disconnected`.
+:meth:`advance` (the next step: a trial to create or announce, a questionnaire, the device
+check, done), :meth:`announce` (a trial's row, created or reused), :meth:`client_text` /
+:meth:`binary_frame` (client messages; the device check's, the questionnaires' and the latency
+messages' halves are :mod:`server.session.screening`, :mod:`server.session.questionnaires` and
+:mod:`server.session.latency`), the ticks (:mod:`server.session.ticking`), :meth:`trial_over`
+then :meth:`saved` or :meth:`not_saved` (the trial's commit), :meth:`committed` (answers or a
+check stored), :meth:`done`, :meth:`failed`, :meth:`closed` / :meth:`disconnected`.
 
-Stale rule: a tick uses the newest input if it arrived within ``stale_after`` seconds (counted
-from the later of its arrival and the trial start) and the tab is not hidden; otherwise it holds
-``u_h = [0, 0]`` and the tick is stored with ``stale = 1``. Resume rule: see docs/protocol.md.
+Resume rule: see docs/protocol.md.
 """
 
 from __future__ import annotations
@@ -35,8 +30,7 @@ import numpy as np
 
 from core.trial import TrialRun, expert_reference
 from records.status import TrialStatus
-from records.store import CONNECT_EVENT
-from records.trials import EVENT_ROW_BYTES
+from records.trials import CONNECT_EVENT, EVENT_ROW_BYTES
 from studies import plan, steps, texts
 from studies.ordering import FLOW_ROLES
 from studies.requirements import Check, ScreenedOut  # noqa: F401 (the steps next_step returns)
@@ -44,19 +38,24 @@ from studies.study import LoadedStudy
 
 from .. import keyboard
 from ..throttle import TokenBucket
-from .actions import (Close, CompletionShown, EventRow, ReadyWhenOk, SaveAnswers, Send, TickBlock, TrialEnd,
-                      Transition)
-from .latency import PATH_MESSAGES, ZERO, InputHolder, LatencyMessages
-from .messages import PROTOCOL_VERSION, BadMessage, dumps, dumps_state, error, parse_client
+from . import messages
+from .actions import After, Close, CompletionShown, CreateTrial, EventRow, ReadyWhenOk, Send, TrialEnd, Transition
+from .endings import Endings
+from .latency import PATH_MESSAGES, InputHolder, LatencyMessages
+from .messages import BadMessage, error, parse_client
+from .questionnaires import QuestionnaireSteps
 from .screening import CheckSteps, DeviceCheck
 from .states import CloseCode, SessionState, check_session_transition
+from .ticking import TickSteps
 
 log = logging.getLogger("hsc.session")
 #: Events a client's messages cause; they count against the participant's storage quota.
 CLIENT_EVENTS = ("meta", "visibility", "error")
+#: How long ``done`` waits for the page's latency summary of the last trial (docs/protocol.md).
+LATENCY_GRACE = 2.0
 
 
-class ParticipantProtocol(CheckSteps, LatencyMessages):
+class ParticipantProtocol(CheckSteps, QuestionnaireSteps, LatencyMessages, TickSteps, Endings):
     """The protocol of one connection of ``participant`` in ``study``.
 
     ``settings``: the limits (:class:`server.settings.Settings`); ``health``: whether the
@@ -89,8 +88,8 @@ class ParticipantProtocol(CheckSteps, LatencyMessages):
         self.stale_ticks = 0
         self._ticks: list[bytes] = []  # this trial's stored tick rows not yet handed to the writer
         self._ticks_k0 = 0
-        self.tick_t, self.tick_late, self.tick_stale, self.tick_levelled = 0.0, 0.0, 0, 0  # the current tick
-        self.tick_age = self.tick_rtt = math.nan  # its input's age and the page's round trip, ms
+        # The tick between begin_tick and end_tick (server.session.ticking): its TickFields' parts.
+        self._t, self._stale, self._levelled, self._age, self._rtt = 0.0, 0, 0, math.nan, math.nan
         self._deadline, self._fresh = 0.0, False
         self.input = InputHolder()  # client messages write it, the tick reads it
         self.hidden = False
@@ -99,6 +98,7 @@ class ParticipantProtocol(CheckSteps, LatencyMessages):
         self.check = DeviceCheck(study.protocol.requirements, participant)
         self.quiet = self.check.screened_out
         self.latency_for: int | None = None
+        self._awaiting_summary = False  # done waits for the last trial's summary (advance)
         # Flood and quota accounting.
         self.suppressed = 0
         self._last_limit_error = -math.inf
@@ -159,11 +159,10 @@ class ParticipantProtocol(CheckSteps, LatencyMessages):
         self.completed = {t["idx"] for t in trials if t["status"] == TrialStatus.COMPLETED.value}
         self.answered = set(answered)
         st, fb = self.study, self.study.protocol.feedback
-        self.actions.append(Send(dumps({
-            "type": "hello", "protocol": PROTOCOL_VERSION, "participant": self.pid, "role": self.p["role"],
-            "study": {"id": st.id, "name": st.name, "show_j_ratio": fb.show_j_ratio, "show_outcome": fb.show_outcome},
-            "order": self.p["condition_order"], "task": plan.task_description(st.plant, st.protocol, self.p["role"]),
-            "progress": self._progress()})))
+        self.actions.append(Send(messages.hello(
+            self.pid, self.p["role"],
+            {"id": st.id, "name": st.name, "show_j_ratio": fb.show_j_ratio, "show_outcome": fb.show_outcome},
+            self.p["condition_order"], plan.task_description(st.plant, st.protocol, self.p["role"]), self._progress())))
 
     def next_planned(self, finishing: int | None = None) -> plan.PlannedTrial | None:
         """The first planned trial not completed (nor ``finishing``, the trial being committed)."""
@@ -177,32 +176,47 @@ class ParticipantProtocol(CheckSteps, LatencyMessages):
         done = self.completed if finishing is None else self.completed | {finishing}
         return steps.next_step(self.plan, self.study.protocol.pages, done, self.answered, self.p["role"])
 
-    def ask(self, ask: steps.Ask) -> None:
-        """Send the questionnaire ``ask`` and wait for its answers."""
-        self._to(SessionState.AWAITING_ANSWERS)
-        self.asking = ask
-        self.planned = self.trial_row = None
-        self.actions.append(Send(dumps({"type": "questionnaire", "questionnaire": {
-            **ask.questionnaire.describe(), "block": ask.block, "condition": ask.condition}})))
+    def advance(self, step=None, trials: list[dict] | None = None, queued: bool = False) -> None:
+        """Take the next step: ``step`` (else the first not done, :meth:`next_step`).
 
-    def answers(self, data: dict) -> None:
-        """The participant's answers to the questionnaire on show: stored, then the next step."""
-        ask = self.asking
-        if self.state is not SessionState.AWAITING_ANSWERS or ask is None \
-                or (data["questionnaire"], data["block"]) != ask.key:
-            self.tell("unexpected_answers", "\"answers\" are only accepted for the questionnaire on show "
-                      f"({ask.key if ask else 'none'}); the session is {self.state.value}")
+        A trial is announced with a stored attempt that never started (among ``trials``, at
+        hello), else its insert is asked for (:class:`CreateTrial`; ``queued``: it went with the
+        last trial's completion); a questionnaire, the device check or the screened-out end is
+        sent; with none left the session is done, once the page's latency summary of the last
+        trial is in (or :data:`LATENCY_GRACE` s have passed: :meth:`summary_overdue`).
+        """
+        if self.state is SessionState.CLOSED:
             return
-        try:
-            rows = steps.answer_rows(ask, data["answers"], self.pid, self.p["study_id"])
-        except ValueError as exc:
-            self.tell("bad_answers", str(exc)[:300])
-            return
-        self._to(SessionState.FINISHING)
-        self.answered.add(ask.key)
-        self.asking = None
-        self._event("answers", {"questionnaire": ask.questionnaire.id, "block": ask.block})
-        self.actions.append(SaveAnswers(rows))
+        step = step or self.next_step()
+        if step is None:
+            if self.latency_for is not None and self.input.seq is not None:  # a page that sends summaries
+                self._awaiting_summary = True
+                self.actions.append(After(LATENCY_GRACE, "summary_overdue"))
+            else:
+                self.done()
+        elif not isinstance(step, plan.PlannedTrial):  # a questionnaire, the device check, screened out
+            self.take_step(step)
+        elif (row := self.reusable(step, trials)) is not None:
+            self.announce(step, row)
+        else:
+            self.actions.append(CreateTrial(step, self.create_args(step), queued))
+
+    def summary_overdue(self) -> None:
+        """:data:`LATENCY_GRACE` s after the last trial's end without its summary: done anyway."""
+        if self._awaiting_summary and self.state is not SessionState.CLOSED:
+            self._awaiting_summary = False
+            self.done()
+
+    def summary_in(self) -> None:
+        """The last trial's latency summary is stored: done, if it was awaited."""
+        if self._awaiting_summary:
+            self._awaiting_summary = False
+            self.done()
+
+    def committed(self) -> None:
+        """A write the next step waited for (a questionnaire's answers, a device check) is committed."""
+        if self.state is SessionState.FINISHING:
+            self.advance()
 
     @staticmethod
     def reusable(pt: plan.PlannedTrial, trials: list[dict] | None) -> dict | None:
@@ -220,6 +234,8 @@ class ParticipantProtocol(CheckSteps, LatencyMessages):
 
         The arbiter and the expert reference are computed here, between ticks: ~0.3 ms.
         """
+        if self.state is SessionState.CLOSED:
+            return
         st, proto = self.study, self.study.protocol
         x0 = np.array(pt.x0)
         self.run = TrialRun(st.plant, plan.make_arbiter(pt.condition, st.plant, st.expert, proto), x0,
@@ -230,23 +246,23 @@ class ParticipantProtocol(CheckSteps, LatencyMessages):
         self.theta, self.stale_ticks = None, 0
         self.input.reset()  # no input carries over from the last trial
         self._to(SessionState.AWAITING_READY)
-        self.actions.append(Send(dumps({"type": "trial", "trial": {
+        self.actions.append(Send(messages.trial({
             "id": row["id"], "index": pt.index, "total": len(self.plan), "attempt": row["attempt"],
             "block": pt.block, "condition": pt.condition, "x0": list(pt.x0), "T": proto.trial_steps,
-            "dt": st.plant.dt, "countdown": proto.countdown, "show_j_ratio": proto.feedback.show_j_ratio}})))
+            "dt": st.plant.dt, "countdown": proto.countdown, "show_j_ratio": proto.feedback.show_j_ratio})))
 
     def done(self) -> None:
         """No step is left: ``done`` (with the completion code or redirect, if the protocol has
         one; that it was shown is stored), then close with 1000."""
         self._to(SessionState.DONE)
-        msg = {"type": "done", "progress": self._progress()}
         completion = texts.pages(self.study.protocol).completion.for_participant(self.p.get("panel"))
         if completion is not None and self.p["role"] in FLOW_ROLES:  # a pilot previews the end screen too
-            msg["completion"] = completion
             self._event("completion", {"code": completion["code"] is not None,
                                        "redirect": completion["redirect"] is not None})
+        else:
+            completion = None
         self.actions.append(CompletionShown(self.pid))  # the end screen went out: completed
-        self.actions.append(Send(dumps(msg)))
+        self.actions.append(Send(messages.done(self._progress(), completion)))
         self.actions.append(Close(CloseCode.NORMAL))
 
     # -- client messages ---------------------------------------------------------------------------
@@ -304,60 +320,10 @@ class ParticipantProtocol(CheckSteps, LatencyMessages):
         self.countdown_left = int(round(self.study.protocol.countdown / self.study.plant.dt))
         self._event("ready")
 
-    # -- ticks -------------------------------------------------------------------------------------
-    def begin_tick(self, deadline: float, now: float):
-        """The input half of a tick: ``(TrialRun, u_h)`` to step now, or None (no trial running)."""
-        if self.state is SessionState.COUNTDOWN:
-            if self.countdown_left > 0:
-                self.countdown_left -= 1
-                return None
-            self._to(SessionState.RUNNING)
-            self.t_start = deadline
-            # Durable: if its batch fails it is kept and written before the trial's ticks and end.
-            self.actions.append(Transition(self.trial_row["id"], TrialStatus.RUNNING, durable=True))
-        elif self.state is not SessionState.RUNNING:
-            return None
-        inp = self.input
-        self._fresh = fresh = inp.fresh(now, self.t_start, self._stale_after, self.hidden)
-        self.tick_t, self.tick_stale = now - self.t_start, 0 if fresh else 1  # t: when the input was sampled
-        self.tick_age, self.tick_rtt = inp.tick_figures(now, fresh)
-        self._deadline = deadline
-        u, self.tick_levelled = keyboard.tick_input(self._levelling, inp.u if fresh else ZERO,
-                                                    fresh and inp.level, self.run.x)
-        return self.run, u
-
-    def end_tick(self, row, late: float) -> bytes:
-        """The output half, ``late`` s after the deadline: the ``state`` frame (UTF-8 JSON).
-
-        After the trial's last tick the session is finishing (see :meth:`trial_over`).
-        """
-        self.tick_late = late
-        self.theta = theta = row.theta
-        stale = self.tick_stale
-        self.stale_ticks += stale
-        seq, echo, held = self.input.ack(self._fresh, self._deadline + late)
-        payload = dumps_state({"type": "state", "k": row.k, "t": round(self.tick_t, 5), "x": row.x_next, "u": row.u,
-                               "u_h": row.u_h, "u_a": row.u_a, "theta": theta, "mode": row.mode, "stale": stale == 1,
-                               "seq": seq, "echo": echo, "held": held, "last": self.run.done})
-        if self.run.done:
-            self._to(SessionState.FINISHING)
-            self.latency_for = self.trial_row["id"]  # the page's summary comes after this last state
-        return payload
-
-    def store_tick(self, k: int, record: bytes) -> None:
-        """Keep the tick's stored row (:mod:`records.ticks`); a block goes to the writer every
-        ``tick_block`` ticks and at the trial's end (always before its status change)."""
-        if not self._ticks:
-            self._ticks_k0 = k
-        self._ticks.append(record)
-        if len(self._ticks) >= self._block or self.state is not SessionState.RUNNING:
-            self._flush_ticks()
-
-    def _flush_ticks(self) -> None:
-        if self._ticks:
-            self.actions.append(TickBlock(self.trial_row["id"], self.pid, self._ticks_k0, len(self._ticks),
-                                          b"".join(self._ticks)))
-            self._ticks = []
+    def store_ok(self) -> None:
+        """The store is ok again after :class:`ReadyWhenOk`: the trial starts, if still awaited."""
+        if self.state is SessionState.AWAITING_READY:
+            self.ready()
 
     # -- a trial's end -------------------------------------------------------------------------------
     def trial_over(self) -> TrialEnd:
@@ -367,63 +333,18 @@ class ParticipantProtocol(CheckSteps, LatencyMessages):
         metrics["stale_ticks"] = self.stale_ticks
         metrics["expert_model"] = self.study.expert_label
         complete = Transition(row["id"], TrialStatus.COMPLETED, "touchdown" if run.touchdown else "time", metrics)
-        return TrialEnd(complete, self.next_step(finishing=pt.index))
-
-    def saving_failed_message(self) -> str:
-        return (f"trial {self.planned.index + 1} is over but could not be saved yet "
-                f"({self.health.write_error or 'the store failed'}); please wait: the server keeps trying, "
-                "and the trial counts as soon as it is saved")
+        step = self.next_step(finishing=pt.index)
+        # The next trial's insert goes with the completion (one writer transaction), unless the
+        # store is degraded: it is then created once the completion is saved and the store is ok.
+        create = self.create_args(step) if isinstance(step, plan.PlannedTrial) and self.health.ok else None
+        return TrialEnd(complete, step, create)
 
     def saved(self, end: TrialEnd) -> None:
-        """The completion is committed: ``trial_end`` (the next trial or ``done`` follows)."""
+        """The completion is committed: ``trial_end``, then the next step (:meth:`advance`)."""
         pt, metrics = self.planned, end.complete.metrics
         self.completed.add(pt.index)
-        self.actions.append(Send(dumps({"type": "trial_end", "trial": {
-            "id": self.trial_row["id"], "index": pt.index, "total": len(self.plan), "condition": pt.condition,
-            **metrics, "progress": self._progress()}})))
-
-    def not_saved(self) -> None:
-        """The completion could not be committed for ``save_retry_seconds``: it stays queued; the
-        participant (if still here) is told to come back later, and the connection closes (1011)."""
-        if self.state is SessionState.CLOSED:
-            return
-        what = f"trial {self.planned.index + 1}" if self.planned else "your answers"
-        self.actions.append(Send(error(
-            "saving_failed", f"{what} could not be saved for "
-            f"{self.settings.save_retry_seconds:g} s; it will be saved when the server recovers. Please close "
-            "this page and come back later with the same link")))
-        self.actions.append(Close(CloseCode.INTERNAL_ERROR))
-
-    def withdrawn(self, moved: bool = False) -> None:
-        """The experimenter withdrew (or deleted) this participant while connected: said, closed
-        (4403). ``moved``: the session's lease is another connection's now: said, closed (1012)."""
-        if self.state is SessionState.CLOSED:
-            return
-        self.actions.append(Send(error("session_moved", "this connection lost its place to another one of this link "
-                                       "(the server reconnected to its database meanwhile); reconnecting") if moved
-                                 else error("withdrawn", "the experimenter has ended this participation, so this "
-                                            "link no longer runs trials. Contact the experimenter if this is a mistake")))
-        self.actions.append(Close(CloseCode.RESUME if moved else CloseCode.WITHDRAWN))
-
-    def failed(self) -> None:
-        """This session's step raised (a bug): close with 1011; the trial is kept as interrupted."""
-        self.actions.append(Send(error("internal_error", "the server could not step this trial (an internal error, "
-                                       "logged); the trial is kept as interrupted: reconnect to resume")))
-        self.actions.append(Close(CloseCode.INTERNAL_ERROR))
-
-    # -- the end of the connection -----------------------------------------------------------------------
-    def closed(self) -> Transition | None:
-        """The connection is gone. A trial counting down or running keeps every tick so far (the
-        block is flushed) and is to be marked interrupted: that write is returned."""
-        old = self.closed_from = self.state
-        if old is not SessionState.CLOSED:
-            self._to(SessionState.CLOSED)
-        if old in (SessionState.COUNTDOWN, SessionState.RUNNING) and self.trial_row:
-            self._flush_ticks()  # ordered before the interruption: the trial keeps them all
-            return Transition(self.trial_row["id"], TrialStatus.INTERRUPTED, "disconnected", durable=True)
-        return None
-
-    def disconnected(self, dropped_states: int) -> None:
-        """The last event of a connection (after everything it started has ended)."""
-        self._event("disconnect", {"state": self.closed_from.value, "dropped_states": dropped_states,
-                                   "suppressed_messages": self.suppressed, "events_dropped": self.events_dropped})
+        self.actions.append(Send(messages.trial_end({"id": self.trial_row["id"], "index": pt.index,
+                                                     "total": len(self.plan), "condition": pt.condition},
+                                                    metrics, self._progress())))
+        if self.state is SessionState.FINISHING:
+            self.advance(end.next, queued=end.create is not None)

@@ -16,7 +16,7 @@ from dataclasses import asdict
 from studies.requirements import Check, Requirements, ScreenedOut
 
 from .actions import Close, Send, StoreCall
-from .messages import dumps
+from . import messages
 from .states import CloseCode, SessionState
 
 
@@ -54,8 +54,7 @@ class DeviceCheck:
     def request(self) -> str:
         """The ``check`` message: what the page measures against, and which attempt this is."""
         r = self.requirements
-        return dumps({"type": "check", "check": {"requirements": r.to_dict(), "attempt": self.attempt,
-                                                 "attempts": r.attempts}})
+        return messages.check(r.to_dict(), self.attempt, r.attempts)
 
     def judge(self, figures: dict) -> tuple[list[dict], bool]:
         """``(reasons, final)`` of the page's figures: no reasons = passed; ``final``: this
@@ -73,12 +72,11 @@ class DeviceCheck:
     def result(self, reasons: list[dict]) -> str:
         """The ``check_result`` message of a judged attempt (not the final failure)."""
         left = 0 if not reasons else self.requirements.attempts - self.failed
-        return dumps({"type": "check_result", "result": {
-            "passed": not reasons, "attempt": self.failed + (not reasons), "retries_left": left, "reasons": reasons}})
+        return messages.check_result(not reasons, self.failed + (not reasons), left, reasons)
 
     def screened_out_message(self, completion: dict | None) -> str:
         """The ``screened_out`` message: the last attempt's reasons and the end screen's completion."""
-        return dumps({"type": "screened_out", "screened_out": {"reasons": self.reasons, "completion": completion}})
+        return messages.screened_out(self.reasons, completion)
 
 
 class CheckSteps:

@@ -9,7 +9,8 @@ import pytest
 
 from records.rows import MAX_ID, NotFound
 from records.status import TrialStatus
-from records.store import CONNECT_EVENT, DB_NAME, db_path
+from records.store import DB_NAME, db_path
+from records.trials import CONNECT_EVENT
 
 
 def test_participants_and_what_the_balancing_looks_at(store):

@@ -11,8 +11,6 @@ import pytest
 class _Recorder:
     """A Tickable that is never in a trial: records the deadlines it was ticked at."""
 
-    tick_t = tick_late = tick_stale = 0
-
     def __init__(self, clock=None) -> None:
         self.deadlines, self.clock = [], clock
 

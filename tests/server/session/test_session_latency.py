@@ -46,17 +46,19 @@ def test_the_state_acknowledges_the_applied_input_and_the_tick_stores_its_age_an
     b = p.begin_tick(t0 + 10.010, t0 + 10.012)  # the deadline 10.010, sampled at 10.012
     from core.batch import step_many
     (row,) = step_many([b[0]], [b[1]]).rows()
-    state = json.loads(p.end_tick(row, 0.004))  # sent 4 ms after the deadline
+    frame, kept = p.end_tick(row, 0.004)  # sent 4 ms after the deadline
+    state = json.loads(frame)
     assert (state["seq"], state["echo"]) == (41, 5000.25)
     assert state["held"] == pytest.approx(14.0, abs=1e-6), "receipt -> the state going out"
-    assert p.tick_age == pytest.approx(12.0, abs=1e-6) and p.tick_rtt == 87.5
+    assert kept.input_age_ms == pytest.approx(12.0, abs=1e-6) and kept.rtt_ms == 87.5 and kept.lateness == 0.004
     assert p.describe()["rtt_ms"] == 87.5 and p.describe()["fps"] == 59.8
     # A tick with no fresh input (0.5 s later): nothing applied, nothing acknowledged.
     b = p.begin_tick(t0 + 10.6, t0 + 10.6)
     (row,) = step_many([b[0]], [b[1]]).rows()
-    state = json.loads(p.end_tick(row, 0.001))
+    frame, kept = p.end_tick(row, 0.001)
+    state = json.loads(frame)
     assert state["stale"] and (state["seq"], state["echo"], state["held"]) == (None, None, None)
-    assert math.isnan(p.tick_age) and math.isnan(p.tick_rtt)
+    assert math.isnan(kept.input_age_ms) and math.isnan(kept.rtt_ms) and kept.stale == 1
     # The stored row carries them (records.ticks): the adapter passes them to encode_batch.
     enc = ticks.encode_batch(step_many([p.run], [(0.0, 0.0)]), [0.0], [0.0], [0], [87.5], [12.0])
     d = ticks.tick_dict(ticks.decode(enc.tobytes())[0].tolist())
@@ -75,9 +77,13 @@ def test_a_client_of_protocol_1_gets_no_acknowledgement_and_a_ping_its_pong():
     for i in range(4):
         tick(p, t0 + 0.033 * i, t0 + 0.033 * i)
     p.client_text('{"type": "input", "u": [0.1, 0.2]}', t0 + 0.14)
-    state, _ = tick(p, t0 + 0.15, t0 + 0.15)
+    from core.batch import step_many
+    b = p.begin_tick(t0 + 0.15, t0 + 0.15)
+    (row,) = step_many([b[0]], [b[1]]).rows()
+    frame, kept = p.end_tick(row, 0.001)
+    state = json.loads(frame)
     assert state["u_h"] == [0.1, 0.2] and state["seq"] is None and state["held"] is None
-    assert p.tick_age == pytest.approx(10.0, abs=1e-6) and math.isnan(p.tick_rtt)
+    assert kept.input_age_ms == pytest.approx(10.0, abs=1e-6) and math.isnan(kept.rtt_ms)
 
 
 FIGURES = {"input": "gamepad", "gamepad": {"id": "Pad", "mapping": "standard"}, "drift": 0.02,

@@ -10,7 +10,8 @@ from types import SimpleNamespace
 
 from core.expert import ExpertModel
 from core.plant import PlanarQuadrotor
-from server.session.protocol import Close, CompletionShown, ParticipantProtocol, SaveAnswers, Send
+from server.session.actions import Close, CompletionShown, SaveAnswers, Send
+from server.session.protocol import ParticipantProtocol
 from server.session.states import CloseCode, SessionState
 from server.settings import Settings
 from studies import plan, steps

@@ -16,7 +16,9 @@ from core.expert import ExpertModel
 from core.plant import PlanarQuadrotor
 from records import ticks
 from records.status import TrialStatus
-from server.session.protocol import (Close, EventRow, ParticipantProtocol, ReadyWhenOk, Send, TickBlock, Transition)
+from server.session.actions import (Close, CreateTrial, EventRow, FinishTrial, ReadyWhenOk, Send, TickBlock,
+                                    Transition)
+from server.session.protocol import ParticipantProtocol
 from server.session.states import CloseCode, SessionState
 from server.settings import Settings
 from studies import plan
@@ -58,9 +60,9 @@ def tick(p: ParticipantProtocol, deadline: float, now: float):
     run, u_h = b
     batch = step_many([run], [u_h])
     (row,) = batch.rows()
-    state = json.loads(p.end_tick(row, 0.002))
-    p.store_tick(row.k, ticks.encode_batch(batch, [p.tick_t], [p.tick_late], [p.tick_stale]).tobytes())
-    return state, row
+    frame, kept = p.end_tick(row, 0.002)
+    p.store_tick(row.k, ticks.encode_batch(batch, *([f] for f in kept)).tobytes())
+    return json.loads(frame), row
 
 
 def start(p: ParticipantProtocol, now: float, trial_id: int) -> list:
@@ -133,17 +135,21 @@ def test_a_scripted_session_hello_ready_input_ticks_trial_end_bad_frames_flood_d
         tick(p, t0 + 1 + 0.033 * k, t0 + 1 + 0.033 * k)
         k += 1
     assert k == T and p.state is SessionState.FINISHING
-    blocks = take(p)
+    *blocks, finish = take(p)  # the last state out, the trial's end follows (off the tick)
     assert all(type(b) is TickBlock for b in blocks) and [(b.k0, b.n) for b in blocks] == [(4, 4), (8, 2)]
+    assert finish == FinishTrial()
     end = p.trial_over()
     assert end.complete.trial_id == 100 and end.complete.status is TrialStatus.COMPLETED
     assert end.complete.reason == "time" and end.complete.metrics["steps"] == T
     assert end.complete.metrics["stale_ticks"] == 1 and end.complete.metrics["expert_model"] == "v0:test"
     assert end.next.index == 1 and end.next.condition == "mda" and take(p) == []
+    assert end.create == p.create_args(end.next), "the next trial's insert goes with the completion"
     p.saved(end)
-    (trial_end,) = frames(take(p))
+    (trial_end, create) = take(p)
+    trial_end = json.loads(trial_end.text)
     assert trial_end["type"] == "trial_end" and trial_end["trial"]["id"] == 100
     assert trial_end["trial"]["progress"] == {"done": 1, "total": 2} and trial_end["trial"]["steps"] == T
+    assert create == CreateTrial(end.next, end.create, queued=True), "the queued insert's row is announced"
 
     # The next trial; a disconnect while it runs keeps its ticks and marks it interrupted.
     p.announce(end.next, {"id": 101, "attempt": 1})
