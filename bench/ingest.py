@@ -172,7 +172,7 @@ def main() -> None:
     urls = args.database
     with tempfile.TemporaryDirectory(prefix="hsc-ingest-", dir=ROOT) as tmp:
         if not urls:
-            from tests.pgcluster import Cluster
+            from server.devtools.pgcluster import Cluster
 
             cluster = Cluster.temporary(durable=True).start()
             urls = [f"sqlite:///{Path(tmp) / 'ingest.sqlite3'}", cluster.database("ingest")]

@@ -43,7 +43,8 @@ from core.flight import FRAME_S, PagePath, fly  # noqa: E402
 from core.keyboard import Keyboard, KeyRamp, held_impulse  # noqa: E402
 from core.pilots import Pilot, skill  # noqa: E402
 from core.plant import PlanarQuadrotor  # noqa: E402
-from tests.support import CHROMIUM, CHROMIUM_ARGS, free_port  # noqa: E402
+from server.devtools.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
+from server.devtools.loopback import free_port  # noqa: E402
 
 TOKEN = "bench-keyboard-admin-token-0123456789"
 KEYBOARD = Keyboard.from_dict(json.loads((ROOT / "web" / "keyboard.json").read_text()))

@@ -22,6 +22,9 @@ workers' CPUs; its CPU and the database's are printed, so what caps N workers is
 figures). The p99 lateness is the worst of the workers' (each worker's /api/stats is read on a
 connection the bench finds that worker's end of, in /proc).
 
+The parts: the bare loop is bench/load_echo.py, the client process bench/load_client.py, what
+is read of the processes (CPU, workers, each worker's stats) bench/load_procs.py.
+
 Knobs for experiments: ``--platform-only`` (A/B runs), ``HSC_CLOCK_SLOTS`` (phase groups of
 the shared clock, default 8), ``HSC_BENCH_T`` (trial length in ticks, default 300: longer
 trials mean fewer trial transitions in the window), ``BENCH_VERBOSE=1`` (server stats, the
@@ -31,10 +34,8 @@ pause between trials and the sessions not held).
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
 import os
-import random
 import subprocess
 import sys
 import tempfile
@@ -43,161 +44,15 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+from load_procs import cpu_seconds, machine_cpu, stats_of_each, worker_pids  # noqa: E402 (bench/, beside this file)
+
+from server.devtools.loopback import free_port  # noqa: E402
+
 ADMIN = "bench-admin-token-0123456789"
-DT = 0.033
 P99_TARGET_MS = 5.0
 
 
-# -- bare echo server ----------------------------------------------------------------------------
-def echo_app():
-    from starlette.applications import Starlette
-    from starlette.responses import JSONResponse
-    from starlette.routing import Route, WebSocketRoute
-
-    lateness: list[float] = []
-
-    async def ws_endpoint(ws):
-        await ws.accept()
-        latest = [0.0, 0.0]
-
-        async def receive():
-            while True:
-                m = await ws.receive()
-                if m["type"] == "websocket.disconnect":
-                    return
-                latest[:] = json.loads(m["text"]).get("u", latest)
-
-        rx = asyncio.create_task(receive())
-        await ws.send_text(json.dumps({"type": "trial", "trial": {"index": 0}}))
-        start, k = time.monotonic(), 0
-        try:
-            while not rx.done():
-                deadline = start + k * DT
-                delay = deadline - time.monotonic()
-                if delay > 0:
-                    await asyncio.sleep(delay)
-                now = time.monotonic()
-                lateness.append(now - deadline)
-                await ws.send_text(json.dumps({"type": "state", "k": k, "t": now - start, "x": [0.1] * 6,
-                                               "u": latest, "u_h": latest, "u_a": [0, 0], "theta": 1.0,
-                                               "mode": 0, "stale": False}))
-                k += 1
-        except Exception:
-            pass
-        rx.cancel()
-
-    async def stats(request):
-        s = sorted(lateness)
-        lateness.clear()
-        return JSONResponse({"lateness": {"ticks": len(s), "p99": s[int(len(s) * 0.99)] if s else None}})
-
-    return Starlette(routes=[WebSocketRoute("/ws/participant/{token}", ws_endpoint), Route("/api/stats", stats)])
-
-
-def run_echo(port: int) -> None:
-    import gc
-
-    import uvicorn
-
-    gc.collect()
-    gc.freeze()  # as the platform does (server.runtime.Runtime.start)
-    gc.disable()  # the baseline at its best: no collector pauses at all (the platform paces its own)
-
-    uvicorn.run(echo_app(), host="127.0.0.1", port=port, ws_per_message_deflate=False, loop="uvloop",
-                log_level="warning")
-
-
-# -- client process ------------------------------------------------------------------------------
-async def client_main(url: str, tokens: list[str], duration: float, warmup: float) -> dict:
-    from websockets.asyncio.client import connect
-
-    t_measure = time.monotonic() + warmup
-    t_end = t_measure + duration
-    results = []
-
-    rng = random.Random(len(tokens))
-    pauses: list[float] = []
-
-    async def one(token: str, offset: float):
-        arrivals, gaps, last_k = [], 0, None
-        first = True
-        seq, rtt, rtts = 0, "null", []  # protocol 2: each input's sequence, send time and round trip
-        ended_at = None  # trial_end arrival: the pause until the next trial's first state
-        try:
-            async with connect(f"{url}/ws/participant/{token}", compression=None, open_timeout=60) as ws:
-                async for raw in ws:
-                    now = time.monotonic()
-                    if now > t_end:
-                        break
-                    m = json.loads(raw)
-                    if m["type"] == "trial":
-                        last_k, trial_id = None, m["trial"]["id"]
-                        if first:  # participants do not all start at the same instant
-                            first = False
-                            await asyncio.sleep(offset)
-                        await ws.send('{"type":"ready"}')
-                    elif m["type"] == "trial_end":
-                        ended_at = now
-                    elif m["type"] == "state":
-                        if ended_at is not None:
-                            pauses.append(now - ended_at)
-                            ended_at = None
-                        if now >= t_measure:
-                            arrivals.append(now)
-                            if last_k is not None and m["k"] != last_k + 1:
-                                gaps += m["k"] - last_k - 1
-                        last_k = m["k"]
-                        if m["last"]:  # the trial's last tick: the page's latency summary
-                            r, n, rtts = sorted(rtts) or [None], len(rtts), []
-                            await ws.send(json.dumps({"type": "latency", "trial": trial_id, "samples": n,
-                                                      "rtt_ms_median": r[len(r) // 2],
-                                                      "rtt_ms_p95": r[int(len(r) * 0.95)]}))
-                            continue
-                        if m.get("echo") is not None:
-                            rtts.append(max(0.0, now * 1e3 - m["echo"] - m["held"]))
-                            rtt = f"{rtts[-1]:.3f}"
-                        seq += 1
-                        await ws.send(f'{{"type":"input","u":[0.0,0.0],"seq":{seq},"t":{time.monotonic() * 1e3:.3f},'
-                                      f'"rtt":{rtt}}}')
-        except Exception as exc:  # counted as not held
-            results.append({"ok": False, "error": repr(exc)})
-            return
-        rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]) if len(arrivals) > 10 else 0.0
-        results.append({"ok": True, "rate": rate, "gaps": gaps, "n": len(arrivals)})
-
-    # Start offsets spread over one trial length (300 ticks): trial ends and the next trial's
-    # preparation are spread out as they are in a real study, not all on one tick.
-    await asyncio.gather(*(one(t, rng.uniform(0.0, min(warmup, 300 * DT))) for t in tokens))
-    pauses.sort()
-    between = {"n": len(pauses), **({"p50": pauses[len(pauses) // 2], "p99": pauses[int(len(pauses) * 0.99)],
-                                      "max": pauses[-1]} if pauses else {})}
-    return {"sessions": results, "between_trials": between}
-
-
-def run_client(args) -> None:
-    import gc
-
-    import uvloop
-
-    gc.disable()  # a collector pause here would show as a server's late ticks (runs are short)
-
-    tokens = json.loads(Path(args.tokens).read_text())
-    out = uvloop.run(client_main(args.client, tokens, args.duration, args.warmup))
-    print(json.dumps(out))
-
-
 # -- orchestration -------------------------------------------------------------------------------
-def machine_cpu() -> float:
-    """CPU-seconds the machine has been busy, all CPUs (/proc/stat, minus idle and iowait)."""
-    f = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-    return (sum(f[:8]) - f[3] - f[4]) / os.sysconf("SC_CLK_TCK")
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def wait_up(url: str) -> None:
     import httpx
 
@@ -208,53 +63,6 @@ def wait_up(url: str) -> None:
         except httpx.HTTPError:
             time.sleep(0.05)
     raise RuntimeError(f"server at {url} did not start")
-
-
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def worker_pids(parent: int, n: int, timeout: float = 120.0) -> list[int]:
-    """The pids of ``hsc serve --workers n``'s children (``parent``'s), once n are listening."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        kids = [int(p) for p in Path(f"/proc/{parent}/task/{parent}/children").read_text().split()]
-        if len(kids) == n:
-            return kids
-        time.sleep(0.1)
-    raise RuntimeError(f"{n} workers did not start")
-
-
-def stats_of_each(port: int, pids: list[int]) -> dict[int, dict]:
-    """GET /api/stats from every worker once (new connections until each has answered)."""
-    import socket
-
-    from tests.support import socket_owner
-
-    out: dict[int, dict] = {}
-    for _ in range(400):
-        if len(out) == len(pids):
-            return out
-        with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
-            owner = None
-            for _ in range(100):
-                owner = socket_owner(port, s.getsockname()[1], pids)
-                if owner is not None:
-                    break
-                time.sleep(0.005)
-            if owner in out or owner is None:
-                continue
-            s.sendall(f"GET /api/stats HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer {ADMIN}\r\n"
-                      "Connection: close\r\n\r\n".encode())
-            data = b""
-            while chunk := s.recv(65536):
-                data += chunk
-        out[owner] = json.loads(data.partition(b"\r\n\r\n")[2])
-    raise RuntimeError("could not reach every worker's /api/stats")
 
 
 def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str, workers: int = 1,
@@ -302,14 +110,14 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str, w
                                cwd=ROOT, stdout=subprocess.PIPE, text=True,
                                preexec_fn=lambda: os.sched_setaffinity(0, {1}))
         time.sleep(warmup)
-        stats_of_each(port, pids) if workers > 1 else httpx.get(url + "/api/stats", headers=auth)  # reset
+        stats_of_each(port, pids, ADMIN) if workers > 1 else httpx.get(url + "/api/stats", headers=auth)  # reset
         m0 = machine_cpu()
         c0, k0, t0 = sum(map(cpu_seconds, pids)), cpu_seconds(cli.pid), time.monotonic()
         time.sleep(duration)
         c1, k1, t1 = sum(map(cpu_seconds, pids)), cpu_seconds(cli.pid), time.monotonic()
         m1 = machine_cpu()
         if workers > 1:
-            each = stats_of_each(port, pids)
+            each = stats_of_each(port, pids, ADMIN)
             p99s = [v["lateness"]["p99"] for v in each.values()]
             stats = {"lateness": {"p99": None if None in p99s else max(p99s)},
                      "per_worker": {pid: (v["sessions"], v["lateness"]["p99"]) for pid, v in each.items()}}
@@ -375,14 +183,18 @@ def main() -> None:
     ap.add_argument("--tokens", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.echo_server:
+        from load_echo import run_echo
+
         return run_echo(args.echo_server)
     if args.platform_server:
         return run_platform(args.platform_server, args.data, args.scheduler)
     if args.client:
+        from load_client import run_client
+
         return run_client(args)
     cluster = None
     if args.database == "postgresql":
-        from tests.pgcluster import Cluster
+        from server.devtools.pgcluster import Cluster
 
         cluster = Cluster.temporary(durable=True).start()
     elif args.database == "sqlite":

@@ -55,7 +55,7 @@ def main() -> int:
     args = ap.parse_args()
     cluster = None
     if args.database is None:
-        from tests.pgcluster import Cluster
+        from server.devtools.pgcluster import Cluster
 
         cluster = Cluster.temporary(durable=False).start()
     try:

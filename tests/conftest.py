@@ -18,7 +18,7 @@ from tests.support import BACKENDS
 
 @pytest.fixture(scope="session")
 def pg_cluster():
-    from tests.pgcluster import Cluster, bin_dir
+    from server.devtools.pgcluster import Cluster, bin_dir
 
     if bin_dir() is None:
         msg = "PostgreSQL server binaries not found under /usr/lib/postgresql/*/bin; `apt-get install postgresql`"

@@ -1,4 +1,6 @@
-"""What the test suites share: loopback ports, the real app under uvicorn in a thread, Chromium.
+"""What the test suites share besides :mod:`server.devtools` (loopback ports, the app served,
+a throwaway PostgreSQL cluster, Chromium, which the benches use too): the backends a fixture
+runs on, Chromium required or skipped, a small real disk, the launch-ready protocol.
 
 Imported as ``tests.support`` (the repository root is on the path, see pyproject's
 ``[tool.pytest.ini_options] pythonpath``).
@@ -7,19 +9,12 @@ Imported as ``tests.support`` (the repository root is on the path, see pyproject
 from __future__ import annotations
 
 import os
-import socket
-import threading
-import time
-from contextlib import contextmanager
 from pathlib import Path
 
-import httpx
 import pytest
 
-CHROMIUM = Path("/usr/bin/chromium")
-#: Flags for Debian's Chromium as root on a machine with no network but loopback.
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+from server.devtools.chromium import CHROMIUM
+
 ROOT = Path(__file__).resolve().parent.parent
 ARTIFACTS = ROOT / "artifacts"
 
@@ -34,33 +29,6 @@ def database_url(request) -> str | None:
     return None if request.param == "sqlite" else request.getfixturevalue("pg_cluster").database()
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def socket_owner(port: int, client_port: int, pids: list[int]) -> int | None:
-    """The pid among ``pids`` holding the server end (local ``port``) of the loopback TCP
-    connection from ``client_port``, read from /proc (None: not accepted yet, or closed)."""
-    inode = None
-    with open("/proc/net/tcp") as f:
-        for line in f.readlines()[1:]:
-            fields = line.split()
-            if int(fields[1].split(":")[1], 16) == port and int(fields[2].split(":")[1], 16) == client_port:
-                inode = fields[9]
-    if not inode or inode == "0":
-        return None
-    for pid in pids:
-        try:
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                if os.readlink(f"/proc/{pid}/fd/{fd}") == f"socket:[{inode}]":
-                    return pid
-        except OSError:
-            continue
-    return None
-
-
 def require_chromium(what: str) -> None:
     """Skip without Chromium on a developer machine; fail in CI (env ``CI`` set)."""
     if CHROMIUM.exists():
@@ -70,37 +38,6 @@ def require_chromium(what: str) -> None:
     if os.environ.get("CI"):
         pytest.fail(msg + " -- CI is set, so this is a failure, not a skip")
     pytest.skip(msg)
-
-
-@contextmanager
-def running_app(settings, runtime=None):
-    """Serve ``create_app(settings)`` with the platform's uvicorn config; yield the Runtime."""
-    import uvicorn
-
-    from server.app import create_app
-    from server.cli import uvicorn_config
-    from server.runtime import Runtime
-
-    rt = runtime or Runtime(settings)
-    server = uvicorn.Server(uvicorn_config(create_app(settings, rt), settings))
-    thread = threading.Thread(target=server.run, name="uvicorn-tests", daemon=True)
-    thread.start()
-    url = f"http://{settings.host}:{settings.port}"
-    deadline = time.monotonic() + 60
-    while True:
-        try:
-            if httpx.get(url + "/api/health", timeout=1).status_code == 200:
-                break
-        except httpx.HTTPError:
-            pass
-        if not thread.is_alive() or time.monotonic() > deadline:
-            raise RuntimeError("the test server did not start; see the log above")
-        time.sleep(0.05)
-    try:
-        yield rt
-    finally:
-        server.should_exit = True
-        thread.join(timeout=15)
 
 
 class SmallDisk:
@@ -174,31 +111,6 @@ def checkpoint_wal(db: Path) -> None:
         c.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchall()
     finally:
         c.close()
-
-
-def serve_subprocess(data: Path, port: int, admin: str, *extra: str, env: dict | None = None,
-                     wait: bool = True, monitor: bool = False):
-    """``hsc serve`` as a real process (python -m server.cli), stdout and stderr piped together;
-    returned once /api/health answers (``wait``)."""
-    import subprocess
-    import sys
-
-    cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--data", str(data),
-           *(() if monitor else ("--no-monitor",)), *extra]
-    proc = subprocess.Popen(cmd, env={**os.environ, "HSC_ADMIN_TOKEN": admin, **(env or {})}, cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    if not wait:
-        return proc
-    for _ in range(600):
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200:
-                return proc
-        except httpx.HTTPError:
-            if proc.poll() is not None:
-                break
-            time.sleep(0.05)
-    proc.kill()
-    raise RuntimeError("hsc serve did not start: " + (proc.stdout.read() if proc.stdout else ""))
 
 
 def launch_ready(**overrides) -> dict:

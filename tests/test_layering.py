@@ -127,6 +127,17 @@ def test_only_server_bench_and_tests_import_server():
     assert not wrong, "\n".join(wrong)
 
 
+def test_bench_does_not_import_tests():
+    """The benches run from a clean clone without the test suite: what they share with the tests
+    (loopback ports, a served app, a throwaway PostgreSQL cluster, Chromium) is server.devtools."""
+    wrong = []
+    for path in sorted((ROOT / "bench").rglob("*.py")):
+        for target, line in imports_of(module_name(path), path):
+            if target.split(".")[0] == "tests":
+                wrong.append(f"{path.relative_to(ROOT)}:{line} imports {target}")
+    assert not wrong, "\n".join(wrong)
+
+
 def find_cycles(graph: dict[str, dict[str, int]]) -> list[list[str]]:
     """Every cycle a depth-first walk meets (each as its modules, first repeated at the end)."""
     colour: dict[str, int] = {}

@@ -7,7 +7,7 @@ the folder; :meth:`Cluster.database` creates a fresh database and returns its UR
 :meth:`Cluster.stop` stops it (``immediate``); :meth:`Cluster.pause` / :meth:`Cluster.resume` stop
 it the way a restart does and start it again (the fault suite). ``durable=False`` (tests) turns fsync off.
 
-    .venv/bin/python -m tests.pgcluster /tmp/pg     # start one by hand; prints its URL
+    .venv/bin/python -m server.devtools.pgcluster /tmp/pg     # start one by hand; prints its URL
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from tests.support import free_port
+from .loopback import free_port
 
 BIN_GLOB = "/usr/lib/postgresql/*/bin"
 

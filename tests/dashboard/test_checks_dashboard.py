@@ -16,7 +16,9 @@ import pytest
 from server.bot import play
 from server.settings import Settings
 from studies.protocol import STUDIES_DIR
-from tests.support import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, free_port, require_chromium, running_app
+from server.devtools.chromium import CHROMIUM, CHROMIUM_ARGS
+from server.devtools.loopback import free_port, running_app
+from tests.support import ARTIFACTS, require_chromium
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 ADMIN = "dashboard-checks-token-0123456789"

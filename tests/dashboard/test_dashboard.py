@@ -15,7 +15,9 @@ import pytest
 
 from server.bot import play
 from server.settings import Settings
-from tests.support import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, free_port, require_chromium, running_app
+from server.devtools.chromium import CHROMIUM, CHROMIUM_ARGS
+from server.devtools.loopback import free_port, running_app
+from tests.support import ARTIFACTS, require_chromium
 
 ARGS = [*CHROMIUM_ARGS, "--enable-unsafe-swiftshader"]
 ADMIN = "dashboard-admin-token-0123456789"

@@ -23,7 +23,9 @@ from records.store import db_path
 from server.bot import play
 from server.settings import Settings
 from studies.protocol import STUDIES_DIR
-from tests.support import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, free_port, require_chromium, running_app
+from server.devtools.chromium import CHROMIUM, CHROMIUM_ARGS
+from server.devtools.loopback import free_port, running_app
+from tests.support import ARTIFACTS, require_chromium
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 ADMIN = "dashboard-admin-token-0123456789"

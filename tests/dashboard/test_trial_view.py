@@ -13,7 +13,8 @@ import pytest
 
 from server.cli import main
 from tests.studies.studies_live import ADMIN, serve
-from tests.support import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, require_chromium
+from server.devtools.chromium import CHROMIUM, CHROMIUM_ARGS
+from tests.support import ARTIFACTS, require_chromium
 
 
 @pytest.fixture(scope="module")

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from tests.support import ARTIFACTS, CHROMIUM, ROOT  # noqa: F401 (re-exported for the tests)
-from tests.support import CHROMIUM_ARGS as SHARED_ARGS
+from server.devtools.chromium import CHROMIUM  # noqa: F401 (re-exported for the tests)
+from server.devtools.chromium import CHROMIUM_ARGS as SHARED_ARGS
+from tests.support import ARTIFACTS, ROOT  # noqa: F401 (re-exported for the tests)
 from tests.support import require_chromium as _require
 
 CHROMIUM_ARGS = [*SHARED_ARGS, "--enable-unsafe-swiftshader"]

@@ -13,7 +13,7 @@ import pytest
 from server.bot import play
 from server.settings import Settings
 from tests.server.conftest import ADMIN
-from tests.support import free_port, running_app
+from server.devtools.loopback import free_port, running_app
 
 pytestmark = pytest.mark.slow
 

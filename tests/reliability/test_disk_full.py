@@ -20,7 +20,8 @@ import httpx
 import pytest
 
 from server.settings import Settings
-from tests.support import SmallDisk, checkpoint_wal, free_port, running_app
+from server.devtools.loopback import free_port, running_app
+from tests.support import SmallDisk, checkpoint_wal
 
 from reliability_helpers import (ADMIN, Timed, check_ticks_are_their_trials, on_server_loop, study_and_people,
                                  timed_play, trial_rows)

@@ -24,7 +24,7 @@ from websockets.exceptions import ConnectionClosed
 
 from server.session.messages import META_MAX_BYTES, META_MAX_DEPTH
 from server.settings import Settings
-from tests.support import free_port, running_app
+from server.devtools.loopback import free_port, running_app
 
 from reliability_helpers import ADMIN, AUTH, Timed, check_ticks_are_their_trials, study_and_people, timed_play
 

@@ -21,7 +21,7 @@ import time
 import httpx
 import pytest
 
-from tests.support import free_port, serve_subprocess
+from server.devtools.loopback import free_port, serve_subprocess
 
 from reliability_helpers import ADMIN, AUTH, Timed, study_and_people, timed_play
 

@@ -16,7 +16,7 @@ import threading
 
 import pytest
 
-from tests.support import free_port, serve_subprocess
+from server.devtools.loopback import free_port, serve_subprocess
 
 from reliability_helpers import (ADMIN, Timed, check_ticks_are_their_trials, stored_ticks, study_and_people,
                                  timed_play, trial_rows)

@@ -15,7 +15,8 @@ from websockets.asyncio.client import connect
 
 from server.session.messages import META_MAX_BYTES
 from server.settings import Settings
-from tests.support import checkpoint_wal, free_port, running_app
+from server.devtools.loopback import free_port, running_app
+from tests.support import checkpoint_wal
 
 from reliability_helpers import ADMIN, AUTH, on_server_loop
 

@@ -35,8 +35,9 @@ import numpy as np
 import psycopg
 import pytest
 
-from tests.pgcluster import Cluster, bin_dir
-from tests.support import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, require_chromium
+from server.devtools.pgcluster import Cluster, bin_dir
+from server.devtools.chromium import CHROMIUM, CHROMIUM_ARGS
+from tests.support import ARTIFACTS, require_chromium
 
 from websockets.asyncio.client import connect
 

@@ -19,7 +19,8 @@ import httpx
 import pytest
 from websockets.asyncio.client import connect
 
-from tests.support import ROOT, free_port, serve_subprocess
+from server.devtools.loopback import free_port, serve_subprocess
+from tests.support import ROOT
 
 from reliability_helpers import ADMIN, AUTH, study_and_people
 

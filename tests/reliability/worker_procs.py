@@ -14,7 +14,8 @@ import time
 import httpx
 import psycopg
 
-from tests.support import ROOT, free_port, socket_owner
+from server.devtools.loopback import free_port, socket_owner
+from tests.support import ROOT
 
 from reliability_helpers import ADMIN
 

@@ -9,7 +9,8 @@ import pytest
 
 from server.runtime import Runtime
 from server.settings import Settings
-from tests.support import BACKENDS, database_url, free_port, running_app
+from server.devtools.loopback import free_port, running_app
+from tests.support import BACKENDS, database_url
 
 ADMIN = "test-admin-token-0123456789"
 

@@ -15,7 +15,7 @@ from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosedError
 
 from server.bot import play
-from tests.support import free_port, serve_subprocess
+from server.devtools.loopback import free_port, serve_subprocess
 
 ADMIN = "crash-test-admin-token-42"
 

@@ -15,7 +15,7 @@ from websockets.exceptions import InvalidStatus
 
 from server.settings import Settings
 from tests.server.conftest import ADMIN
-from tests.support import free_port, running_app
+from server.devtools.loopback import free_port, running_app
 
 
 async def hello(url: str, **kw) -> dict:

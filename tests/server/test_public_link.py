@@ -13,7 +13,7 @@ import httpx
 
 from server.settings import Settings
 from tests.server.conftest import ADMIN
-from tests.support import free_port, running_app
+from server.devtools.loopback import free_port, running_app
 
 ONLINE = {"trials_per_condition": 1, "practice_trials": 0, "trial_steps": 30, "ordering": "balanced",
           "consent": {"text": "Information. Questions: quadrotor-study@uni-lab.de.", "checkbox": "I agree."},

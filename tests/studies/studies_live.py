@@ -12,7 +12,7 @@ import httpx
 
 from server.runtime import Runtime
 from server.settings import Settings
-from tests.support import free_port, running_app
+from server.devtools.loopback import free_port, running_app
 
 ADMIN = "studies-admin-token-0123456789"
 

@@ -15,8 +15,9 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.support import (ARTIFACTS, BACKENDS, CHROMIUM, CHROMIUM_ARGS, ROOT, database_url, free_port,  # noqa: F401
-                           require_chromium)
+from server.devtools.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: F401 (re-exported for the tests)
+from server.devtools.loopback import free_port  # noqa: F401
+from tests.support import ARTIFACTS, BACKENDS, ROOT, database_url, require_chromium  # noqa: F401
 
 FAKE_PAD_JS = Path(__file__).with_name("fakepad.js")
 ADMIN_TOKEN = "web-tests-admin-token-0123456789"

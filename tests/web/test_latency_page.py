@@ -13,7 +13,7 @@ import pytest
 from web_flow import pass_press_step, run_until_feedback, shot, start_trial, wait_for
 
 from tests.delayproxy import DelayProxy
-from tests.support import free_port
+from server.devtools.loopback import free_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 DT_MS = 33.0  # a tick (dt = 0.033 s)

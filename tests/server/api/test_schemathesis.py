@@ -27,7 +27,8 @@ from records.backends import open_store
 from server.settings import Settings
 from studies.protocol import load
 from studies.simulate import simulate_study
-from tests.support import BACKENDS, database_url, free_port, launch_ready, running_app
+from server.devtools.loopback import free_port, running_app
+from tests.support import BACKENDS, database_url, launch_ready
 
 ADMIN = "schemathesis-admin-token-0123456789"
 AUTH = {"Authorization": f"Bearer {ADMIN}"}

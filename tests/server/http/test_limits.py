@@ -12,7 +12,8 @@ import pytest
 
 from server.settings import Settings
 from tests.server.conftest import ADMIN
-from tests.support import BACKENDS, database_url, free_port, running_app
+from server.devtools.loopback import free_port, running_app
+from tests.support import BACKENDS, database_url
 
 LIMIT = 32 * 1024  # Settings.max_header_bytes (the live fixture's default)
 
