@@ -11,7 +11,7 @@
 // handlers are pure (no DOM; tests/web/test_latency_page.py runs them under node); the two
 // render functions are the screens' words (screens.js calls them).
 
-import { Screen } from "./flow.js";
+import { Screen } from "./screen_states.js";
 import { quantile } from "./latency.js";
 
 export const CHECK_MS = 3000;

@@ -2,9 +2,10 @@
 // in sessionStorage (gone when the tab closes). Live sessions are polled every second.
 
 import { indicator } from "./authority.js";
-import { analysisTables } from "./dashboard_analysis.js";
 import { $, TOKEN_KEY, api, button, cell, fill, num, setUnauthorised, status, token } from "./dashboard_api.js";
 import { loadPreflight, loadProgress, preflightNodes, progressNodes } from "./dashboard_checks.js";
+import { loadMonitor } from "./dashboard_monitor.js";
+import { analyze, download, fitExpert } from "./dashboard_results.js";
 import { checkDraft, setTexts, studyBody } from "./dashboard_texts.js";
 import { showTrials } from "./dashboard_trials.js";
 import { showTrial } from "./dashboard_trial.js";
@@ -42,29 +43,6 @@ async function login(tok) {
     refreshLive().catch((e) => status(e.message, true));
     if (++polls % 60 === 0) loadMonitor(); // a monitor link expires after 10 minutes: keep a fresh one
   }, 1000);
-}
-
-/** The 3D monitor: one link, or on several workers one per worker (each shows its own sessions). */
-async function loadMonitor() {
-  try {
-    const m = await api("/api/monitor");
-    if (!m || !m.url) return;
-    const links = m.workers && m.workers.length > 1 ? m.workers : [{ url: m.url }];
-    const many = links.length > 1;
-    const link = (a, w, i) => {
-      a.href = w.url;
-      a.textContent = many ? `${i ? "" : "3D monitor "}${i + 1}/${links.length} (${w.live} live)` : "3D monitor";
-      a.title = many ? `worker ${w.worker}: each worker's monitor shows the sessions it runs` : "";
-      return a;
-    };
-    link($("monitor-link"), links[0], 0).classList.remove("hidden");
-    $("monitor-more").replaceChildren(...links.slice(1).map((w, i) => {
-      const a = document.createElement("a");
-      a.target = "_blank";
-      a.rel = "noopener";
-      return link(a, w, i + 1);
-    }));
-  } catch { /* no monitor on this server: no link */ }
 }
 
 // -- studies -------------------------------------------------------------------------------------
@@ -311,57 +289,15 @@ async function deleteStudy() {
   } catch (err) { status(err.message, true); }
 }
 
-// -- export, analysis, expert --------------------------------------------------------------------
-async function download(table) {
-  try {
-    const codebook = table === "codebook";
-    const res = await api(codebook ? "/api/codebook" : `/api/studies/${studyId}/export?format=csv&table=${table}`, { raw: true });
-    const blob = await res.blob();
-    const a = document.createElement("a");
-    a.href = URL.createObjectURL(blob);
-    a.download = codebook ? "codebook.json" : `study${studyId}-${table}.csv`;
-    document.body.appendChild(a); a.click(); a.remove();
-    setTimeout(() => URL.revokeObjectURL(a.href), 10000);
-  } catch (err) { status(err.message, true); }
-}
-
-/** A figure, shown only once it exists (a study without completed trials has none: no broken image). */
-async function figure(name) {
-  const img = $(name);
-  img.hidden = true;
-  const res = await fetch(`/api/studies/${studyId}/figures/${name}.png`, { headers: { Authorization: `Bearer ${token()}` } });
-  if (!res.ok) return false;
-  img.src = URL.createObjectURL(await res.blob());
-  img.hidden = false;
-  return true;
-}
-
-async function analyze() {
-  try {
-    const a = await api(`/api/studies/${studyId}/analysis`);
-    $("analysis").replaceChildren(...analysisTables(a));
-    const shown = await Promise.all([figure("fig5"), figure("fig6")]);
-    status(shown.every(Boolean) ? "Analysis done." : "Analysis done (no figures yet: the study has no completed trials).");
-  } catch (err) { status(err.message, true); }
-}
-
-async function fitExpert() {
-  try {
-    const row = await api(`/api/studies/${studyId}/expert/fit`, { method: "POST", body: {} });
-    status(`Fitted expert model version ${row.version} from ${row.model.source.demos} demonstrations.`);
-  } catch (err) { status(err.message, true); }
-}
-
 // -- wiring --------------------------------------------------------------------------------------
 $("login-form").addEventListener("submit", (ev) => { ev.preventDefault(); login($("token").value.trim()); });
 $("logout").addEventListener("click", () => logout());
 $("create-form").addEventListener("submit", createStudy);
 $("enroll").addEventListener("click", enroll);
-$("export-csv").addEventListener("click", () => download("trials"));
-$("export-ticks").addEventListener("click", () => download("ticks"));
-$("export-questionnaires").addEventListener("click", () => download("questionnaires"));
-$("export-participants").addEventListener("click", () => download("participants"));
-$("export-codebook").addEventListener("click", () => download("codebook"));
+for (const [id, table] of [["export-csv", "trials"], ["export-ticks", "ticks"], ["export-questionnaires", "questionnaires"],
+  ["export-participants", "participants"], ["export-codebook", "codebook"]]) {
+  $(id).addEventListener("click", () => download(studyId, table));
+}
 $("link-toggle").addEventListener("click", toggleLink);
 $("link-copy").addEventListener("click", () => { const s = studies.find((x) => x.id === studyId); if (s?.link?.url) copy(s.link.url); });
 $("delete-study").addEventListener("click", deleteStudy);
@@ -369,7 +305,7 @@ $("preview").addEventListener("click", preview);
 $("copy-study").addEventListener("click", copyStudy);
 $("study-protocol").addEventListener("change", chooseProtocol);
 $("check-texts").addEventListener("click", () => checkDraft($("study-protocol").value));
-$("analyze").addEventListener("click", analyze);
-$("fit-expert").addEventListener("click", fitExpert);
+$("analyze").addEventListener("click", () => analyze(studyId));
+$("fit-expert").addEventListener("click", () => fitExpert(studyId));
 setUnauthorised(logout);
 if (token()) login(token());

@@ -7,7 +7,7 @@ import { KEYBOARD, keyboardError } from "./keyboard.js";
 import { LatencyMeter } from "./latency.js";
 import { Renderer } from "./renderer.js";
 import { Transport, participantSocketUrl } from "./transport.js";
-import { Screen } from "./flow.js";
+import { Screen } from "./screen_states.js";
 import { ParticipantPage } from "./ui.js";
 
 const MIN_SEND_MS = 16; // once per animation frame, and at most ~60 Hz on 120 Hz displays
@@ -95,7 +95,7 @@ function start() {
     // Auto-repeat of a held key is not a press (holding Enter must not skip screens).
     if (e.isComposing || e.repeat || NOT_A_PRESS.has(e.key)) return;
     if (flow.screen === Screen.QUESTIONNAIRE) {
-      page.questionnaireKey(e); // the form's own keys (Tab, arrows, Space, typing) work as usual
+      page.form.key(e); // the form's own keys (Tab, arrows, Space, typing) work as usual
     } else if (flow.screen === Screen.PRESS) {
       e.preventDefault();
       flow.anyPress("keyboard");

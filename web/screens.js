@@ -9,7 +9,7 @@ import { renderCheck, renderScreenedOut } from "./check.js";
 import { keyNames } from "./demo.js";
 import { touchOnly } from "./device_gate.js";
 import { landingRule, outcome, scoreLine, wallLine } from "./feedback.js";
-import { Close, Screen } from "./flow.js";
+import { Close, Screen } from "./screen_states.js";
 
 function el(tag, attrs = {}, ...children) {
   const node = document.createElement(tag);

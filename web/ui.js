@@ -7,8 +7,10 @@
 import { indicator, loadError } from "./authority.js";
 import { Demo } from "./demo.js";
 import { keyboardError } from "./keyboard.js";
-import { Close, Screen, ScreenFlow } from "./flow.js";
+import { ScreenFlow } from "./flow.js";
 import { Hud } from "./hud.js";
+import { QuestionnaireForm } from "./questionnaire_form.js";
+import { Close, Screen } from "./screen_states.js";
 import { PRACTICE_LABEL, SCREENS } from "./screens.js";
 
 // The feedback screen ignores "continue" this long, so a button still pressed from the
@@ -39,7 +41,6 @@ export class ParticipantPage {
     this.guardUntil = 0;
     this.guardTimer = null;
     this.redirectTimer = null; // the end screen's way back to the panel
-    this.padStick = { at: 0, dir: null }; // the questionnaire's stick steps (edge + repeat)
     this.$ = (id) => doc.getElementById(id);
     this.hud = new Hud(this.$("hud"));
     this.flow = new ScreenFlow({
@@ -58,6 +59,9 @@ export class ParticipantPage {
         },
       },
     });
+    this.form = new QuestionnaireForm({
+      doc, input, advance: () => this.advance(), submit: (answers) => this.flow.submitAnswers(answers),
+    });
     this.status("");
     this.$("panel-action").addEventListener("click", (e) => {
       // Keyboard activation is handled by the global Enter/Space handler (detail === 0).
@@ -69,124 +73,11 @@ export class ParticipantPage {
   advance() {
     if (this.$("panel-action").hidden || this.$("panel-action").disabled) return;
     if (this.flow.screen === Screen.QUESTIONNAIRE) {
-      this.submitQuestionnaire();
+      this.form.submit();
       return;
     }
     this.flow.advance();
     if (this.flow.screen === Screen.COUNTDOWN) this.setHud(null);
-  }
-
-  // ---- questionnaires (mouse, keyboard or gamepad) -----------------------------------------
-
-  /** The questionnaire's item boxes, in order. */
-  items() {
-    return [...this.$("panel-body").querySelectorAll(".q-item")];
-  }
-
-  /** The answers on the form: item id -> number, text or null (not answered). */
-  answers() {
-    const out = {};
-    for (const box of this.items()) {
-      const id = box.dataset.item;
-      if (box.dataset.type === "slider") {
-        const input = box.querySelector("input");
-        out[id] = input.dataset.touched === "true" ? Number(input.value) : null;
-      } else if (box.dataset.type === "likert") {
-        const checked = box.querySelector("input:checked");
-        out[id] = checked ? Number(checked.value) : null;
-      } else {
-        const text = box.querySelector("textarea").value;
-        out[id] = text.trim() ? text : null;
-      }
-    }
-    return out;
-  }
-
-  submitQuestionnaire() {
-    const answers = this.answers();
-    const missing = this.items().filter((b) => b.dataset.required === "true" && answers[b.dataset.item] === null);
-    for (const b of this.items()) b.dataset.missing = String(missing.includes(b));
-    if (missing.length) {
-      this.$("panel-hint").textContent = `Please answer every question (${missing.length} left).`;
-      this.focusItem(missing[0]);
-      return;
-    }
-    this.flow.submitAnswers(answers);
-  }
-
-  focusItem(box) {
-    const target = box.querySelector("input:checked") || box.querySelector("input, textarea");
-    target.focus({ preventScroll: false });
-    box.scrollIntoView({ block: "nearest" });
-  }
-
-  /** The item box holding the focus (-1: none, e.g. the submit button). */
-  focusedIndex() {
-    return this.items().findIndex((b) => b.contains(this.doc.activeElement));
-  }
-
-  /** Move the focus `by` items (past the last: the submit button). */
-  moveFocus(by) {
-    const items = this.items();
-    const at = this.focusedIndex();
-    const next = at < 0 ? (by > 0 ? items.length : items.length - 1) : at + by;
-    if (next >= items.length) this.$("panel-action").focus();
-    else this.focusItem(items[Math.max(0, next)]);
-  }
-
-  /** Change the focused item's answer by `steps` (slider: 5 points a step; Likert: one point). */
-  nudge(steps) {
-    const box = this.items()[this.focusedIndex()];
-    if (!box) return;
-    if (box.dataset.type === "slider") {
-      const input = box.querySelector("input");
-      input.value = String(Math.max(0, Math.min(100, Number(input.value) + 5 * steps)));
-      this.touched(input);
-      input.focus();
-    } else if (box.dataset.type === "likert") {
-      const radios = [...box.querySelectorAll("input")];
-      const at = radios.findIndex((r) => r.checked);
-      const next = radios[Math.max(0, Math.min(radios.length - 1, at < 0 ? Math.floor(radios.length / 2) : at + steps))];
-      next.checked = true;
-      next.focus();
-    }
-  }
-
-  /** A slider the participant moved: it counts as answered and shows its value. */
-  touched(input) {
-    input.dataset.touched = "true";
-    input.setAttribute("aria-valuetext", input.value);
-    const out = input.closest(".q-item").querySelector(".q-value");
-    if (out) out.textContent = input.value;
-  }
-
-  /** A key on the questionnaire screen: Enter goes to the next question (or submits on the
-   * button); in a text box it is a new line. Arrows, Tab, Space work as in any form. */
-  questionnaireKey(e) {
-    if (e.key !== "Enter" || e.target?.tagName === "TEXTAREA") return;
-    e.preventDefault();
-    if (this.doc.activeElement === this.$("panel-action")) this.advance();
-    else this.moveFocus(1);
-  }
-
-  /** The gamepad on the questionnaire screen: the stick steps (once, then every 300 ms while held). */
-  questionnairePad(now, polled) {
-    // Arrow keys also move the stick: those are the form's own (a slider's, a radio group's).
-    const fromPad = polled.source === "gamepad" && this.input.held.size === 0;
-    const [x, y] = fromPad ? polled.stick : [0, 0];
-    const dir = Math.abs(y) > 0.6 ? (y > 0 ? "up" : "down") : Math.abs(x) > 0.6 ? (x > 0 ? "right" : "left") : null;
-    const st = this.padStick;
-    if (dir !== st.dir || (dir && now - st.at > 300)) {
-      st.dir = dir;
-      st.at = now;
-      if (dir === "up") this.moveFocus(-1);
-      else if (dir === "down") this.moveFocus(1);
-      else if (dir) this.nudge(dir === "right" ? 1 : -1);
-    }
-    if (polled.pressed) {
-      if (this.doc.activeElement === this.$("panel-action")) this.advance();
-      else this.moveFocus(1);
-    }
   }
 
   entered(prev, next) {
@@ -269,7 +160,7 @@ export class ParticipantPage {
   /** Called once per animation frame with the polled input. */
   frame(now, polled) {
     const f = this.flow;
-    if (f.screen === Screen.QUESTIONNAIRE) this.questionnairePad(now, polled);
+    if (f.screen === Screen.QUESTIONNAIRE) this.form.pad(now, polled);
     else if (polled.pressed && !f.anyPress("gamepad")) this.advance();
     if (f.screen === Screen.CALIBRATE) {
       const axes = this.input.rawAxes();
@@ -355,13 +246,13 @@ export class ParticipantPage {
     SCREENS[f.screen](f, out, { padInfo: this.input.padInfo, walls: [...this.hud.walls] });
     for (const input of body.querySelectorAll('input[type="range"]')) {
       // A click where the value already is (the middle) changes nothing, so no "input": pointerup too.
-      for (const kind of ["input", "pointerup"]) input.addEventListener(kind, () => this.touched(input));
+      for (const kind of ["input", "pointerup"]) input.addEventListener(kind, () => this.form.touched(input));
     }
     // Keys inside the questionnaire's form are the form's (arrows move a slider or a radio
     // button, letters type): they stop here, before the page's flight keys (which cancel them).
     body.querySelector(".questionnaire")?.addEventListener("keydown", (e) => {
       e.stopPropagation();
-      if (!e.isComposing && !e.repeat) this.questionnaireKey(e);
+      if (!e.isComposing && !e.repeat) this.form.key(e);
     });
     // The hint names a key only while the button (and so the key) works.
     if (!action.hidden && !action.disabled) hint.append(...hintNodes);

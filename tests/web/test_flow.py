@@ -21,7 +21,8 @@ pytestmark = pytest.mark.skipif(NODE is None and not os.environ.get("CI"), reaso
 
 # Runs `script` (a module body with `flow`, `Screen`, `steps` in scope) and prints `out` as JSON.
 HARNESS = """
-import { ALLOWED, Close, Screen, ScreenFlow } from "%(flow)s";
+import { ScreenFlow } from "%(flow)s";
+import { ALLOWED, Close, Screen } from "%(states)s";
 const sent = [], views = [];
 const flow = new ScreenFlow({ send: (m) => { sent.push(m); return true; }, now: () => 1000,
   view: { entered: (a, b) => views.push(`${a}>${b}`) } });
@@ -38,7 +39,8 @@ console.log(JSON.stringify(out));
 
 
 def run(script: str) -> dict:
-    code = HARNESS % {"flow": (ROOT / "web" / "flow.js").as_uri(), "script": script}
+    code = HARNESS % {"flow": (ROOT / "web" / "flow.js").as_uri(),
+                      "states": (ROOT / "web" / "screen_states.js").as_uri(), "script": script}
     proc = subprocess.run([NODE, "--input-type=module", "-e", code], capture_output=True, text=True, timeout=30)
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])

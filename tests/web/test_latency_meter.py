@@ -21,7 +21,8 @@ def run(script: str) -> dict:
     code = f"""
 import {{ LatencyMeter, droppedFrames, quantile }} from "{(ROOT / 'web' / 'latency.js').as_uri()}";
 import {{ DeviceCheck, onCheck, onCheckResult, onScreenedOut, CHECK_MS, PING_MS }} from "{(ROOT / 'web' / 'check.js').as_uri()}";
-import {{ Screen, ScreenFlow }} from "{(ROOT / 'web' / 'flow.js').as_uri()}";
+import {{ ScreenFlow }} from "{(ROOT / 'web' / 'flow.js').as_uri()}";
+import {{ Screen }} from "{(ROOT / 'web' / 'screen_states.js').as_uri()}";
 const out = {{}};
 {script}
 console.log(JSON.stringify(out));

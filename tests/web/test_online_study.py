@@ -80,7 +80,7 @@ def fly_one(probe) -> None:
 
 
 def tlx_values(probe) -> dict:
-    return probe.page.evaluate("() => window.hsc.page.answers()")
+    return probe.page.evaluate("() => window.hsc.page.form.answers()")
 
 
 def test_a_panel_participant_from_the_public_link_to_the_completion_code(live_server, probe, browser):

@@ -67,7 +67,7 @@ def test_tlx_sliders_have_no_thumb_until_touched_by_mouse_keys_or_pad(live_serve
     page.wait_for_timeout(120)
     page.evaluate("() => { window.__pad.axes[0] = 0; }")
     page.wait_for_timeout(80)
-    chosen = page.evaluate("() => window.hsc.page.answers()")
+    chosen = page.evaluate("() => window.hsc.page.form.answers()")
     mental = chosen["mental"]
     assert 25 <= mental <= 35 and chosen["physical"] == 50 and chosen["temporal"] == 45, chosen
     assert chosen["performance"] == 55 and chosen["effort"] is None and chosen["frustration"] is None, chosen
@@ -87,7 +87,7 @@ def test_tlx_sliders_have_no_thumb_until_touched_by_mouse_keys_or_pad(live_serve
     page.keyboard.press("ArrowRight")
     box = page.locator("#q-frustration").bounding_box()
     page.mouse.click(box["x"] + 0.9 * box["width"], box["y"] + box["height"] / 2)
-    chosen = page.evaluate("() => window.hsc.page.answers()")
+    chosen = page.evaluate("() => window.hsc.page.form.answers()")
     page.click("#panel-action")
     probe.wait_screen("done", timeout=15)
     rows = srv.api.get(f"/api/studies/{sid}/export", params={"format": "json", "table": "questionnaires"}).json()
