@@ -10,7 +10,7 @@ Three concurrent parts per connection, none awaiting another session:
 
 The protocol decides (which step comes next, what is committed in which order); this adapter
 carries its actions out (frames, writes, close, timers) and owns time: the worker-thread read
-at the start, the writes' futures, retries and waits (:mod:`server.session.store_waits`).
+at the start, the writes' futures, retries and waits (:mod:`server.session.commits`).
 
 Storage failures (docs/protocol.md, *When the server cannot save*): a trial's end is
 announced only after its commit. When a commit fails the participant gets one error
@@ -29,19 +29,18 @@ import time
 
 from records import ticks
 
-from ..writer import StoreUnavailable
 from .actions import (After, Close, CompletionShown, CreateTrial, EventRow, FinishTrial, ReadyWhenOk, SaveAnswers,
-                      Send, StoreCall, TickBlock, TickFields, TrialEnd, Transition)
+                      Send, StoreCall, TickBlock, TickFields, Transition)
 from .context import SessionContext
 from .frames import FrameSender
 from .protocol import CLIENT_EVENTS, ParticipantProtocol
 from .states import CloseCode
-from .store_waits import StoreWaits, log_failure
+from .commits import Commits, log_failure
 
 log = logging.getLogger("hsc.session")
 
 
-class ParticipantSession(StoreWaits):
+class ParticipantSession(Commits):
     def __init__(self, ctx: SessionContext, ws, participant: dict, receive, send) -> None:
         self.ctx, self.ws, self.token = ctx, ws, participant["token"]
         self._receive = receive  # the server's own ASGI callables (see endpoint.ParticipantSockets)
@@ -192,29 +191,7 @@ class ParticipantSession(StoreWaits):
         except Exception:
             pass
 
-    # -- trials ------------------------------------------------------------------------------------
-    async def _create_then_announce(self, a: CreateTrial) -> None:
-        """A new attempt of ``a.step``: its insert's row (the one queued with the last trial's
-        completion, if it committed), else inserted here, retried while the store is degraded;
-        then announced."""
-        row = None
-        if a.queued and self._queued is not None:
-            queued, self._queued = self._queued, None
-            try:
-                row = await queued
-            except StoreUnavailable:
-                pass
-        try:
-            while row is None:  # no new trial while the store is degraded; retried until it is created
-                if not await self._until_ok():
-                    return
-                row = await self._commit(self._insert(a.args), lambda: self._insert(a.args), "storage_unavailable",
-                                         self.ctx.health.message, limit=math.inf)
-        except StoreUnavailable:  # the connection closed while retrying
-            return
-        self.protocol.announce(a.step, row)
-        self._act()
-
+    # -- timers (the commits the protocol waits for: server.session.commits) ------------------------
     async def _after(self, a: After) -> None:
         try:  # sleep, unless the connection goes
             await asyncio.wait_for(self._gone.wait(), a.seconds)
@@ -230,55 +207,6 @@ class ParticipantSession(StoreWaits):
         if ok:
             self.protocol.store_ok()
             self._act()
-
-    async def _finish(self) -> None:
-        """Trial over: its end committed in the protocol's order (:class:`TrialEnd`), then saved.
-
-        The next trial's row is queued with the commit, so both are written in one writer
-        transaction: one round trip between trials instead of two (the pause between trials
-        was 0.1-0.2 s at p99 with 400 sessions, each round trip waiting on the writer).
-        If the commit fails, neither is written; the end is retried (see :meth:`_commit`) and
-        the next trial created once it is saved and the store is ok.
-        """
-        p = self.protocol
-        end: TrialEnd = p.trial_over()  # ~0.1 ms, on the loop (see ParticipantProtocol.announce)
-        completed = self._write(end.complete)
-        created = self._queued = self._insert(end.create) if end.create is not None else None
-        try:
-            await self._commit(completed, lambda: self._write(end.complete), "saving_failed", p.saving_failed_message,
-                               limit=self.ctx.settings.save_retry_seconds)
-        except StoreUnavailable:
-            # Given up (or the participant left): the end stays queued and is written when the store
-            # recovers; the participant is not told it ended, and resumes after it when reconnecting.
-            self._write(end.complete, durable=True).add_done_callback(log_failure)
-            p.not_saved()
-            self._act()
-            return
-        except Exception:  # a bug (e.g. an illegal transition): said, logged, closed; the trial is kept
-            log.exception("could not store the end of trial %s", end.complete.trial_id)
-            self.tick_failed()
-            return
-        finally:
-            if created is not None:
-                created.add_done_callback(log_failure)
-        p.saved(end)  # trial_end, then the next step
-        self._act()
-
-    async def _save_then_next(self, save, what: str) -> None:
-        """A write the next step waits for (a questionnaire's answers, a device check): committed
-        (retried like a trial's end), then the next step; given up: kept (durable) and said.
-        ``save(durable=False)`` queues the write."""
-        p = self.protocol
-        try:
-            await self._commit(save(), save, "saving_failed", lambda: f"{what} could not be saved yet; please "
-                               "wait: the server keeps trying", limit=self.ctx.settings.save_retry_seconds)
-        except StoreUnavailable:
-            save(durable=True).add_done_callback(log_failure)
-            p.not_saved()
-            self._act()
-            return
-        p.committed()
-        self._act()
 
     # -- ticks (the clock: server.clock.Tickable) --------------------------------------------------
     def begin_tick(self, deadline: float):

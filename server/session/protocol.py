@@ -9,15 +9,13 @@ appends *actions* to :attr:`~ParticipantProtocol.actions`, which the asyncio ada
 :mod:`server.session.actions`, the frames are built in :mod:`server.session.messages`).
 
 Events in, in the order of a session: :meth:`connected`, :meth:`loaded` (the stored trials),
-:meth:`advance` (the next step: a trial to create or announce, a questionnaire, the device
-check, done), :meth:`announce` (a trial's row, created or reused), :meth:`client_text` /
-:meth:`binary_frame` (client messages; the device check's, the questionnaires' and the latency
-messages' halves are :mod:`server.session.screening`, :mod:`server.session.questionnaires` and
-:mod:`server.session.latency`), the ticks (:mod:`server.session.ticking`), :meth:`trial_over`
-then :meth:`saved` or :meth:`not_saved` (the trial's commit), :meth:`committed` (answers or a
-check stored), :meth:`done`, :meth:`failed`, :meth:`closed` / :meth:`disconnected`.
-
-Resume rule: see docs/protocol.md.
+:meth:`advance` (the next step), :meth:`announce` (a trial's row, created or reused),
+:meth:`client_text` / :meth:`binary_frame` (client messages), the ticks
+(:mod:`~server.session.ticking`), :meth:`trial_over` then :meth:`saved` or ``not_saved``,
+:meth:`committed` (answers or a check stored), :meth:`done`, the ends
+(:mod:`~server.session.endings`). The device check's, the questionnaires' and the latency
+messages' halves are :mod:`~server.session.screening`, :mod:`~server.session.questionnaires`
+and :mod:`~server.session.latency`. Resume rule: see docs/protocol.md.
 """
 
 from __future__ import annotations
@@ -201,17 +199,14 @@ class ParticipantProtocol(CheckSteps, QuestionnaireSteps, LatencyMessages, TickS
         else:
             self.actions.append(CreateTrial(step, self.create_args(step), queued))
 
-    def summary_overdue(self) -> None:
-        """:data:`LATENCY_GRACE` s after the last trial's end without its summary: done anyway."""
+    def summary_in(self) -> None:
+        """The last trial's latency summary is stored, or :data:`LATENCY_GRACE` s passed without
+        it (``summary_overdue``): done, if ``done`` waited for it."""
         if self._awaiting_summary and self.state is not SessionState.CLOSED:
             self._awaiting_summary = False
             self.done()
 
-    def summary_in(self) -> None:
-        """The last trial's latency summary is stored: done, if it was awaited."""
-        if self._awaiting_summary:
-            self._awaiting_summary = False
-            self.done()
+    summary_overdue = summary_in
 
     def committed(self) -> None:
         """A write the next step waited for (a questionnaire's answers, a device check) is committed."""
