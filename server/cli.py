@@ -142,7 +142,7 @@ def token(args: argparse.Namespace) -> int:
     """Replace the stored experimenter token (the server must be stopped: the folder is locked)."""
     import os
 
-    from .runtime import ADMIN_HASH_KEY, hash_token, new_token
+    from .admin_token import ADMIN_HASH_KEY, hash_token, new_token
     from .settings import ADMIN_TOKEN_ENV, Settings
     from records.backends import open_store
 

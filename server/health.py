@@ -11,12 +11,14 @@ writer reports each batch. While degraded the sessions start no new trial, and
 from __future__ import annotations
 
 import asyncio
+import logging
 import os
 import threading
 import time
 from pathlib import Path
 
 MB = 2**20
+log = logging.getLogger("hsc")
 
 
 class StoreHealth:
@@ -100,6 +102,24 @@ class StoreHealth:
         return self.free_bytes
 
     # -- waiting (event loop) ----------------------------------------------------------------
+    async def watch_space(self, interval: float) -> None:
+        """Free space in the data folder, every ``interval`` s (statvfs: a few µs); logged when it
+        crosses the floor (the runtime's task on a SQLite store)."""
+        was_low = self.low_space
+        while True:
+            await asyncio.sleep(interval)
+            try:
+                self.check_space()
+            except OSError as exc:
+                log.error("could not measure the free space in %s: %s", self.folder, exc)
+                continue
+            if self.low_space != was_low:
+                was_low = self.low_space
+                if was_low:
+                    log.warning("no new trial will start: %s", "; ".join(self.reasons()))
+                else:
+                    log.warning("free space is above the floor again (%.0f MB)", self.free_bytes / MB)
+
     def attach(self, loop: asyncio.AbstractEventLoop) -> None:
         """Call on the event loop that will :meth:`wait_ok`."""
         self._loop, self._ok = loop, asyncio.Event()

@@ -6,7 +6,8 @@ import pytest
 
 from server.cli import main
 from server.datalock import DataFolderBusy, DataLock
-from server.runtime import ADMIN_HASH_KEY, Runtime, TokenMismatch, hash_token
+from server.admin_token import ADMIN_HASH_KEY, TokenMismatch, hash_token
+from server.runtime import Runtime
 from server.settings import Settings
 from records.store import Store
 

@@ -8,7 +8,8 @@ import dataclasses
 
 import pytest
 
-from server.runtime import Runtime, hash_token
+from server.admin_token import hash_token
+from server.runtime import Runtime
 from server.session.context import SessionContext
 from server.settings import Settings
 from studies.protocol import ProtocolError
