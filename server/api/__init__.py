@@ -1,4 +1,5 @@
-"""The experimenter REST API under /api: :func:`build_router` (experimenter.py, studies.py)."""
+"""The experimenter REST API under /api: :func:`build_router` (experimenter.py), one module per
+resource (studies, participants, trials, results, checks)."""
 
 from .experimenter import build_router
 

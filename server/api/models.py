@@ -1,6 +1,6 @@
 """What the REST routes send, as typed models for ``/openapi.json`` (``server.http.openapi.returns``).
 
-The routes build plain dicts (``experimenter._participant_out`` and the like); these models
+The routes build plain dicts (``participants._participant_out`` and the like); these models
 document them and are checked against real responses by schemathesis
 (``tests/server/api/test_schemathesis.py``). Each allows keys it does not list, so a field a
 route adds later is sent as before until it is listed here.

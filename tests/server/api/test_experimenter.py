@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import orjson
 
-from server.api.experimenter import events_json
+from server.api.participants import events_json
 
 
 def test_a_study_is_created_enrolled_and_listed(live):
