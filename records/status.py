@@ -37,9 +37,26 @@ def sources_of(target: TrialStatus) -> tuple[str, ...]:
     return tuple(s.value for s, ok in TRIAL_TRANSITIONS.items() if target in ok)
 
 
-#: A participant's statuses (derived from the stored rows by ``studies.lifecycle.status``;
-#: docs/studies.md, *Participant lifecycle*). ``screened_out``: failed the protocol's device and
-#: connection check (``participants.screened_out_at``; out of the balancing, runs no trial).
-PARTICIPANT_STATUSES = ("enrolled", "consented", "in progress", "completed", "withdrawn", "abandoned", "declined",
-                        "screened_out")
-SCREENED_OUT = "screened_out"
+class Role(enum.StrEnum):
+    """A participant's role, stored as its value (``participants.role``)."""
+
+    NOVICE = "novice"  # the study's subject: balanced, analysed
+    EXPERT = "expert"  # demonstrations for the expert model: no hybrid arbitration, no pages
+    PILOT = "pilot"  # the experimenter previewing the flow: kept out of counters and analysis
+
+
+class ParticipantStatus(enum.StrEnum):
+    """A participant's status, derived from the stored rows by ``studies.lifecycle.status``
+    (docs/studies.md, *Participant lifecycle*); its value is what the API and exports show."""
+
+    ENROLLED = "enrolled"
+    CONSENTED = "consented"
+    IN_PROGRESS = "in progress"
+    COMPLETED = "completed"
+    WITHDRAWN = "withdrawn"
+    ABANDONED = "abandoned"
+    DECLINED = "declined"
+    #: failed the protocol's device and connection check (``participants.screened_out_at``; out of
+    #: the balancing, runs no trial).
+    SCREENED_OUT = "screened_out"
+

@@ -34,7 +34,7 @@ from .live import LiveQueries
 from .rows import NotFound, check_id, decode
 from .online import OnlineQueries
 from .screening import ScreeningQueries
-from .status import TrialStatus
+from .status import Role, TrialStatus
 from .trials import CONNECT_EVENT, TrialQueries
 
 
@@ -276,7 +276,7 @@ class Store(TrialQueries, OnlineQueries, LiveQueries, ScreeningQueries):
         rows = self.conn().execute("SELECT * FROM participants WHERE study_id = ? ORDER BY id", (study_id,)).fetchall()
         return [decode(r, ("condition_order", "panel")) for r in rows]
 
-    def first_unstarted_participant(self, study_id: int, role: str = "novice") -> dict | None:
+    def first_unstarted_participant(self, study_id: int, role: str = Role.NOVICE) -> dict | None:
         row = self.conn().execute(
             "SELECT * FROM participants p WHERE study_id = ? AND role = ? AND NOT EXISTS "
             "(SELECT 1 FROM trials t WHERE t.participant_id = p.id) ORDER BY id LIMIT 1",

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 
+from records.status import Role
 from studies.enrollment import enroll, enroll_visitor
 
 from .admin_token import new_token
@@ -21,7 +22,7 @@ class Participation:
     """Mixed in: the runtime's ``store``, ``sessions`` (the live ones), ``peers``, ``writer``,
     ``default_study_id`` and ``forget_study``."""
 
-    def enroll(self, study_id: int, role: str = "novice") -> dict:
+    def enroll(self, study_id: int, role: str = Role.NOVICE) -> dict:
         return enroll(self.store, study_id, new_token(), role)
 
     def enroll_visitor(self, study_id: int, panel: dict, consent_digest: str | None) -> tuple[dict, bool]:

@@ -9,21 +9,23 @@ from __future__ import annotations
 
 import time
 
+from records.status import Role
 from records.store import Store
 
 from . import ordering
 from .protocol import coerce
 
-ROLES = ("novice", "expert", "pilot")
+ROLES = tuple(r.value for r in Role)
 
 
-def enroll(store: Store, study_id: int, token: str, role: str = "novice", now: float | None = None) -> dict:
+def enroll(store: Store, study_id: int, token: str, role: str = Role.NOVICE, now: float | None = None) -> dict:
     """Enroll a participant with the next enrollment index of (study, role); returns their row.
 
     ``now``: the time the abandonment rule is judged at (default: the clock).
     """
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, found {role!r}")
+    role = Role(role)
     with store.tx(immediate=True):
         pid = _add(store, study_id, token, role, now)
     return store.get_participant(pid)
@@ -56,6 +58,6 @@ def enroll_visitor(store: Store, study_id: int, token: str, panel: dict[str, str
             found = store.participant_by_external(study_id, external)
             if found is not None:
                 return found, True
-        pid = _add(store, study_id, token, "novice", now)
+        pid = _add(store, study_id, token, Role.NOVICE, now)
         store.set_panel(pid, external or None, panel, time.time() if consent_digest else None, consent_digest)
     return store.get_participant(pid), False

@@ -12,13 +12,13 @@ import numpy as np
 
 from core.expert import FIT_METHODS, ExpertModel
 from core.plant import PlanarQuadrotor
-from records.status import TrialStatus
+from records.status import Role, TrialStatus
 from records.store import Store
 
 
 def demonstrations(store: Store, study_id: int) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[int]]:
     """``([(xs (n+1, 6), us (n, 2)), ...], trial_ids)`` of the study's completed expert trials."""
-    experts = {p["id"] for p in store.list_participants(study_id) if p["role"] == "expert"}
+    experts = {p["id"] for p in store.list_participants(study_id) if p["role"] == Role.EXPERT}
     demos, ids = [], []
     for t in store.list_trials(study_id=study_id):
         if t["participant_id"] not in experts or t["status"] != TrialStatus.COMPLETED.value:

@@ -16,38 +16,38 @@ from __future__ import annotations
 
 import time
 
-from records.status import PARTICIPANT_STATUSES, SCREENED_OUT, TrialStatus
+from records.status import ParticipantStatus, Role, TrialStatus
 from records.store import Store
 from records.trials import CONNECT_EVENT
 
 from .ordering import FLOW_ROLES
 from .protocol import Protocol, coerce
 
-STATUSES = PARTICIPANT_STATUSES
+STATUSES = tuple(ParticipantStatus)
 
 
 def planned_trials(protocol: Protocol, role: str) -> int:
-    if role == "expert":
+    if role == Role.EXPERT:
         return protocol.expert_trials
     return protocol.practice_trials + len(protocol.conditions) * protocol.trials_per_condition
 
 
-def status(p: dict, protocol: Protocol, completed: int, started: bool, now: float) -> str:
+def status(p: dict, protocol: Protocol, completed: int, started: bool, now: float) -> ParticipantStatus:
     if p.get("declined_at") is not None:
-        return "declined"
+        return ParticipantStatus.DECLINED
     if p.get("screened_out_at") is not None:
-        return SCREENED_OUT
+        return ParticipantStatus.SCREENED_OUT
     if p.get("withdrawn_at") is not None:
-        return "withdrawn"
+        return ParticipantStatus.WITHDRAWN
     pages = protocol.pages
     asked = pages.questionnaires and p["role"] in FLOW_ROLES
     if p.get("completion_shown_at") is not None or (completed >= planned_trials(protocol, p["role"]) and not asked):
-        return "completed"
+        return ParticipantStatus.COMPLETED
     if started:
-        return "in progress"
+        return ParticipantStatus.IN_PROGRESS
     if p["created_at"] < now - protocol.abandon_after:
-        return "abandoned"
-    return "consented" if p.get("consented_at") is not None else "enrolled"
+        return ParticipantStatus.ABANDONED
+    return ParticipantStatus.CONSENTED if p.get("consented_at") is not None else ParticipantStatus.ENROLLED
 
 
 def participants(store: Store, study_id: int, now: float | None = None) -> list[dict]:

@@ -20,16 +20,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from records.status import Role
+
 from .protocol import Protocol
 
 PRACTICE = "practice"  # condition name of practice trials (manual control, block -1)
 X0_SAME_STREAM = 0x5A4E  # seed stream of the shared x0 set (same_x0_across_conditions)
 X0_PRACTICE_STREAM = 0x5052  # seed stream of the practice trials' x0
 #: Roles whose participants are counterbalanced (pilots and experts are kept out).
-BALANCED_ROLES = ("novice",)
+BALANCED_ROLES = (Role.NOVICE,)
 #: Roles that go through the participant's whole flow: the consent page, the questionnaires and
 #: the end screen with its code (a pilot previews it; an expert records demonstrations only).
-FLOW_ROLES = ("novice", "pilot")
+FLOW_ROLES = (Role.NOVICE, Role.PILOT)
 
 
 def derive_seed(*parts: int) -> int:
@@ -125,7 +127,7 @@ def interleaved_sequence(order: list[str], rounds: int, seed: int) -> list[str]:
     return seq
 
 
-def trial_sequence(protocol: Protocol, order: list[str], seed: int, role: str = "novice") -> list[Slot]:
+def trial_sequence(protocol: Protocol, order: list[str], seed: int, role: str = Role.NOVICE) -> list[Slot]:
     """Every trial of a participant, in the order they are run.
 
     ``seed`` is the participant's seed. Each scored trial's x0 seed is derived from it and
@@ -135,7 +137,7 @@ def trial_sequence(protocol: Protocol, order: list[str], seed: int, role: str = 
     stream.
     """
     slots: list[tuple[int, str, int]] = []
-    if role == "expert":
+    if role == Role.EXPERT:
         slots = [(0, "manual", j) for j in range(protocol.expert_trials)]
     else:
         slots += [(-1, PRACTICE, j) for j in range(protocol.practice_trials)]

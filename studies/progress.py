@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import time
 
+from records.status import ParticipantStatus, Role
 from records.store import Store
 
 from . import lifecycle, ordering
@@ -30,10 +31,11 @@ def progress(store: Store, study_id: int, now: float | None = None) -> dict:
     orders = ordering.block_orders(protocol.condition_names) if protocol.ordering == "balanced" else sorted(
         {tuple(p["condition_order"]) for p in novices})
     rows = [{"order": list(o), "active": active.get(o, 0),
-             "completed": sum(tuple(p["condition_order"]) == o and p["status"] == "completed" for p in novices),
-             "in_progress": sum(tuple(p["condition_order"]) == o and p["status"] == "in progress" for p in novices)}
+             "completed": sum(tuple(p["condition_order"]) == o and p["status"] == ParticipantStatus.COMPLETED for p in novices),
+             "in_progress": sum(tuple(p["condition_order"]) == o and p["status"] == ParticipantStatus.IN_PROGRESS
+                                for p in novices)}
             for o in orders]
-    index = store.peek_enrollment_index(study_id, "novice")
+    index = store.peek_enrollment_index(study_id, Role.NOVICE)
     next_order, _ = ordering.assign_order(protocol, index, study["seed"], active)
     target = protocol.target_participants
     k = math.factorial(len(protocol.conditions))

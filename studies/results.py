@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from records import ticks
-from records.status import TrialStatus
+from records.status import Role, TrialStatus
 from records.store import Store
 
 from . import analysis, evidence, figures, latency, tables
@@ -46,7 +46,7 @@ def _trial_sources(store: Store, study_id: int) -> Iterator[dict]:
     for t in store.list_trials(study_id=study_id):
         p = people[t["participant_id"]]
         yield {"trial": t, "participant": p, "metrics": t.get("metrics") or {},
-               "practice_trials": 0 if p["role"] == "expert" else practice}
+               "practice_trials": 0 if p["role"] == Role.EXPERT else practice}
 
 
 def _trial_rows(store: Store, study_id: int) -> Iterator[dict]:
@@ -63,7 +63,7 @@ def analysis_table(table: pd.DataFrame) -> pd.DataFrame:
     """Rows for the statistics: novices' non-practice trials, withdrawn participants excluded."""
     t = table
     if "role" in t.columns:
-        t = t[t["role"] == "novice"]
+        t = t[t["role"] == Role.NOVICE.value]
     if "withdrawn" in t.columns:
         t = t[~t["withdrawn"].astype(bool)]
     if "practice" in t.columns:

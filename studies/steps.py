@@ -13,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Collection
 from dataclasses import dataclass
 
+from records.status import Role
+
 from .ordering import FLOW_ROLES
 from .pages import Pages, Questionnaire
 from .plan import PlannedTrial
@@ -46,7 +48,7 @@ def _blocks(plan: list[PlannedTrial]) -> list[list[PlannedTrial]]:
 
 
 def next_step(plan: list[PlannedTrial], pages: Pages, completed: Collection[int],
-              answered: Collection[tuple[str, int]], role: str = "novice") -> PlannedTrial | Ask | None:
+              answered: Collection[tuple[str, int]], role: str = Role.NOVICE) -> PlannedTrial | Ask | None:
     """The participant's next step; ``completed``: trial indexes done, ``answered``:
     ``(questionnaire id, block)`` pairs stored."""
     asks = role in FLOW_ROLES

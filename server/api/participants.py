@@ -13,6 +13,7 @@ from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import Response
 from pydantic import BaseModel, ConfigDict, Field
 
+from records.status import ParticipantStatus, Role
 from studies import lifecycle
 
 from ..http.openapi import returns
@@ -23,7 +24,7 @@ from .common import runtime
 
 class ParticipantIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    role: str = Field(default="novice", description="novice, expert or pilot (pilot: kept out of counters)")
+    role: str = Field(default=Role.NOVICE.value, description="novice, expert or pilot (pilot: kept out of counters)")
 
 
 class WithdrawIn(BaseModel):
@@ -41,7 +42,7 @@ def _participant_out(rt: Runtime, p: dict, request: Request) -> dict:
     return {"id": p["id"], "study_id": p["study_id"], "token": p["token"], "role": p["role"],
             "enrollment_index": p["enrollment_index"], "order": p["condition_order"], "seed": p["seed"],
             "url": rt.participant_url(p["token"], rt.settings.public_url or base), "created_at": p["created_at"],
-            "withdrawn_at": p.get("withdrawn_at"), "status": p.get("status", "enrolled"),
+            "withdrawn_at": p.get("withdrawn_at"), "status": p.get("status", ParticipantStatus.ENROLLED),
             "external_id": p.get("external_id"), "panel": p.get("panel"), "consented_at": p.get("consented_at"),
             "completion_shown_at": p.get("completion_shown_at"), "completed_trials": p.get("completed_trials"),
             "planned_trials": p.get("planned_trials"),

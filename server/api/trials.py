@@ -13,6 +13,7 @@ from fastapi import APIRouter, Request
 from fastapi.responses import StreamingResponse
 
 from records import ticks as ticks_
+from records.status import Role
 from studies.ordering import PRACTICE, trial_number
 from studies.protocol import coerce
 
@@ -39,7 +40,7 @@ def _trial_out(t: dict, practice_trials: int = 0) -> dict:
 def _practice_trials(store, study_id: int) -> dict[int, int]:
     """participant id -> the practice trials they had (none for an expert)."""
     n = coerce(store.get_study(study_id)["protocol"]).practice_trials
-    return {p["id"]: 0 if p["role"] == "expert" else n for p in store.list_participants(study_id)}
+    return {p["id"]: 0 if p["role"] == Role.EXPERT else n for p in store.list_participants(study_id)}
 
 
 def add_trial_routes(r: APIRouter, admin: list) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import asdict
 
+from records.status import Role
 from studies.requirements import Check, Requirements, ScreenedOut
 
 from .actions import Close, Send, StoreCall
@@ -27,7 +28,7 @@ class DeviceCheck:
     """
 
     def __init__(self, requirements: Requirements | None, participant: dict, stored: list[dict] = ()) -> None:
-        self.requirements = requirements if participant.get("role") == "novice" else None
+        self.requirements = requirements if participant.get("role") == Role.NOVICE else None
         self.screened_out = participant.get("screened_out_at") is not None
         self.load(stored)
 

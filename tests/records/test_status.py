@@ -66,3 +66,18 @@ def test_a_lease_is_one_processs_until_it_dies(pg_url):
     assert two.recover() == [tid] and two.get_trial(tid)["status"] == "interrupted"
     one.close()
     two.close()
+
+
+def test_roles_and_participant_statuses_are_stored_and_shown_as_their_strings(store):
+    """The enums name the strings the store, the API and the exports already use: a member's value
+    is what is written (a plain string read back on either backend), never its name."""
+    from records.status import ParticipantStatus, Role
+
+    assert [r.value for r in Role] == ["novice", "expert", "pilot"]
+    assert tuple(s.value for s in ParticipantStatus) == ("enrolled", "consented", "in progress", "completed", "withdrawn", "abandoned",
+                                    "declined", "screened_out")
+    assert ParticipantStatus.IN_PROGRESS == "in progress" and f"{ParticipantStatus.IN_PROGRESS}" == "in progress"
+    sid = store.create_study("s", {}, seed=1)["id"]
+    pid = store.add_participant(sid, "tok-pilot", Role.PILOT, 0, ["manual"], 0)
+    role = store.get_participant(pid)["role"]
+    assert type(role) is str and role == "pilot"
