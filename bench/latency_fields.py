@@ -74,7 +74,7 @@ def main() -> None:
             t = now()
             p.begin_tick(t, t)
             frame, kept = p.end_tick(row, 0.001)
-            ticks.encode_batch(batch, *([f] for f in kept))
+            ticks.encode_batch(batch, [kept.t], [kept.lateness], [kept.stale], [kept.rtt_ms], [kept.input_age_ms])
             p.actions.clear()
             return frame
         return go

@@ -21,6 +21,8 @@ from .actions import FinishTrial, TickBlock, TickFields, Transition
 from .latency import ZERO
 from .states import SessionState
 
+_fields = tuple.__new__  # TickFields(...) builds through keywords: ~0.7 µs, this ~0.14 µs, 30 times a second a session
+
 
 class TickSteps:
     """The ticks of a running trial (mixed in: the protocol's ``state``, ``_to``, ``actions``,
@@ -62,7 +64,7 @@ class TickSteps:
         if last:
             self._to(SessionState.FINISHING)
             self.latency_for = self.trial_row["id"]  # the page's summary comes after this last state
-        return frame, TickFields(self._t, late, stale, self._rtt, self._age, self._levelled)
+        return frame, _fields(TickFields, (self._t, late, stale, self._rtt, self._age, self._levelled))
 
     def store_tick(self, k: int, record: bytes) -> None:
         """Keep the tick's stored row (:mod:`records.ticks`); a block goes to the writer every
