@@ -34,18 +34,14 @@ from .live import LiveQueries
 from .rows import NotFound, check_id, decode
 from .online import OnlineQueries
 from .screening import ScreeningQueries
-from .status import TrialStatus
-from .trials import TrialQueries
+from .status import Role, TrialStatus
+from .trials import CONNECT_EVENT, TrialQueries
 
 
 #: The database file in a data folder.
 DB_NAME = "hsc.sqlite3"
 
 UPSERT_CONFIG = "INSERT INTO config (key, value) VALUES (?, ?) ON CONFLICT (key) DO UPDATE SET value = excluded.value"
-
-#: The event a session stores when a participant connects (a participant who never did has
-#: never started).
-CONNECT_EVENT = "connect"
 
 
 def db_path(folder: Path | str) -> Path:
@@ -280,7 +276,7 @@ class Store(TrialQueries, OnlineQueries, LiveQueries, ScreeningQueries):
         rows = self.conn().execute("SELECT * FROM participants WHERE study_id = ? ORDER BY id", (study_id,)).fetchall()
         return [decode(r, ("condition_order", "panel")) for r in rows]
 
-    def first_unstarted_participant(self, study_id: int, role: str = "novice") -> dict | None:
+    def first_unstarted_participant(self, study_id: int, role: str = Role.NOVICE) -> dict | None:
         row = self.conn().execute(
             "SELECT * FROM participants p WHERE study_id = ? AND role = ? AND NOT EXISTS "
             "(SELECT 1 FROM trials t WHERE t.participant_id = p.id) ORDER BY id LIMIT 1",
