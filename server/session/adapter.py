@@ -106,9 +106,18 @@ class ParticipantSession(Commits):
             else:
                 raise TypeError(f"unknown session action {a!r}")
 
-    @staticmethod
-    def _task(coro) -> asyncio.Task:
-        return asyncio.get_running_loop().create_task(coro)
+    def _task(self, coro) -> asyncio.Task:
+        """A task of this session's; if it raises (a bug), the error is logged with its traceback
+        and the session ends as after a failed step (1011; a reconnect resumes), never silently."""
+        task = asyncio.get_running_loop().create_task(coro)
+        task.add_done_callback(self._task_done)
+        return task
+
+    def _task_done(self, task: asyncio.Task) -> None:
+        if task.cancelled() or task.exception() is None:
+            return
+        log.error("participant %s: a session task failed", self.protocol.pid, exc_info=task.exception())
+        self.tick_failed()
 
     def _write(self, t: Transition, durable: bool | None = None) -> asyncio.Future:
         return self._writer.call(self.ctx.store.transition_trial, t.trial_id, t.status, reason=t.reason,
