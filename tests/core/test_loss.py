@@ -129,13 +129,17 @@ def test_mode_losses_many_equals_brute_force_per_state(N):
     K_ns[3] = -50 * EXPERT.K  # one destabilising gain among them
     got = ml.many(xs, K_ns)
     assert got.shape == (9, 3)
+    compared = 0
     for s in range(9):
         for q, theta in enumerate(thetas):
-            ref = brute_force(xs[s], PLANT.A, PLANT.B, EXPERT.Q, EXPERT.R, EXPERT.K, K_ns[s], theta, 2.0, N)
-            if s == 3 and theta > 0 and N == 200:
-                assert got[s, q] == np.inf or got[s, q] > 1e100
-            else:
-                assert got[s, q] == pytest.approx(ref, rel=1e-9)
+            with np.errstate(over="ignore", invalid="ignore"):
+                ref = brute_force(xs[s], PLANT.A, PLANT.B, EXPERT.Q, EXPERT.R, EXPERT.K, K_ns[s], theta, 2.0, N)
+            if np.isfinite(ref):  # finite (1.6e290 for the destabilising gain at theta 0.5): agree with the loop
+                assert got[s, q] == pytest.approx(ref, rel=1e-9), (s, q, got[s, q], ref)
+                compared += s == 3 and theta > 0
+            else:  # the loop overflowed (the destabilising gain at theta 1, N = 200): inf or a large number
+                assert s == 3 and (got[s, q] == np.inf or got[s, q] > 1e100), (s, q, got[s, q])
+    assert compared >= 1  # the premise: a finite loss of the destabilising gain was compared, not only overflows
 
 
 # -- the task-aware loss ----------------------------------------------------------------------
