@@ -15,6 +15,8 @@ import json
 import pytest
 from web_flow import continue_after_feedback, pass_press_step, run_until_feedback, shot, start_trial, wait_for
 
+from server.throttle import LocalBuckets
+
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
@@ -257,10 +259,19 @@ def test_a_closed_link_takes_no_one_new(live_server, probe):
     probe.problems[:] = [p for p in probe.problems if "403" not in p]  # the page's own status
 
 
+class StillClock(LocalBuckets):
+    """Buckets in memory whose clock stands still: nothing refills (a burst's count exact)."""
+
+    def take(self, key: str, rate: float, burst: float, now: float | None = None) -> float:
+        return super().take(key, rate, burst, now=0.0)
+
+
 def test_twelve_browsers_at_once_get_each_order_twice_and_a_burst_gets_429(live_server, browser):
     """Acceptance 2 in Chromium: 12 visitors (a browser context each) consent at about the same
     moment; the balanced ordering gives each of the 6 block orders to two of them. Then one page
-    fires 100 requests at the link within a second: past the budget they are answered 429."""
+    fires 100 requests at the link at once: past the budget they are answered 429. The budget's
+    clock is held still for the burst (no refill), so exactly ``link_burst`` pass, whatever the
+    machine's speed; the refill rate is tests/server/test_throttle.py's."""
     srv = live_server
     study, link = online_study(srv, "online-a2")
     rt = srv.app.state.runtime
@@ -283,19 +294,16 @@ def test_twelve_browsers_at_once_get_each_order_twice_and_a_burst_gets_429(live_
         for p in people:
             orders[tuple(p["order"])] = orders.get(tuple(p["order"]), 0) + 1
         assert len(orders) == 6 and set(orders.values()) == {2}, orders
-        rt.visits = type(rt.visits)(rt.settings.link_burst, rt.settings.link_per_s)
+        rt.visits = type(rt.visits)(rt.settings.link_burst, rt.settings.link_per_s, buckets=StillClock())
         codes = pages[0].evaluate("""async (url) => {
-            const t0 = performance.now();
             const rs = await Promise.all(Array.from({length: 100}, () => fetch(url, {redirect: 'manual'})));
-            return {codes: rs.map((r) => r.status), ms: performance.now() - t0,
+            return {codes: rs.map((r) => r.status),
                     retry: rs.find((r) => r.status === 429)?.headers.get('retry-after')};
         }""", link)
-        # Within about a second (on a busy machine a little more): the budget lets through the burst
-        # and what refills meanwhile, no more.
-        assert codes["ms"] < 3000
-        let_in = rt.settings.link_burst + rt.settings.link_per_s * codes["ms"] / 1000 + 1
+        # The budget lets through the burst, no more; every other request is answered 429.
         refused = sum(c == 429 for c in codes["codes"])
-        assert 100 - let_in <= refused <= 100 - rt.settings.link_burst, codes
+        assert refused == 100 - rt.settings.link_burst, codes
+        assert all(c < 400 for c in codes["codes"] if c != 429), codes  # the others were served
         assert codes["retry"] and codes["retry"].isdigit()
     finally:
         for c in contexts:
