@@ -93,7 +93,7 @@ def test_kill_9_of_a_worker(workers):
     t = threading.Thread(target=lambda: asyncio.run(everyone()), daemon=True)
     t.start()
     deadline = time.monotonic() + 30
-    while not all(any(m["type"] == "state" and m["k"] >= 45 for _, m in r.log) for r in runs):
+    while not all(any(m["type"] == "state" and m["k"] >= 15 for _, m in r.log) for r in runs):
         assert time.monotonic() < deadline, "the sessions did not start"
         time.sleep(0.05)
     holders = workers.lease_holders()
@@ -114,6 +114,7 @@ def test_kill_9_of_a_worker(workers):
     assert not t.is_alive()
 
     # The survivor's sessions kept their 30 Hz through the kill: no k gap, ~30 states a second after it.
+    states_after = []
     for p, r in zip(people, runs):
         if where[p["id"]] != survivor:
             continue
@@ -121,9 +122,12 @@ def test_kill_9_of_a_worker(workers):
         ks = [k for _, k in states]
         assert ks == list(range(ks[0], ks[0] + len(ks))), f"participant {p['id']}: a k gap"
         after = [at for at, _ in states if at > killed_at + 0.2]
-        if len(after) > 30:
-            rate = (len(after) - 1) / (after[-1] - after[0])
-            assert 29.0 <= rate <= 31.0, f"participant {p['id']}: {rate:.1f} Hz after the kill"
+        # The premise: the survivor's trial ran on for more than a second after the kill (T = 150
+        # steps, killed about 0.5 s in); a trial that ended before it would say nothing here.
+        assert len(after) > 30, f"participant {p['id']}: only {len(after)} states after the kill"
+        states_after.append(len(after))
+        rate = (len(after) - 1) / (after[-1] - after[0])
+        assert 29.0 <= rate <= 31.0, f"participant {p['id']}: {rate:.1f} Hz after the kill"
         assert r.result.trials and r.result.trials[0].end is not None, "a survivor's trial did not end"
 
     # The victim's participants reconnect: only the survivor listens now. They resume there.
@@ -149,7 +153,8 @@ def test_kill_9_of_a_worker(workers):
         assert resumed["index"] == 0 and resumed["id"] != tid  # a new attempt of the interrupted trial
     interrupted = {t[0] for t in trials.values() if t[1] == "interrupted"}
     assert interrupted == {p["id"] for p, _ in victims}, "recovery touched a live worker's trials"
-    print(f"sessions per worker {dict(by_worker)}; the killed worker's trials lost {losses} streamed ticks")
+    print(f"sessions per worker {dict(by_worker)}; states after the kill {min(states_after)}-{max(states_after)}; "
+          f"the killed worker's trials lost {losses} streamed ticks")
 
 
 def enroll_raw(workers: Workers, sid: int) -> tuple[dict, int]:
