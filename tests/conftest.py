@@ -4,11 +4,17 @@
 its tmp folder) and on PostgreSQL (a fresh database in a throwaway cluster, one per pytest
 session, :mod:`tests.pgcluster`). Without Debian's ``postgresql`` binaries the PostgreSQL
 variants skip on a developer machine and fail in CI (env ``CI`` set), as the browser tests do.
+
+Under pytest-xdist (pyproject's ``addopts``: ``-n auto --dist loadfile``; ``-n0`` for one process)
+the files that take longest start first, and the controller compiles numba's kernels into its
+on-disk cache while the workers start, so that they load them instead of each compiling them.
 """
 
 from __future__ import annotations
 
 import os
+import threading
+from pathlib import Path
 
 import pytest
 
@@ -51,3 +57,60 @@ def store(store_url):
     s = open_store(store_url)
     yield s
     s.close()
+
+
+RELIABILITY = Path(__file__).parent / "reliability"
+
+
+def pytest_xdist_auto_num_workers(config) -> int | None:
+    """``-n auto`` (pyproject's addopts): the quick loop (``-m "not slow"``) is computation, one
+    process a core; the whole suite mostly waits on real time (30 Hz trials, Chromium, faults
+    held for seconds), two processes a core; named files at most one process each, and a single
+    file in this process (``PYTEST_XDIST_AUTO_NUM_WORKERS`` overrides all of it)."""
+    if "PYTEST_XDIST_AUTO_NUM_WORKERS" in os.environ:
+        return None  # xdist's own implementation reads it
+    cores = len(os.sched_getaffinity(0))
+    n = cores if "not slow" in (config.option.markexpr or "") else 2 * cores
+    files = {arg.split("::")[0] for arg in config.args}
+    if files and all(Path(f).is_file() for f in files):
+        n = min(n, len(files)) if len(files) > 1 else 0
+    return n
+
+
+def pytest_configure(config):
+    if getattr(config, "workerinput", None) is None and getattr(config.option, "numprocesses", None):
+        threading.Thread(target=_compile_kernels, name="numba-warm-up", daemon=True).start()
+
+
+def _compile_kernels() -> None:
+    """The kernels every worker's first arbitrated trial (and every server start) needs, compiled
+    once into numba's cache (core/__pycache__) instead of once per worker."""
+    from core.censored import compile_censored
+    from core.loss import compile_task_loss
+    from core.saturated_loss import compile_saturated_loss
+
+    compile_saturated_loss()
+    compile_task_loss()
+    compile_censored()
+
+
+def _weight(item) -> int:
+    """0 for the long end-to-end files (real servers, Chromium, faults), 1 for the rest."""
+    return 0 if item.get_closest_marker("slow") or item.get_closest_marker("reliability") else 1
+
+
+def pytest_itemcollected(item):
+    """Every test under tests/reliability is ``reliability`` and ``slow``."""
+    if RELIABILITY in Path(item.path).parents:
+        item.add_marker(pytest.mark.reliability)
+        item.add_marker(pytest.mark.slow)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(config, items):
+    """Files holding a slow test run first: with ``--dist loadfile`` a long file started last
+    would be the run's tail. (After pytest's own ordering by fixture; each file's order kept.)"""
+    weight: dict[Path, int] = {}
+    for item in items:
+        weight[item.path] = min(weight.get(item.path, 1), _weight(item))
+    items.sort(key=lambda item: weight[item.path])  # stable

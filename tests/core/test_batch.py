@@ -82,6 +82,7 @@ def mixed_arbiters():
             HybridSharedController(PLANT, EXPERT, min_dwell=0.0, hysteresis=0.0)]
 
 
+@pytest.mark.slow
 def test_step_many_gives_the_ticks_of_separate_steps():
     rng = np.random.default_rng(3)
     arbiters = mixed_arbiters()

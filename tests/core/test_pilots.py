@@ -145,6 +145,7 @@ def test_a_first_timer_holding_until_it_sees_the_drift_ends_at_the_wall_tilted()
         assert np.median(o["tilt_at_wall"]) > 45
 
 
+@pytest.mark.slow
 def test_levelling_on_release_lands_the_tappers_that_the_bare_keys_crash():
     """At a 100 ms round trip (50 ms each way, the renderer one tick behind): the practiced and the
     learning pilot land far more often with the levelling; the practiced one more than on a pad."""

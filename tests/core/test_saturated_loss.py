@@ -78,6 +78,7 @@ def random_case(rng):
     return x, PLANT.sample_initial_state(rng), K_n
 
 
+@pytest.mark.slow
 def test_the_prediction_is_the_plant_step_by_step():
     """300 states and human-like gains: the losses to 1e-9 relative, the recoverability exactly,
     with every kind of prediction exercised (saturation, walls, ceiling, touchdowns)."""

@@ -17,6 +17,8 @@ from server.bot import play
 from server.settings import Settings
 from tests.support import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, free_port, require_chromium, running_app
 
+pytestmark = [pytest.mark.slow, pytest.mark.browser]
+
 ARGS = [*CHROMIUM_ARGS, "--enable-unsafe-swiftshader"]
 ADMIN = "dashboard-admin-token-0123456789"
 

@@ -59,6 +59,8 @@ def open_trial(page, trial_id, view, shows):
                 raise
 
 
+@pytest.mark.slow
+@pytest.mark.browser
 def test_the_trial_view_draws_a_hybrid_trials_evidence(simulated):
     require_chromium("the dashboard trial view")
     from playwright.sync_api import expect, sync_playwright

@@ -86,8 +86,6 @@ def test_export_replay_html_writes_a_standalone_file(study_store, tmp_path):
     assert "__VISER_EMBED_DATA__" in html and html.lstrip().lower().startswith("<!doctype html")
 
 
-@pytest.mark.slow
-@pytest.mark.browser
 def canvas_pixels(page) -> np.ndarray:
     """The page as the browser drew it, (H, W, 3) uint8."""
     import io
@@ -113,6 +111,8 @@ def settled_pixels(page, timeout_s: float = 15.0) -> np.ndarray:
     raise AssertionError(f"the monitor's picture kept changing for {timeout_s} s with nothing published")
 
 
+@pytest.mark.slow
+@pytest.mark.browser
 def test_chromium_sees_the_live_scene(monitor, study_store):
     """A real client: the page loads without errors and the live quadrotor moves while it watches."""
     require_chromium()

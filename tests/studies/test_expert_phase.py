@@ -6,10 +6,13 @@ from __future__ import annotations
 import asyncio
 
 import numpy as np
+import pytest
 
 from core.expert import ExpertModel
 from core.plant import PlanarQuadrotor
 from server.bot import play
+
+pytestmark = pytest.mark.slow  # five trials flown at 30 Hz over the socket, on each backend
 
 
 def test_expert_demonstrations_fit_and_novice_uses_it(live):

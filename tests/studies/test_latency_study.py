@@ -83,6 +83,7 @@ def test_above_the_limits_means_most_of_the_study_not_one_bad_trial():
         latency.analyze(t, None))
 
 
+@pytest.mark.slow
 def test_hsc_analyze_exclude_latency_drops_the_slow_participants_with_a_sentence(tmp_path):
     store = Store(tmp_path / "d" / "hsc.sqlite3")
     proto = P.load().with_overrides({"trials_per_condition": 2, "practice_trials": 0,
@@ -111,6 +112,7 @@ def test_hsc_analyze_exclude_latency_drops_the_slow_participants_with_a_sentence
     assert set(LATENCY_COLUMNS) <= set(trial_table(store, sid).dropna(axis=1, how="all").columns)
 
 
+@pytest.mark.slow
 def test_simulate_rtt_ms_prints_the_table_and_delay_hurts_manual_control(tmp_path):
     res = subprocess.run([sys.executable, "-m", "server.cli", "simulate", "--data", str(tmp_path / "d"),
                           "--participants", "4", "--trials", "3", "--seed", "5", "--skills", "0.5", "1.0",

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from core.expert import ExpertModel
 from core.ioc import STATE_SCALE, fit_gain
@@ -44,6 +45,7 @@ def test_shipped_default_expert_is_the_fit_it_claims_to_be():
     np.testing.assert_allclose(on_disk["K"], K_shipped, rtol=1e-9, atol=1e-12 * np.abs(K_shipped).max())
 
 
+@pytest.mark.slow
 def test_other_settings_are_fitted_not_read():
     plant = PlanarQuadrotor()
     other = plan.fit_default_expert(plant, 3, 7)

@@ -4,6 +4,8 @@ import io
 import subprocess
 import sys
 
+import pytest
+
 from studies.simulate import text_progress
 
 
@@ -42,6 +44,7 @@ def test_terminal_gets_a_bar_updated_at_most_once_per_percent():
     assert "participant" not in text
 
 
+@pytest.mark.slow
 def test_output_into_a_pipe_closed_early_ends_quietly(tmp_path):
     """`hsc analyze | head -1` where head has gone before the report is written: no traceback, exit 0."""
     assert run_simulate(tmp_path, "--quiet").returncode == 0

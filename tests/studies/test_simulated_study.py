@@ -162,6 +162,7 @@ def test_acceptance_anova_recomputed_from_exported_csv(simulated, capsys, tmp_pa
     assert res["findings"]["hybrid_vs_manual"]["trial_level"]["p"] == pytest.approx(hm.pvalue, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_rest_export_analysis_and_figures(simulated, capsys, tmp_path):
     cli_csv = run_cli(capsys, "export", "--data", str(simulated), "--format", "csv")
     cli_ticks = run_cli(capsys, "export", "--data", str(simulated), "--format", "csv", "--ticks")

@@ -107,12 +107,28 @@ class LiveServer:
         raise AssertionError(f"trial {index} did not reach {statuses} within {timeout} s; last seen {found}")
 
 
-@pytest.fixture(scope="session", params=BACKENDS)
-def live_server(request, tmp_path_factory):
+@pytest.fixture(scope="session")
+def live_servers(tmp_path_factory):
+    """The session's servers, one per backend, each started on first use and kept to the end
+    (a session-scoped parametrised fixture would stop one to start the other at every switch
+    of backend between test files)."""
+    servers: dict[str, LiveServer] = {}
+
+    def get(backend: str, url) -> LiveServer:
+        if backend not in servers:
+            servers[backend] = LiveServer(tmp_path_factory.mktemp("hsc-web-data"), url()).start()
+        return servers[backend]
+
+    yield get
+    for srv in servers.values():
+        srv.stop()
+
+
+@pytest.fixture(params=BACKENDS)
+def live_server(request, live_servers):
+    """The real server on SQLite and on PostgreSQL (shared by the session's tests)."""
     _require_chromium()
-    srv = LiveServer(tmp_path_factory.mktemp("hsc-web-data"), database_url(request)).start()
-    yield srv
-    srv.stop()
+    return live_servers(request.param, lambda: database_url(request))
 
 
 @pytest.fixture(scope="session")

@@ -37,6 +37,7 @@ def test_full_trial_holds_30hz_and_stores_every_tick(live):
     assert np.all(np.diff(ts) > 0)
 
 
+@pytest.mark.slow
 def test_bot_plays_whole_protocol_with_counterbalanced_blocks(live):
     study = live.study("whole", trials_per_block=2, T=45, countdown=0.1)
     p = live.enroll(study["id"])
