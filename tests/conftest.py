@@ -64,13 +64,13 @@ RELIABILITY = Path(__file__).parent / "reliability"
 
 def pytest_xdist_auto_num_workers(config) -> int | None:
     """``-n auto`` (pyproject's addopts): the quick loop (``-m "not slow"``) is computation, one
-    process a core; the whole suite mostly waits on real time (30 Hz trials, Chromium, faults
-    held for seconds), two processes a core; named files at most one process each, and a single
+    process a core; the whole suite often waits on real time (30 Hz trials, faults held for
+    seconds), one process more than cores (more overload two cores with Chromiums); named files at most one process each, and a single
     file in this process (``PYTEST_XDIST_AUTO_NUM_WORKERS`` overrides all of it)."""
     if "PYTEST_XDIST_AUTO_NUM_WORKERS" in os.environ:
         return None  # xdist's own implementation reads it
     cores = len(os.sched_getaffinity(0))
-    n = cores if "not slow" in (config.option.markexpr or "") else 2 * cores
+    n = cores if "not slow" in (config.option.markexpr or "") else cores + 1
     files = {arg.split("::")[0] for arg in config.args}
     if files and all(Path(f).is_file() for f in files):
         n = min(n, len(files)) if len(files) > 1 else 0
@@ -99,10 +99,18 @@ def _weight(item) -> int:
     return 0 if item.get_closest_marker("slow") or item.get_closest_marker("reliability") else 1
 
 
+#: Fixtures that serve the real app under uvicorn (tests/server, tests/studies) or drive Chromium
+#: (tests/web): a test using one is end-to-end, so ``slow``.
+END_TO_END = {"live", "live_server", "browser", "probe"}
+
+
 def pytest_itemcollected(item):
-    """Every test under tests/reliability is ``reliability`` and ``slow``."""
+    """Every test under tests/reliability is ``reliability`` and ``slow``; every test on a real
+    server or in Chromium (:data:`END_TO_END`) is ``slow``; ``browser`` ones are ``slow`` too."""
     if RELIABILITY in Path(item.path).parents:
         item.add_marker(pytest.mark.reliability)
+        item.add_marker(pytest.mark.slow)
+    if END_TO_END & set(getattr(item, "fixturenames", ())) or item.get_closest_marker("browser"):
         item.add_marker(pytest.mark.slow)
 
 

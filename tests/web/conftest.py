@@ -131,8 +131,10 @@ def live_server(request, live_servers):
     return live_servers(request.param, lambda: database_url(request))
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
+    """Chromium for one test file: Playwright's sync API holds an event loop in this thread while
+    it runs, so it must be gone before another file's test calls ``asyncio.run``."""
     _require_chromium()
     from playwright.sync_api import sync_playwright
 
