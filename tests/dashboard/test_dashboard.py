@@ -19,6 +19,8 @@ from server.devtools.chromium import CHROMIUM, CHROMIUM_ARGS
 from server.devtools.loopback import free_port, running_app
 from tests.support import ARTIFACTS, require_chromium
 
+pytestmark = [pytest.mark.slow, pytest.mark.browser]
+
 ARGS = [*CHROMIUM_ARGS, "--enable-unsafe-swiftshader"]
 ADMIN = "dashboard-admin-token-0123456789"
 
