@@ -2,7 +2,7 @@
 
 ``store_url`` / ``store`` are parametrised: each test that takes them runs on SQLite (a file in
 its tmp folder) and on PostgreSQL (a fresh database in a throwaway cluster, one per pytest
-session, :mod:`tests.pgcluster`). Without Debian's ``postgresql`` binaries the PostgreSQL
+session, :mod:`server.devtools.pgcluster`). Without Debian's ``postgresql`` binaries the PostgreSQL
 variants skip on a developer machine and fail in CI (env ``CI`` set), as the browser tests do.
 
 Under pytest-xdist (pyproject's ``addopts``: ``-n auto --dist loadfile``; ``-n0`` for one process)
