@@ -194,7 +194,8 @@ def expert_references(plant: PlanarQuadrotor, expert: ExpertModel, x0s: np.ndarr
         if linear.any():
             rows = np.flatnonzero(linear)
             left = T - k[active[rows]]  # (m,) steps each trajectory has left
-            ahead = np.matmul(x[rows], powers[:left.max()].transpose(0, 2, 1)).transpose(1, 0, 2)  # (m, L, 6)
+            L = int(left.max())  # one product: the stacked powers (L*6, 6) times the m states
+            ahead = (powers[:L].reshape(-1, 6) @ x[rows].T).reshape(L, 6, -1).transpose(2, 0, 1)  # (m, L, 6)
             clear = (ahead[..., 0] >= lo) & (ahead[..., 0] <= hi) & (ahead[..., 1] <= p.y_bounds[1]) & \
                     (ahead[..., 1] > p.y_bounds[0]) & (np.arange(ahead.shape[1]) < left[:, None])
             clear[:, 1:] &= np.abs(ahead[:, :-1] @ K.T).max(axis=2) <= p.u_max  # input into step j
@@ -208,13 +209,20 @@ def expert_references(plant: PlanarQuadrotor, expert: ExpertModel, x0s: np.ndarr
                     jumped[r] = True
         stepping = np.flatnonzero(~jumped)
         if stepping.size:
-            at = active[stepping]
-            X_next, U_applied, touchdowns = plant.step_many(x[stepping], U[stepping])
-            xs[at, k[at] + 1], us[at, k[at]] = X_next, U_applied
-            X[at] = X_next
-            k[at] += 1
-            for i in touchdowns:
-                steps[at[i]] = k[at[i]]
+            # One plant step each; again while every one of them is still saturated and flying
+            # (none could take a linear stretch), without the bookkeeping of a new round.
+            at, x_at, U_at = active[stepping], x[stepping], U[stepping]
+            while True:
+                X_next, U_applied, touchdowns = plant.step_many(x_at, U_at)
+                k_at = k[at]
+                xs[at, k_at + 1], us[at, k_at] = X_next, U_applied
+                k[at] = k_at = k_at + 1
+                for i in touchdowns:
+                    steps[at[i]] = k_at[i]
+                X[at] = x_at = X_next
+                U_at = x_at @ K.T
+                if touchdowns or (k_at >= steps[at]).any() or (np.abs(U_at).max(axis=1) <= p.u_max).any():
+                    break
         going = k[active] < steps[active]
         active = active[going]
     return [(xs[s, :n + 1], us[s, :n]) for s, n in enumerate(steps.tolist())]

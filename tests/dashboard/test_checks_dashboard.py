@@ -78,8 +78,8 @@ def test_preflight_preview_progress_and_trial_numbers(server):
             expect(page.locator("#link-toggle")).to_be_disabled()
             expect(page.locator("#link-blocked")).to_be_visible()
             # A page that still offers the button (opened before the check) gets the server's refusal.
-            page.evaluate("document.getElementById('link-toggle').disabled = false")
-            page.click("#link-toggle")
+            # (enabled and clicked in one step: the dashboard's refresh disables it again meanwhile)
+            page.evaluate("const b = document.getElementById('link-toggle'); b.disabled = false; b.click()")
             expect(page.locator("#status")).to_contain_text("409 the public link cannot open while the preflight finds 3 problems")
             expect(page.locator("#link-url")).to_have_attribute("data-open", "false")
 
