@@ -64,13 +64,16 @@ RELIABILITY = Path(__file__).parent / "reliability"
 
 def pytest_xdist_auto_num_workers(config) -> int | None:
     """``-n auto`` (pyproject's addopts): the quick loop (``-m "not slow"``) is computation, one
-    process a core; the whole suite often waits on real time (30 Hz trials, faults held for
-    seconds), one process more than cores (more overload two cores with Chromiums); named files at most one process each, and a single
-    file in this process (``PYTEST_XDIST_AUTO_NUM_WORKERS`` overrides all of it)."""
+    process a core; the whole suite runs in this process (its end-to-end tests fly real 30 Hz
+    trials and Chromium pages, and parallel processes made them miss their timing); named files
+    at most one process each, a single file in this process (``-n N`` or
+    ``PYTEST_XDIST_AUTO_NUM_WORKERS`` sets it)."""
     if "PYTEST_XDIST_AUTO_NUM_WORKERS" in os.environ:
         return None  # xdist's own implementation reads it
     cores = len(os.sched_getaffinity(0))
-    n = cores if "not slow" in (config.option.markexpr or "") else cores + 1
+    # The whole suite in one process: on 2 cores its own parallel processes (3) loaded the machine
+    # so that 1-5 of its 804 real-time end-to-end tests missed their timing in each of 3 runs.
+    n = cores if "not slow" in (config.option.markexpr or "") else 0
     files = {arg.split("::")[0] for arg in config.args}
     if files and all(Path(f).is_file() for f in files):
         n = min(n, len(files)) if len(files) > 1 else 0
