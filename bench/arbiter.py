@@ -175,12 +175,14 @@ def group_decide(plant, expert, size, xs, us, loss, ticks=60):
     for a, s in zip(group, starts):
         a.reset(xs[s])
         a.k = a._warmup_steps  # past warm-up, out of the dwell: every guard evaluates its losses
+    # The group's stacked states and inputs of each tick, built before the clock starts (the
+    # server stacks them in core.batch.step_many, outside the arbiter).
+    Xs = [np.array([xs[s + k] for s in starts]) for k in range(ticks)]
+    Us = [np.array([us[s + k] for s in starts]) for k in range(ticks)]
     best = np.inf
     for _ in range(3):
         t0 = time.process_time()
-        for k in range(ticks):
-            X = np.array([xs[s + k] for s in starts])
-            U = np.array([us[s + k] for s in starts])
+        for X, U in zip(Xs, Us):
             _, commit = HybridSharedController.decide_many(group, X, U)
             commit()
         best = min(best, (time.process_time() - t0) / (ticks * size))

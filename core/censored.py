@@ -232,7 +232,9 @@ class CensoredSkillEstimator(RobustSkillEstimator):
             rows = [s for s, e in enumerate(estimators) if len(e._history) >= e.lag]
             ests = [estimators[s] for s in rows]
             Z = np.array([e._history[0] if e._history else Z_now[s] for s, e in zip(rows, ests)]).reshape(-1, 6)
-        K = np.array([e.K for e in estimators])
+        # Every estimator's gain after the update: the new estimates, and (with a lag) the
+        # unchanged gains of those whose first sample is still to come.
+        K = None if rows is None else np.array([e.K for e in estimators])
         new = None
         if ests:
             state = np.array([e._state for e in ests])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from functools import cached_property
+from itertools import chain
 
 import numpy as np
 
@@ -172,8 +173,10 @@ class HybridSharedController:
             K_n, commit_est = None, no_commit
         # Each controller's state in one pass: mode, steps since the switch, step, verified
         # plan, trial steps (-1: unknown), estimate ready, x0^T Q x0 (NaN: not yet known).
-        state = np.array([(a.mode, a._since_switch, a.k, a._plan, -1 if a._trial_steps is None else a._trial_steps,
-                           a.estimator.ready, np.nan if a._c_start is None else a._c_start) for a in arbiters])
+        state = np.fromiter(chain.from_iterable(
+            (a.mode, a._since_switch, a.k, a._plan, -1 if a._trial_steps is None else a._trial_steps,
+             a.estimator.ready, np.nan if a._c_start is None else a._c_start) for a in arbiters),
+            dtype=float, count=7 * S).reshape(S, 7)
         mode, since, k, plan, steps = (state[:, i].astype(np.int64) for i in range(5))
         starts = state[:, 6]
         if np.isnan(starts).any():  # reset without x0: the first state seen stands for it

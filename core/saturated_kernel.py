@@ -195,6 +195,12 @@ def saturated_losses(xs, K_ns, c_starts, looks, budgets, thetas, A, B, Q, R, K_e
     P = np.empty(ROWS * Ln)
     E = np.empty(E_ROWS * Ln)
     x = np.empty(6)
+    # The expert rollouts still to run, gathered over all prediction blocks and then run in
+    # full blocks: each one's start state, budget and lane.
+    todo_x = np.empty((n_lanes, 6))
+    todo_b = np.empty(n_lanes, dtype=np.int64)
+    todo_lane = np.empty(n_lanes, dtype=np.int64)
+    n_todo = 0
     for first in range(0, n_lanes, Ln):  # one block of LANES lanes (the last padded with lane 0)
         P[:] = 0.0
         for l in range(Ln):
@@ -212,33 +218,57 @@ def saturated_losses(xs, K_ns, c_starts, looks, budgets, thetas, A, B, Q, R, K_e
             P[LOOK * Ln + l] = looks[s, q]
         used = min(Ln, n_lanes - first)
         _predict(P, used, N, A, B, K_e, Q, R, bounds)
-        # The expert from each lane's state after its commitment; a lane that touched down
-        # within it is judged by that touchdown (budget 0).
-        E[:] = 0.0
-        H = 0
-        for l in range(Ln):
-            lane = first + l if first + l < n_lanes else 0
-            after = test and P[STEPS * Ln + l] > P[LOOK * Ln + l]
-            for a in range(6):
-                E[(X + a) * Ln + l] = P[((XL if after else X) + a) * Ln + l]
-            b = budgets[lane // V, lane % V] if after else 0
-            E[E_BUDGET * Ln + l] = b
-            H = max(H, b)
-        if H > 0:
-            _expert(E, used, H, A, B, K_e, bounds)
-        for l in range(min(Ln, n_lanes - first)):
+        for l in range(used):
             lane = first + l
             s, q = lane // V, lane % V
             c = int(P[STEPS * Ln + l])
             total = P[COST * Ln + l]
+            for a in range(6):
+                x[a] = P[(X + a) * Ln + l]
             if c <= N:  # touched down at step c: the trial's rule charges the rest of the horizon
-                for a in range(6):
-                    x[a] = P[(X + a) * Ln + l]
                 total = _contact_charge(x, total, c, N, c_starts[s], Q, limits)
             out[s, q] = total if total < np.inf else np.inf
-            rec = 1.0
-            if test:
+            recoverable[s, q] = 1.0
+            if not test:
+                continue
+            look = looks[s, q]
+            if c <= look:  # touched down within the commitment: judged by that touchdown
+                recoverable[s, q] = 1.0 if _landed(x, limits) else 0.0
+                continue
+            b = budgets[s, q]
+            if thetas[q] == 0.0 and look >= 1:
+                # The expert's own mode: the prediction past the commitment *is* the expert's
+                # rollout (the same input, clip(K_e x), and plant), so it is not run twice.
+                if c <= N:  # it touched down c - look steps after the commitment
+                    recoverable[s, q] = 1.0 if (c - look <= b and _landed(x, limits)) else 0.0
+                    continue
+                b -= N + 1 - look  # still flying after the horizon: the rest from there
+                if b <= 0:
+                    recoverable[s, q] = 0.0
+                    continue
+            else:
                 for a in range(6):
-                    x[a] = E[(X + a) * Ln + l]
-                rec = 1.0 if (x[1] <= 0.0 and _landed(x, limits)) else 0.0
-            recoverable[s, q] = rec
+                    x[a] = P[(XL + a) * Ln + l]
+            if b <= 0:  # no step left to land in
+                recoverable[s, q] = 0.0 if x[1] > 0.0 else (1.0 if _landed(x, limits) else 0.0)
+                continue
+            todo_x[n_todo] = x
+            todo_b[n_todo] = b
+            todo_lane[n_todo] = lane
+            n_todo += 1
+    # The expert alone from each gathered state, LANES at a time (the last block padded).
+    for first in range(0, n_todo, Ln):
+        E[:] = 0.0
+        used = min(Ln, n_todo - first)
+        H = 0
+        for l in range(used):
+            for a in range(6):
+                E[(X + a) * Ln + l] = todo_x[first + l, a]
+            E[E_BUDGET * Ln + l] = todo_b[first + l]
+            H = max(H, todo_b[first + l])
+        _expert(E, used, H, A, B, K_e, bounds)
+        for l in range(used):
+            lane = todo_lane[first + l]
+            for a in range(6):
+                x[a] = E[(X + a) * Ln + l]
+            recoverable[lane // V, lane % V] = 1.0 if (x[1] <= 0.0 and _landed(x, limits)) else 0.0
