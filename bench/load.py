@@ -27,7 +27,8 @@ is read of the processes (CPU, workers, each worker's stats) bench/load_procs.py
 
 Knobs for experiments: ``--platform-only`` (A/B runs), ``HSC_CLOCK_SLOTS`` (phase groups of
 the shared clock, default 8), ``HSC_BENCH_T`` (trial length in ticks, default 300: longer
-trials mean fewer trial transitions in the window), ``BENCH_VERBOSE=1`` (server stats, the
+trials mean fewer trial transitions in the window), ``HSC_TICK_BLOCK`` (ticks a stored block
+holds, the setting ``tick_block``), ``BENCH_VERBOSE=1`` (server stats, the
 pause between trials and the sessions not held).
 """
 
@@ -98,8 +99,8 @@ def run_one(kind: str, k: int, duration: float, warmup: float, scheduler: str, w
         tokens = [f"echo-{i}" for i in range(k)]
         if kind == "platform":
             study = httpx.post(url + "/api/studies", headers=auth, timeout=30, json={
-                "name": "bench", "protocol": {"trials_per_block": 100, "practice_trials": 0,
-                                              "T": int(os.environ.get("HSC_BENCH_T", 300)),
+                "name": "bench", "overrides": {"trials_per_condition": 100, "practice_trials": 0,
+                                              "trial_steps": int(os.environ.get("HSC_BENCH_T", 300)),
                                               "countdown": 0}}).json()
             with httpx.Client(base_url=url, headers=auth, timeout=30) as c:
                 tokens = [c.post(f"/api/studies/{study['id']}/participants").json()["token"] for _ in range(k)]
@@ -158,8 +159,9 @@ def run_platform(port: int, data: str, scheduler: str) -> None:
     from server.settings import Settings
 
     slots = os.environ.get("HSC_CLOCK_SLOTS")  # to compare phase-group sizes
+    block = os.environ.get("HSC_TICK_BLOCK")  # to compare stored block sizes
     settings = Settings.build(port=port, data_dir=data, scheduler=scheduler, expert_demos=4,
-                              clock_slots=int(slots) if slots else None)
+                              clock_slots=int(slots) if slots else None, tick_block=int(block) if block else None)
     rt = Runtime(settings)
     uvicorn.Server(uvicorn_config(create_app(settings, rt), settings)).run()
 

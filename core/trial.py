@@ -121,14 +121,17 @@ class TrialRun:
         self.touchdown = touchdown
         self.k += 1
 
-    def summary(self, expert: ExpertModel, reference: tuple[np.ndarray, np.ndarray] | None = None) -> TrialSummary:
-        """Metrics of the trial so far. ``reference``: precomputed expert trajectory."""
+    def summary(self, expert: ExpertModel, reference: tuple[np.ndarray, np.ndarray] | float | None = None
+                ) -> TrialSummary:
+        """Metrics of the trial so far. ``reference``: the expert trajectory from x0, or its cost
+        J_e(D_e) (:func:`reference_costs`), precomputed; None: computed here."""
         if self.k == 0:
             raise ValueError("no ticks yet: the trial has no summary")
         td = self.touchdown
         j_n = metrics.trial_cost(np.array(self.xs), np.array(self.us), expert.Q, expert.R, self.T,
                                  forfeit=td.forfeit if td else 0.0)
-        j_e = reference_cost(self.plant, expert, self.x0, self.T, reference)
+        j_e = float(reference) if isinstance(reference, (float, np.floating)) else \
+            reference_cost(self.plant, expert, self.x0, self.T, reference)
         return TrialSummary(
             steps=self.k, j_e=j_n, j_expert=j_e, j_ratio=metrics.j_ratio(j_n, j_e),
             theta_avg=metrics.theta_avg(self.thetas), mode_switches=metrics.mode_switches(self.thetas),
@@ -142,8 +145,8 @@ def expert_reference(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray
                      T: int = DEFAULT_STEPS) -> tuple[np.ndarray, np.ndarray]:
     """The expert's trajectory from x0 (D_e of J_ratio): :func:`expert_references` of one.
 
-    Live sessions call this, offline simulation the stacked form: one rule, so J_ratio's
-    denominator is the same code online and offline.
+    The monitor and the exports draw it; J_ratio's denominator, live and offline alike, is
+    :func:`reference_costs` of the same trajectories.
 
     Returns
     -------
@@ -256,7 +259,17 @@ def reference_cost(plant: PlanarQuadrotor, expert: ExpertModel, x0: np.ndarray, 
     return metrics.trial_cost(xs_e, us_e, expert.Q, expert.R, T, forfeit=forfeit)
 
 
-def trial_metrics(run: TrialRun, expert: ExpertModel, reference: tuple[np.ndarray, np.ndarray] | None,
+def reference_costs(plant: PlanarQuadrotor, expert: ExpertModel, x0s: np.ndarray,
+                    T: int = DEFAULT_STEPS) -> np.ndarray:
+    """``J_e(D_e)`` of S initial states: the trajectories of :func:`expert_references` (one stacked
+    call), each costed by :func:`reference_cost`. Shape (S,). The denominator of J_ratio for a
+    live session (``server/session/references.py``) and for the offline simulation alike."""
+    x0s = np.asarray(x0s, dtype=float).reshape(-1, 6)
+    return np.array([reference_cost(plant, expert, x0, T, ref)
+                     for x0, ref in zip(x0s, expert_references(plant, expert, x0s, T))])
+
+
+def trial_metrics(run: TrialRun, expert: ExpertModel, reference: tuple[np.ndarray, np.ndarray] | float | None,
                   stale_ticks: int, expert_model: str | None) -> dict:
     """What a finished trial stores as its metrics, for the live session and offline simulation alike.
 
@@ -266,8 +279,9 @@ def trial_metrics(run: TrialRun, expert: ExpertModel, reference: tuple[np.ndarra
         The trial, over.
     expert : ExpertModel
         The study's expert (Q, R of J_e and the reference's gain).
-    reference : (xs, us) or None
-        Its :func:`expert_reference` (computed here when None).
+    reference : (xs, us), float or None
+        Its :func:`expert_reference`, or that trajectory's cost (:func:`reference_costs`);
+        computed here when None.
     stale_ticks : int
         Ticks that held zero input because none arrived in time (0 offline).
     expert_model : str or None

@@ -34,7 +34,7 @@ from core.expert import ExpertModel
 from core.humans import SimulatedHumans
 from core.novices import NoviceProfile, mixed_population, skill_after
 from core.plant import PlanarQuadrotor
-from core.trial import TrialRun, expert_references, trial_metrics
+from core.trial import TrialRun, reference_costs, trial_metrics
 from records import ticks
 from records.status import TrialStatus
 from records.store import Store
@@ -200,8 +200,8 @@ def _simulate_wave(store: Store, plant: PlanarQuadrotor, model: ExpertModel, K_t
         rows[active, rec.k] = ticks.encode_batch(rec, rec.k * plant.dt, 0.0, 0.0, rtt_ms=transport * 1e3)
         going = np.array([not r.done for r in live])
         active, X = active[going], rec.x_next[going]
-    references = expert_references(plant, model, x0s, T)
-    summaries = [trial_metrics(run, model, ref, stale_ticks=0, expert_model=label) for run, ref in zip(runs, references)]
+    costs = reference_costs(plant, model, x0s, T)  # J_ratio's denominators, as a live session's
+    summaries = [trial_metrics(run, model, c, stale_ticks=0, expert_model=label) for run, c in zip(runs, costs)]
     step_s = time.perf_counter() - t0
     total = 0
     for j, (w, run, table, metrics) in enumerate(zip(wave, runs, rows, summaries)):

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from core.trial import TrialRun, expert_reference, trial_metrics
+from core.trial import TrialRun, trial_metrics
 from records.status import TrialStatus
 from records.trials import CONNECT_EVENT, EVENT_ROW_BYTES
 from studies import plan, steps, texts
@@ -42,6 +42,7 @@ from .endings import Endings
 from .latency import PATH_MESSAGES, InputHolder, LatencyMessages
 from .messages import BadMessage, error, parse_client
 from .questionnaires import QuestionnaireSteps
+from .references import ReferenceCosts
 from .screening import CheckSteps, DeviceCheck
 from .states import CloseCode, SessionState, check_session_transition
 from .ticking import TickSteps
@@ -78,7 +79,8 @@ class ParticipantProtocol(CheckSteps, QuestionnaireSteps, LatencyMessages, TickS
         self.planned: plan.PlannedTrial | None = None
         self.trial_row: dict | None = None
         self.run: TrialRun | None = None
-        self.reference = None  # expert trajectory from the same x0 (J_ratio denominator)
+        self.references = ReferenceCosts(study, self.plan)  # the J_ratio denominators, ahead
+        self.reference: float | None = None  # this trial's
         self.monitor_label = ""
         self.countdown_left = 0
         self.t_start = 0.0
@@ -227,7 +229,8 @@ class ParticipantProtocol(CheckSteps, QuestionnaireSteps, LatencyMessages, TickS
     def announce(self, pt: plan.PlannedTrial, row: dict) -> None:
         """Trial ``pt`` has its stored attempt ``row``: prepare it and send ``trial``.
 
-        The arbiter and the expert reference are computed here, between ticks: ~0.3 ms.
+        The arbiter is built here, between ticks; the expert reference's cost comes from
+        :class:`~server.session.references.ReferenceCosts` (computed ten trials at a time).
         """
         if self.state is SessionState.CLOSED:
             return
@@ -235,7 +238,7 @@ class ParticipantProtocol(CheckSteps, QuestionnaireSteps, LatencyMessages, TickS
         x0 = np.array(pt.x0)
         self.run = TrialRun(st.plant, plan.make_arbiter(pt.condition, st.plant, st.expert, proto), x0,
                             proto.trial_steps)
-        self.reference = expert_reference(st.plant, st.expert, x0, proto.trial_steps)
+        self.reference = self.references.cost(pt)
         self.planned, self.trial_row = pt, row
         self.monitor_label = f"P{self.pid} · trial {pt.index + 1}/{len(self.plan)} · {pt.condition}"
         self.theta, self.stale_ticks = None, 0
