@@ -33,6 +33,7 @@ from .leases import LocalLeases
 from .live import LiveQueries
 from .rows import NotFound, check_id, decode
 from .online import OnlineQueries
+from .row_types import ParticipantRow, StudyRow
 from .screening import ScreeningQueries
 from .status import Role, TrialStatus
 from .trials import CONNECT_EVENT, TrialQueries
@@ -141,7 +142,7 @@ class Store(TrialQueries, OnlineQueries, LiveQueries, ScreeningQueries):
 
     # -- studies -------------------------------------------------------------------------
     def create_study(self, name: str, protocol: dict, seed: int, expert: dict | None = None,
-                     is_default: bool = False) -> dict:
+                     is_default: bool = False) -> StudyRow:
         with self.tx(immediate=True) as c:
             if c.execute("SELECT 1 FROM studies WHERE name = ?", (name,)).fetchone():
                 raise ValueError(f"a study named {name!r} already exists; choose another name")
@@ -151,18 +152,18 @@ class Store(TrialQueries, OnlineQueries, LiveQueries, ScreeningQueries):
                                   int(seed), int(is_default), time.time())).fetchone()[0]
         return self.get_study(sid)
 
-    def get_study(self, study_id: int) -> dict:
+    def get_study(self, study_id: int) -> StudyRow:
         check_id("study", study_id)
         row = self.conn().execute("SELECT * FROM studies WHERE id = ?", (study_id,)).fetchone()
         if row is None:
             raise NotFound(f"no study with id {study_id}")
         return decode(row, ("protocol", "expert"))
 
-    def list_studies(self) -> list[dict]:
+    def list_studies(self) -> list[StudyRow]:
         rows = self.conn().execute("SELECT * FROM studies ORDER BY id").fetchall()
         return [decode(r, ("protocol", "expert")) for r in rows]
 
-    def default_study(self) -> dict | None:
+    def default_study(self) -> StudyRow | None:
         row = self.conn().execute("SELECT * FROM studies WHERE is_default = 1 ORDER BY id LIMIT 1").fetchone()
         return decode(row, ("protocol", "expert"))
 
@@ -260,23 +261,23 @@ class Store(TrialQueries, OnlineQueries, LiveQueries, ScreeningQueries):
                                    (study_id,)).fetchall()
         return [decode(r, ("model",)) for r in rows]
 
-    def get_participant(self, participant_id: int) -> dict:
+    def get_participant(self, participant_id: int) -> ParticipantRow:
         check_id("participant", participant_id)
         row = self.conn().execute("SELECT * FROM participants WHERE id = ?", (participant_id,)).fetchone()
         if row is None:
             raise NotFound(f"no participant with id {participant_id}")
         return decode(row, ("condition_order", "panel"))
 
-    def participant_by_token(self, token: str) -> dict | None:
+    def participant_by_token(self, token: str) -> ParticipantRow | None:
         row = self.conn().execute("SELECT * FROM participants WHERE token = ?", (token,)).fetchone()
         return decode(row, ("condition_order", "panel"))
 
-    def list_participants(self, study_id: int) -> list[dict]:
+    def list_participants(self, study_id: int) -> list[ParticipantRow]:
         self.get_study(study_id)
         rows = self.conn().execute("SELECT * FROM participants WHERE study_id = ? ORDER BY id", (study_id,)).fetchall()
         return [decode(r, ("condition_order", "panel")) for r in rows]
 
-    def first_unstarted_participant(self, study_id: int, role: str = Role.NOVICE) -> dict | None:
+    def first_unstarted_participant(self, study_id: int, role: str = Role.NOVICE) -> ParticipantRow | None:
         row = self.conn().execute(
             "SELECT * FROM participants p WHERE study_id = ? AND role = ? AND NOT EXISTS "
             "(SELECT 1 FROM trials t WHERE t.participant_id = p.id) ORDER BY id LIMIT 1",

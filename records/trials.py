@@ -12,6 +12,7 @@ import time
 from collections.abc import Iterator
 
 from . import ticks
+from .row_types import TrialRow
 from .rows import NotFound, check_id, decode
 from .schema import INSERT_BLOCK
 from .status import IllegalTransition, TrialStatus, sources_of
@@ -33,7 +34,7 @@ class TrialQueries:
     # -- trials --------------------------------------------------------------------------
     def create_trial(self, participant_id: int, idx: int, block: int, condition: str,
                      x0: list[float], seed: int, T: int, dt: float,
-                     conn: sqlite3.Connection | None = None) -> dict:
+                     conn: sqlite3.Connection | None = None) -> TrialRow:
         """A new attempt (status created) of trial ``idx``; attempts count from 1.
 
         ``conn``: run inside that connection's open transaction (the tick writer's)."""
@@ -53,14 +54,14 @@ class TrialQueries:
              json.dumps([float(v) for v in x0]), int(seed), int(T), float(dt), time.time())).fetchone()[0]
         return decode(c.execute("SELECT * FROM trials WHERE id = ?", (tid,)).fetchone(), ("x0", "metrics", "latency"))
 
-    def get_trial(self, trial_id: int) -> dict:
+    def get_trial(self, trial_id: int) -> TrialRow:
         check_id("trial", trial_id)
         row = self.conn().execute("SELECT * FROM trials WHERE id = ?", (trial_id,)).fetchone()
         if row is None:
             raise NotFound(f"no trial with id {trial_id}")
         return decode(row, ("x0", "metrics", "latency"))
 
-    def list_trials(self, study_id: int | None = None, participant_id: int | None = None) -> list[dict]:
+    def list_trials(self, study_id: int | None = None, participant_id: int | None = None) -> list[TrialRow]:
         q, args = "SELECT * FROM trials WHERE 1=1", []
         if study_id is not None:
             self.get_study(study_id)
