@@ -143,7 +143,9 @@ def test_stacked_humans_equal_one_by_one(delays):
         rows = np.array([s for s in range(S) if k < lengths[s]])
         got = many.act(X[rows], rows)
         for r, s in enumerate(rows):
-            np.testing.assert_array_equal(got[r], one[s].act(X[s]))
+            # two routines (a stacked matmul against one gain's product): equal to rounding, as
+            # another CPU's BLAS may differ from this one's in the last bit
+            np.testing.assert_allclose(got[r], one[s].act(X[s]), rtol=1e-12, atol=1e-12)
         X = X + rng.standard_normal(X.shape) * [5, 5, 3, 3, 0.02, 0.05]
 
 

@@ -302,7 +302,7 @@ def test_task_loss_many_equals_one_by_one_and_checks_shapes():
     c0 = rng.uniform(1, 20, 11)
     got = tl.many(xs, K_ns, c0)
     for s in range(11):
-        np.testing.assert_array_equal(got[s], tl(xs[s], K_ns[s], c0[s]))
+        np.testing.assert_allclose(got[s], tl(xs[s], K_ns[s], c0[s]), rtol=1e-12)  # other lanes of the kernel
     with pytest.raises(ValueError, match="c_starts"):
         tl.many(xs, K_ns, c0[:3])
 
