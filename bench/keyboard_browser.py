@@ -96,7 +96,7 @@ class Server:
         self.port = free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         settings = Settings.build(environ={}, data_dir=data, host="127.0.0.1", port=self.port, admin_token=TOKEN,
-                                  expert_demos=3, trials_per_block=1, trial_steps=30, countdown=0.0)
+                                  expert_demos=3, trials_per_condition=1, expert_trials=1, trial_steps=30, countdown=0.0)
         self.server = uvicorn.Server(uvicorn_config(create_app(settings), settings))
         self.thread = threading.Thread(target=self.server.run, daemon=True)
         self.api = httpx.Client(base_url=self.base, timeout=30.0, headers={"Authorization": f"Bearer {TOKEN}"})
@@ -113,8 +113,8 @@ class Server:
         self.thread.join(timeout=15)
 
     def study(self, name: str, **protocol) -> tuple[int, dict]:
-        protocol = {"conditions": ["manual"], "practice_trials": 0, "countdown": 0.5, "T": 300, **protocol}
-        sid = self.api.post("/api/studies", json={"name": name, "protocol": protocol}).json()["id"]
+        protocol = {"conditions": ["manual"], "practice_trials": 0, "countdown": 0.5, "trial_steps": 300, **protocol}
+        sid = self.api.post("/api/studies", json={"name": name, "overrides": protocol}).json()["id"]
         return sid, self.api.post(f"/api/studies/{sid}/participants", json={"role": "novice"}).json()
 
     def trials(self, sid: int) -> list[dict]:
@@ -147,7 +147,7 @@ def next_card(page) -> None:
 
 
 def open_loop(srv: Server, page) -> None:
-    sid, part = srv.study("open-loop", trials_per_block=2, T=200, keyboard_levelling=False)
+    sid, part = srv.study("open-loop", trials_per_condition=2, trial_steps=200, keyboard_levelling=False)
     start_page(page, f"{srv.base}/p/{part['token']}")
     periods = np.diff(page.evaluate(FRAME_PERIOD_JS))
     print(f"page frames: median {np.median(periods):.1f} ms, p95 {np.percentile(periods, 95):.1f} ms, "
@@ -223,7 +223,7 @@ STEP_JS = """(actions) => {
 def closed_loop(srv: Server, page, n: int, levelling: bool, seed: int, timing: str) -> dict:
     """``timing``: "loop" (keys pressed and released by the script's loop, as the issue's script
     did) or "page" (a judged tap's release timed by the page)."""
-    sid, part = srv.study(f"closed-{levelling}-{timing}", trials_per_block=n, keyboard_levelling=levelling)
+    sid, part = srv.study(f"closed-{levelling}-{timing}", trials_per_condition=n, keyboard_levelling=levelling)
     start_page(page, f"{srv.base}/p/{part['token']}")
     loops, holds = [], []
     for i in range(n):

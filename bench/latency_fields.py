@@ -40,7 +40,7 @@ N = 5000
 
 def session():
     plant = PlanarQuadrotor()
-    proto = coerce(plan.default_protocol(trials_per_block=1, T=10**6, countdown=0.0, conditions=["manual"],
+    proto = coerce(plan.default_protocol(trials_per_condition=1, trial_steps=10**6, countdown=0.0, conditions=["manual"],
                                          practice_trials=0))
     study = LoadedStudy(1, "bench", proto, plant, ExpertModel.default(plant), "v0")
     health = SimpleNamespace(ok=True, write_error=None, message=lambda: "")

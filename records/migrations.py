@@ -14,8 +14,9 @@ latest version, as in the releases before this table.
 version and ``ddl`` such as ``ALTER TABLE participants ADD COLUMN consent_at {real}``; never
 edit an applied one. Test it on both databases (``tests/records/test_migrations.py``: the
 ``store`` fixture runs every store test on both). Why not Alembic: the store is plain SQL on
-``sqlite3`` and ``psycopg`` (no SQLAlchemy engine to hand it), its one data migration (SQLite's
-earlier tick layouts) is numpy code either way, and this runner is a page long.
+``sqlite3`` and ``psycopg`` (no SQLAlchemy engine to hand it), its data migrations (SQLite's
+earlier tick layouts, numpy code; version 9's rewrite of stored protocols,
+``records.protocol_spellings``) are Python either way, and this runner is a page long.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from . import schema
+from . import protocol_spellings, schema
 from .db import POSTGRESQL
 
 VERSIONS_TABLE = """
@@ -117,6 +118,9 @@ CREATE TABLE IF NOT EXISTS rate_buckets (
                  "summary of each trial", ddl=SCREENINGS + "".join(
                      f"ALTER TABLE {t} ADD COLUMN IF NOT EXISTS {c} {d};\n" for t, c, d in LATENCY_COLUMNS),
               sqlite=lambda store: _sqlite_add(store, SCREENINGS, LATENCY_COLUMNS)),
+    Migration(9, "stored protocols in today's spelling (trials_per_condition, trial_steps, ordering, "
+                 "condition_params; records.protocol_spellings)", sqlite=protocol_spellings.migrate,
+              postgresql=protocol_spellings.migrate),
 )
 LATEST = MIGRATIONS[-1].version
 

@@ -41,9 +41,10 @@ class Settings:
     public_url: str | None = None  # base of participant links; default http://host:port
     # The default study (created on first start): the shipped default protocol (studies/paper.toml)
     # with these overrides where given; None: the protocol's own value.
-    trials_per_block: int | None = None
+    trials_per_condition: int | None = None
     trial_steps: int | None = None
     countdown: float | None = None
+    expert_trials: int | None = None  # the expert phase's trials (protocols that have one)
     expert_demos: int = DEFAULT_EXPERT_DEMOS  # the default study's expert: the shipped fit
     expert_seed: int = DEFAULT_EXPERT_SEED
     # Session loop.
@@ -102,8 +103,8 @@ class Settings:
         if int(self.db_pool_size) < 2:
             raise ValueError(f"db_pool_size must be at least 2 (the tick writer's connection and one for the rest), "
                              f"found {self.db_pool_size}")
-        for name in ("trials_per_block", "trial_steps", "expert_demos", "send_queue_states", "rate_burst",
-                     "clock_slots", "tick_block"):
+        for name in ("trials_per_condition", "trial_steps", "expert_trials", "expert_demos", "send_queue_states",
+                     "rate_burst", "clock_slots", "tick_block"):
             if getattr(self, name) is not None and int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be a positive integer, found {getattr(self, name)}")
         if (self.countdown is not None and self.countdown < 0) or self.stale_after <= 0 or self.rate_limit <= 0:

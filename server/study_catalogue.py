@@ -31,8 +31,8 @@ class StudyCatalogue:
             return found["id"]
         s = self.settings
         plant = PlanarQuadrotor()
-        protocol = plan.default_protocol(s.trials_per_block, s.trial_steps, s.countdown,
-                                         expert_trials=s.trials_per_block)
+        protocol = plan.default_protocol(s.trials_per_condition, s.trial_steps, s.countdown,
+                                         expert_trials=s.expert_trials)
         expert = plan.fit_default_expert(plant, s.expert_demos, s.expert_seed)
         study = self.store.create_study(DEFAULT_STUDY_NAME, protocol, seed=s.expert_seed,
                                         expert=expert, is_default=True)

@@ -26,11 +26,12 @@ DEFAULT_EXPERT_DEMOS = 10
 DEFAULT_EXPERT_SEED = 20240601
 
 
-def default_protocol(trials_per_block: int | None = None, T: int | None = None,
+def default_protocol(trials_per_condition: int | None = None, trial_steps: int | None = None,
                      countdown: float | None = None, **overrides) -> dict:
     """The paper's study (``studies/paper.toml``) with overrides (None: the file's value), in its
     stored dict form: the one default protocol (``hsc serve``'s default study reads it too)."""
-    ov = {"trials_per_condition": trials_per_block, "trial_steps": T, "countdown": countdown, **overrides}
+    ov = {"trials_per_condition": trials_per_condition, "trial_steps": trial_steps, "countdown": countdown,
+          **overrides}
     return load().with_overrides({k: v for k, v in ov.items() if v is not None}).to_dict()
 
 

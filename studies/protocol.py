@@ -17,6 +17,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
+from records import protocol_spellings as spellings
+
 from . import conditions as registry
 from . import pages as study_pages
 from . import requirements as study_requirements
@@ -37,10 +39,10 @@ PAGE_KEYS = ("consent", "panel", "completion", "questionnaires")
 #: The device and connection check's keys (:mod:`studies.requirements`).
 CHECK_KEYS = ("requirements", "screened_out")
 FEEDBACK_KEYS = ("show_outcome", "show_j_ratio")
-#: Older spellings (server issue's dict protocol) accepted in overrides.
-ALIASES = {"trials_per_block": "trials_per_condition", "T": "trial_steps"}
-LEGACY_ORDERING = {"random-blocks": "blocked-random"}
-LEGACY_PARAMS = {"mda_rule": ("mda", "rule"), "hybrid_preset": ("hybrid", "preset")}
+#: Earlier releases' spellings, refused with today's name in the message (stored protocols
+#: were rewritten once: records.protocol_spellings, schema version 9).
+RENAMED = {**spellings.RENAMED_KEYS,
+           **{old: f"condition_params.{c}.{k}" for old, (c, k) in spellings.MOVED_PARAMS.items()}}
 
 
 class ProtocolError(ValueError):
@@ -127,7 +129,7 @@ class Protocol:
         if not isinstance(overrides, Mapping):
             raise ProtocolError(f"{source}: must be an object of protocol keys, found {type(overrides).__name__}")
         base = self.to_dict()
-        ov = _dealias(dict(overrides), source)
+        ov = dict(overrides)
         if "feedback" in ov:
             fb = ov.pop("feedback")
             if not isinstance(fb, Mapping):
@@ -147,31 +149,12 @@ class Protocol:
         return _parse(base, source)
 
 
-def _dealias(d: dict, source: str) -> dict:
-    for old, new in ALIASES.items():
-        if old in d:
-            if new in d:
-                raise ProtocolError(f"{source}: give either {old!r} or {new!r}, not both")
-            d[new] = d.pop(old)
-    if "order" in d and "ordering" not in d:  # stored by the server issue's dict protocol
-        d["ordering"] = d.pop("order")
-    if d.get("ordering") in LEGACY_ORDERING:
-        d["ordering"] = LEGACY_ORDERING[d["ordering"]]
-    for old, (cond, key) in LEGACY_PARAMS.items():
-        if old in d:
-            value = d.pop(old)
-            conds = d.get("conditions", registry.names())
-            if isinstance(conds, (list, tuple)) and cond in conds:
-                cp = dict(d.get("condition_params") or {})
-                cp[cond] = {**cp.get(cond, {}), key: value}
-                d["condition_params"] = cp
-    return d
-
-
-def _unknown(d: Mapping, known, where: str) -> None:
+def _unknown(d: Mapping, known, where: str, renamed: Mapping = MappingProxyType({})) -> None:
     bad = sorted(set(d) - set(known))
     if bad:
-        raise ProtocolError(f"{where}: unknown key(s) {bad}; known keys: {sorted(known)}")
+        was = [f"{k!r} is {renamed[k]!r} now" for k in bad if k in renamed]
+        hint = f" ({'; '.join(was)})" if was else ""
+        raise ProtocolError(f"{where}: unknown key(s) {bad}{hint}; known keys: {sorted(known)}")
 
 
 def _int(d: Mapping, key: str, where: str, lo: int) -> int:
@@ -233,8 +216,8 @@ def _conditions(raw: Any, params: Mapping, where: str) -> tuple[ConditionSetting
 def _parse(data: Mapping, source: str) -> Protocol:
     if not isinstance(data, Mapping):
         raise ProtocolError(f"{source}: a protocol must be a table of keys, found {type(data).__name__}")
-    d = _dealias(dict(data), source)
-    _unknown(d, TOP_KEYS, source)
+    d = dict(data)
+    _unknown(d, TOP_KEYS, source, RENAMED)
     defaults = Protocol(name="", conditions=())
     if "conditions" not in d:
         raise ProtocolError(f"{source}: conditions missing; add [conditions.manual], [conditions.mda], ...")
@@ -264,7 +247,9 @@ def _parse(data: Mapping, source: str) -> Protocol:
     except (study_pages.PagesError, texts.TextError) as exc:
         raise ProtocolError(str(exc)) from None
     if full["ordering"] not in ORDERINGS:
-        raise ProtocolError(f"{source}: ordering must be one of {list(ORDERINGS)}, found {full['ordering']!r}")
+        was = spellings.RENAMED_ORDERINGS.get(full["ordering"])
+        raise ProtocolError(f"{source}: ordering must be one of {list(ORDERINGS)}, found {full['ordering']!r}"
+                            + (f" (it is {was!r} now)" if was else ""))
     return Protocol(
         name=name, description=desc, conditions=conds,
         trials_per_condition=_int(full, "trials_per_condition", source, 1),

@@ -33,14 +33,22 @@ LINK_DOCS["responses"].update(REFUSED)
 class StudyIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str = Field(min_length=1, max_length=200)
-    protocol: str | dict = Field(default="paper", description="a shipped protocol name (studies/NAME.toml, "
-                                 "default paper) or an object of overrides on the paper's protocol")
+    protocol: str = Field(default="paper", description="a protocol file's name (studies/NAME.toml, default "
+                          "paper); its keys to change go in overrides")
     ordering: str | None = Field(default=None, description="blocked-random, balanced or interleaved")
     overrides: dict | None = Field(default=None, description="protocol keys (docs/studies.md) to override")
     copy_of: int | None = Field(default=None, description="make it from study N's stored protocol (with the "
                                 "overrides, e.g. edited texts) instead of a protocol file; protocol is then ignored")
     seed: int | None = Field(default=None, ge=0, lt=2**62)
     expert: dict | None = Field(default=None, description="ExpertModel.to_dict(); default: the shipped fit")
+
+    @field_validator("protocol", mode="before")
+    @classmethod
+    def _a_name(cls, v):
+        if isinstance(v, dict):
+            raise ValueError("protocol names a protocol file (e.g. \"paper\"); put the protocol keys to change in "
+                             "\"overrides\": {\"protocol\": \"paper\", \"overrides\": {...}}")
+        return v
 
     @field_validator("name")
     @classmethod
@@ -80,12 +88,12 @@ def add_study_routes(r: APIRouter, admin: list) -> None:
     @r.post("/studies", dependencies=admin, status_code=201, **returns(models.Study, 404, 422, status=201))
     def create_study(body: StudyIn, request: Request) -> dict:
         try:
-            base = body.protocol if isinstance(body.protocol, str) else "paper"
+            base = body.protocol
             if body.copy_of is not None:
                 base = runtime(request).store.get_study(body.copy_of)["protocol"]
             elif base not in runtime(request).protocol_names():
                 raise ValueError(f"unknown protocol {base!r}; protocols: {runtime(request).protocol_names()}")
-            overrides = {**({} if isinstance(body.protocol, str) else body.protocol), **(body.overrides or {})}
+            overrides = dict(body.overrides or {})
             if body.ordering is not None:
                 overrides["ordering"] = body.ordering
             s = runtime(request).create_study(body.name, overrides, body.seed, body.expert, base=base)

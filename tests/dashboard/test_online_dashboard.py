@@ -40,7 +40,7 @@ def server(tmp_path_factory):
     shutil.copy(STUDIES_DIR / "paper.toml", protocols / "paper.toml")
     (protocols / "broken.toml").write_text(BAD)
     s = Settings.build(environ={}, data_dir=tmp_path_factory.mktemp("dash16"), port=free_port(),
-                       admin_token=ADMIN, expert_demos=3, trials_per_block=1, trial_steps=30, countdown=0.0,
+                       admin_token=ADMIN, expert_demos=3, trials_per_condition=1, expert_trials=1, trial_steps=30, countdown=0.0,
                        protocols_dir=protocols)
     with running_app(s):
         yield f"http://127.0.0.1:{s.port}", s.data_dir

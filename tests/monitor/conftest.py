@@ -60,7 +60,7 @@ def study_store(tmp_path_factory):
     store = Store(tmp_path_factory.mktemp("monitor") / "hsc.sqlite3")
     plant = PlanarQuadrotor()
     expert = ExpertModel.default(plant)
-    protocol = plan.default_protocol(trials_per_block=1, T=300, countdown=0.0)
+    protocol = plan.default_protocol(trials_per_condition=1, trial_steps=300, countdown=0.0)
     study = store.create_study("monitor-test", protocol, seed=SEED, expert=expert.to_dict())
     participant = enroll(store, study["id"], "tok-monitor-1")
     rng = np.random.default_rng(SEED)

@@ -21,7 +21,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     settings = Settings.build(environ={}, data_dir=tmp_path_factory.mktemp("data"), port=free_port(),
-                              admin_token=ADMIN, trials_per_block=1, trial_steps=150, countdown=0.0,
+                              admin_token=ADMIN, trials_per_condition=1, expert_trials=1, trial_steps=150, countdown=0.0,
                               expert_demos=4, monitor=True)
     with running_app(settings) as rt:
         yield rt, f"http://127.0.0.1:{settings.port}"

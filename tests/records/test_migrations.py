@@ -10,7 +10,7 @@ import threading
 import psycopg
 import pytest
 
-from records import migrations, ticks
+from records import migrations, protocol_spellings, ticks
 from records.migrations import LATEST, MIGRATIONS, Migration
 from records.backends import open_store
 
@@ -85,3 +85,37 @@ def test_a_re_stored_block_replaces_the_first_on_both(store):
     rows[:, 1] = 7.0
     assert store.insert_tick_bytes([(tid, pid, 0, 5, rows.tobytes())]) == 0
     assert store.count_ticks(tid) == 5 and {t["t"] for t in store.get_ticks(tid)} == {7.0}
+
+
+#: A protocol as releases before issue 25 stored it (their own spellings), and the same study
+#: written today.
+OLD_PROTOCOL = {"conditions": ["manual", "mda", "hybrid"], "trials_per_block": 2, "T": 60, "order": "random-blocks",
+                "mda_rule": "per-axis", "hybrid_preset": "paper", "countdown": 0.5}
+TODAY = {"conditions": ["manual", "mda", "hybrid"], "trials_per_condition": 2, "trial_steps": 60,
+         "ordering": "blocked-random", "countdown": 0.5,
+         "condition_params": {"mda": {"rule": "per-axis"}, "hybrid": {"preset": "paper"}}}
+
+
+def test_stored_protocols_in_earlier_spellings_are_rewritten_once(store):
+    """Version 9 on both databases: the old keys become today's (what the earlier parser made of
+    them), a protocol in today's spelling is left byte for byte, and the study then loads."""
+    from studies.protocol import coerce
+
+    old = store.create_study("old", OLD_PROTOCOL, seed=1)["id"]
+    new = store.create_study("new", TODAY, seed=1)["id"]
+    c = store.conn()
+    before_new = c.execute("SELECT protocol FROM studies WHERE id = ?", (new,)).fetchone()[0]
+    with store.tx() as tx:  # the store as an earlier release left it: version 9 not yet applied
+        tx.execute("DELETE FROM schema_migrations WHERE version = 9")
+    assert migrations.apply(store) == [9]
+    assert store.get_study(old)["protocol"] == TODAY
+    assert c.execute("SELECT protocol FROM studies WHERE id = ?", (new,)).fetchone()[0] == before_new
+    loaded = coerce(store.get_study(old)["protocol"])
+    assert (loaded.trials_per_condition, loaded.trial_steps, loaded.ordering) == (2, 60, "blocked-random")
+    assert dict(loaded.conditions[1].params)["rule"] == "per-axis"
+    assert migrations.apply(store) == []
+
+
+def test_respelling_keeps_todays_value_and_drops_a_parameter_of_a_condition_not_run():
+    both = protocol_spellings.respell({"T": 10, "trial_steps": 20, "conditions": ["manual"], "mda_rule": "paper"})
+    assert both == {"trial_steps": 20, "conditions": ["manual"]}

@@ -26,7 +26,7 @@ def study_and_people(url: str, name: str, n: int, **protocol) -> tuple[dict, lis
     """A study of ``protocol`` (countdown 0 and no practice block unless given) and ``n``
     participants enrolled in it."""
     with httpx.Client(base_url=url, headers=AUTH, timeout=30) as c:
-        r = c.post("/api/studies", json={"name": name, "protocol": {"countdown": 0, "practice_trials": 0, **protocol}})
+        r = c.post("/api/studies", json={"name": name, "overrides": {"countdown": 0, "practice_trials": 0, **protocol}})
         r.raise_for_status()
         study = r.json()
         return study, [c.post(f"/api/studies/{study['id']}/participants").json() for _ in range(n)]

@@ -72,8 +72,8 @@ def test_disk_full_under_8_sessions(disk, tmp_path):
     s = settings_on(folder)
     with running_app(s) as rt:
         url = f"http://127.0.0.1:{s.port}"
-        _, people = study_and_people(url, "disk", SESSIONS, conditions=["manual", "mda"], trials_per_block=3,
-                                     T=45)  # 1.5 s trials
+        _, people = study_and_people(url, "disk", SESSIONS, conditions=["manual", "mda"], trials_per_condition=3,
+                                     trial_steps=45)  # 1.5 s trials
         runs, players = play_all(url, people)
         wait_for(lambda: all(len(r.ended()) >= 1 for r in runs), 30, "every session ended a trial")
 
@@ -135,7 +135,7 @@ def test_free_space_below_the_floor_stops_new_trials_only(disk, tmp_path):
     s = settings_on(disk.path if disk else tmp_path / "data")
     with running_app(s) as rt:
         url = f"http://127.0.0.1:{s.port}"
-        _, people = study_and_people(url, "floor", 4, conditions=["manual", "mda"], trials_per_block=2, T=60)
+        _, people = study_and_people(url, "floor", 4, conditions=["manual", "mda"], trials_per_condition=2, trial_steps=60)
         runs, players = play_all(url, people)
         wait_for(lambda: all(len(r.ended()) >= 1 for r in runs), 30, "every session ended a trial")
         if disk is not None:

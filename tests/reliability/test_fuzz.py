@@ -143,10 +143,10 @@ def test_ten_thousand_malformed_frames_beside_twenty_sessions(tmp_path):
         with running_app(s):
             url = f"http://127.0.0.1:{s.port}"
             _, players = study_and_people(url, "fuzz-players", PLAYERS, conditions=["manual", "hybrid"],
-                                          trials_per_block=1, T=150)
+                                          trials_per_condition=1, trial_steps=150)
             # The fuzzed trial outlasts the fuzzing (a minute) even on a busy machine: its end would close the link.
-            _, targets = study_and_people(url, "fuzz-targets", FUZZERS, conditions=["manual"], trials_per_block=1,
-                                          T=1800)
+            _, targets = study_and_people(url, "fuzz-targets", FUZZERS, conditions=["manual"], trials_per_condition=1,
+                                          trial_steps=1800)
             runs = [Timed() for _ in players]
 
             async def everyone():

@@ -95,7 +95,7 @@ def test_huge_requests_cost_the_sessions_nothing(tmp_path):
     url = f"http://127.0.0.1:{port}"
     proc = serve_subprocess(tmp_path, port, ADMIN)
     try:
-        _, people = study_and_people(url, "huge", 10, conditions=["manual"], trials_per_block=1, T=1200)
+        _, people = study_and_people(url, "huge", 10, conditions=["manual"], trials_per_condition=1, trial_steps=1200)
         runs = [Timed() for _ in people]
 
         async def play_all():

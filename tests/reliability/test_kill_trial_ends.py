@@ -55,8 +55,8 @@ def test_kill_9_while_trials_end(tmp_path):
     proc = serve_subprocess(tmp_path, port, ADMIN)
     all_runs: list[Timed] = []
     try:
-        _, people = study_and_people(url, "kill", SESSIONS, conditions=["manual", "hybrid"], trials_per_block=3,
-                                     T=30)
+        _, people = study_and_people(url, "kill", SESSIONS, conditions=["manual", "hybrid"], trials_per_condition=3,
+                                     trial_steps=30)
         for kill in range(KILLS + 1):
             completed_before = {p["id"]: {t["idx"] for t in trial_rows(db).values() if t["participant_id"] == p["id"]
                                           and t["status"] == "completed"} for p in people}

@@ -109,7 +109,7 @@ def check_rest(poller: Poller, t_down: float, t_back: float) -> Counter:
 def outage(workers, cluster, name: str, down_s: float, after_s: float):
     """10 sessions of 3 s trials on both workers, REST polled; PostgreSQL stopped ``down_s`` s once
     every session has ended a trial. Returns (fleet, poller, t_down, t_back), ``after_s`` s after."""
-    study, people = study_and_people(workers.http, name, 10, conditions=["manual"], trials_per_block=60, T=TRIAL_T)
+    study, people = study_and_people(workers.http, name, 10, conditions=["manual"], trials_per_condition=60, trial_steps=TRIAL_T)
     fleet = Fleet(workers.http, people)
     try:
         fleet.wait(lambda r: len(r.ended()) >= 1, 60, "the sessions did not end a first trial")
@@ -169,7 +169,7 @@ def connections(c: psycopg.Connection) -> Counter:
 
 
 def test_one_workers_connections_killed_mid_batch(workers):
-    study, people = study_and_people(workers.http, "killed", 10, conditions=["manual"], trials_per_block=60, T=TRIAL_T)
+    study, people = study_and_people(workers.http, "killed", 10, conditions=["manual"], trials_per_condition=60, trial_steps=TRIAL_T)
     fleet = Fleet(workers.http, people)
     try:
         fleet.wait(lambda r: len(r.ended()) >= 1, 60, "the sessions did not end a first trial")
@@ -200,8 +200,8 @@ def test_one_workers_connections_killed_mid_batch(workers):
 
 
 def test_a_withdraw_at_one_worker_closes_the_session_on_the_other(workers):
-    study, people = study_and_people(workers.http, "withdraw", 7, conditions=["manual"], trials_per_block=60,
-                                     T=TRIAL_T)
+    study, people = study_and_people(workers.http, "withdraw", 7, conditions=["manual"], trials_per_condition=60,
+                                     trial_steps=TRIAL_T)
     fleet = Fleet(workers.http, people)
     try:
         fleet.wait(lambda r: any(m["type"] == "state" for _, m in r.log), 60, "the sessions did not start")
@@ -260,7 +260,7 @@ def test_a_withdraw_at_one_worker_closes_the_session_on_the_other(workers):
 
 
 def test_a_burst_of_500_requests_stays_within_each_workers_pool(workers):
-    study, people = study_and_people(workers.http, "burst", 3, conditions=["manual"], trials_per_block=2, T=30)
+    study, people = study_and_people(workers.http, "burst", 3, conditions=["manual"], trials_per_condition=2, trial_steps=30)
     paths = ["/api/studies", f"/api/studies/{study['id']}/participants", f"/api/studies/{study['id']}/trials",
              "/api/sessions", f"/api/studies/{study['id']}"]
     peak: Counter = Counter()

@@ -54,7 +54,7 @@ def test_a_second_server_on_the_same_folder_changes_nothing(tmp_path):
     url = f"http://127.0.0.1:{port}"
     first = serve_subprocess(tmp_path, port, ADMIN)
     try:
-        study, (p,) = study_and_people(url, "two", 1, conditions=["manual"], trials_per_block=1, T=60)
+        study, (p,) = study_and_people(url, "two", 1, conditions=["manual"], trials_per_condition=1, trial_steps=60)
 
         async def session_across_the_second_start():
             async with connect(f"ws://127.0.0.1:{port}/ws/participant/{p['token']}", compression=None) as ws:

@@ -46,7 +46,7 @@ def workers(pg_url, tmp_path):
 
 
 def test_one_live_connection_per_token_across_workers(workers):
-    _, (person,) = study_and_people(workers.http, "rounds", 1, trials_per_block=2, T=60)
+    _, (person,) = study_and_people(workers.http, "rounds", 1, trials_per_condition=2, trial_steps=60)
     ws = f"ws://127.0.0.1:{workers.port}/ws/participant/{person['token']}"
     rng = np.random.default_rng(15)
     winners = []
@@ -82,7 +82,7 @@ def test_one_live_connection_per_token_across_workers(workers):
 
 
 def test_kill_9_of_a_worker(workers):
-    _, people = study_and_people(workers.http, "kill", 16, conditions=["manual"], trials_per_block=2, T=150)
+    _, people = study_and_people(workers.http, "kill", 16, conditions=["manual"], trials_per_condition=2, trial_steps=150)
     runs = [Timed() for _ in people]
     loop_done = threading.Event()
 

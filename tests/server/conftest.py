@@ -28,7 +28,7 @@ class Live:
     def study(self, name: str, **protocol) -> dict:
         protocol.setdefault("practice_trials", 0)  # the tests bring their own short protocols
         with self.api() as c:
-            r = c.post("/api/studies", json={"name": name, "protocol": protocol, "seed": 7})
+            r = c.post("/api/studies", json={"name": name, "overrides": protocol, "seed": 7})
             r.raise_for_status()
             return r.json()
 
@@ -43,7 +43,7 @@ class Live:
 def live(request, tmp_path_factory) -> Live:
     settings = Settings.build(environ={}, data_dir=tmp_path_factory.mktemp("data"), port=free_port(),
                               database_url=database_url(request),
-                              admin_token=ADMIN, trials_per_block=2, trial_steps=60, countdown=0.0,
+                              admin_token=ADMIN, trials_per_condition=2, expert_trials=2, trial_steps=60, countdown=0.0,
                               expert_demos=4, auth_failures_burst=100_000)  # the auth tests try many wrong tokens
     with running_app(settings) as rt:
         yield Live(f"http://127.0.0.1:{settings.port}", f"ws://127.0.0.1:{settings.port}", rt, ADMIN)

@@ -66,7 +66,7 @@ async def abusive_session(url: str, token: str) -> tuple[list[dict], list[dict]]
 
 @pytest.mark.slow
 def test_bad_input_classes_get_errors_and_neighbour_keeps_rate(live):
-    study = live.study("abuse", conditions=["manual"], trials_per_block=1, T=150, countdown=0)
+    study = live.study("abuse", conditions=["manual"], trials_per_condition=1, trial_steps=150, countdown=0)
     victim, neighbour = live.enroll(study["id"]), live.enroll(study["id"])
 
     async def both():
@@ -91,7 +91,7 @@ def test_bad_input_classes_get_errors_and_neighbour_keeps_rate(live):
 
 
 def test_oversized_frame_closes_1009_and_resumes(live):
-    study = live.study("big", conditions=["manual"], trials_per_block=1, T=20, countdown=0)
+    study = live.study("big", conditions=["manual"], trials_per_condition=1, trial_steps=20, countdown=0)
     p = live.enroll(study["id"])
 
     async def oversize():

@@ -31,8 +31,8 @@ def test_kill_9_loses_no_completed_trial_and_at_most_a_second(tmp_path):
     auth = {"Authorization": f"Bearer {ADMIN}"}
     proc = serve(tmp_path, port)
     try:
-        study = httpx.post(url + "/api/studies", headers=auth, json={"name": "crash", "protocol": {
-            "conditions": ["manual"], "trials_per_block": 2, "T": 90, "countdown": 0,
+        study = httpx.post(url + "/api/studies", headers=auth, json={"name": "crash", "overrides": {
+            "conditions": ["manual"], "trials_per_condition": 2, "trial_steps": 90, "countdown": 0,
             "practice_trials": 0}}).json()
         p = httpx.post(url + f"/api/studies/{study['id']}/participants", headers=auth).json()
         streamed: list[int] = []

@@ -70,7 +70,7 @@ def test_pages_carry_a_content_security_policy(live):
 @pytest.mark.parametrize("name", ['実験 🚁 "x"', "a\\b;c,d", "plain-name"])
 def test_export_names_the_file_for_any_study_name(live, name):
     with live.api() as c:
-        study = c.post("/api/studies", json={"name": name, "protocol": {"trials_per_block": 1}}).json()
+        study = c.post("/api/studies", json={"name": name, "overrides": {"trials_per_condition": 1}}).json()
         r = c.get(f"/api/studies/{study['id']}/export")
     assert r.status_code == 200
     cd = r.headers["content-disposition"]
@@ -84,7 +84,7 @@ def test_export_names_the_file_for_any_study_name(live, name):
 
 def test_a_study_name_with_control_characters_is_refused(live):
     with live.api() as c:
-        r = c.post("/api/studies", json={"name": "line\r\nbreak", "protocol": {"trials_per_block": 1}})
+        r = c.post("/api/studies", json={"name": "line\r\nbreak", "overrides": {"trials_per_condition": 1}})
     assert r.status_code == 422 and "control characters" in r.text and "U+000D" in r.text
 
 

@@ -26,7 +26,7 @@ async def first_messages(ws_url: str, token: str, n: int = 2) -> tuple[list[dict
 
 
 def test_hello_describes_the_task_in_the_plants_terms(live):
-    study = live.study("task-hello", conditions=["manual"], trials_per_block=2, T=90, practice_trials=2,
+    study = live.study("task-hello", conditions=["manual"], trials_per_condition=2, trial_steps=90, practice_trials=2,
                        invert_x=True)
     part = live.enroll(study["id"])
     (hello, trial), _ = asyncio.run(first_messages(live.ws, part["token"]))
@@ -43,7 +43,7 @@ def test_hello_describes_the_task_in_the_plants_terms(live):
 
 
 def test_withdrawn_participant_is_refused_with_the_reason(live):
-    study = live.study("withdrawn", conditions=["manual"], trials_per_block=1, T=30)
+    study = live.study("withdrawn", conditions=["manual"], trials_per_condition=1, trial_steps=30)
     part = live.enroll(study["id"])
     with live.api() as c:
         assert c.post(f"/api/participants/{part['id']}/withdraw", json={"reason": "asked to stop"}).status_code == 200

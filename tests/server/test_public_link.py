@@ -22,7 +22,7 @@ ONLINE = {"trials_per_condition": 1, "practice_trials": 0, "trial_steps": 30, "o
 
 def _server(tmp_path, **kw):
     settings = Settings.build(environ={}, data_dir=tmp_path, port=free_port(), admin_token=ADMIN,
-                              trials_per_block=1, trial_steps=30, expert_demos=3, **kw)
+                              trials_per_condition=1, expert_trials=1, trial_steps=30, expert_demos=3, **kw)
     return settings, running_app(settings)
 
 

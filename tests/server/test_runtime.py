@@ -49,9 +49,9 @@ def test_the_default_study_is_the_shipped_protocol_unless_overridden(tmp_path):
 
     paper = tomllib.loads((Path(__file__).parents[2] / "studies" / "paper.toml").read_text())
     keys = ("trials_per_condition", "trial_steps", "countdown", "expert_trials")
-    assert settings(tmp_path).trials_per_block is None
+    assert settings(tmp_path).trials_per_condition is None
     for folder, over, want in ((tmp_path / "a", {}, {k: paper[k] for k in keys}),
-                               (tmp_path / "b", {"trials_per_block": 2, "countdown": 0.5},
+                               (tmp_path / "b", {"trials_per_condition": 2, "countdown": 0.5, "expert_trials": 2},
                                 {**{k: paper[k] for k in keys}, "trials_per_condition": 2, "countdown": 0.5,
                                  "expert_trials": 2})):
         rt = Runtime(Settings.build(environ={}, data_dir=folder, admin_token=TOKEN, expert_demos=3, **over))

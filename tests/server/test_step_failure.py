@@ -52,7 +52,7 @@ async def until_closed(url: str, token: str, announced: asyncio.Event) -> tuple[
 
 
 def test_a_failing_step_ends_only_its_session(live, monkeypatch):
-    study = live.study("step-failure", conditions=["manual"], trials_per_block=1, T=90, countdown=0)
+    study = live.study("step-failure", conditions=["manual"], trials_per_condition=1, trial_steps=90, countdown=0)
     broken, healthy = live.enroll(study["id"]), live.enroll(study["id"])
     make = plan.make_arbiter
     monkeypatch.setattr(plan, "make_arbiter", lambda condition, plant, expert, protocol:

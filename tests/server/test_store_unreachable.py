@@ -60,7 +60,7 @@ def pool_taken(live, timeout: float = 0.5):
 
 @pytest.fixture
 def played(live):
-    study = live.study(f"unreachable-{time.monotonic_ns()}", conditions=["manual"], trials_per_block=1, T=20, countdown=0)
+    study = live.study(f"unreachable-{time.monotonic_ns()}", conditions=["manual"], trials_per_condition=1, trial_steps=20, countdown=0)
     p = live.enroll(study["id"])
     res = run_bot(live.ws, p["token"], max_trials=1)
     return study, p, res.trials[0].end["id"]
@@ -112,7 +112,7 @@ def test_a_lease_taken_elsewhere_after_a_reconnect_ends_the_session_with_1012(li
 
     from server.bot import play
 
-    study = live.study(f"moved-{time.monotonic_ns()}", conditions=["manual"], trials_per_block=3, T=600, countdown=0)
+    study = live.study(f"moved-{time.monotonic_ns()}", conditions=["manual"], trials_per_condition=3, trial_steps=600, countdown=0)
     p = live.enroll(study["id"])
     log: list[dict] = []
     result = {}

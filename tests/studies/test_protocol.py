@@ -1,5 +1,7 @@
 """studies.protocol: the shipped paper.toml, unknown keys and invalid values named."""
 
+import re
+
 import pytest
 
 from core.arbiter import HybridParams
@@ -87,8 +89,18 @@ def test_invalid_values_are_named(tmp_path, text, named):
         P.load(write(tmp_path, text))
 
 
-def test_overrides_and_legacy_spellings():
-    p = P.load().with_overrides({"ordering": "balanced", "trials_per_block": 2, "T": 60,
+@pytest.mark.parametrize("old, new", [({"trials_per_block": 2}, "'trials_per_block' is 'trials_per_condition' now"),
+                                      ({"T": 60}, "'T' is 'trial_steps' now"),
+                                      ({"order": "balanced"}, "'order' is 'ordering' now"),
+                                      ({"mda_rule": "paper"}, "'mda_rule' is 'condition_params.mda.rule' now"),
+                                      ({"ordering": "random-blocks"}, "it is 'blocked-random' now")])
+def test_earlier_spellings_are_refused_with_todays_name(old, new):
+    with pytest.raises(P.ProtocolError, match=re.escape(new)):
+        P.load().with_overrides(old)
+
+
+def test_overrides():
+    p = P.load().with_overrides({"ordering": "balanced", "trials_per_condition": 2, "trial_steps": 60,
                                  "conditions": ["hybrid", "manual"], "feedback": {"show_j_ratio": True}})
     assert p.ordering == "balanced" and p.trials_per_condition == 2 and p.trial_steps == 60
     assert p.condition_names == ("hybrid", "manual") and p.feedback == P.Feedback(True, True)

@@ -17,7 +17,7 @@ def test_a_study_loads_with_its_protocol_expert_and_label(tmp_path):
     store = Store(tmp_path / "db.sqlite3")
     plant = PlanarQuadrotor()
     fitted = plan.fit_default_expert(plant, plan.DEFAULT_EXPERT_DEMOS, plan.DEFAULT_EXPERT_SEED)
-    protocol = plan.default_protocol(trials_per_block=2)
+    protocol = plan.default_protocol(trials_per_condition=2)
     with_model = store.create_study("fitted", protocol, seed=1, expert=fitted)["id"]
     without = store.create_study("bare", protocol, seed=1)["id"]
     a, b = load_study(store, with_model), load_study(store, without)

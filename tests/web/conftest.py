@@ -44,7 +44,7 @@ class LiveServer:
         # Few expert demos keep the first start (expert fit) short; studies made by the
         # tests bring their own short protocols.
         settings = Settings.build(environ={}, data_dir=data_dir, host="127.0.0.1", port=self.port,
-                                  admin_token=ADMIN_TOKEN, expert_demos=3, trials_per_block=1,
+                                  admin_token=ADMIN_TOKEN, expert_demos=3, trials_per_condition=1, expert_trials=1,
                                   trial_steps=30, countdown=0.0, database_url=database_url, **settings)
         self.app = create_app(settings)
         self.server = uvicorn.Server(uvicorn_config(self.app, settings))
@@ -71,7 +71,7 @@ class LiveServer:
     # -- experimenter REST helpers -------------------------------------------------------------
     def new_study(self, name: str, **protocol) -> dict:
         protocol.setdefault("practice_trials", 0)  # the tests bring their own short protocols
-        r = self.api.post("/api/studies", json={"name": name, "protocol": protocol})
+        r = self.api.post("/api/studies", json={"name": name, "overrides": protocol})
         assert r.status_code in (200, 201), r.text
         return r.json()
 

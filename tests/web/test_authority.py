@@ -45,7 +45,7 @@ def expected(condition: str, theta: float) -> tuple[str, str] | None:
 
 def test_indicator_per_condition_matches_the_stored_theta(live_server, probe, browser):
     srv, page = live_server, probe.page
-    study = srv.new_study("authority", conditions=["manual", "mda", "hybrid"], trials_per_block=1, T=150,
+    study = srv.new_study("authority", conditions=["manual", "mda", "hybrid"], trials_per_condition=1, trial_steps=150,
                           countdown=0.3)
     part = srv.enroll(study["id"])
     open_and_pass_press_step(probe, part["url"], "gamepad")

@@ -49,8 +49,8 @@ def fly(probe, device: str, direction: int) -> None:
 @pytest.mark.parametrize("invert_x", [False, True], ids=["default", "invert_x"])
 def test_right_moves_right_left_moves_left(live_server, probe, invert_x):
     srv, page = live_server, probe.page
-    study = srv.new_study(f"controls-{invert_x}", conditions=["manual"], trials_per_block=len(CASES),
-                          T=STEPS, countdown=0.3, invert_x=invert_x)
+    study = srv.new_study(f"controls-{invert_x}", conditions=["manual"], trials_per_condition=len(CASES),
+                          trial_steps=STEPS, countdown=0.3, invert_x=invert_x)
     part = srv.enroll(study["id"])
     open_and_pass_press_step(probe, part["url"], "gamepad")  # the pad is known; keys work too
     moves = []
@@ -85,7 +85,7 @@ def test_free_fall_of_the_torque_matches_the_plant_from_rest(live_server, probe)
     """Stick right held from the first tick: the stored x is g b t^4 / 24 to rounding (the
     plant's closed form), so the page sends exactly u_x = -1 and nothing else."""
     srv = live_server
-    study = srv.new_study("controls-physics", conditions=["manual"], trials_per_block=1, T=20, countdown=0.3)
+    study = srv.new_study("controls-physics", conditions=["manual"], trials_per_condition=1, trial_steps=20, countdown=0.3)
     part = srv.enroll(study["id"])
     open_and_pass_press_step(probe, part["url"], "gamepad")
     fly(probe, "gamepad", 1)
@@ -179,7 +179,7 @@ def test_a_released_keyboard_is_levelled_by_the_server_and_stored_as_such(live_s
     stored x (web/keyboard.json's gains) and the craft is level and still 3 s later. With keyboard_levelling = false
     no tick is levelled and the craft keeps turning at the release rate."""
     srv, page = live_server, probe.page
-    study = srv.new_study(f"levelled-{levelling}", conditions=["manual"], trials_per_block=1, T=120, countdown=0.3,
+    study = srv.new_study(f"levelled-{levelling}", conditions=["manual"], trials_per_condition=1, trial_steps=120, countdown=0.3,
                           keyboard_levelling=levelling)
     part = srv.enroll(study["id"])
     open_and_pass_press_step(probe, part["url"], "keyboard")

@@ -59,7 +59,7 @@ def test_the_participant_page_on_a_phone_says_what_is_needed(live_server, browse
     """A participant enrolled by hand who opens their own link on a phone: the press step says the
     study needs a keyboard or a gamepad instead of waiting for a press that cannot come."""
     srv = live_server
-    study = srv.new_study("gate-lab", conditions=["manual"], trials_per_block=1, T=20)
+    study = srv.new_study("gate-lab", conditions=["manual"], trials_per_condition=1, trial_steps=20)
     part = srv.enroll(study["id"])
     phone = browser.new_context(**PHONE)
     page = phone.new_page()

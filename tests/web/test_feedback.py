@@ -59,7 +59,7 @@ def is_body(rgb) -> bool:
 
 def test_touchdown_stays_on_screen_and_feedback_says_what_happened(live_server, probe):
     srv, page = live_server, probe.page
-    study = srv.new_study("feedback", conditions=["manual"], trials_per_block=len(FLIGHTS), T=300, countdown=0.3)
+    study = srv.new_study("feedback", conditions=["manual"], trials_per_condition=len(FLIGHTS), trial_steps=300, countdown=0.3)
     part = srv.enroll(study["id"])
     open_and_pass_press_step(probe, part["url"], "gamepad")
     start_autopilot(page)

@@ -41,7 +41,7 @@ RECORD_HUD_JS = """() => {
 
 def test_holding_right_and_down_turns_the_gauges_red_and_names_the_wall(live_server, probe):
     srv, page = live_server, probe.page
-    study = srv.new_study("hud-gauges", conditions=["manual"], trials_per_block=1, T=150, countdown=0.3,
+    study = srv.new_study("hud-gauges", conditions=["manual"], trials_per_condition=1, trial_steps=150, countdown=0.3,
                           keyboard_levelling=False)
     part = srv.enroll(study["id"])
     open_and_pass_press_step(probe, part["url"], "keyboard")

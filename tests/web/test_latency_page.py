@@ -61,7 +61,7 @@ def fly_one_trial(srv, probe, url: str) -> tuple[dict, list[dict]]:
 
 
 def latency_study(srv, name: str, **extra) -> dict:
-    study = srv.new_study(name, conditions=["manual"], trials_per_block=1, T=120, countdown=0.3, **extra)
+    study = srv.new_study(name, conditions=["manual"], trials_per_condition=1, trial_steps=120, countdown=0.3, **extra)
     srv.study_id = study["id"]
     return study
 

@@ -15,11 +15,9 @@ from web_flow import completed_trial, continue_after_feedback, open_and_pass_pre
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 
-
-
 def test_gamepad_trial_stick_right_and_up_is_stored(live_server, probe):
     srv = live_server
-    study = srv.new_study("web-gamepad", conditions=["manual"], trials_per_block=1, T=45, countdown=0.3)
+    study = srv.new_study("web-gamepad", conditions=["manual"], trials_per_condition=1, trial_steps=45, countdown=0.3)
     part = srv.enroll(study["id"])
     open_and_pass_press_step(probe, part["url"], "gamepad")
     page = probe.page
@@ -67,7 +65,7 @@ def test_gamepad_trial_stick_right_and_up_is_stored(live_server, probe):
 
 def test_nonstandard_pad_is_calibrated(live_server, probe):
     srv = live_server
-    study = srv.new_study("web-calibration", conditions=["manual"], trials_per_block=1, T=30, countdown=0.0)
+    study = srv.new_study("web-calibration", conditions=["manual"], trials_per_condition=1, trial_steps=30, countdown=0.0)
     part = srv.enroll(study["id"])
     page = probe.page
     # Firefox-on-Linux style: mapping "" and 8 axes; here the stick is on axes 3 (x) and 4 (y, up = -1).
@@ -101,7 +99,7 @@ def test_nonstandard_pad_is_calibrated(live_server, probe):
 
 def test_unknown_message_type_is_reported_and_expert_wording(live_server, probe):
     srv = live_server
-    study = srv.new_study("web-expert", conditions=["manual"], trials_per_block=1, T=30, countdown=0.0)
+    study = srv.new_study("web-expert", conditions=["manual"], trials_per_condition=1, trial_steps=30, countdown=0.0)
     part = srv.enroll(study["id"], role="expert")
     page = probe.page
     page.goto(part["url"])
@@ -142,7 +140,7 @@ def test_unknown_message_type_is_reported_and_expert_wording(live_server, probe)
 
 def test_page_modules_deadzone_interpolation_backoff(live_server, probe):
     srv = live_server
-    study = srv.new_study("web-modules", conditions=["manual"], trials_per_block=1, T=30, countdown=0.0)
+    study = srv.new_study("web-modules", conditions=["manual"], trials_per_condition=1, trial_steps=30, countdown=0.0)
     part = srv.enroll(study["id"])
     page = probe.page
     page.goto(part["url"])
@@ -214,8 +212,8 @@ def test_keyboard_pilot_can_land(live_server, probe):
     srv = live_server
     seed = 7  # seeds 1-7 all landed in 154-161 steps when this test was written
     study_seeded = srv.api.post("/api/studies", json={"name": f"web-keyboard-pilot-{seed}", "seed": seed,
-                                                      "protocol": {"conditions": ["manual"], "trials_per_block": 1,
-                                                                   "T": 300, "countdown": 0.0,
+                                                      "overrides": {"conditions": ["manual"], "trials_per_condition": 1,
+                                                                   "trial_steps": 300, "countdown": 0.0,
                                                                    "practice_trials": 0}}).json()
     part = srv.enroll(study_seeded["id"])
     page = probe.page

@@ -16,7 +16,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
     srv = live_server
-    study = srv.new_study("web-keyboard", conditions=["manual"], trials_per_block=2, T=45, countdown=0.3)
+    study = srv.new_study("web-keyboard", conditions=["manual"], trials_per_condition=2, trial_steps=45, countdown=0.3)
     part = srv.enroll(study["id"])
     page = probe.page
     open_and_pass_press_step(probe, part["url"], "keyboard")
@@ -81,7 +81,7 @@ def test_keyboard_trial_then_reload_mid_trial_resumes(live_server, probe):
 
 def test_reconnect_mid_trial_resumes_and_visibility_reaches_server(live_server, probe):
     srv = live_server
-    study = srv.new_study("web-reconnect", conditions=["manual"], trials_per_block=1, T=150, countdown=0.3)
+    study = srv.new_study("web-reconnect", conditions=["manual"], trials_per_condition=1, trial_steps=150, countdown=0.3)
     part = srv.enroll(study["id"])
     page = probe.page
     open_and_pass_press_step(probe, part["url"], "gamepad")

@@ -43,7 +43,7 @@ WATCH_JS = """() => {
 
 def test_buttons_work_exactly_when_the_hint_names_a_key(live_server, probe):
     srv, page = live_server, probe.page
-    study = srv.new_study("screens-hints", conditions=["manual"], trials_per_block=2, T=20, countdown=0.5,
+    study = srv.new_study("screens-hints", conditions=["manual"], trials_per_condition=2, trial_steps=20, countdown=0.5,
                           practice_trials=1)
     part = srv.enroll(study["id"])
     page.goto(part["url"])
@@ -85,7 +85,7 @@ def test_buttons_work_exactly_when_the_hint_names_a_key(live_server, probe):
 
 def test_refusals_say_why_and_what_to_do(live_server, probe, browser):
     srv, page = live_server, probe.page
-    study = srv.new_study("screens-refusals", conditions=["manual"], trials_per_block=1, T=20, countdown=0.0)
+    study = srv.new_study("screens-refusals", conditions=["manual"], trials_per_condition=1, trial_steps=20, countdown=0.0)
 
     # An unknown link.
     page.goto(f"{srv.base}/p/not-a-real-token")
@@ -138,7 +138,7 @@ def test_refusals_say_why_and_what_to_do(live_server, probe, browser):
 def test_other_screens(live_server, probe, browser):
     """Welcome back, reconnecting, a gamepad's instructions and calibration."""
     srv, page = live_server, probe.page
-    study = srv.new_study("screens-other", conditions=["manual"], trials_per_block=1, T=20, countdown=0.0,
+    study = srv.new_study("screens-other", conditions=["manual"], trials_per_condition=1, trial_steps=20, countdown=0.0,
                           practice_trials=1)
     part = srv.enroll(study["id"])
     open_and_pass_press_step(probe, part["url"], "keyboard")

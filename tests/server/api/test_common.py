@@ -45,9 +45,9 @@ def test_experimenter_token_opens_routes_and_health_is_public(live):
         assert p["id"] in [q["id"] for q in c.get(f"/api/studies/{live.rt.default_study_id}/participants").json()]
         assert isinstance(c.get("/api/sessions").json(), list)
         assert c.get("/api/studies/99999/trials").status_code == 404
-        bad = c.post("/api/studies", json={"name": "bad", "protocol": {"conditions": ["telepathy"]}})
+        bad = c.post("/api/studies", json={"name": "bad", "overrides": {"conditions": ["telepathy"]}})
         assert bad.status_code == 422 and "telepathy" in bad.text
-        unknown = c.post("/api/studies", json={"name": "bad2", "protocol": {"trails_per_block": 3}})
+        unknown = c.post("/api/studies", json={"name": "bad2", "overrides": {"trails_per_block": 3}})
         assert unknown.status_code == 422 and "trails_per_block" in unknown.text
 
 

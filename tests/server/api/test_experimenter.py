@@ -25,10 +25,14 @@ def test_a_study_is_created_enrolled_and_listed(live):
 def test_bad_requests_are_refused_with_reasons(live):
     with live.api() as c:
         before = len(c.get("/api/studies").json())
-        r = c.post("/api/studies", json={"name": "x", "protocol": {"no_such_key": 1}})
+        r = c.post("/api/studies", json={"name": "x", "overrides": {"no_such_key": 1}})
         assert r.status_code == 422 and "no_such_key" in r.text
         r = c.post("/api/studies", json={"name": "x", "protocol": "no-such-protocol"})
         assert r.status_code == 422 and "no-such-protocol" in r.text
+        r = c.post("/api/studies", json={"name": "x", "protocol": {"trials_per_condition": 1}})  # keys, not a name
+        assert r.status_code == 422 and "overrides" in r.text
+        r = c.post("/api/studies", json={"name": "x", "overrides": {"T": 60}})  # an earlier release's spelling
+        assert r.status_code == 422 and "'T' is 'trial_steps' now" in r.text
         r = c.post("/api/studies", json={"name": "x", "expert": {"K": [[0]]}})
         assert r.status_code == 422 and "'w'" in r.text
         r = c.post("/api/studies", json={"name": "x", "surplus": 1})

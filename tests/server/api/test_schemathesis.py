@@ -50,7 +50,7 @@ def fuzzed(request, tmp_path_factory):
     store.close()
     settings_ = Settings.build(environ={}, data_dir=data, port=free_port(), admin_token=ADMIN, expert_demos=3,
                                database_url=database,
-                               trials_per_block=1, trial_steps=40, countdown=0.0,
+                               trials_per_condition=1, expert_trials=1, trial_steps=40, countdown=0.0,
                                link_burst=100_000)  # the fuzzer's visits to the public link are not the point here
     with running_app(settings_) as rt:
         url = f"http://127.0.0.1:{settings_.port}"

@@ -65,7 +65,7 @@ def test_a_body_over_the_limit_is_413(live):
     status, _ = exchange(live.url, head, chunk * 40 + b"0\r\n\r\n")
     assert status == 413
     with live.api() as c:  # ordinary requests on the same server still work
-        r = c.post("/api/studies", json={"name": "after-413", "protocol": {"trials_per_block": 1},
+        r = c.post("/api/studies", json={"name": "after-413", "overrides": {"trials_per_condition": 1},
                                          "overrides": {"countdown": 1.0}})
         assert r.status_code == 201
         assert c.get("/api/studies").status_code == 200
@@ -95,7 +95,7 @@ def test_wrong_tokens_are_limited_per_address_and_never_lock_out_the_right_one(l
         right = c.get(url, headers={"Authorization": f"Bearer {ADMIN}"})
         assert right.status_code == 200 and isinstance(right.json(), list)
         assert c.post(url, headers={"Authorization": f"Bearer {ADMIN}"},
-                      json={"name": "after-100-wrong", "protocol": {"trials_per_block": 1}}).status_code == 201
+                      json={"name": "after-100-wrong", "overrides": {"trials_per_condition": 1}}).status_code == 201
         assert c.get(url, headers={"Authorization": "Bearer wrong-again-0000"}).status_code == 429  # still counted
         assert c.get(url).status_code == 401  # no token at all: asked for one, never counted as a guess
         assert c.get(base + "/api/health").status_code == 200  # public routes are not limited

@@ -17,7 +17,7 @@ def hover(x):
 
 @pytest.mark.slow
 def test_full_trial_holds_30hz_and_stores_every_tick(live):
-    study = live.study("rate-300", conditions=["manual"], trials_per_block=1, T=300, countdown=0)
+    study = live.study("rate-300", conditions=["manual"], trials_per_condition=1, trial_steps=300, countdown=0)
     p = live.enroll(study["id"])
     res = asyncio.run(play(live.ws, p["token"], policy=hover))
     assert res.done and not res.errors and res.close_code == 1000
@@ -39,7 +39,7 @@ def test_full_trial_holds_30hz_and_stores_every_tick(live):
 
 @pytest.mark.slow
 def test_bot_plays_whole_protocol_with_counterbalanced_blocks(live):
-    study = live.study("whole", trials_per_block=2, T=45, countdown=0.1)
+    study = live.study("whole", trials_per_condition=2, trial_steps=45, countdown=0.1)
     p = live.enroll(study["id"])
     assert sorted(p["order"]) == ["hybrid", "manual", "mda"]
     res = asyncio.run(play(live.ws, p["token"], skill=0.3, seed=3))
@@ -55,7 +55,7 @@ def test_bot_plays_whole_protocol_with_counterbalanced_blocks(live):
 
 
 def test_reconnect_after_done_says_done(live):
-    study = live.study("done-again", conditions=["manual"], trials_per_block=1, T=10, countdown=0)
+    study = live.study("done-again", conditions=["manual"], trials_per_condition=1, trial_steps=10, countdown=0)
     p = live.enroll(study["id"])
     assert asyncio.run(play(live.ws, p["token"], policy=hover)).done
     again = asyncio.run(play(live.ws, p["token"], policy=hover))
@@ -63,7 +63,7 @@ def test_reconnect_after_done_says_done(live):
 
 
 def test_stale_input_holds_zero_and_is_flagged(live):
-    study = live.study("stale", conditions=["manual"], trials_per_block=1, T=40, countdown=0)
+    study = live.study("stale", conditions=["manual"], trials_per_condition=1, trial_steps=40, countdown=0)
     p = live.enroll(study["id"])
 
     async def scenario():
@@ -73,9 +73,9 @@ def test_stale_input_holds_zero_and_is_flagged(live):
             states = []
             async for raw in ws:
                 m = json.loads(raw)
-                if m["type"] == "trial":
-                    await ws.send(json.dumps({"type": "ready"}))
+                if m["type"] == "trial":  # the input before ready: the first tick already has it
                     await ws.send(json.dumps({"type": "input", "u": [0.0, 0.5]}))
+                    await ws.send(json.dumps({"type": "ready"}))
                 elif m["type"] == "state":
                     states.append(m)
                     if m["k"] == 5:

@@ -37,7 +37,7 @@ def ticks_of(c, trial_id: int) -> list[dict]:
 
 
 def test_states_acknowledge_inputs_and_the_ticks_store_round_trip_and_input_age(live):
-    study = live.study("latency-bot", conditions=["manual"], trials_per_block=1, T=60, countdown=0)
+    study = live.study("latency-bot", conditions=["manual"], trials_per_condition=1, trial_steps=60, countdown=0)
     p = live.enroll(study["id"])
     res = asyncio.run(play(live.ws, p["token"], policy=hover))
     assert res.done and not res.errors, res.errors
@@ -64,7 +64,7 @@ def test_states_acknowledge_inputs_and_the_ticks_store_round_trip_and_input_age(
 
 
 def test_a_latency_summary_for_another_trial_or_twice_is_refused(live):
-    study = live.study("latency-twice", conditions=["manual"], trials_per_block=1, T=10, countdown=0)
+    study = live.study("latency-twice", conditions=["manual"], trials_per_condition=1, trial_steps=10, countdown=0)
     p = live.enroll(study["id"])
 
     async def scenario():
@@ -96,7 +96,7 @@ def test_a_latency_summary_for_another_trial_or_twice_is_refused(live):
 
 
 def test_the_device_check_passes_a_bot_and_screens_out_a_setup_that_fails_three_times(live):
-    ok = live.study("check-ok", conditions=["manual"], trials_per_block=1, T=10, countdown=0,
+    ok = live.study("check-ok", conditions=["manual"], trials_per_condition=1, trial_steps=10, countdown=0,
                     requirements={"input": "gamepad", "max_rtt_ms": 150})
     p = live.enroll(ok["id"])
     res = asyncio.run(play(live.ws, p["token"], policy=hover))
@@ -105,7 +105,7 @@ def test_the_device_check_passes_a_bot_and_screens_out_a_setup_that_fails_three_
     again = asyncio.run(play(live.ws, p["token"], policy=hover))
     assert again.done and again.checks == []
 
-    bad = live.study("check-bad", conditions=["manual"], trials_per_block=1, T=10, countdown=0,
+    bad = live.study("check-bad", conditions=["manual"], trials_per_condition=1, trial_steps=10, countdown=0,
                      requirements={"min_width": 5000, "retries": 2},
                      screened_out={"code": "SCREEN-1", "text": "Thank you: your setup cannot run this study."})
     q = live.enroll(bad["id"])

@@ -22,7 +22,7 @@ from studies.study import load_study
 
 
 def test_a_stored_live_trial_replays_offline_to_the_same_metrics(live):
-    study = live.study("replay-offline", conditions=["hybrid", "mda"], trials_per_block=1, T=150, countdown=0)
+    study = live.study("replay-offline", conditions=["hybrid", "mda"], trials_per_condition=1, trial_steps=150, countdown=0)
     p = live.enroll(study["id"])
     res = asyncio.run(play(live.ws, p["token"], skill=0.2, seed=3))
     assert res.done and not res.errors

@@ -33,7 +33,7 @@ async def play_some(url: str, token: str, n_states: int) -> tuple[dict, dict, li
 
 
 def test_disconnect_then_reconnect_resumes_same_participant(live):
-    study = live.study("resume", conditions=["manual", "mda"], trials_per_block=1, T=60, countdown=0)
+    study = live.study("resume", conditions=["manual", "mda"], trials_per_condition=1, trial_steps=60, countdown=0)
     p = live.enroll(study["id"])
     hello, first, ks = asyncio.run(play_some(live.ws, p["token"], 20))
     assert hello["participant"] == p["id"] and first["index"] == 0 and first["attempt"] == 1
@@ -62,7 +62,7 @@ def test_disconnect_then_reconnect_resumes_same_participant(live):
 
 
 def test_second_connection_is_refused_and_first_unaffected(live):
-    study = live.study("twice", conditions=["manual"], trials_per_block=1, T=60, countdown=0)
+    study = live.study("twice", conditions=["manual"], trials_per_condition=1, trial_steps=60, countdown=0)
     p = live.enroll(study["id"])
 
     async def scenario():

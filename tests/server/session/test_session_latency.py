@@ -24,7 +24,7 @@ def with_requirements(**req):
     from studies.study import LoadedStudy
 
     p, health = make()
-    proto = coerce({**plan.default_protocol(trials_per_block=1, T=T, countdown=0.0, conditions=["manual"],
+    proto = coerce({**plan.default_protocol(trials_per_condition=1, trial_steps=T, countdown=0.0, conditions=["manual"],
                                             practice_trials=0), "requirements": req,
                     "screened_out": {"code": "SO-1", "text": "Thanks"}})
     study = LoadedStudy(3, "scripted", proto, PLANT, p.study.expert, "v0:test")

@@ -24,7 +24,7 @@ TLX = {"mental": 10, "physical": 20, "temporal": 30, "performance": 40, "effort"
 
 def make(role: str = "novice") -> ParticipantProtocol:
     protocol = coerce(plan.default_protocol(
-        trials_per_block=2, T=10, countdown=0.0, conditions=["manual", "mda"], practice_trials=1,
+        trials_per_condition=2, trial_steps=10, countdown=0.0, conditions=["manual", "mda"], practice_trials=1,
         panel={"params": ["PROLIFIC_PID", "SESSION_ID"], "id_param": "PROLIFIC_PID"},
         completion={"code": "CODE1", "redirect": "https://panel.example/done?p={PROLIFIC_PID}&s={SESSION_ID}"},
         questionnaires=[{"id": "tlx", "preset": "nasa-tlx"},

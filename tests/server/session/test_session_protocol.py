@@ -32,7 +32,7 @@ T = 10
 
 
 def make(**settings) -> tuple[ParticipantProtocol, SimpleNamespace]:
-    protocol = coerce(plan.default_protocol(trials_per_block=1, T=T, countdown=0.1, conditions=["manual", "mda"],
+    protocol = coerce(plan.default_protocol(trials_per_condition=1, trial_steps=T, countdown=0.1, conditions=["manual", "mda"],
                                             practice_trials=0))
     study = LoadedStudy(3, "scripted", protocol, PLANT, ExpertModel.default(PLANT), "v0:test")
     health = SimpleNamespace(ok=True, write_error=None, message=lambda: "the disk is full")

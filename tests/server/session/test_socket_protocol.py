@@ -33,7 +33,7 @@ def test_other_servers_keep_the_asgi_path():
 def test_states_go_direct_and_queue_behind_a_paused_uvicorn_transport(live):
     """When uvicorn pauses writing, states take the ASGI send, wait in the bounded outbox
     (oldest dropped) and arrive in order once writing resumes."""
-    study = live.study("direct-frames", conditions=["manual"], trials_per_block=1, T=150, countdown=0)
+    study = live.study("direct-frames", conditions=["manual"], trials_per_condition=1, trial_steps=150, countdown=0)
     p = live.enroll(study["id"])
 
     async def scenario():
@@ -71,7 +71,7 @@ def test_states_go_direct_and_queue_behind_a_paused_uvicorn_transport(live):
 def test_input_frames_are_handled_in_order_across_the_tap(live):
     """Frames sent before the session has even said hello (queued by uvicorn) and after
     (tapped) get their answers in the order sent; a binary frame in between keeps its path."""
-    study = live.study("tapped-input", conditions=["manual"], trials_per_block=1, T=30, countdown=0)
+    study = live.study("tapped-input", conditions=["manual"], trials_per_condition=1, trial_steps=30, countdown=0)
     p = live.enroll(study["id"])
 
     async def scenario():
