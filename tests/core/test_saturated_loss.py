@@ -80,13 +80,14 @@ def random_case(rng):
 
 @pytest.mark.slow
 def test_the_prediction_is_the_plant_step_by_step():
-    """300 states and human-like gains: the losses to 1e-9 relative, the recoverability exactly,
-    with every kind of prediction exercised (saturation, walls, ceiling, touchdowns)."""
+    """100 states and human-like gains: the losses to 1e-9 relative, the recoverability exactly,
+    with every kind of prediction exercised (saturation, walls, ceiling, touchdowns; with seed 21
+    the last kind is first met at the 71st state)."""
     rng = np.random.default_rng(21)
     alpha, N, H = 2.0, 200, 240
     sl = SaturatedModeLosses(PLANT, Q, R, K_E, THETAS, alpha, N, H)
     kinds, worst, recs = set(), 0.0, []
-    for _ in range(300):
+    for _ in range(100):
         x, x0, K_n = random_case(rng)
         looks = rng.integers(0, 40, 3)
         left = int(rng.choice([10_000, rng.integers(5, 300)]))

@@ -20,6 +20,9 @@ from server.devtools.loopback import free_port  # noqa: F401
 from tests.support import ARTIFACTS, BACKENDS, ROOT, database_url, require_chromium  # noqa: F401
 
 FAKE_PAD_JS = Path(__file__).with_name("fakepad.js")
+#: Resolves after ``n`` animation frames of the page (or 2 s: a hidden page draws none).
+FRAMES_JS = ("(n) => new Promise((done) => { setTimeout(done, 2000);"
+             " const f = () => (n-- > 0 ? requestAnimationFrame(f) : done()); f(); })")
 ADMIN_TOKEN = "web-tests-admin-token-0123456789"
 
 
@@ -171,11 +174,14 @@ class PageProbe:
             self.page.evaluate("(a) => { window.__pad.axes = a; }", list(axes))
 
     def press_pad_button(self, index: int = 0) -> None:
-        """A press and release spanning a few animation frames (the page polls per frame)."""
+        """A press and release, each held for at least three animation frames and 120 / 60 ms
+        (the page polls the pad once a frame; on a loaded machine a frame can outlast 120 ms)."""
         self.page.evaluate("(i) => { window.__pad.buttons[i] = true; }", index)
         self.page.wait_for_timeout(120)
+        self.page.evaluate(FRAMES_JS, 3)
         self.page.evaluate("(i) => { window.__pad.buttons[i] = false; }", index)
         self.page.wait_for_timeout(60)
+        self.page.evaluate(FRAMES_JS, 3)
 
     def messages(self, kind: str | None = None) -> list[dict]:
         return self.page.evaluate(
