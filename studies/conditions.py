@@ -84,7 +84,7 @@ class Condition:
     @property
     def hex(self) -> str:
         """The colour as ``#rrggbb`` (matplotlib)."""
-        return "#{:02x}{:02x}{:02x}".format(*self.colour)
+        return hex_colour(self.colour)
 
     def theta_stops(self) -> tuple[tuple[float, tuple[int, int, int]], ...]:
         """``((theta, (r, g, b)), ...)`` of the indicator, by increasing theta (none: empty)."""
@@ -221,6 +221,24 @@ def ordered(conditions=None) -> list[Condition]:
 def names() -> tuple[str, ...]:
     """The names a protocol may list, in figure order (practice excluded)."""
     return tuple(c.name for c in ordered() if c.studied)
+
+
+#: How a condition the registry does not know (in old data) is drawn: figures and monitor alike.
+UNREGISTERED_COLOUR, UNREGISTERED_COLOUR_NAME = (150, 60, 170), "purple"
+
+
+def hex_colour(rgb) -> str:
+    """``(r, g, b)`` (0-255) as ``#rrggbb``."""
+    return "#{:02x}{:02x}{:02x}".format(*rgb)
+
+
+def appearance(name: str) -> tuple[tuple[int, int, int], str]:
+    """``((r, g, b), colour name)`` of condition ``name``: the registry's, or
+    :data:`UNREGISTERED_COLOUR` for a name it does not know (old data is still drawn)."""
+    entry = REGISTRY.entries.get(name)
+    if entry is None:
+        return UNREGISTERED_COLOUR, UNREGISTERED_COLOUR_NAME
+    return entry.colour, entry.colour_name
 
 
 def sort(items) -> list[str]:

@@ -26,7 +26,6 @@ from core.plant import PlantParams  # noqa: E402
 from . import conditions, evidence  # noqa: E402
 from .analysis import completed  # noqa: E402
 
-OTHER_COLOUR = "k"  # a condition of old data that is not registered
 FORMATS = ("png", "svg")
 
 
@@ -40,11 +39,8 @@ def _render(fig, fmt: str) -> bytes:
 
 
 def colour(condition: str) -> str:
-    """The condition's colour (``#rrggbb``) from the registry."""
-    try:
-        return conditions.get(condition).hex
-    except KeyError:
-        return OTHER_COLOUR
+    """The condition's colour (``#rrggbb``): :func:`studies.conditions.appearance`."""
+    return conditions.hex_colour(conditions.appearance(condition)[0])
 
 
 def label(condition: str) -> str:

@@ -21,9 +21,6 @@ from .. import authority
 
 PX_PER_UNIT = 100.0
 
-#: The Fig. 6 colour of a condition the registry does not know (old data); the others are the
-#: registry's (studies/conditions.json), distinct from the theta colours.
-OTHER_CONDITION_COLOUR = (150, 60, 170)
 
 
 def to_scene(x: np.ndarray) -> np.ndarray:
@@ -79,18 +76,12 @@ def _theta_rgb_q(q: int) -> tuple[int, int, int]:
 
 
 def condition_rgb(condition: str) -> tuple[int, int, int]:
-    """The condition's colour (the figures' too), from the registry."""
-    try:
-        return conditions.get(condition).colour
-    except KeyError:
-        return OTHER_CONDITION_COLOUR
+    """The condition's colour (the figures' too): :func:`studies.conditions.appearance`."""
+    return conditions.appearance(condition)[0]
 
 
 def condition_colour_name(condition: str) -> str:
-    try:
-        return conditions.get(condition).colour_name
-    except KeyError:
-        return "purple"
+    return conditions.appearance(condition)[1]
 
 
 def polyline_segments(points: np.ndarray) -> np.ndarray:

@@ -36,6 +36,14 @@ def test_the_shipped_conditions_are_the_tables():
         assert figures.label(e["name"]) == e["label"]
 
 
+def test_a_condition_of_old_data_is_drawn_alike_in_the_figures_and_the_monitor():
+    assert "retired" not in conditions.names()
+    rgb = condition_rgb("retired")
+    assert rgb not in {tuple(e["colour"]) for e in TABLE}, "told apart from every registered condition"
+    assert figures.colour("retired") == "#{:02x}{:02x}{:02x}".format(*rgb)
+    assert condition_colour_name("retired") == conditions.UNREGISTERED_COLOUR_NAME
+
+
 def test_a_registered_condition_is_a_protocols_while_registered():
     with pytest.raises(P.ProtocolError, match=r"unknown condition 'autopilot'; choose from \['manual', 'mda', 'hybrid'\]"):
         P.load().with_overrides({"conditions": ["manual", "autopilot"]})
