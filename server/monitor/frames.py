@@ -22,7 +22,6 @@ from .. import authority
 PX_PER_UNIT = 100.0
 
 
-
 def to_scene(x: np.ndarray) -> np.ndarray:
     """Scene positions of states.
 

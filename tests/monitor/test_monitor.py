@@ -53,7 +53,7 @@ def test_replay_panel_loads_scrubs_and_plays(monitor, study_store):
     panel = monitor.replay
     st = trials[-1]
     frames = panel.load(st.trial["id"])
-    np.testing.assert_array_equal(frames.x, np.array(st.run.xs))
+    np.testing.assert_array_equal(frames.x, np.array(st.run.xs))  # the stored float64, read back
     panel.seek(frames.t[len(frames) // 2])
     i = len(frames) // 2
     np.testing.assert_allclose(panel._quad.root.position, frames.positions[i], atol=1e-6)

@@ -16,7 +16,8 @@ def test_replay_frames_reproduce_the_recorded_states(study_store):
     for st in trials:
         ticks = store.get_ticks(st.trial["id"])
         frames = replay_frames(ticks, st.trial["dt"])
-        # Independent reference: the states the TrialRun itself produced while playing.
+        # Independent reference: the states the TrialRun itself produced while playing. Exactly:
+        # the frames are those numbers read back from the store, no arithmetic between.
         np.testing.assert_array_equal(frames.x, np.array(st.run.xs))
         np.testing.assert_array_equal(frames.theta[:-1], np.array(st.run.thetas))
         np.testing.assert_allclose(frames.positions[:, 0], np.array(st.run.xs)[:, 0] / 100.0)

@@ -52,7 +52,8 @@ def expected(row: tuple) -> dict:
 
 
 def assert_ticks(got: list[dict], want: list[dict]) -> None:
-    """Ticks equal field by field, NaN (not recorded) equal to NaN."""
+    """Ticks equal field by field, NaN (not recorded) equal to NaN. Exactly: the store keeps
+    float64 as it was given (no arithmetic between), so a tolerance would hide a lossy layout."""
     np.testing.assert_equal(got, want)
 
 

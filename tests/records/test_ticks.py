@@ -39,7 +39,9 @@ def batch_ticks(n: int):
 
 
 def expected_value(batch: BatchRecord, session: dict, s: int, field: ticks.Field):
-    """What the tick of trial s should hold under ``field``'s name, from the batch or the session."""
+    """What the tick of trial s should hold under ``field``'s name, from the batch or the session.
+
+    Compared exactly: a tick is those same float64 values encoded and read back, no arithmetic."""
     value = session[field.name][s] if field.name in ticks.SESSION_FIELDS else getattr(batch, field.name)[s]
     value = np.asarray(value).tolist()
     return field.kind(value) if field.kind is not float else value
